@@ -1,0 +1,156 @@
+"""Command-line interface: ``python -m model`` and the ``pulmo`` console script.
+
+Every subcommand validates its parameters before any work starts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import params as _params
+from .settings import DEFAULT_PRESET, PRESETS
+
+
+def _add_param_args(p: argparse.ArgumentParser) -> None:
+    names = ", ".join(f"{s.name} [{s.lower:g}, {s.upper:g}]" for s in _params.PARAMETERS)
+    p.add_argument("assignments", nargs="*", metavar="NAME=VALUE",
+                   help=f"parameter values (others nominal): {names}")
+    p.add_argument("--preset", choices=PRESETS, default=DEFAULT_PRESET,
+                   help="numerical settings preset (default: %(default)s)")
+    p.add_argument("--allow-outside-prior", action="store_true",
+                   help="accept parameter values outside the Table-2 prior")
+
+
+def _validated(args, network=None):
+    from .io import load_network
+    from .settings import preset
+
+    settings = preset(args.preset)
+    net = network or load_network(settings.network)
+    values = _params.parse_assignments(args.assignments)
+    point = _params.validate(values, allow_outside_prior=args.allow_outside_prior,
+                             min_root_radius=net.min_tree_root_radius())
+    return point, settings, net
+
+
+def _cmd_tree(args) -> int:
+    import numpy as np
+
+    from .structured_tree import grand_admittance
+
+    point, settings, _ = _validated(args)
+    if not (args.root_radius > 0 and np.isfinite(args.root_radius)):
+        raise _params.ParameterError(f"--root-radius = {args.root_radius!r} must be positive")
+    if point.r_min >= args.root_radius:
+        raise _params.ParameterError(
+            f"parameter r_min = {point.r_min:g} cm must be below --root-radius "
+            f"{args.root_radius:g} cm")
+    omega, Y = grand_admittance(args.root_radius, point, settings)
+    k = np.arange(omega.size)
+    cols = [k, omega]
+    for i, j in ((0, 0), (0, 1), (1, 0), (1, 1)):
+        cols += [Y[:, i, j].real, Y[:, i, j].imag]
+    table = np.column_stack(cols)
+    header = "k,omega_rad_s,Y11_re,Y11_im,Y12_re,Y12_im,Y21_re,Y21_im,Y22_re,Y22_im"
+    out = Path(args.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fmt = ["%d"] + ["%.17e"] * 9
+    np.savetxt(out, table, delimiter=",", header=header, comments="", fmt=fmt)
+    print(f"wrote {out}: {omega.size} harmonics, Y in cm^3/s per dyn/cm^2")
+    return 0
+
+
+def _cmd_simulate(args) -> int:
+    point, settings, net = _validated(args)
+    try:
+        from .solver import simulate
+    except ImportError:
+        print(f"parameters valid: {point.as_dict()}; the solver is not available yet",
+              file=sys.stderr)
+        return 1
+    from . import io as _io
+
+    result = simulate(point, settings=settings, inflow=args.inflow, la=args.la,
+                      allow_outside_prior=args.allow_outside_prior)
+    if args.output:
+        _io.write_simulation_csv(result, args.output)
+        print(f"wrote {args.output}")
+    if getattr(args, "output_dir", None):
+        _io.write_output_dir(result, args.output_dir)
+        print(f"wrote {args.output_dir}")
+    print(result.summary())
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    """The main job until the dashboard exists: a nominal tree summary."""
+    import numpy as np
+
+    from .io import load_network
+    from .settings import preset
+    from .structured_tree import grand_admittance
+    from .units import SCALES
+
+    point = _params.validate({})
+    for name in PRESETS:
+        settings = preset(name)
+        net = load_network(settings.network)
+        print(f"preset {name}: network {net.source}, nominal parameters {point.as_dict()}")
+        for i in net.terminal_arteries:
+            omega, Y = grand_admittance(float(net.radius[i]), point, settings)
+            r_dc = 1.0 / Y[0, 0, 0].real
+            print(f"  tree at {net.names[i]:7s} r = {net.radius[i]:.3f} cm: DC resistance "
+                  f"{r_dc:10.2f} dyn s/cm^5, |Y11| at first harmonic "
+                  f"{abs(Y[1, 0, 0]) / SCALES.admittance:8.4f} (nondim)")
+        del omega
+    np.seterr(all="warn")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="pulmo",
+        description="Multiscale pulmonary arterial and venous hemodynamics with uncertainty "
+                    "quantification (Colebank & Chesler).")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("tree", help="grand admittance of one structured tree, per harmonic")
+    p.add_argument("--root-radius", type=float, required=True, help="root radius [cm]")
+    p.add_argument("--output", required=True, help="CSV file to write")
+    _add_param_args(p)
+    p.set_defaults(func=_cmd_tree)
+
+    p = sub.add_parser("simulate", help="run the full multiscale model")
+    _add_param_args(p)
+    p.add_argument("--inflow", default="reconstructed",
+                   help="MPA inflow: reconstructed (default), generic or a file path")
+    p.add_argument("--la", default=None, help="left-atrial pressure file (default: shipped)")
+    p.add_argument("--output", default=None, help="CSV of the last cycle (512 samples)")
+    p.add_argument("--output-dir", default=None, help="directory for all output files")
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("demo", help="nominal structured-tree summary (main job for now)")
+    p.set_defaults(func=_cmd_demo)
+
+    try:
+        from .uq import cli as _uqcli
+    except ImportError:
+        _uqcli = None
+    if _uqcli is not None:
+        _uqcli.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except _params.ParameterError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
