@@ -1,0 +1,480 @@
+"""Numba kernels of the 1D network solver (SPEC 2-3).
+
+All functions take arrays and scalars only, allocate nothing inside the time loop and do no
+I/O. The state of all vessels lives in flat arrays: nodes of vessel v are
+``A[noff[v] : noff[v] + N[v] + 1]`` and its half points ``Ah[hoff[v] : hoff[v] + N[v]]``.
+
+Everything is nondimensional (SPEC 1.2). The pressure law is linear in sqrt(A/A0),
+``P = fr (sqrt(A/A0) - 1)``; untapered vessels have one A0 and one fr each.
+
+The Newton systems of the reference formulation (18 unknowns per junction, 8 per terminal
+pair) contain linear equations that give the boundary values at n+1 and n+1/2 explicitly
+in terms of the ghost half-point values. They are eliminated exactly, leaving 6 unknowns per
+junction and 4 per terminal pair: the same root, found with a fraction of the work.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+ERR_NONE, ERR_CFL, ERR_JUNCTION, ERR_MATCHING, ERR_NAN = 0, 1, 2, 3, 4
+ERROR_CAUSES = {
+    ERR_CFL: "CFL condition violated (time step larger than h/(|u|+c))",
+    ERR_JUNCTION: "junction Newton solve did not converge",
+    ERR_MATCHING: "structured-tree matching Newton solve did not converge",
+    ERR_NAN: "non-finite or non-positive area, or non-finite flow",
+}
+
+#: Newton iterations before a solve is declared failed.
+NEWTON_MAXIT = 60
+
+
+@njit(cache=True, inline="always")
+def _p(A, A0s, fr):
+    """Pressure P(A); A0s = sqrt(A0)."""
+    return fr * (np.sqrt(A) / A0s - 1.0)
+
+
+@njit(cache=True, inline="always")
+def _dp(A, A0s, fr):
+    return fr / (2.0 * np.sqrt(A) * A0s)
+
+
+@njit(cache=True, inline="always")
+def _b(A, A0, A0s, fr, fr2):
+    """B(A) = fr/(3 Fr^2) (A^{3/2}/sqrt(A0) - A0)."""
+    return fr / (3.0 * fr2) * (A * np.sqrt(A) / A0s - A0)
+
+
+@njit(cache=True, inline="always")
+def _db(A, A0s, fr, fr2):
+    return fr * np.sqrt(A) / (A0s * 2.0 * fr2)
+
+
+@njit(cache=True)
+def _solve_dense(J, f, n, dx):
+    """dx = -J^{-1} f for an n x n system (Gaussian elimination, partial pivoting).
+
+    J and f are overwritten. A zero pivot is replaced by 1e-20 as in the reference."""
+    for c in range(n):
+        p = c
+        best = abs(J[c, c])
+        for r in range(c + 1, n):
+            if abs(J[r, c]) > best:
+                best = abs(J[r, c])
+                p = r
+        if p != c:
+            for j in range(n):
+                tmp = J[c, j]
+                J[c, j] = J[p, j]
+                J[p, j] = tmp
+            tmp = f[c]
+            f[c] = f[p]
+            f[p] = tmp
+        if J[c, c] == 0.0:
+            J[c, c] = 1e-20
+        piv = J[c, c]
+        for r in range(c + 1, n):
+            m = J[r, c] / piv
+            if m != 0.0:
+                for j in range(c, n):
+                    J[r, j] -= m * J[c, j]
+                f[r] -= m * f[c]
+    for c in range(n - 1, -1, -1):
+        s = -f[c]
+        for j in range(c + 1, n):
+            s -= J[c, j] * dx[j]
+        dx[c] = s / J[c, c]
+
+
+@njit(cache=True, inline="always")
+def _ghost_side(qg, ag, qb, ab, qh, r2h, s2h, A0, A0s, fr, th, sgn, kappa, fr2, fric, gf):
+    """Boundary values at n+1 from the ghost state (qg, ag) by the LW corrector.
+
+    sgn = +1 for a right end (x = L, ghost at x_{N+1/2}), -1 for a left end (x = 0).
+    Returns q1, a1 and the derivatives dq1/dqg, dq1/dag, da1/dqg."""
+    r2g = gf * qg * qg / ag + _b(ag, A0, A0s, fr, fr2)
+    s2g = fric * qg / ag
+    q1 = qb - sgn * th * (r2g - r2h) + kappa * (s2g + s2h)
+    a1 = ab - sgn * th * (qg - qh)
+    dq1_dq = -sgn * th * (2.0 * gf * qg / ag) + kappa * fric / ag
+    dq1_da = (-sgn * th * (-gf * qg * qg / (ag * ag) + _db(ag, A0s, fr, fr2))
+              - kappa * fric * qg / (ag * ag))
+    return q1, a1, dq1_dq, dq1_da, -sgn * th
+
+
+@njit(cache=True)
+def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
+                   A0v, A0sv, frv, thv, kappa, fr2, fric, gf, tol, J, f, dx, x):
+    """Bifurcation at the parent's x = L and the daughters' x = 0 (SPEC 3.3).
+
+    Unknowns x = (Qg, Ag) of parent, daughter 1, daughter 2 at the ghost half points,
+    time n+1/2. Conservation of flow and continuity of static pressure at n+1/2 and n+1.
+    Writes the n+1 boundary values into An, Qn. Returns the Newton iteration count, or -1.
+    """
+    ib0 = noff[p] + N[p]
+    ih0 = hoff[p] + N[p] - 1
+    ib1 = noff[d1]
+    ib2 = noff[d2]
+    ih1 = hoff[d1]
+    ih2 = hoff[d2]
+    x[0] = Q[ib0]
+    x[1] = A[ib0]
+    x[2] = Q[ib1]
+    x[3] = A[ib1]
+    x[4] = Q[ib2]
+    x[5] = A[ib2]
+    for it in range(NEWTON_MAXIT):
+        q1p, a1p, gqp, gap, hqp = _ghost_side(
+            x[0], x[1], Q[ib0], A[ib0], Qh[ih0], R2h[ih0], S2h[ih0], A0v[p], A0sv[p],
+            frv[p], thv[p], 1.0, kappa, fr2, fric, gf)
+        q11, a11, gq1, ga1, hq1 = _ghost_side(
+            x[2], x[3], Q[ib1], A[ib1], Qh[ih1], R2h[ih1], S2h[ih1], A0v[d1], A0sv[d1],
+            frv[d1], thv[d1], -1.0, kappa, fr2, fric, gf)
+        q12, a12, gq2, ga2, hq2 = _ghost_side(
+            x[4], x[5], Q[ib2], A[ib2], Qh[ih2], R2h[ih2], S2h[ih2], A0v[d2], A0sv[d2],
+            frv[d2], thv[d2], -1.0, kappa, fr2, fric, gf)
+        ahp = 0.5 * (x[1] + Ah[ih0])
+        ah1 = 0.5 * (x[3] + Ah[ih1])
+        ah2 = 0.5 * (x[5] + Ah[ih2])
+        pph = _p(ahp, A0sv[p], frv[p])
+        pp1 = _p(a1p, A0sv[p], frv[p])
+        f[0] = 0.5 * (x[0] + Qh[ih0]) - 0.5 * (x[2] + Qh[ih1]) - 0.5 * (x[4] + Qh[ih2])
+        f[1] = q1p - q11 - q12
+        f[2] = pph - _p(ah1, A0sv[d1], frv[d1])
+        f[3] = pph - _p(ah2, A0sv[d2], frv[d2])
+        f[4] = pp1 - _p(a11, A0sv[d1], frv[d1])
+        f[5] = pp1 - _p(a12, A0sv[d2], frv[d2])
+        fsum = 0.0
+        for r in range(6):
+            fsum += abs(f[r])
+        if not fsum <= tol:
+            if it == NEWTON_MAXIT - 1 or not (fsum < 1e300):
+                return -1
+            for r in range(6):
+                for c in range(6):
+                    J[r, c] = 0.0
+            J[0, 0] = 0.5
+            J[0, 2] = -0.5
+            J[0, 4] = -0.5
+            J[1, 0] = gqp
+            J[1, 1] = gap
+            J[1, 2] = -gq1
+            J[1, 3] = -ga1
+            J[1, 4] = -gq2
+            J[1, 5] = -ga2
+            dpph = 0.5 * _dp(ahp, A0sv[p], frv[p])
+            dpp1 = _dp(a1p, A0sv[p], frv[p]) * hqp
+            J[2, 1] = dpph
+            J[2, 3] = -0.5 * _dp(ah1, A0sv[d1], frv[d1])
+            J[3, 1] = dpph
+            J[3, 5] = -0.5 * _dp(ah2, A0sv[d2], frv[d2])
+            J[4, 0] = dpp1
+            J[4, 2] = -_dp(a11, A0sv[d1], frv[d1]) * hq1
+            J[5, 0] = dpp1
+            J[5, 4] = -_dp(a12, A0sv[d2], frv[d2]) * hq2
+            _solve_dense(J, f, 6, dx)
+            dsum = 0.0
+            for r in range(6):
+                x[r] += dx[r]
+                dsum += abs(dx[r])
+            if x[1] <= 0.0 or x[3] <= 0.0 or x[5] <= 0.0 or not (dsum < 1e300):
+                return -1
+            if dsum > tol:
+                continue
+            # converged on the step size: recompute boundary values at the new iterate
+            q1p, a1p, gqp, gap, hqp = _ghost_side(
+                x[0], x[1], Q[ib0], A[ib0], Qh[ih0], R2h[ih0], S2h[ih0], A0v[p], A0sv[p],
+                frv[p], thv[p], 1.0, kappa, fr2, fric, gf)
+            q11, a11, gq1, ga1, hq1 = _ghost_side(
+                x[2], x[3], Q[ib1], A[ib1], Qh[ih1], R2h[ih1], S2h[ih1], A0v[d1], A0sv[d1],
+                frv[d1], thv[d1], -1.0, kappa, fr2, fric, gf)
+            q12, a12, gq2, ga2, hq2 = _ghost_side(
+                x[4], x[5], Q[ib2], A[ib2], Qh[ih2], R2h[ih2], S2h[ih2], A0v[d2], A0sv[d2],
+                frv[d2], thv[d2], -1.0, kappa, fr2, fric, gf)
+        Qn[ib0] = q1p
+        An[ib0] = a1p
+        Qn[ib1] = q11
+        An[ib1] = a11
+        Qn[ib2] = q12
+        An[ib2] = a12
+        return it + 1
+    return -1
+
+
+@njit(cache=True)
+def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0sv, frv, thv,
+                   kappa, fr2, fric, gf, k, y0, sig_a, sig_v, tol, J, f, dx, x, guess):
+    """Terminal artery a (x = L) and vein v (x = L) joined by the tree (SPEC 3.6).
+
+    y0 = (y11[0], y12[0], y21[0], y22[0]); sig_a, sig_v the history sums. Unknowns
+    x = (Aa_g, Qa_g, Av_g, Qv_g), the ghost values at n+1/2; ``guess`` holds the initial
+    guess on entry and the converged ghosts on exit. Returns iterations, or -1."""
+    ia = noff[a] + N[a]
+    iv = noff[v] + N[v]
+    ha = hoff[a] + N[a] - 1
+    hv = hoff[v] + N[v] - 1
+    for r in range(4):
+        x[r] = guess[r]
+    y11 = k * y0[0]
+    y12 = k * y0[1]
+    y21 = k * y0[2]
+    y22 = k * y0[3]
+    for it in range(NEWTON_MAXIT):
+        q1a, a1a, gqa, gaa, hqa = _ghost_side(
+            x[1], x[0], Q[ia], A[ia], Qh[ha], R2h[ha], S2h[ha], A0v[a], A0sv[a], frv[a],
+            thv[a], 1.0, kappa, fr2, fric, gf)
+        q1v, a1v, gqv, gav, hqv = _ghost_side(
+            x[3], x[2], Q[iv], A[iv], Qh[hv], R2h[hv], S2h[hv], A0v[v], A0sv[v], frv[v],
+            thv[v], 1.0, kappa, fr2, fric, gf)
+        pa1 = _p(a1a, A0sv[a], frv[a])
+        pv1 = _p(a1v, A0sv[v], frv[v])
+        aha = 0.5 * (Ah[ha] + x[0])
+        ahv = 0.5 * (Ah[hv] + x[2])
+        pah = _p(aha, A0sv[a], frv[a])
+        pvh = _p(ahv, A0sv[v], frv[v])
+        f[0] = q1a - (sig_a + y11 * pa1 + y12 * pv1)
+        f[1] = q1v - (sig_v + y21 * pa1 + y22 * pv1)
+        f[2] = 0.5 * (x[1] + Qh[ha]) - (sig_a + y11 * pah + y12 * pvh)
+        f[3] = 0.5 * (x[3] + Qh[hv]) - (sig_v + y21 * pah + y22 * pvh)
+        fsum = abs(f[0]) + abs(f[1]) + abs(f[2]) + abs(f[3])
+        if not fsum <= tol:
+            if it == NEWTON_MAXIT - 1 or not (fsum < 1e300):
+                return -1
+            dpa1 = _dp(a1a, A0sv[a], frv[a]) * hqa  # d pa1 / d Qa_g
+            dpv1 = _dp(a1v, A0sv[v], frv[v]) * hqv
+            dpah = 0.5 * _dp(aha, A0sv[a], frv[a])  # d pah / d Aa_g
+            dpvh = 0.5 * _dp(ahv, A0sv[v], frv[v])
+            J[0, 0] = gaa
+            J[0, 1] = gqa - y11 * dpa1
+            J[0, 2] = 0.0
+            J[0, 3] = -y12 * dpv1
+            J[1, 0] = 0.0
+            J[1, 1] = -y21 * dpa1
+            J[1, 2] = gav
+            J[1, 3] = gqv - y22 * dpv1
+            J[2, 0] = -y11 * dpah
+            J[2, 1] = 0.5
+            J[2, 2] = -y12 * dpvh
+            J[2, 3] = 0.0
+            J[3, 0] = -y21 * dpah
+            J[3, 1] = 0.0
+            J[3, 2] = -y22 * dpvh
+            J[3, 3] = 0.5
+            _solve_dense(J, f, 4, dx)
+            dsum = 0.0
+            for r in range(4):
+                x[r] += dx[r]
+                dsum += abs(dx[r])
+            if x[0] <= 0.0 or x[2] <= 0.0 or not (dsum < 1e300):
+                return -1
+            if dsum > tol:
+                continue
+            q1a, a1a, gqa, gaa, hqa = _ghost_side(
+                x[1], x[0], Q[ia], A[ia], Qh[ha], R2h[ha], S2h[ha], A0v[a], A0sv[a], frv[a],
+                thv[a], 1.0, kappa, fr2, fric, gf)
+            q1v, a1v, gqv, gav, hqv = _ghost_side(
+                x[3], x[2], Q[iv], A[iv], Qh[hv], R2h[hv], S2h[hv], A0v[v], A0sv[v], frv[v],
+                thv[v], 1.0, kappa, fr2, fric, gf)
+        Qn[ia] = q1a
+        An[ia] = a1a
+        Qn[iv] = q1v
+        An[iv] = a1v
+        for r in range(4):
+            guess[r] = x[r]
+        return it + 1
+    return -1
+
+
+@njit(cache=True, inline="always")
+def sample_index(n, nt):
+    """Boundary-file sample used at global step n (SPEC 3.1, Q14): 0 at n = 0, then
+    1 + ((n - 1) mod nt), so samples 1..nt are cycled."""
+    if n == 0:
+        return 0
+    return 1 + (n - 1) % nt
+
+
+@njit(cache=True)
+def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
+              noff, hoff, N, A0v, A0sv, frv, thv,
+              k, fr2, fric, ff, gf, p_scale_mmhg,
+              inflow_v, q_in, la_v, p_la, la_consistent, la_average,
+              jp, jd1, jd2, ta, tv, y0, yrev, H2, ghosts, memory_from,
+              newton_tol_j, newton_tol_m, rec_every, rec, rec_nodes, err):
+    """Advance the network ``nsteps`` steps from global step ``n0`` (SPEC 2.4, 3.0).
+
+    History: H2[t, 0|1, :] is a doubled circular buffer (length 2 nt) of the nondimensional
+    pressures at the distal ends of terminal artery t (0) and its vein (1); yrev[t, c, j] =
+    y_c[nt - j] (c = 11, 12, 21, 22), so the history sum is one contiguous dot product.
+    History sums are used when the old step index n >= memory_from (Q9).
+
+    Every ``rec_every`` steps the pressure [mmHg], flow and area at the nodes ``rec_nodes``
+    (flat indices) are written to rec[sample, :, field]. On error, err = (code, vessel, step).
+    """
+    nt = yrev.shape[2]
+    nv = N.shape[0]
+    kappa = 0.5 * k
+    Jw = np.empty((6, 6))
+    fw = np.empty(6)
+    dxw = np.empty(6)
+    xw = np.empty(6)
+    hsum = np.empty(2)
+    for step in range(nsteps):
+        n = n0 + step
+        # --- predictor, CFL check and interior corrector, vessel by vessel
+        for v in range(nv):
+            o = noff[v]
+            oh = hoff[v]
+            Nv = N[v]
+            A0 = A0v[v]
+            A0s = A0sv[v]
+            fr = frv[v]
+            th = thv[v]
+            cfl = 0.0
+            for i in range(Nv + 1):
+                a = A[o + i]
+                q = Q[o + i]
+                c = np.sqrt(fr * np.sqrt(a) / A0s / (2.0 * fr2))
+                u = abs(q / a)
+                if u + c > cfl:
+                    cfl = u + c
+            if not (cfl * th <= 1.0):
+                err[0] = ERR_CFL if cfl == cfl else ERR_NAN
+                err[1] = v
+                err[2] = n
+                return
+            for i in range(Nv):
+                a0 = A[o + i]
+                a1 = A[o + i + 1]
+                q0 = Q[o + i]
+                q1 = Q[o + i + 1]
+                r20 = ff * q0 * q0 / a0 + _b(a0, A0, A0s, fr, fr2)
+                r21 = ff * q1 * q1 / a1 + _b(a1, A0, A0s, fr, fr2)
+                s20 = fric * q0 / a0
+                s21 = fric * q1 / a1
+                ah = 0.5 * (a0 + a1) - 0.5 * th * (q1 - q0)
+                qh = 0.5 * (q0 + q1) - 0.5 * th * (r21 - r20) + 0.5 * kappa * (s20 + s21)
+                Ah[oh + i] = ah
+                Qh[oh + i] = qh
+                R2h[oh + i] = ff * qh * qh / ah + _b(ah, A0, A0s, fr, fr2)
+                S2h[oh + i] = fric * qh / ah
+            for i in range(1, Nv):
+                An[o + i] = A[o + i] - th * (Qh[oh + i] - Qh[oh + i - 1])
+                Qn[o + i] = (Q[o + i] - th * (R2h[oh + i] - R2h[oh + i - 1])
+                             + kappa * (S2h[oh + i] + S2h[oh + i - 1]))
+        s_old = sample_index(n, nt)
+        s_new = sample_index(n + 1, nt)
+        # --- MPA inflow (SPEC 3.2)
+        o = noff[inflow_v]
+        qin1 = q_in[s_new]
+        qg = qin1 + q_in[s_old] - Qh[hoff[inflow_v]]
+        Qn[o] = qin1
+        An[o] = A[o] - thv[inflow_v] * (Qh[hoff[inflow_v]] - qg)
+        # --- left-atrial pressure at x = 0 of the large veins (SPEC 3.5, Q2)
+        for j in range(la_v.shape[0]):
+            v = la_v[j]
+            o = noff[v]
+            oh = hoff[v]
+            A0 = A0v[v]
+            fr = frv[v]
+            pn = p_la[s_new]
+            if la_average:
+                ph = 0.5 * (p_la[s_old] + p_la[s_new])
+            else:
+                ph = p_la[s_old]
+            if la_consistent:
+                a1 = A0 * (1.0 + pn / fr) ** 2
+                ahalf = A0 * (1.0 + ph / fr) ** 2
+            else:
+                a1 = A0 / (1.0 - pn / fr) ** 2
+                ahalf = A0 / (1.0 - ph / fr) ** 2
+            ag = 2.0 * ahalf - Ah[oh]
+            qg = Qh[oh] + (a1 - A[o]) / thv[v]
+            r2g = ff * qg * qg / ag + _b(ag, A0, A0sv[v], fr, fr2)
+            s2g = fric * qg / ag
+            An[o] = a1
+            Qn[o] = Q[o] - thv[v] * (R2h[oh] - r2g) + kappa * (S2h[oh] + s2g)
+        # --- junctions (SPEC 3.3)
+        for j in range(jp.shape[0]):
+            it = junction_solve(jp[j], jd1[j], jd2[j], A, Q, An, Qn, Ah, Qh, R2h, S2h, noff,
+                                hoff, N, A0v, A0sv, frv, thv, kappa, fr2, fric, gf,
+                                newton_tol_j, Jw, fw, dxw, xw)
+            if it < 0:
+                err[0] = ERR_JUNCTION
+                err[1] = jp[j]
+                err[2] = n
+                return
+        # --- terminal matching through the structured trees (SPEC 3.6)
+        s0 = (n + 1) % nt
+        for t in range(ta.shape[0]):
+            a = ta[t]
+            v = tv[t]
+            if n >= memory_from:
+                s_a = 0.0
+                s_v = 0.0
+                for c in range(2):
+                    acc0 = 0.0
+                    acc1 = 0.0
+                    for j in range(1, nt):
+                        hv_ = H2[t, c, s0 + j]
+                        acc0 += yrev[t, c, j] * hv_          # y11 (c=0) or y12 (c=1)
+                        acc1 += yrev[t, 2 + c, j] * hv_      # y21 (c=0) or y22 (c=1)
+                    s_a += acc0
+                    s_v += acc1
+                hsum[0] = k * s_a
+                hsum[1] = k * s_v
+            else:
+                hsum[0] = 0.0
+                hsum[1] = 0.0
+            g = ghosts[t]
+            if n <= nt:  # first period: start Newton from the boundary values
+                ia = noff[a] + N[a]
+                iv = noff[v] + N[v]
+                g[0] = A[ia]
+                g[1] = Q[ia]
+                g[2] = A[iv]
+                g[3] = Q[iv]
+            it = matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v,
+                                A0sv, frv, thv, kappa, fr2, fric, gf, k, y0[t], hsum[0],
+                                hsum[1], newton_tol_m, Jw, fw, dxw, xw, g)
+            if it < 0:
+                err[0] = ERR_MATCHING
+                err[1] = a
+                err[2] = n
+                return
+            ia = noff[a] + N[a]
+            iv = noff[v] + N[v]
+            pa = _p(An[ia], A0sv[a], frv[a])
+            pv = _p(An[iv], A0sv[v], frv[v])
+            H2[t, 0, s0] = pa
+            H2[t, 0, s0 + nt] = pa
+            H2[t, 1, s0] = pv
+            H2[t, 1, s0 + nt] = pv
+        # --- advance
+        for i in range(A.shape[0]):
+            A[i] = An[i]
+            Q[i] = Qn[i]
+        if (n + 1) % rec_every == 0:
+            r = step // rec_every
+            ok = True
+            for i in range(A.shape[0]):
+                if not (A[i] > 0.0 and abs(Q[i]) < 1e300):
+                    ok = False
+            if not ok:
+                for v in range(nv):
+                    for i in range(N[v] + 1):
+                        ii = noff[v] + i
+                        if not (A[ii] > 0.0 and abs(Q[ii]) < 1e300):
+                            err[0] = ERR_NAN
+                            err[1] = v
+                            err[2] = n + 1
+                            return
+            if rec.shape[0] > 0:
+                for c in range(rec_nodes.shape[0]):
+                    ii = rec_nodes[c, 0]
+                    v = rec_nodes[c, 1]
+                    rec[r, c, 0] = _p(A[ii], A0sv[v], frv[v]) * p_scale_mmhg
+                    rec[r, c, 1] = Q[ii]
+                    rec[r, c, 2] = A[ii]

@@ -1,0 +1,326 @@
+"""The multiscale forward model: 27 proximal vessels coupled through 8 structured trees.
+
+:func:`simulate` is the public entry point. It validates its inputs, builds the network and
+the tree impulse responses, integrates cardiac periods with the two-step Lax-Wendroff scheme
+(:mod:`model.kernels`) until the MPA inlet pressure is periodic, and returns a
+:class:`Solution` holding the last period.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import io as _io
+from . import kernels
+from .network import Network
+from .params import ModelParameters, validate
+from .settings import Settings, resolve
+from .units import DYN_PER_MMHG, PERIOD_S, SAMPLES_PER_PERIOD, SCALES, Blood
+
+LOCATIONS = ("proximal", "mid", "distal")
+
+
+class SimulationError(RuntimeError):
+    """The solver failed: CFL violation, Newton failure, non-finite state or no periodic
+    convergence. The message names the vessel, the time and the cause."""
+
+
+@dataclass(frozen=True)
+class Solution:
+    """The last (converged) cardiac period of a simulation.
+
+    Arrays are indexed [time, location, vessel] with locations ``LOCATIONS`` (proximal =
+    x = 0, the heart-side end; mid = node N//2; distal = x = L).
+
+    Attributes
+    ----------
+    time_in_cycle_s : ndarray (512,)
+        T/512 ... T. [s]
+    pressure_mmhg : ndarray (512, 3, V)
+        Transmural pressure. [mmHg]
+    flow_ml_s : ndarray (512, 3, V)
+        Flow, positive toward increasing x (vein flow toward the atrium is negative). [mL/s]
+    area_cm2 : ndarray (512, 3, V)
+        Lumen area. [cm^2]
+    x_cm : ndarray (3, V)
+        Node positions. [cm]
+    """
+
+    params: ModelParameters
+    settings: Settings
+    network: Network
+    time_in_cycle_s: np.ndarray
+    pressure_mmhg: np.ndarray
+    flow_ml_s: np.ndarray
+    area_cm2: np.ndarray
+    x_cm: np.ndarray
+    periods: int
+    sse_history: tuple[float, ...]
+    wall_time_s: float
+    timings: dict = field(default_factory=dict)
+    inflow_ml_s: np.ndarray | None = None
+    la_pressure_mmhg: np.ndarray | None = None
+
+    @property
+    def vessel_names(self) -> tuple[str, ...]:
+        return self.network.names
+
+    @property
+    def blood_flow_ml_s(self) -> np.ndarray:
+        """Flow positive in the direction of blood flow (veins negated, SPEC Q5). [mL/s]"""
+        sign = np.where(self.network.is_vein, -1.0, 1.0)
+        return self.flow_ml_s * sign
+
+    @property
+    def time_s(self) -> np.ndarray:
+        """Absolute simulated time of the samples. [s]"""
+        return (self.periods - 1) * PERIOD_S + self.time_in_cycle_s
+
+    def to_xarray(self):
+        """The solution as an ``xarray.Dataset`` with dims (time, location, vessel)."""
+        import xarray as xr
+
+        coords = {
+            "time": ("time", self.time_in_cycle_s, {"units": "s",
+                                                    "long_name": "time in cycle"}),
+            "location": list(LOCATIONS),
+            "vessel": list(self.network.names),
+            "is_vein": ("vessel", self.network.is_vein),
+            "x": (("location", "vessel"), self.x_cm, {"units": "cm"}),
+        }
+        dims = ("time", "location", "vessel")
+        ds = xr.Dataset(
+            {
+                "pressure": (dims, self.pressure_mmhg, {"units": "mmHg"}),
+                "flow": (dims, self.blood_flow_ml_s,
+                         {"units": "mL/s", "long_name": "flow in the direction of blood flow"}),
+                "area": (dims, self.area_cm2, {"units": "cm^2"}),
+            },
+            coords=coords,
+            attrs={
+                "periods": self.periods,
+                "sse_history_mmhg2": list(self.sse_history),
+                "wall_time_s": self.wall_time_s,
+                **{f"param_{k}": v for k, v in self.params.as_dict().items()},
+                **{f"setting_{k}": (str(v) if isinstance(v, str) else v)
+                   for k, v in self.settings.as_dict().items()},
+            },
+        )
+        return ds
+
+    def summary(self) -> str:
+        p = self.pressure_mmhg[:, 0, self.network.inflow]
+        q = self.blood_flow_ml_s[:, 0, self.network.inflow]
+        qv = self.blood_flow_ml_s[:, 0, self.network.la_outlets].sum(axis=1)
+        return (f"MPA inlet pressure {p.max():.1f}/{p.min():.1f}/{p.mean():.1f} mmHg "
+                f"(sys/dia/mean), mean MPA flow {q.mean():.2f} mL/s, mean venous return "
+                f"{qv.mean():.2f} mL/s; {self.periods} periods, {self.wall_time_s:.2f} s")
+
+
+@dataclass
+class _Model:
+    """Compiled arrays of one model evaluation (internal)."""
+
+    N: np.ndarray
+    noff: np.ndarray
+    hoff: np.ndarray
+    A0v: np.ndarray
+    A0sv: np.ndarray
+    frv: np.ndarray
+    thv: np.ndarray
+    hv: np.ndarray
+    rec_nodes: np.ndarray
+    x_cm: np.ndarray
+
+
+def _compile(net: Network, point: ModelParameters, settings: Settings, k: float) -> _Model:
+    N, h_cm = net.grid_points(settings)
+    h = h_cm / SCALES.length
+    noff = np.concatenate([[0], np.cumsum(N + 1)[:-1]]).astype(np.int64)
+    hoff = np.concatenate([[0], np.cumsum(N)[:-1]]).astype(np.int64)
+    r0 = net.radius / SCALES.length
+    A0v = math.pi * r0**2
+    K = np.where(net.is_vein, point.K_V, point.K_A)
+    frv = 4.0 * K / (3.0 * SCALES.pressure)
+    thv = k / h
+    V = net.n_vessels
+    mid = N // 2
+    rec_nodes = np.empty((3 * V, 2), dtype=np.int64)
+    x_cm = np.empty((3, V))
+    for loc, node in enumerate((np.zeros(V, dtype=np.int64), mid, N)):
+        rec_nodes[loc * V:(loc + 1) * V, 0] = noff + node
+        rec_nodes[loc * V:(loc + 1) * V, 1] = np.arange(V)
+        x_cm[loc] = node * h_cm
+    return _Model(N.astype(np.int64), noff, hoff, A0v, np.sqrt(A0v), frv, thv, h, rec_nodes,
+                  x_cm)
+
+
+def tree_impulse_responses(net: Network, point: ModelParameters,
+                           settings: Settings) -> np.ndarray:
+    """Impulse responses (T, 4, N_t) of the trees at the terminal arteries (SPEC 4.7).
+
+    The venous tree's root radius is the artery's (Q20)."""
+    from .structured_tree import impulse_response
+
+    return np.stack([impulse_response(float(net.radius[a]), point, settings)
+                     for a in net.terminal_arteries])
+
+
+def simulate(
+    params: Mapping[str, float] | ModelParameters | None = None,
+    *,
+    settings: Settings | str | None = None,
+    preset: str | None = None,
+    inflow: str | Path | np.ndarray = "reconstructed",
+    la: str | Path | np.ndarray | None = None,
+    allow_outside_prior: bool = False,
+    network: Network | None = None,
+) -> Solution:
+    """Run the multiscale model to a periodic state and return its last period.
+
+    Parameters
+    ----------
+    params : mapping or ModelParameters, optional
+        The eight parameters (missing ones nominal), see :data:`model.params.PARAMETERS`.
+    settings, preset : Settings or str, optional
+        Numerical settings, or a preset name ('corrected' default, 'reference').
+    inflow : {'reconstructed', 'generic'}, path or ndarray (8193,)
+        MPA inflow over one period. [mL/s]
+    la : path or ndarray (8193,), optional
+        Left-atrial pressure over one period (default: shipped waveform). [mmHg]
+    allow_outside_prior : bool
+        Accept parameters outside the Table-2 prior.
+    network : Network, optional
+        Vessel table (default: the one named by the settings).
+
+    Returns
+    -------
+    Solution
+
+    Raises
+    ------
+    ParameterError
+        Invalid parameters (before any work).
+    SimulationError
+        CFL violation, Newton failure, non-finite state or no periodic convergence.
+    """
+    t_start = time.perf_counter()
+    if preset is not None and settings is not None:
+        raise ValueError("give settings or preset, not both")
+    settings = resolve(preset if preset is not None else settings)
+    net = network if network is not None else _io.load_network(settings.network)
+    point = validate(params, allow_outside_prior=allow_outside_prior,
+                     min_root_radius=net.min_tree_root_radius())
+    q_in = (np.asarray(inflow, dtype=float) if isinstance(inflow, np.ndarray)
+            else _io.load_inflow(inflow))
+    p_la = (np.asarray(la, dtype=float) if isinstance(la, np.ndarray)
+            else _io.load_la_pressure(la))
+    nt = settings.steps_per_period
+    for name, arr in (("inflow", q_in), ("left-atrial pressure", p_la)):
+        if arr.shape != (nt + 1,) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must hold {nt + 1} finite samples over one period, "
+                             f"got shape {arr.shape}")
+
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    y = tree_impulse_responses(net, point, settings)
+    timings["trees_s"] = time.perf_counter() - t0
+
+    period_nd = SCALES.period_nd(PERIOD_S)
+    k = period_nd / nt
+    m = _compile(net, point, settings, k)
+    blood = Blood()
+    fr2 = SCALES.froude2
+    fric = -2.0 * math.pi * (blood.gamma + 2.0) / SCALES.reynolds
+    ff = (blood.gamma + 2.0) / (blood.gamma + 1.0)
+    gf = settings.ghost_flux_factor
+    p_scale = SCALES.pressure / DYN_PER_MMHG
+
+    n_nodes = int((m.N + 1).sum())
+    A = np.repeat(m.A0v, m.N + 1).copy()
+    Q = np.full(n_nodes, 1.0)  # SPEC 2.1: Q = 10 mL/s everywhere at t = 0
+    An, Qn = A.copy(), Q.copy()
+    n_half = int(m.N.sum())
+    Ah, Qh, R2h, S2h = (np.zeros(n_half) for _ in range(4))
+
+    ta = net.terminal_arteries.astype(np.int64)
+    tv = net.paired_vein[ta].astype(np.int64)
+    T = ta.size
+    y0 = np.ascontiguousarray(y[:, :, 0])
+    yrev = np.zeros((T, 4, nt))
+    yrev[:, :, 1:] = y[:, :, :0:-1]  # yrev[j] = y[nt - j]
+    H2 = np.zeros((T, 2, 2 * nt))  # history of distal pressures, initially P(A0) = 0
+    ghosts = np.empty((T, 4))
+    ghosts[:, 0] = m.A0v[ta]
+    ghosts[:, 1] = 1.0
+    ghosts[:, 2] = m.A0v[tv]
+    ghosts[:, 3] = 1.0
+    memory_from = 0 if settings.first_period_memory else nt + 1
+
+    jp = net.junction_parents.astype(np.int64)
+    jd1 = net.daughters[jp, 0].astype(np.int64)
+    jd2 = net.daughters[jp, 1].astype(np.int64)
+    la_v = net.la_outlets.astype(np.int64)
+    q_nd = q_in / SCALES.flow
+    p_la_nd = p_la * DYN_PER_MMHG / SCALES.pressure
+    la_consistent = settings.la_area_law == "consistent"
+    la_average = settings.la_half_step == "average"
+
+    rec_every = nt // SAMPLES_PER_PERIOD
+    rec = np.zeros((SAMPLES_PER_PERIOD, m.rec_nodes.shape[0], 3))
+    err = np.zeros(3, dtype=np.int64)
+    mpa_col = net.inflow  # proximal block comes first in rec_nodes
+    tol_j, tol_m = 1e-12, 1e-12
+
+    def run_period(n0: int) -> None:
+        kernels.run_steps(
+            n0, nt, A, Q, An, Qn, Ah, Qh, R2h, S2h, m.noff, m.hoff, m.N, m.A0v, m.A0sv,
+            m.frv, m.thv, k, fr2, fric, ff, gf, p_scale, net.inflow, q_nd, la_v, p_la_nd,
+            la_consistent, la_average, jp, jd1, jd2, ta, tv, y0, yrev, H2, ghosts,
+            memory_from, tol_j, tol_m, rec_every, rec, m.rec_nodes, err)
+        if err[0] != kernels.ERR_NONE:
+            t_fail = err[2] * k * SCALES.time
+            raise SimulationError(
+                f"{kernels.ERROR_CAUSES[int(err[0])]} in vessel {net.names[int(err[1])]} at "
+                f"t = {t_fail:.5f} s (period {err[2] // nt + 1}, step {int(err[2])}); "
+                f"parameters {point.as_dict()}")
+
+    t0 = time.perf_counter()
+    sse: list[float] = []
+    run_period(0)
+    prev = rec[:, mpa_col, 0].copy()
+    periods = 1
+    while True:
+        if periods >= settings.max_periods:
+            raise SimulationError(
+                f"no periodic convergence of the MPA inlet pressure after {periods} periods "
+                f"(t = {periods * PERIOD_S:.2f} s): sum of squared changes per period "
+                f"{', '.join(f'{s:.3g}' for s in sse)} mmHg^2, tolerance "
+                f"{settings.convergence_tol_mmhg2} mmHg^2")
+        run_period(periods * nt)
+        periods += 1
+        cur = rec[:, mpa_col, 0].copy()
+        sse.append(float(np.sum((cur - prev) ** 2)))
+        prev = cur
+        if sse[-1] < settings.convergence_tol_mmhg2:
+            break
+    run_period(periods * nt)
+    periods += 1
+    timings["time_stepping_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    V = net.n_vessels
+    out = rec.reshape(SAMPLES_PER_PERIOD, 3, V, 3)
+    pressure = out[..., 0].copy()
+    flow = out[..., 1] * SCALES.flow
+    area = out[..., 2] * SCALES.length**2
+    t_cycle = np.arange(1, SAMPLES_PER_PERIOD + 1) * PERIOD_S / SAMPLES_PER_PERIOD
+    timings["output_s"] = time.perf_counter() - t0
+    return Solution(point, settings, net, t_cycle, pressure, flow, area, m.x_cm, periods,
+                    tuple(sse), time.perf_counter() - t_start, timings, q_in, p_la)
