@@ -111,7 +111,9 @@ def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
 
     Unknowns x = (Qg, Ag) of parent, daughter 1, daughter 2 at the ghost half points,
     time n+1/2. Conservation of flow and continuity of static pressure at n+1/2 and n+1.
-    Writes the n+1 boundary values into An, Qn. Returns the Newton iteration count, or -1.
+    ``x`` holds the initial guess on entry (the previous step's ghosts) and the converged
+    ghosts on exit. Writes the n+1 boundary values into An, Qn. Returns the Newton
+    iteration count, or -1.
     """
     ib0 = noff[p] + N[p]
     ih0 = hoff[p] + N[p] - 1
@@ -119,12 +121,6 @@ def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
     ib2 = noff[d2]
     ih1 = hoff[d1]
     ih2 = hoff[d2]
-    x[0] = Q[ib0]
-    x[1] = A[ib0]
-    x[2] = Q[ib1]
-    x[3] = A[ib1]
-    x[4] = Q[ib2]
-    x[5] = A[ib2]
     for it in range(NEWTON_MAXIT):
         q1p, a1p, gqp, gap, hqp = _ghost_side(
             x[0], x[1], Q[ib0], A[ib0], Qh[ih0], R2h[ih0], S2h[ih0], A0v[p], A0sv[p],
@@ -297,33 +293,147 @@ def sample_index(n, nt):
 
 
 @njit(cache=True)
+def fft_inplace(z, inverse, bitrev, tw):
+    """Iterative radix-2 complex FFT of length L = z.size (unnormalised).
+
+    bitrev: bit-reversal permutation (L,); tw: exp(-2 pi i j/L), j < L/2."""
+    L = z.shape[0]
+    for i in range(L):
+        j = bitrev[i]
+        if j > i:
+            tmp = z[i]
+            z[i] = z[j]
+            z[j] = tmp
+    size = 2
+    while size <= L:
+        half = size // 2
+        step = L // size
+        for start in range(0, L, size):
+            for m in range(half):
+                w = tw[m * step]
+                if inverse:
+                    w = w.conjugate()
+                a = z[start + m]
+                b = z[start + m + half] * w
+                z[start + m] = a + b
+                z[start + m + half] = a - b
+        size *= 2
+
+
+def fft_tables(L):
+    """Bit-reversal permutation and twiddles for :func:`fft_inplace`."""
+    bits = int(np.log2(L))
+    if 1 << bits != L:
+        raise ValueError(f"FFT length {L} is not a power of two")
+    idx = np.arange(L)
+    rev = np.zeros(L, dtype=np.int64)
+    for b in range(bits):
+        rev |= ((idx >> b) & 1) << (bits - 1 - b)
+    tw = np.exp(-2j * np.pi * np.arange(L // 2) / L)
+    return rev, tw
+
+
+def partition_kernels(y, B):
+    """Spectra of the impulse-response partitions for the block convolution.
+
+    y : (T, 4, nt) impulse responses (y11, y12, y21, y22). Returns G (T, 4, P, B + 1):
+    FFT (length 2B) of g_q[k] = y[qB + k], k < 2B (zero beyond nt - 1), bins 0..B."""
+    T, _, nt = y.shape
+    P = -(-(nt - 1) // B)
+    ypad = np.zeros((T, 4, (P + 1) * B))
+    ypad[:, :, :nt] = y
+    segs = np.stack([ypad[:, :, q * B:q * B + 2 * B] for q in range(P)], axis=2)
+    return np.ascontiguousarray(np.fft.fft(segs, axis=-1)[..., :B + 1])
+
+
+@njit(cache=True)
+def block_history(t, jB, B, nt, H2, G, Xc, xslot, Cold, z, bitrev, tw, need):
+    """History sums of all targets of the block starting at global step jB.
+
+    Pushes the spectrum of the newest B pressures (P[jB - i], i < B; artery as real part,
+    vein as imaginary part of one complex FFT) into the delay line Xc (conjugated), then,
+    if ``need``, Cold[t, o, r] = sum_{m >= r} y_o.[m] P[jB + r - m] for r = 1..B from the
+    partitioned spectra G (uniformly partitioned overlap-save)."""
+    L = 2 * B
+    P = G.shape[2]
+    for i in range(L):
+        z[i] = 0.0
+    for i in range(B):
+        s = jB - i
+        sl = s % nt if s >= 0 else 0
+        z[i] = complex(H2[t, 0, sl], H2[t, 1, sl])
+    fft_inplace(z, False, bitrev, tw)
+    slot = xslot
+    for f in range(B + 1):
+        zf = z[f]
+        zc = z[(L - f) % L].conjugate()
+        xa = 0.5 * (zf + zc)
+        xv = -0.5j * (zf - zc)
+        Xc[t, 0, slot, f] = xa.conjugate()
+        Xc[t, 1, slot, f] = xv.conjugate()
+    if not need:
+        return
+    for f in range(L):
+        z[f] = 0.0
+    for q in range(P):
+        sq = (slot - q) % P
+        for f in range(B + 1):
+            xa = Xc[t, 0, sq, f]
+            xv = Xc[t, 1, sq, f]
+            sa = G[t, 0, q, f] * xa + G[t, 1, q, f] * xv
+            sv = G[t, 2, q, f] * xa + G[t, 3, q, f] * xv
+            z[f] += sa + 1j * sv
+            if 0 < f < B:
+                z[L - f] += sa.conjugate() + 1j * sv.conjugate()
+    fft_inplace(z, True, bitrev, tw)
+    for r in range(1, B + 1):
+        Cold[t, 0, r] = z[r].real / L
+        Cold[t, 1, r] = z[r].imag / L
+
+
+@njit(cache=True)
 def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
               noff, hoff, N, A0v, A0sv, frv, thv,
               k, fr2, fric, ff, gf, p_scale_mmhg,
               inflow_v, q_in, la_v, p_la, la_consistent, la_average,
-              jp, jd1, jd2, ta, tv, y0, yrev, H2, ghosts, memory_from,
+              jp, jd1, jd2, jghost, ta, tv, y, H2, ghosts, memory_from,
+              B, G, Xc, Cold, bitrev, tw,
               newton_tol_j, newton_tol_m, rec_every, rec, rec_nodes, err):
     """Advance the network ``nsteps`` steps from global step ``n0`` (SPEC 2.4, 3.0).
 
-    History: H2[t, 0|1, :] is a doubled circular buffer (length 2 nt) of the nondimensional
-    pressures at the distal ends of terminal artery t (0) and its vein (1); yrev[t, c, j] =
-    y_c[nt - j] (c = 11, 12, 21, 22), so the history sum is one contiguous dot product.
-    History sums are used when the old step index n >= memory_from (Q9).
+    History: H2[t, 0|1, :] is a circular buffer (length nt) of the nondimensional pressures
+    at the distal ends of terminal artery t (0) and its vein (1). The history sums
+    k sum_{m=1}^{nt-1} y[m] P[n+1-m] are split into the part known at the start of each
+    block of B steps (FFT-partitioned, :func:`block_history`) and the recent part inside the
+    block (direct sum of fewer than B terms). They are used when the old step index
+    n >= memory_from (Q9). n0 must be a multiple of B.
 
     Every ``rec_every`` steps the pressure [mmHg], flow and area at the nodes ``rec_nodes``
-    (flat indices) are written to rec[sample, :, field]. On error, err = (code, vessel, step).
+    (flat indices) are written to rec[sample, :, field]. On error err = (code, vessel, step).
     """
-    nt = yrev.shape[2]
+    nt = y.shape[2]
     nv = N.shape[0]
+    T = ta.shape[0]
     kappa = 0.5 * k
     Jw = np.empty((6, 6))
     fw = np.empty(6)
     dxw = np.empty(6)
-    xw = np.empty(6)
-    hsum = np.empty(2)
+    nmax = 0
+    for v in range(nv):
+        if N[v] > nmax:
+            nmax = N[v]
+    R2n = np.empty(nmax + 1)
+    S2n = np.empty(nmax + 1)
+    z = np.empty(2 * B, dtype=np.complex128)
     for step in range(nsteps):
         n = n0 + step
-        # --- predictor, CFL check and interior corrector, vessel by vessel
+        r = n % B + 1
+        if r == 1:
+            need = n + B > memory_from
+            for t in range(T):
+                block_history(t, n, B, nt, H2, G, Xc, (n // B) % G.shape[2], Cold, z,
+                              bitrev, tw, need)
+        # --- predictor with CFL check, then the interior corrector, vessel by vessel
         for v in range(nv):
             o = noff[v]
             oh = hoff[v]
@@ -332,34 +442,35 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
             A0s = A0sv[v]
             fr = frv[v]
             th = thv[v]
+            bcoef = fr / (3.0 * fr2)
+            ccoef = fr / (A0s * 2.0 * fr2)
             cfl = 0.0
             for i in range(Nv + 1):
                 a = A[o + i]
                 q = Q[o + i]
-                c = np.sqrt(fr * np.sqrt(a) / A0s / (2.0 * fr2))
-                u = abs(q / a)
-                if u + c > cfl:
-                    cfl = u + c
+                sa = np.sqrt(a)
+                u = q / a
+                R2n[i] = ff * q * u + bcoef * (a * sa / A0s - A0)
+                S2n[i] = fric * u
+                w = abs(u) + np.sqrt(ccoef * sa)
+                if not (w <= cfl):
+                    cfl = w
+                if cfl != cfl:
+                    break
             if not (cfl * th <= 1.0):
                 err[0] = ERR_CFL if cfl == cfl else ERR_NAN
                 err[1] = v
                 err[2] = n
                 return
             for i in range(Nv):
-                a0 = A[o + i]
-                a1 = A[o + i + 1]
-                q0 = Q[o + i]
-                q1 = Q[o + i + 1]
-                r20 = ff * q0 * q0 / a0 + _b(a0, A0, A0s, fr, fr2)
-                r21 = ff * q1 * q1 / a1 + _b(a1, A0, A0s, fr, fr2)
-                s20 = fric * q0 / a0
-                s21 = fric * q1 / a1
-                ah = 0.5 * (a0 + a1) - 0.5 * th * (q1 - q0)
-                qh = 0.5 * (q0 + q1) - 0.5 * th * (r21 - r20) + 0.5 * kappa * (s20 + s21)
+                ah = 0.5 * (A[o + i] + A[o + i + 1]) - 0.5 * th * (Q[o + i + 1] - Q[o + i])
+                qh = (0.5 * (Q[o + i] + Q[o + i + 1]) - 0.5 * th * (R2n[i + 1] - R2n[i])
+                      + 0.5 * kappa * (S2n[i] + S2n[i + 1]))
+                uh = qh / ah
                 Ah[oh + i] = ah
                 Qh[oh + i] = qh
-                R2h[oh + i] = ff * qh * qh / ah + _b(ah, A0, A0s, fr, fr2)
-                S2h[oh + i] = fric * qh / ah
+                R2h[oh + i] = ff * qh * uh + bcoef * (ah * np.sqrt(ah) / A0s - A0)
+                S2h[oh + i] = fric * uh
             for i in range(1, Nv):
                 An[o + i] = A[o + i] - th * (Qh[oh + i] - Qh[oh + i - 1])
                 Qn[o + i] = (Q[o + i] - th * (R2h[oh + i] - R2h[oh + i - 1])
@@ -396,11 +507,11 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
             s2g = fric * qg / ag
             An[o] = a1
             Qn[o] = Q[o] - thv[v] * (R2h[oh] - r2g) + kappa * (S2h[oh] + s2g)
-        # --- junctions (SPEC 3.3)
+        # --- junctions (SPEC 3.3), Newton started from the previous step's ghosts
         for j in range(jp.shape[0]):
             it = junction_solve(jp[j], jd1[j], jd2[j], A, Q, An, Qn, Ah, Qh, R2h, S2h, noff,
                                 hoff, N, A0v, A0sv, frv, thv, kappa, fr2, fric, gf,
-                                newton_tol_j, Jw, fw, dxw, xw)
+                                newton_tol_j, Jw, fw, dxw, jghost[j])
             if it < 0:
                 err[0] = ERR_JUNCTION
                 err[1] = jp[j]
@@ -408,26 +519,22 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
                 return
         # --- terminal matching through the structured trees (SPEC 3.6)
         s0 = (n + 1) % nt
-        for t in range(ta.shape[0]):
+        for t in range(T):
             a = ta[t]
             v = tv[t]
+            sig_a = 0.0
+            sig_v = 0.0
             if n >= memory_from:
-                s_a = 0.0
-                s_v = 0.0
-                for c in range(2):
-                    acc0 = 0.0
-                    acc1 = 0.0
-                    for j in range(1, nt):
-                        hv_ = H2[t, c, s0 + j]
-                        acc0 += yrev[t, c, j] * hv_          # y11 (c=0) or y12 (c=1)
-                        acc1 += yrev[t, 2 + c, j] * hv_      # y21 (c=0) or y22 (c=1)
-                    s_a += acc0
-                    s_v += acc1
-                hsum[0] = k * s_a
-                hsum[1] = k * s_v
-            else:
-                hsum[0] = 0.0
-                hsum[1] = 0.0
+                sig_a = Cold[t, 0, r]
+                sig_v = Cold[t, 1, r]
+                for m in range(1, r):
+                    sl = (n + 1 - m) % nt
+                    pa = H2[t, 0, sl]
+                    pv = H2[t, 1, sl]
+                    sig_a += y[t, 0, m] * pa + y[t, 1, m] * pv
+                    sig_v += y[t, 2, m] * pa + y[t, 3, m] * pv
+                sig_a *= k
+                sig_v *= k
             g = ghosts[t]
             if n <= nt:  # first period: start Newton from the boundary values
                 ia = noff[a] + N[a]
@@ -437,8 +544,8 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
                 g[2] = A[iv]
                 g[3] = Q[iv]
             it = matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v,
-                                A0sv, frv, thv, kappa, fr2, fric, gf, k, y0[t], hsum[0],
-                                hsum[1], newton_tol_m, Jw, fw, dxw, xw, g)
+                                A0sv, frv, thv, kappa, fr2, fric, gf, k, y[t, :, 0], sig_a,
+                                sig_v, newton_tol_m, Jw, fw, dxw, g, g)
             if it < 0:
                 err[0] = ERR_MATCHING
                 err[1] = a
@@ -446,18 +553,13 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
                 return
             ia = noff[a] + N[a]
             iv = noff[v] + N[v]
-            pa = _p(An[ia], A0sv[a], frv[a])
-            pv = _p(An[iv], A0sv[v], frv[v])
-            H2[t, 0, s0] = pa
-            H2[t, 0, s0 + nt] = pa
-            H2[t, 1, s0] = pv
-            H2[t, 1, s0 + nt] = pv
+            H2[t, 0, s0] = _p(An[ia], A0sv[a], frv[a])
+            H2[t, 1, s0] = _p(An[iv], A0sv[v], frv[v])
         # --- advance
         for i in range(A.shape[0]):
             A[i] = An[i]
             Q[i] = Qn[i]
         if (n + 1) % rec_every == 0:
-            r = step // rec_every
             ok = True
             for i in range(A.shape[0]):
                 if not (A[i] > 0.0 and abs(Q[i]) < 1e300):
@@ -472,9 +574,10 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
                             err[2] = n + 1
                             return
             if rec.shape[0] > 0:
+                rr = step // rec_every
                 for c in range(rec_nodes.shape[0]):
                     ii = rec_nodes[c, 0]
                     v = rec_nodes[c, 1]
-                    rec[r, c, 0] = _p(A[ii], A0sv[v], frv[v]) * p_scale_mmhg
-                    rec[r, c, 1] = Q[ii]
-                    rec[r, c, 2] = A[ii]
+                    rec[rr, c, 0] = _p(A[ii], A0sv[v], frv[v]) * p_scale_mmhg
+                    rec[rr, c, 1] = Q[ii]
+                    rec[rr, c, 2] = A[ii]

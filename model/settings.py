@@ -59,6 +59,18 @@ class Settings:
         Q22. Stiffness in the venous wave speed of wave-intensity analysis.
     qoi_location : {'mid', 'proximal', 'distal'}
         Location whose series feed the proximal quantities of interest (SPEC 5.3).
+    initial_state : {'rest', 'steady'}
+        State at t = 0: the reference's rest state (A = A0, Q = 10 mL/s everywhere, tree
+        history P = 0) or the steady (mean-flow) solution of the network, with the tree
+        history filled with it, which removes the slow filling transient.
+    period_extrapolation : bool
+        Accelerate periodic convergence: when two consecutive period-to-period changes of
+        the MPA inlet pressure decay geometrically with ratio lambda, jump the whole state
+        (vessel A, Q, tree pressure history) to x + lambda/(1 - lambda) (x - x_prev). The
+        convergence test then resumes on two consecutive simulated periods.
+    output_extra_period : bool
+        Simulate one more period after the convergence test passes and output it (the
+        reference's behaviour, Q10) instead of outputting the period that passed.
     points_per_cm : float
         Grid resolution of the 1D vessels. [1/cm]
     steps_per_period : int
@@ -83,6 +95,9 @@ class Settings:
     micro_tree_K: Literal["K_V", "K_ST"] = "K_ST"
     wia_vein_K: Literal["K_ST", "K_V"] = "K_V"
     qoi_location: Literal["mid", "proximal", "distal"] = "mid"
+    initial_state: Literal["rest", "steady"] = "steady"
+    period_extrapolation: bool = True
+    output_extra_period: bool = False
     points_per_cm: float = 10.0
     steps_per_period: int = 8192
     convergence_tol_mmhg2: float = 1.0
@@ -100,6 +115,7 @@ class Settings:
             "micro_tree_K": ("K_V", "K_ST"),
             "wia_vein_K": ("K_ST", "K_V"),
             "qoi_location": ("mid", "proximal", "distal"),
+            "initial_state": ("rest", "steady"),
         }
         for name, allowed in choices.items():
             value = getattr(self, name)
@@ -142,6 +158,9 @@ _REFERENCE = Settings(
     first_period_memory=False,
     micro_tree_K="K_V",
     wia_vein_K="K_ST",
+    initial_state="rest",
+    period_extrapolation=False,
+    output_extra_period=True,
 )
 _CORRECTED = Settings()
 

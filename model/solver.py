@@ -25,6 +25,9 @@ from .units import DYN_PER_MMHG, PERIOD_S, SAMPLES_PER_PERIOD, SCALES, Blood
 
 LOCATIONS = ("proximal", "mid", "distal")
 
+#: Block length of the partitioned history convolution (a power of two dividing 512).
+CONVOLUTION_BLOCK = 128
+
 
 class SimulationError(RuntimeError):
     """The solver failed: CFL violation, Newton failure, non-finite state or no periodic
@@ -82,6 +85,49 @@ class Solution:
         """Absolute simulated time of the samples. [s]"""
         return (self.periods - 1) * PERIOD_S + self.time_in_cycle_s
 
+    def wall_shear_stress(self) -> np.ndarray:
+        """Wall shear stress mu (gamma+2) U / r with the dynamic radius (paper eq. 31),
+        (512, 3, V), positive in the direction of blood flow. [dyn/cm^2]"""
+        from .qoi import wall_shear_stress
+
+        return wall_shear_stress(self.blood_flow_ml_s, self.area_cm2)
+
+    def cyclic_stretch_percent(self) -> np.ndarray:
+        """Cyclic stretch (r_max - r_min)/r_min over the 128-point series (SPEC 7.2), in
+        percent, (3, V). [%]"""
+        from .qoi import cyclic_stretch_percent, subsample
+
+        return cyclic_stretch_percent(subsample(self.area_cm2, axis=0), axis=0)
+
+    def wave_intensity(self):
+        """Wave-intensity analysis of every vessel and location on the 128-point series
+        (SPEC 7.3). Returns a :class:`model.wave_intensity.WaveIntensity` whose series have
+        shape (3, V, 127), intensities in W/m^2 (forward >= 0, backward <= 0)."""
+        from .qoi import qoi_times, subsample
+        from .wave_intensity import wave_intensity, wia_stiffness
+
+        def series(x):  # (512, 3, V) -> (3, V, 128)
+            return np.moveaxis(subsample(x, axis=0), 0, -1)
+
+        K = wia_stiffness(self.params, self.network.is_vein, self.settings)
+        return wave_intensity(qoi_times(), series(self.pressure_mmhg),
+                              series(self.blood_flow_ml_s), series(self.area_cm2),
+                              self.network.radius, K)
+
+    def distal(self):
+        """Pressure, flow, WSS and CS along the alpha and beta pathways of all eight
+        structured trees (SPEC 6), driven by the distal pressures of each terminal
+        artery/vein pair. Returns a list of per-tree results (terminal-artery order)."""
+        from .distal import march_pathways
+
+        out = []
+        for a in self.network.terminal_arteries:
+            v = self.network.paired_vein[a]
+            out.append(march_pathways(self.pressure_mmhg[:, 2, a], self.pressure_mmhg[:, 2, v],
+                                      float(self.network.radius[a]), self.params,
+                                      self.settings))
+        return out
+
     def to_xarray(self):
         """The solution as an ``xarray.Dataset`` with dims (time, location, vessel)."""
         import xarray as xr
@@ -101,6 +147,9 @@ class Solution:
                 "flow": (dims, self.blood_flow_ml_s,
                          {"units": "mL/s", "long_name": "flow in the direction of blood flow"}),
                 "area": (dims, self.area_cm2, {"units": "cm^2"}),
+                "wss": (dims, self.wall_shear_stress(), {"units": "dyn/cm^2"}),
+                "cyclic_stretch": (("location", "vessel"), self.cyclic_stretch_percent(),
+                                   {"units": "%"}),
             },
             coords=coords,
             attrs={
@@ -161,6 +210,54 @@ def _compile(net: Network, point: ModelParameters, settings: Settings, k: float)
                   x_cm)
 
 
+def steady_state(net: Network, m: _Model, y: np.ndarray, k: float, fric: float, fr2: float,
+                 q_mean_nd: float, p_la_nd: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mean-flow (steady) state of the network, nondimensional.
+
+    Each vessel is a Poiseuille-like resistance ``-fric Fr^2 L / A0^2`` (the steady
+    momentum balance without convective terms), each tree its DC conductance
+    ``k sum_m y11[m]``; nodal analysis with the MPA inflow injected and the left-atrial
+    pressure imposed. Returns (end pressures (V, 2), vessel flows (V,)) with flows positive
+    toward increasing x."""
+    V = net.n_vessels
+    # graph nodes: 2 per vessel end, merged through the topology
+    start = -np.ones(V, dtype=np.int64)
+    end = np.arange(V, dtype=np.int64)  # node id of vessel v's x = L end is v
+    nid = V
+    for v in range(V):
+        if net.parent[v] >= 0:
+            start[v] = net.parent[v]
+        else:
+            start[v] = nid
+            nid += 1
+    n_nodes = nid
+    Lmat = np.zeros((n_nodes, n_nodes))
+    rhs = np.zeros(n_nodes)
+    length = m.N * m.hv
+    R = -fric * fr2 * length / m.A0v**2
+
+    def edge(i, j, g):
+        Lmat[i, i] += g
+        Lmat[j, j] += g
+        Lmat[i, j] -= g
+        Lmat[j, i] -= g
+
+    for v in range(V):
+        edge(start[v], end[v], 1.0 / R[v])
+    for t, a in enumerate(net.terminal_arteries):
+        edge(end[a], end[net.paired_vein[a]], k * y[t, 0].sum())
+    rhs[start[net.inflow]] += q_mean_nd
+    fixed = {int(start[v]) for v in net.la_outlets}
+    for i in fixed:
+        Lmat[i, :] = 0.0
+        Lmat[i, i] = 1.0
+        rhs[i] = p_la_nd
+    p = np.linalg.solve(Lmat, rhs)
+    ends = np.column_stack([p[start], p[end]])
+    flows = (ends[:, 0] - ends[:, 1]) / R
+    return ends, flows
+
+
 def tree_impulse_responses(net: Network, point: ModelParameters,
                            settings: Settings) -> np.ndarray:
     """Impulse responses (T, 4, N_t) of the trees at the terminal arteries (SPEC 4.7).
@@ -181,6 +278,7 @@ def simulate(
     la: str | Path | np.ndarray | None = None,
     allow_outside_prior: bool = False,
     network: Network | None = None,
+    impulse_responses: np.ndarray | None = None,
 ) -> Solution:
     """Run the multiscale model to a periodic state and return its last period.
 
@@ -198,6 +296,9 @@ def simulate(
         Accept parameters outside the Table-2 prior.
     network : Network, optional
         Vessel table (default: the one named by the settings).
+    impulse_responses : ndarray (T, 4, N_t), optional
+        Nondimensional terminal impulse responses (y11, y12, y21, y22) replacing the
+        structured trees, e.g. a pure resistance for verification problems.
 
     Returns
     -------
@@ -222,6 +323,7 @@ def simulate(
     p_la = (np.asarray(la, dtype=float) if isinstance(la, np.ndarray)
             else _io.load_la_pressure(la))
     nt = settings.steps_per_period
+    q_in, p_la = (_io.resample_period(arr, nt + 1) for arr in (q_in, p_la))
     for name, arr in (("inflow", q_in), ("left-atrial pressure", p_la)):
         if arr.shape != (nt + 1,) or not np.all(np.isfinite(arr)):
             raise ValueError(f"{name} must hold {nt + 1} finite samples over one period, "
@@ -229,7 +331,13 @@ def simulate(
 
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    y = tree_impulse_responses(net, point, settings)
+    if impulse_responses is None:
+        y = tree_impulse_responses(net, point, settings)
+    else:
+        y = np.asarray(impulse_responses, dtype=float)
+        if y.shape != (net.terminal_arteries.size, 4, nt):
+            raise ValueError(f"impulse_responses must have shape "
+                             f"{(net.terminal_arteries.size, 4, nt)}, got {y.shape}")
     timings["trees_s"] = time.perf_counter() - t0
 
     period_nd = SCALES.period_nd(PERIOD_S)
@@ -245,6 +353,18 @@ def simulate(
     n_nodes = int((m.N + 1).sum())
     A = np.repeat(m.A0v, m.N + 1).copy()
     Q = np.full(n_nodes, 1.0)  # SPEC 2.1: Q = 10 mL/s everywhere at t = 0
+    p_init_terminal = np.zeros((net.terminal_arteries.size, 2))
+    if settings.initial_state == "steady":
+        ends, flows = steady_state(
+            net, m, y, k, fric, fr2, float(np.mean(q_in[1:])) / SCALES.flow,
+            float(np.mean(p_la[1:])) * DYN_PER_MMHG / SCALES.pressure)
+        for v in range(net.n_vessels):
+            sl = slice(m.noff[v], m.noff[v] + m.N[v] + 1)
+            pv = np.linspace(ends[v, 0], ends[v, 1], m.N[v] + 1)
+            A[sl] = m.A0v[v] * (1.0 + pv / m.frv[v]) ** 2
+            Q[sl] = flows[v]
+        p_init_terminal[:, 0] = ends[net.terminal_arteries, 1]
+        p_init_terminal[:, 1] = ends[net.paired_vein[net.terminal_arteries], 1]
     An, Qn = A.copy(), Q.copy()
     n_half = int(m.N.sum())
     Ah, Qh, R2h, S2h = (np.zeros(n_half) for _ in range(4))
@@ -252,20 +372,31 @@ def simulate(
     ta = net.terminal_arteries.astype(np.int64)
     tv = net.paired_vein[ta].astype(np.int64)
     T = ta.size
-    y0 = np.ascontiguousarray(y[:, :, 0])
-    yrev = np.zeros((T, 4, nt))
-    yrev[:, :, 1:] = y[:, :, :0:-1]  # yrev[j] = y[nt - j]
-    H2 = np.zeros((T, 2, 2 * nt))  # history of distal pressures, initially P(A0) = 0
+    y = np.ascontiguousarray(y)
+    # history of the distal pressures: P(A0) = 0 at rest, or the steady state
+    H2 = np.repeat(p_init_terminal[:, :, None], nt, axis=2)
     ghosts = np.empty((T, 4))
-    ghosts[:, 0] = m.A0v[ta]
-    ghosts[:, 1] = 1.0
-    ghosts[:, 2] = m.A0v[tv]
-    ghosts[:, 3] = 1.0
+    ghosts[:, 0] = A[m.noff[ta] + m.N[ta]]
+    ghosts[:, 1] = Q[m.noff[ta] + m.N[ta]]
+    ghosts[:, 2] = A[m.noff[tv] + m.N[tv]]
+    ghosts[:, 3] = Q[m.noff[tv] + m.N[tv]]
     memory_from = 0 if settings.first_period_memory else nt + 1
+    # Block convolution: the history known at the start of each block of B steps is summed
+    # with FFT-partitioned kernels, the rest directly (fewer than B terms per step).
+    B = CONVOLUTION_BLOCK
+    G = kernels.partition_kernels(y, B)
+    Xc = np.zeros((T, 2, G.shape[2], B + 1), dtype=np.complex128)
+    Cold = np.zeros((T, 2, B + 1))
+    bitrev, tw = kernels.fft_tables(2 * B)
 
     jp = net.junction_parents.astype(np.int64)
     jd1 = net.daughters[jp, 0].astype(np.int64)
     jd2 = net.daughters[jp, 1].astype(np.int64)
+    jghost = np.empty((jp.size, 6))
+    for j, (p_, d1_, d2_) in enumerate(zip(jp, jd1, jd2)):
+        for c, node in enumerate((m.noff[p_] + m.N[p_], m.noff[d1_], m.noff[d2_])):
+            jghost[j, 2 * c] = Q[node]
+            jghost[j, 2 * c + 1] = A[node]
     la_v = net.la_outlets.astype(np.int64)
     q_nd = q_in / SCALES.flow
     p_la_nd = p_la * DYN_PER_MMHG / SCALES.pressure
@@ -282,8 +413,9 @@ def simulate(
         kernels.run_steps(
             n0, nt, A, Q, An, Qn, Ah, Qh, R2h, S2h, m.noff, m.hoff, m.N, m.A0v, m.A0sv,
             m.frv, m.thv, k, fr2, fric, ff, gf, p_scale, net.inflow, q_nd, la_v, p_la_nd,
-            la_consistent, la_average, jp, jd1, jd2, ta, tv, y0, yrev, H2, ghosts,
-            memory_from, tol_j, tol_m, rec_every, rec, m.rec_nodes, err)
+            la_consistent, la_average, jp, jd1, jd2, jghost, ta, tv, y, H2, ghosts,
+            memory_from, B, G, Xc, Cold, bitrev, tw, tol_j, tol_m, rec_every, rec,
+            m.rec_nodes, err)
         if err[0] != kernels.ERR_NONE:
             t_fail = err[2] * k * SCALES.time
             raise SimulationError(
@@ -293,9 +425,18 @@ def simulate(
 
     t0 = time.perf_counter()
     sse: list[float] = []
+    state = (A, Q, H2, Xc, ghosts, jghost)
+    extrapolations = 0
+
+    def mpa_pressure() -> np.ndarray:
+        return rec[:, mpa_col, 0].copy()
+
     run_period(0)
-    prev = rec[:, mpa_col, 0].copy()
     periods = 1
+    prev: np.ndarray | None = mpa_pressure()
+    prev_snap = [a.copy() for a in state] if settings.period_extrapolation else None
+    last_diff: np.ndarray | None = None
+    lam_known: float | None = None
     while True:
         if periods >= settings.max_periods:
             raise SimulationError(
@@ -305,13 +446,42 @@ def simulate(
                 f"{settings.convergence_tol_mmhg2} mmHg^2")
         run_period(periods * nt)
         periods += 1
-        cur = rec[:, mpa_col, 0].copy()
-        sse.append(float(np.sum((cur - prev) ** 2)))
+        cur = mpa_pressure()
+        if prev is None:  # first period after an extrapolation: nothing to compare with
+            prev = cur
+            prev_snap = [a.copy() for a in state]
+            continue
+        diff = cur - prev
+        sse.append(float(diff @ diff))
         prev = cur
         if sse[-1] < settings.convergence_tol_mmhg2:
             break
-    run_period(periods * nt)
-    periods += 1
+        if prev_snap is not None:
+            snap = [a.copy() for a in state]
+            lam = None
+            if last_diff is not None:
+                lam = float(diff @ last_diff) / float(last_diff @ last_diff)
+            elif lam_known is not None:
+                lam = lam_known  # the decay ratio of the dominant mode, estimated before
+            if lam is not None:
+                if 0.0 < lam < 0.95:
+                    lam_known = lam
+                    factor = lam / (1.0 - lam)
+                    for arr, new, old in zip(state, snap, prev_snap):
+                        arr[...] = new + factor * (new - old)
+                    if np.all(A > 0.0):
+                        extrapolations += 1
+                        prev = None
+                        last_diff = None
+                        continue
+                    for arr, new in zip(state, snap):  # refuse a jump to negative areas
+                        arr[...] = new
+            prev_snap = snap
+            last_diff = diff
+    if settings.output_extra_period:
+        run_period(periods * nt)
+        periods += 1
+    timings["extrapolations"] = extrapolations
     timings["time_stepping_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

@@ -1,0 +1,1237 @@
+"""Structured-tree admittance of the joined arterial and venous beds (SPEC 4).
+
+Each terminal artery of the 1D network feeds an asymmetric binary tree of short elastic
+tubes. A node ``(n, m)`` has radius ``alpha^n beta^m r_root`` and holds one arterial and
+one venous segment of that radius (the venous tree mirrors the arterial one, Q20). A node
+whose radius is below ``r_min`` is terminal: its arterial segment joins its venous segment
+directly. Otherwise the arterial segment feeds the two child nodes ``(n + 1, m)`` and
+``(n, m + 1)`` in parallel, and their venous outlets join the node's venous segment.
+
+The result is a two-port admittance ``[Q1; Q2] = Y [P1; P2]`` per harmonic, with port 1 the
+arterial root and port 2 the venous root, both flows counted positive *into* the tree.
+
+Public functions
+----------------
+viscosity           radius-dependent apparent viscosity (Pries in-vivo law, SPEC 4.3)
+womersley_factor    ``sqrt(1 - 2 J1(z)/(z J0(z)))`` or its blended approximation (4.5)
+segment_admittance  two-port admittance of one elastic tube (4.6)
+tree_nodes          the distinct ``(n, m)`` nodes of a tree, in topological order
+tree_frequencies    angular frequencies at which a tree is evaluated (Q1)
+grand_admittance    ``Y(omega)`` of a whole tree, physical units
+node_admittances    ``Y(omega)`` of every node and its segments (for the distal march)
+impulse_response    the four nondimensional impulse responses the 1D solver convolves with
+
+References
+----------
+.. [1] M. S. Olufsen, "Structured tree outflow condition for blood flow in larger systemic
+   arteries", Am. J. Physiol. 276 (1999) H257-H268. doi:10.1152/ajpheart.1999.276.1.H257
+.. [2] M. J. Colebank, N. C. Chesler, "Efficient uncertainty quantification in a multiscale
+   model of pulmonary arterial and venous hemodynamics", Biomech. Model. Mechanobiol.
+   (2024). doi:10.1007/s10237-024-01875-x
+.. [3] A. R. Pries, T. W. Secomb, T. Gessner, M. B. Sperandio, J. F. Gross, P. Gaehtgens,
+   "Resistance to blood flow in microvessels in vivo", Circ. Res. 75 (1994) 904-915.
+   doi:10.1161/01.RES.75.5.904
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from numpy.typing import ArrayLike, NDArray
+
+from .params import MAX_TREE_GENERATIONS, ModelParameters, ParameterError, check_physical
+from .settings import Settings, resolve
+from .units import PERIOD_S, SCALES, Blood
+
+#: Largest number of distinct (n, m) nodes a tree may have before it is refused. Within the
+#: prior a tree has 10^2 - 10^3 nodes; 10^6 nodes would take minutes per evaluation.
+MAX_TREE_NODES: int = 1_000_000
+
+#: Diameter offset of the Pries law (below it the law diverges). [um]
+PRIES_DIAMETER_OFFSET_UM: float = 1.1
+
+#: Womersley number above which the exact factor uses Hankel's large-argument expansion of
+#: J1/J0 instead of the power series; both are accurate to ~1e-14 there (see the tests).
+BESSEL_SWITCH_W: float = 22.0
+
+_METHOD_CODES = {"approx": 0, "bessel": 1}
+
+#: Blood properties used when none are given (rho = 1.055 g/cm^3, mu = 0.032 g/(cm s)).
+DEFAULT_BLOOD = Blood()
+
+
+# --------------------------------------------------------------------------------------
+# Viscosity (SPEC 4.3)
+# --------------------------------------------------------------------------------------
+
+
+def _pries_constants(precision: str) -> tuple[float, float, float, float, float]:
+    """(3.2, 2.44, 0.06, 0.645, 1.1), optionally rounded to float32 (the reference's)."""
+    values = (3.2, 2.44, 0.06, 0.645, PRIES_DIAMETER_OFFSET_UM)
+    if precision == "float32":
+        return tuple(float(np.float32(v)) for v in values)  # type: ignore[return-value]
+    if precision == "float64":
+        return values
+    raise ValueError(f"viscosity_constants = {precision!r} must be 'float32' or 'float64'")
+
+
+def viscosity(
+    radius: ArrayLike,
+    *,
+    exp_coeff: float = 0.085,
+    constants: str = "float64",
+    mu0: float = DEFAULT_BLOOD.mu,
+) -> NDArray[np.float64]:
+    """Apparent blood viscosity in a vessel of the given radius (Pries in-vivo law).
+
+    Parameters
+    ----------
+    radius : array_like
+        Vessel radius. [cm]
+    exp_coeff : float
+        Coefficient of the first exponential: 0.085 (Pries) or 0.17 (reference, Q7). [1/um]
+    constants : {'float64', 'float32'}
+        Precision of the constants 3.2, 2.44, 0.06, 0.645 and 1.1; the reference stores
+        them in single precision (SPEC 4.3).
+    mu0 : float
+        Viscosity of large vessels. [g/(cm s)]
+
+    Returns
+    -------
+    ndarray
+        Viscosity, same shape as ``radius``. [g/(cm s)]
+
+    Raises
+    ------
+    ValueError
+        If a diameter is not above the 1.1 um offset of the law.
+
+    Notes
+    -----
+    With the diameter :math:`D = 2 r \\cdot 10^4` in um,
+
+    .. math::
+
+        \\eta^* = 6 e^{-c D} + 3.2 - 2.44 e^{-0.06 D^{0.645}}, \\quad
+        \\chi = \\left(\\frac{D}{D - 1.1}\\right)^2, \\quad
+        \\mu = \\frac{\\mu_0}{3.2} \\left(1 + (\\eta^* - 1)\\chi\\right)\\chi
+
+    (hematocrit 0.45, so the hematocrit factor is 1; normalised so that large vessels have
+    :math:`\\mu_0`).
+
+    Examples
+    --------
+    >>> round(float(viscosity(0.005, exp_coeff=0.17, constants="float32")), 7)
+    0.0253026
+    """
+    c32, c244, c006, c0645, c11 = _pries_constants(constants)
+    r = np.asarray(radius, dtype=float)
+    d_um = 2.0 * r * 1.0e4
+    if np.any(~(d_um > c11)):
+        raise ValueError(
+            f"the viscosity law needs diameters above {PRIES_DIAMETER_OFFSET_UM} um "
+            f"(radius above {PRIES_DIAMETER_OFFSET_UM / 2e4:g} cm)")
+    eta = 6.0 * np.exp(-exp_coeff * d_um) + c32 - c244 * np.exp(-c006 * d_um**c0645)
+    chi = (d_um / (d_um - c11)) ** 2
+    return mu0 * (1.0 + (eta - 1.0) * chi) * chi / c32
+
+
+def settings_viscosity(radius: ArrayLike, settings: Settings, blood: Blood = DEFAULT_BLOOD):
+    """:func:`viscosity` with the law chosen by ``settings`` (Q7 and the precision quirk).
+
+    Parameters
+    ----------
+    radius : array_like
+        Vessel radius. [cm]
+    settings : Settings
+    blood : Blood
+
+    Returns
+    -------
+    ndarray
+        Viscosity. [g/(cm s)]
+    """
+    return viscosity(radius, exp_coeff=settings.viscosity_exp_coeff,
+                     constants=settings.viscosity_constants, mu0=blood.mu)
+
+
+# --------------------------------------------------------------------------------------
+# Womersley factor (SPEC 4.5, Q8)
+# --------------------------------------------------------------------------------------
+#
+# The tree kernel evaluates phi for every (node, harmonic) pair, ~10^6 times per tree, so
+# everything below is written to let LLVM vectorise loops over harmonics: no branches that
+# depend on data inside the hot loops, no library calls but sqrt, no complex division.
+# Because w = r sqrt(omega/nu) grows with the harmonic number, a node's harmonics fall into
+# a few contiguous runs that share one approximation (approx mode) or one Chebyshev piece
+# (bessel mode); each run is one vectorised loop.
+
+
+@njit(cache=True, error_model="numpy")
+def _phi_series(w):
+    # 1 - 2 J1(z)/(z J0(z)) with z = i^{3/2} w from the power series. With u = -z^2/4 =
+    # i w^2/4: J0 = sum t_k, 2 J1/z = sum t_k/(k+1), t_k = u^k/(k!)^2, so
+    # 1 - F = (sum_{k>=1} t_k k/(k+1)) / (sum t_k): no cancellation at small w. The terms
+    # peak near k = w/2 at about e^w while |J0| ~ e^{w/sqrt 2}: the relative rounding error
+    # grows like e^{0.29 w} eps, 2e-14 at the switch w = 22.
+    u = complex(0.0, 0.25 * w * w)
+    t = 1.0 + 0j
+    s0 = 1.0 + 0j
+    d = 0j
+    k = 0
+    kmin = 0.5 * w + 2.0
+    while k < 500:
+        k += 1
+        t = t * u / (k * k)
+        s0 += t
+        d += t * (k / (k + 1.0))
+        if k > kmin and abs(t) < 1e-17 * abs(s0):
+            break
+    return np.sqrt(d / s0)
+
+
+@njit(cache=True, error_model="numpy")
+def _phi_asymptotic(w):
+    # Hankel's expansion (DLMF 10.17.3): J_nu(z) ~ sqrt(2/(pi z)) (P_nu cos chi_nu -
+    # Q_nu sin chi_nu), chi_nu = z - nu pi/2 - pi/4. With chi_1 = chi_0 - pi/2,
+    # J1/J0 = (P1 tan chi0 + Q1)/(P0 - Q0 tan chi0); tan chi0 is evaluated through
+    # e^{2 i chi0}, which is small because Im z = w/sqrt 2 > 0, so nothing overflows and
+    # the exponentially small second Hankel function is kept. Summed up to the smallest
+    # term: relative error 1e-13 at w = 20, 6e-15 at the switch w = 22, 1e-16 from w = 25.
+    z = w * complex(-math.sqrt(0.5), math.sqrt(0.5))
+    inv_z = 1.0 / z
+    p0 = 1.0 + 0j
+    q0 = 0j
+    p1 = 1.0 + 0j
+    q1 = 0j
+    b0 = 1.0 + 0j
+    b1 = 1.0 + 0j
+    prev = 1.0e300
+    for k in range(1, 200):
+        f = (2.0 * k - 1.0) ** 2
+        b0 = b0 * ((0.0 - f) / (8.0 * k)) * inv_z
+        b1 = b1 * ((4.0 - f) / (8.0 * k)) * inv_z
+        size = abs(b0) + abs(b1)
+        if size > prev:  # the asymptotic series starts to diverge
+            break
+        prev = size
+        sign = 1.0 if (k // 2) % 2 == 0 else -1.0
+        if k % 2 == 0:
+            p0 += sign * b0
+            p1 += sign * b1
+        else:
+            q0 += sign * b0
+            q1 += sign * b1
+        if size < 1e-17:
+            break
+    e2 = np.exp(2j * (z - 0.25 * math.pi))
+    tan_chi = -1j * (e2 - 1.0) / (e2 + 1.0)
+    ratio = (p1 * tan_chi + q1) / (p0 - q0 * tan_chi)
+    return np.sqrt(1.0 - 2.0 * ratio * inv_z)
+
+
+@njit(cache=True, error_model="numpy")
+def _phi_exact(w):
+    """Exact Womersley factor sqrt(1 - 2 J1(z)/(z J0(z))), z = i^{3/2} w (slow, ~1e-14)."""
+    if w <= 0.0:
+        return 0j
+    if w < 22.0:
+        return _phi_series(w)
+    return _phi_asymptotic(w)
+
+
+@njit(cache=True, error_model="numpy")
+def _phi_exact_array(w, out):
+    for i in range(w.size):
+        out[i] = _phi_exact(w[i])
+
+
+#: Chebyshev pieces of the exact factor: psi(w) = phi(w)/w (analytic at w = 0) on the unit
+#: intervals [k, k + 1), k < BESSEL_TABLE_W, and phi itself as a function of
+#: s = BESSEL_TABLE_W/w in (0, 1] above. Degree 20 reaches ~1e-15 on every piece.
+BESSEL_TABLE_W: int = 25
+BESSEL_TABLE_DEGREE: int = 20
+
+
+@functools.lru_cache(maxsize=1)
+def _bessel_table() -> tuple[np.ndarray, np.ndarray]:
+    """Chebyshev coefficients (real, imaginary), shape (BESSEL_TABLE_W + 1, degree + 1)."""
+    n_pts = BESSEL_TABLE_DEGREE + 1
+    theta = np.pi * (np.arange(n_pts) + 0.5) / n_pts
+    x = np.cos(theta)
+    basis = np.cos(np.outer(np.arange(n_pts), theta)) * (2.0 / n_pts)
+    basis[0] *= 0.5
+    coef = np.empty((BESSEL_TABLE_W + 1, n_pts), dtype=complex)
+    vals = np.empty(n_pts, dtype=complex)
+    for k in range(BESSEL_TABLE_W):
+        w = k + 0.5 * (x + 1.0)
+        _phi_exact_array(w, vals)
+        coef[k] = basis @ (vals / w)
+    w = BESSEL_TABLE_W / (0.5 * (x + 1.0))
+    _phi_exact_array(w, vals)
+    coef[BESSEL_TABLE_W] = basis @ vals
+    return np.ascontiguousarray(coef.real), np.ascontiguousarray(coef.imag)
+
+
+@njit(cache=True, error_model="numpy")
+def _csqrt(x, y):
+    # Principal square root of x + i y, branch-free (selects only).
+    m = math.sqrt(x * x + y * y)
+    u = math.sqrt(0.5 * (m + abs(x)))
+    v = 0.5 * y / u
+    re = u if x >= 0.0 else abs(v)
+    im = v if x >= 0.0 else math.copysign(u, y)
+    return re, im
+
+
+@njit(cache=True, error_model="numpy")
+def _phi_region(w, method):
+    """Piece of the Womersley approximation that covers w (w > 0)."""
+    if method == 0:
+        if w <= 2.0:
+            return 0
+        if w <= 3.0:
+            return 1
+        return 2
+    if w < 25.0:  # BESSEL_TABLE_W
+        return int(w)
+    return 25
+
+
+@njit(cache=True, error_model="numpy")
+def _phi_run(w, start, stop, method, region, tab_re, tab_im, out_re, out_im, b1r, b1i, b2r,
+             b2i, xs):
+    """phi(w[j]) for start <= j < stop, all in one region (see _phi_region)."""
+    if method == 0:
+        # Reference approximations (SPEC 4.5): phi_S = sqrt(i w^2/8 + w^4/48) and
+        # phi_L = sqrt(1 - (2/(sqrt(i) w)) (1 + 1/(2 w))), blended for 2 < w <= 3.
+        h = math.sqrt(0.5)
+        for j in range(start, stop):
+            x = w[j]
+            w2 = x * x
+            sr, si = _csqrt(w2 * w2 / 48.0, w2 / 8.0)
+            t = (2.0 / x) * (1.0 + 1.0 / (2.0 * x))
+            lr, li = _csqrt(1.0 - t * h, t * h)
+            if region == 0:
+                out_re[j] = sr
+                out_im[j] = si
+            elif region == 2:
+                out_re[j] = lr
+                out_im[j] = li
+            else:
+                out_re[j] = (3.0 - x) * sr + (x - 2.0) * lr
+                out_im[j] = (3.0 - x) * si + (x - 2.0) * li
+        return
+    # Exact factor from the Chebyshev pieces, by Clenshaw's recurrence.
+    last = region == tab_re.shape[0] - 1
+    for j in range(start, stop):
+        if last:
+            xs[j] = 2.0 * (tab_re.shape[0] - 1) / w[j] - 1.0
+        else:
+            xs[j] = 2.0 * (w[j] - region) - 1.0
+        b1r[j] = 0.0
+        b1i[j] = 0.0
+        b2r[j] = 0.0
+        b2i[j] = 0.0
+    for n in range(tab_re.shape[1] - 1, 0, -1):
+        cr = tab_re[region, n]
+        ci = tab_im[region, n]
+        for j in range(start, stop):
+            x2 = 2.0 * xs[j]
+            tr = cr + x2 * b1r[j] - b2r[j]
+            ti = ci + x2 * b1i[j] - b2i[j]
+            b2r[j] = b1r[j]
+            b2i[j] = b1i[j]
+            b1r[j] = tr
+            b1i[j] = ti
+    cr = tab_re[region, 0]
+    ci = tab_im[region, 0]
+    for j in range(start, stop):
+        fr = cr + xs[j] * b1r[j] - b2r[j]
+        fi = ci + xs[j] * b1i[j] - b2i[j]
+        scale = 1.0 if last else w[j]
+        out_re[j] = scale * fr
+        out_im[j] = scale * fi
+
+
+@njit(cache=True, error_model="numpy")
+def _phi_block(w, n, method, tab_re, tab_im, out_re, out_im, b1r, b1i, b2r, b2i, xs):
+    """phi(w[j]) for j < n, run by run of equal region."""
+    start = 0
+    while start < n:
+        region = _phi_region(w[start], method)
+        stop = start + 1
+        while stop < n and _phi_region(w[stop], method) == region:
+            stop += 1
+        _phi_run(w, start, stop, method, region, tab_re, tab_im, out_re, out_im, b1r, b1i,
+                 b2r, b2i, xs)
+        start = stop
+
+
+def _phi_tables(method: str) -> tuple[np.ndarray, np.ndarray]:
+    if method == "bessel":
+        return _bessel_table()
+    return np.zeros((1, 1)), np.zeros((1, 1))
+
+
+def _method_code(method: str) -> int:
+    if method not in _METHOD_CODES:
+        raise ValueError(f"womersley = {method!r} must be 'approx' or 'bessel'")
+    return _METHOD_CODES[method]
+
+
+@njit(cache=True, error_model="numpy")
+def _phi_values(w, method, tab_re, tab_im, out):
+    n = w.size
+    re = np.empty(n)
+    im = np.empty(n)
+    work = np.empty((5, n))
+    _phi_block(w, n, method, tab_re, tab_im, re, im, work[0], work[1], work[2], work[3],
+               work[4])
+    for j in range(n):
+        out[j] = complex(re[j], im[j]) if w[j] > 0.0 else 0j
+
+
+def womersley_factor(w: ArrayLike, method: str = "bessel") -> NDArray[np.complex128]:
+    """Womersley factor ``sqrt(1 - 2 J1(z)/(z J0(z)))`` with ``z = i^{3/2} w``.
+
+    Parameters
+    ----------
+    w : array_like
+        Womersley number ``r sqrt(omega/nu)``, non-negative. [-]
+    method : {'bessel', 'approx'}
+        ``'bessel'``: the exact function, from Chebyshev pieces fitted to its power series
+        (w < 22) and Hankel's expansion (w >= 22); relative error ~1e-14. ``'approx'``: the
+        reference's small/large-argument approximations, blended linearly for
+        2 < w <= 3 (SPEC 4.5, Q8).
+
+    Returns
+    -------
+    ndarray of complex
+        The factor, same shape as ``w``; 0 at w = 0. [-]
+
+    Notes
+    -----
+    :math:`\\varphi \\to w\\,e^{i\\pi/4}/\\sqrt 8` as :math:`w \\to 0` and
+    :math:`\\varphi \\to 1` as :math:`w \\to \\infty`. This is what the tree kernel uses.
+
+    Examples
+    --------
+    >>> abs(complex(womersley_factor(1000.0)) - 1) < 2e-3
+    True
+    """
+    code = _method_code(method)
+    arr = np.asarray(w, dtype=float)
+    if np.any(~(arr >= 0)) or np.any(~np.isfinite(arr)):
+        raise ValueError("Womersley numbers must be finite and non-negative")
+    flat = np.ascontiguousarray(arr.ravel())
+    out = np.empty(flat.size, dtype=complex)
+    tab_re, tab_im = _phi_tables(method)
+    _phi_values(flat, code, tab_re, tab_im, out)
+    return out.reshape(arr.shape)
+
+
+# --------------------------------------------------------------------------------------
+# Segment admittance (SPEC 4.6)
+# --------------------------------------------------------------------------------------
+
+
+@njit(cache=True, error_model="numpy")
+def _cos_sin(a):
+    """(cos a, sin a) from one range reduction and two Taylor polynomials, branch-free.
+
+    Cody-Waite reduction by pi/2 split into three parts (the first two with 33 significant
+    bits, so n * part is exact for |n| < 2^20; beyond, the reduction error stays below the
+    rounding error of a itself), then Taylor polynomials on |r| <= pi/4 whose truncation
+    errors (r^19/19!, r^20/20!) are below 1e-19.
+    """
+    n = np.floor(a * 0.6366197723675814 + 0.5)
+    r = ((a - n * 1.5707963267341256) - n * 6.077100506303966e-11) - n * 2.0222662487959506e-21
+    r2 = r * r
+    s = r + r * r2 * (-1.0 / 6.0 + r2 * (1.0 / 120.0 + r2 * (-1.0 / 5040.0 + r2 * (
+        1.0 / 362880.0 + r2 * (-1.0 / 39916800.0 + r2 * (1.0 / 6227020800.0 + r2 * (
+            -1.0 / 1307674368000.0 + r2 * (1.0 / 355687428096000.0))))))))
+    c = 1.0 + r2 * (-0.5 + r2 * (1.0 / 24.0 + r2 * (-1.0 / 720.0 + r2 * (1.0 / 40320.0 + r2 * (
+        -1.0 / 3628800.0 + r2 * (1.0 / 479001600.0 + r2 * (-1.0 / 87178291200.0 + r2 * (
+            1.0 / 20922789888000.0 + r2 * (-1.0 / 6402373705728000.0)))))))))
+    # Quadrant q = 0..3 gives (c, s), (-s, c), (-c, -s), (s, -c).
+    q = np.int64(n) & 3
+    odd = (q & 1) == 1
+    cos_a = s if odd else c
+    sin_a = c if odd else s
+    return (1.0 - 2.0 * (((q + 1) >> 1) & 1)) * cos_a, (1.0 - 2.0 * ((q >> 1) & 1)) * sin_a
+
+
+@njit(cache=True, error_model="numpy")
+def _exp_neg(b, pow2):
+    """(e^{-b}, e^{-b} - 1) for b >= 0, branch-free; pow2[k] = 2^{-k} (0 past the end).
+
+    b = k ln 2 + r with |r| <= ln2/2 (two-part ln 2), expm1(-r) by its Taylor polynomial
+    (truncation error r^14/14! < 1e-17), then scaling by the table; for k = 0 the expm1
+    value is returned directly, so it does not cancel for small b.
+    """
+    k = np.floor(b * 1.4426950408889634 + 0.5)
+    r = (b - k * 0.6931471803691238) - k * 1.9082149292705877e-10
+    x = -r
+    p = x * (1.0 + x * (1.0 / 2.0 + x * (1.0 / 6.0 + x * (1.0 / 24.0 + x * (1.0 / 120.0 + x * (
+        1.0 / 720.0 + x * (1.0 / 5040.0 + x * (1.0 / 40320.0 + x * (1.0 / 362880.0 + x * (
+            1.0 / 3628800.0 + x * (1.0 / 39916800.0 + x * (1.0 / 479001600.0 + x * (
+                1.0 / 6227020800.0)))))))))))))
+    ki = min(np.int64(k), pow2.size - 1)
+    e = (1.0 + p) * pow2[ki]
+    em1 = p if ki == 0 else e - 1.0
+    return e, em1
+
+
+@njit(cache=True, error_model="numpy")
+def _recip(x, y):
+    # 1/(x + i y) without the branches of the general complex division; magnitudes stay
+    # far from the overflow/underflow limits for admittances in CGS units.
+    s = 1.0 / (x * x + y * y)
+    return x * s, -y * s
+
+
+@njit(cache=True, error_model="numpy")
+def _segment_unit(kr, ki, pow2):
+    """(Y11/g, Y12/g) of a segment as (re, im, re, im): -i cot(kappa) and i csc(kappa).
+
+    With E = e^{2 i kappa} on the half plane where |E| <= 1 (reached by conjugation:
+    -i cot(k) = -conj(-i cot(conj k)), and i csc likewise), -i cot = (E + 1)/(E - 1) and
+    i csc = -2 e^{i kappa}/(E - 1). E - 1 is formed from expm1 and 1 - cos 2a = 2 sin^2 a,
+    so nothing overflows for large |Im kappa| and nothing cancels for small kappa.
+    """
+    flip = ki < 0.0
+    b = abs(ki)
+    ca, sa = _cos_sin(kr)
+    e, em1 = _exp_neg(b, pow2)
+    e2 = e * e
+    s2a = 2.0 * sa * ca
+    c2a = 1.0 - 2.0 * sa * sa
+    ir, ii = _recip(em1 * (e + 1.0) * c2a - 2.0 * sa * sa, e2 * s2a)  # 1/(E - 1)
+    nr = e2 * c2a + 1.0
+    ni = e2 * s2a
+    cr = nr * ir - ni * ii
+    ci = nr * ii + ni * ir
+    mr = -2.0 * e * ca
+    mi = -2.0 * e * sa
+    sr = mr * ir - mi * ii
+    si = mr * ii + mi * ir
+    sign = -1.0 if flip else 1.0
+    return sign * cr, ci, sign * sr, si
+
+
+def _pow2_table() -> np.ndarray:
+    return np.ldexp(1.0, -np.arange(1076))
+
+
+@njit(cache=True, error_model="numpy")
+def _segment_kernel(omega, radius, length, mu, stiffness, rho, method, tab_re, tab_im, pow2,
+                    out):
+    # out[j, i, :] = (Y11, Y12) of segment i at omega[j]; Y22 = Y11, Y21 = Y12.
+    nf = omega.size
+    w = np.empty(nf)
+    phr = np.empty(nf)
+    phi = np.empty(nf)
+    work = np.empty((5, nf))
+    for i in range(radius.size):
+        r = radius[i]
+        area = math.pi * r * r
+        comp = 1.5 * area / stiffness[i]
+        g0 = math.sqrt(comp * area / rho)
+        c0 = math.sqrt(area / (comp * rho))
+        wfac = r * math.sqrt(rho / mu[i])
+        gp = math.pi * r**4 / (8.0 * mu[i] * length[i])
+        for j in range(nf):
+            w[j] = wfac * math.sqrt(omega[j])
+        for j in range(nf):
+            # One call per frequency: omega need not be sorted here.
+            _phi_run(w, j, j + 1, method, _phi_region(max(w[j], 1e-300), method), tab_re,
+                     tab_im, phr, phi, work[0], work[1], work[2], work[3], work[4])
+        for j in range(nf):
+            om = omega[j]
+            if om == 0.0:
+                out[j, i, 0] = gp
+                out[j, i, 1] = -gp
+                continue
+            ir, ii = _recip(phr[j], phi[j])
+            f = om * length[i] / c0
+            ur, ui, vr, vi = _segment_unit(f * ir, f * ii, pow2)
+            gr = g0 * phr[j]
+            gi = g0 * phi[j]
+            out[j, i, 0] = complex(gr * ur - gi * ui, gr * ui + gi * ur)
+            out[j, i, 1] = complex(gr * vr - gi * vi, gr * vi + gi * vr)
+
+
+def segment_admittance(
+    omega: ArrayLike,
+    radius: ArrayLike,
+    length: ArrayLike,
+    stiffness: float | ArrayLike,
+    *,
+    settings: Settings | str | None = None,
+    blood: Blood = DEFAULT_BLOOD,
+    mu: ArrayLike | None = None,
+) -> NDArray[np.complex128]:
+    """Two-port admittance of elastic tube segments, dimensional.
+
+    Parameters
+    ----------
+    omega : array_like, (F,)
+        Angular frequencies, non-negative. [rad/s]
+    radius, length : array_like, (S,)
+        Segment radii and lengths. [cm]
+    stiffness : float or array_like, (S,)
+        Wall stiffness Eh/r0. [dyn/cm^2]
+    settings : Settings, preset name or None
+        Chooses the viscosity law and the Womersley factor.
+    blood : Blood
+        Density and large-vessel viscosity.
+    mu : array_like, optional
+        Viscosity per segment, overriding the settings' law. [g/(cm s)]
+
+    Returns
+    -------
+    ndarray of complex, (F, S, 2, 2)
+        ``[Q1; Q2] = Y [P1; P2]``, flows into the segment. [cm^3/s per dyn/cm^2]
+
+    Raises
+    ------
+    ParameterError
+        For non-positive or non-finite geometry, stiffness or viscosity.
+
+    Notes
+    -----
+    With compliance per length :math:`C = 3A/(2K)`, :math:`g = \\sqrt{CA/\\rho}\\,\\varphi`,
+    :math:`c = \\sqrt{A/(C\\rho)}\\,\\varphi` and :math:`\\kappa = \\omega l/c`,
+
+    .. math:: Y = \\frac{i g}{\\sin\\kappa}
+              \\begin{pmatrix} -\\cos\\kappa & 1 \\\\ 1 & -\\cos\\kappa \\end{pmatrix},
+
+    and at :math:`\\omega = 0` the Poiseuille limit
+    :math:`\\pi r^4/(8\\mu l)\\,[[1, -1], [-1, 1]]` (SPEC 4.6).
+    """
+    settings = resolve(settings)
+    om = np.ascontiguousarray(np.atleast_1d(np.asarray(omega, dtype=float)))
+    r = np.ascontiguousarray(np.atleast_1d(np.asarray(radius, dtype=float)))
+    ln = np.broadcast_to(np.asarray(length, dtype=float), r.shape).copy()
+    k = np.broadcast_to(np.asarray(stiffness, dtype=float), r.shape).copy()
+    if mu is None:
+        mu_arr = settings_viscosity(r, settings, blood)
+    else:
+        mu_arr = np.broadcast_to(np.asarray(mu, dtype=float), r.shape).copy()
+    if om.ndim != 1 or r.ndim != 1:
+        raise ValueError("omega and radius must be scalars or 1-d arrays")
+    if np.any(~(om >= 0)) or np.any(~np.isfinite(om)):
+        raise ValueError("angular frequencies must be finite and non-negative")
+    for name, arr in (("radius", r), ("length", ln), ("stiffness", k), ("viscosity", mu_arr)):
+        if np.any(~(arr > 0)) or np.any(~np.isfinite(arr)):
+            raise ParameterError(f"segment {name} must be finite and positive")
+    buf = np.empty((om.size, r.size, 2), dtype=complex)
+    tab_re, tab_im = _phi_tables(settings.womersley)
+    _segment_kernel(om, r, ln, mu_arr, k, blood.rho, _method_code(settings.womersley), tab_re,
+                    tab_im, _pow2_table(), buf)
+    out = np.empty((om.size, r.size, 2, 2), dtype=complex)
+    out[..., 0, 0] = out[..., 1, 1] = buf[..., 0]
+    out[..., 0, 1] = out[..., 1, 0] = buf[..., 1]
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# Tree topology (SPEC 4.2, 4.6)
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class TreeNodes:
+    """The distinct nodes of a structured tree in topological order (parents first).
+
+    Attributes
+    ----------
+    n, m : ndarray of int, (N,)
+        Powers of alpha and beta; node 0 is the root (0, 0).
+    radius : ndarray, (N,)
+        Node radius ``alpha^n beta^m r_root``. [cm]
+    child_alpha, child_beta : ndarray of int, (N,)
+        Index of the children (n + 1, m) and (n, m + 1); -1 for terminal nodes.
+    """
+
+    n: np.ndarray
+    m: np.ndarray
+    radius: np.ndarray
+    child_alpha: np.ndarray
+    child_beta: np.ndarray
+
+    @property
+    def count(self) -> int:
+        """Number of distinct (n, m) nodes."""
+        return int(self.n.size)
+
+    @property
+    def terminal(self) -> np.ndarray:
+        """Mask of the terminal nodes (radius below r_min)."""
+        return self.child_alpha < 0
+
+    @property
+    def max_n(self) -> int:
+        """Largest power of alpha in the tree (terminal nodes included)."""
+        return int(self.n.max())
+
+    @property
+    def max_m(self) -> int:
+        """Largest power of beta in the tree (terminal nodes included)."""
+        return int(self.m.max())
+
+    def index(self, n: int, m: int) -> int:
+        """Index of node (n, m). Raises KeyError if the tree has no such node."""
+        hit = np.flatnonzero((self.n == n) & (self.m == m))
+        if hit.size == 0:
+            raise KeyError(f"the tree has no node ({n}, {m})")
+        return int(hit[0])
+
+    def pathway(self, which: str) -> np.ndarray:
+        """Indices of the alpha pathway (j, 0) or beta pathway (0, j), root first."""
+        if which == "alpha":
+            mask = self.m == 0
+            order = self.n
+        elif which == "beta":
+            mask = self.n == 0
+            order = self.m
+        else:
+            raise ValueError(f"pathway {which!r} must be 'alpha' or 'beta'")
+        idx = np.flatnonzero(mask)
+        return idx[np.argsort(order[idx])]
+
+
+def _check_tree_inputs(root_radius: float, alpha: float, beta: float, r_min: float) -> None:
+    for name, value in (("alpha", alpha), ("beta", beta), ("r_min", r_min)):
+        check_physical(name, float(value))
+    if not (math.isfinite(root_radius) and root_radius > 0):
+        raise ParameterError(f"root radius = {root_radius!r} cm must be finite and positive")
+    if not r_min < root_radius:
+        raise ParameterError(
+            f"parameter r_min = {r_min:g} cm must be below the tree's root radius "
+            f"{root_radius:g} cm")
+    # The smallest vessels have radius >= min(alpha, beta) r_min; the viscosity law needs
+    # their diameter above 1.1 um.
+    smallest = min(alpha, beta) * r_min
+    if not 2e4 * smallest > PRIES_DIAMETER_OFFSET_UM:
+        raise ParameterError(
+            f"parameter r_min = {r_min:g} cm gives vessels of radius {smallest:g} cm, below "
+            f"the {PRIES_DIAMETER_OFFSET_UM / 2e4:g} cm where the viscosity law is defined")
+    span = math.log(root_radius / r_min)
+    la, lb = -math.log(alpha), -math.log(beta)
+    generations = math.floor(span / min(la, lb)) + 1
+    if generations > MAX_TREE_GENERATIONS:
+        raise ParameterError(
+            f"parameters alpha = {alpha:g}, beta = {beta:g}, r_min = {r_min:g} cm give a tree "
+            f"with {generations} generations (more than {MAX_TREE_GENERATIONS})")
+    # Non-terminal nodes: n la + m lb <= span. Terminal ones at most double that.
+    m = np.arange(math.floor(span / lb) + 1)
+    interior = int(np.sum(np.floor((span - m * lb) / la) + 1))
+    if 2 * interior + 1 > MAX_TREE_NODES:
+        raise ParameterError(
+            f"parameters alpha = {alpha:g}, beta = {beta:g}, r_min = {r_min:g} cm give a tree "
+            f"of about {2 * interior} nodes (at most {MAX_TREE_NODES} allowed)")
+
+
+def tree_nodes(root_radius: float, alpha: float, beta: float, r_min: float) -> TreeNodes:
+    """Enumerate the distinct (n, m) nodes of a structured tree.
+
+    Parameters
+    ----------
+    root_radius : float
+        Radius of the root segment (the terminal artery's). [cm]
+    alpha, beta : float
+        Radius ratios of the two daughters, in (0, 1). [-]
+    r_min : float
+        A node with radius strictly below ``r_min`` is terminal. [cm]
+
+    Returns
+    -------
+    TreeNodes
+
+    Raises
+    ------
+    ParameterError
+        For impossible parameters or a tree larger than ``MAX_TREE_NODES``.
+
+    Notes
+    -----
+    Node (n, m) is interior iff ``alpha^n beta^m r_root >= r_min`` (radii shrink along
+    every path, so all its ancestors are interior too); the tree is the interior nodes plus
+    their children.
+
+    Examples
+    --------
+    >>> t = tree_nodes(0.829, 0.83, 0.67, 0.0085)
+    >>> t.count, t.max_n, t.max_m
+    (185, 25, 12)
+    """
+    _check_tree_inputs(root_radius, alpha, beta, r_min)
+    interior: set[tuple[int, int]] = set()
+    m = 0
+    while root_radius * beta**m >= r_min:
+        n = 0
+        while root_radius * alpha**n * beta**m >= r_min:
+            interior.add((n, m))
+            n += 1
+        m += 1
+    nodes = set(interior)
+    for n, m in interior:
+        nodes.add((n + 1, m))
+        nodes.add((n, m + 1))
+    if not interior:
+        nodes = {(0, 0)}
+    order = sorted(nodes, key=lambda nm: (nm[0] + nm[1], nm[0]))
+    index = {nm: i for i, nm in enumerate(order)}
+    nn = np.array([nm[0] for nm in order], dtype=np.int64)
+    mm = np.array([nm[1] for nm in order], dtype=np.int64)
+    ca = np.full(nn.size, -1, dtype=np.int64)
+    cb = np.full(nn.size, -1, dtype=np.int64)
+    for nm in interior:
+        i = index[nm]
+        ca[i] = index[(nm[0] + 1, nm[1])]
+        cb[i] = index[(nm[0], nm[1] + 1)]
+    radius = root_radius * np.power(alpha, nn.astype(float)) * np.power(beta, mm.astype(float))
+    return TreeNodes(nn, mm, radius, ca, cb)
+
+
+# --------------------------------------------------------------------------------------
+# Tree assembly kernel (SPEC 4.6)
+# --------------------------------------------------------------------------------------
+
+#: Harmonics per block of the tree kernel (node buffers of 6 x N x block doubles).
+_BLOCK = 64
+
+
+@njit(cache=True, error_model="numpy")
+def _tree_dc(radius, len_a, len_v, mu, child_a, child_b, keep_all, out_node, out_seg, j):
+    # Poiseuille at omega = 0: segments G [[1, -1], [-1, 1]], det 0.
+    nn = radius.size
+    y11 = np.empty(nn)
+    y12 = np.empty(nn)
+    y22 = np.empty(nn)
+    for i in range(nn - 1, -1, -1):
+        r4 = radius[i] ** 4
+        a = math.pi * r4 / (8.0 * mu[i] * len_a[i])
+        v = math.pi * r4 / (8.0 * mu[i] * len_v[i])
+        ca = child_a[i]
+        if ca < 0:
+            inv = 1.0 / (a + v)
+            s11 = a * v * inv
+            s12 = -a * v * inv
+            s22 = a * v * inv
+        else:
+            cb = child_b[i]
+            c11 = y11[ca] + y11[cb]
+            c12 = y12[ca] + y12[cb]
+            c22 = y22[ca] + y22[cb]
+            inv = 1.0 / (a + c11)
+            t11 = a * c11 * inv
+            t12 = a * c12 * inv
+            t22 = (c11 * c22 - c12 * c12 + a * c22) * inv
+            inv = 1.0 / (t22 + v)
+            s11 = (t11 * t22 - t12 * t12 + t11 * v) * inv
+            s12 = t12 * v * inv
+            s22 = t22 * v * inv
+        y11[i] = s11
+        y12[i] = s12
+        y22[i] = s22
+        if keep_all:
+            out_node[i, j, 0] = s11
+            out_node[i, j, 1] = s12
+            out_node[i, j, 2] = s22
+            out_seg[i, j, 0] = a
+            out_seg[i, j, 1] = -a
+            out_seg[i, j, 2] = v
+            out_seg[i, j, 3] = -v
+    if not keep_all:
+        out_node[0, j, 0] = y11[0]
+        out_node[0, j, 1] = y12[0]
+        out_node[0, j, 2] = y22[0]
+
+
+@njit(cache=True, error_model="numpy")
+def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, rho, method,
+                 tab_re, tab_im, pow2, keep_all, out_node, out_seg):
+    """Admittances of all nodes (dimensional), children before parents.
+
+    ``out_node[i, j] = (Y11, Y12, Y22)`` of node i (only i = 0, the root, unless keep_all);
+    ``out_seg[i, j] = (YA11, YA12, YV11, YV12)`` of its two segments when keep_all. omega
+    must be ascending with omega[j] > 0 for j >= 1 (omega[0] may be 0).
+    """
+    nn = radius.size
+    nf = omega.size
+    first = 0
+    if nf > 0 and omega[0] == 0.0:
+        _tree_dc(radius, len_a, len_v, mu, child_a, child_b, keep_all, out_node, out_seg, 0)
+        first = 1
+    # Frequency-independent factors per node: g = g0 phi, kappa = omega l/(c0 phi).
+    g0 = np.empty(nn)
+    fa = np.empty(nn)
+    fv = np.empty(nn)
+    wfac = np.empty(nn)
+    for i in range(nn):
+        area = math.pi * radius[i] ** 2
+        comp = 1.5 * area / stiffness
+        g0[i] = math.sqrt(comp * area / rho)
+        c0 = math.sqrt(area / (comp * rho))
+        fa[i] = len_a[i] / c0
+        fv[i] = len_v[i] / c0
+        wfac[i] = radius[i] * math.sqrt(rho / mu[i])
+    nb = _BLOCK
+    # Node buffers (real/imaginary parts of Y11, Y12, Y22) for one block of harmonics.
+    b11r = np.empty((nn, nb))
+    b11i = np.empty((nn, nb))
+    b12r = np.empty((nn, nb))
+    b12i = np.empty((nn, nb))
+    b22r = np.empty((nn, nb))
+    b22i = np.empty((nn, nb))
+    sq = np.empty(nb)
+    om = np.empty(nb)
+    w = np.empty(nb)
+    phr = np.empty(nb)
+    phi = np.empty(nb)
+    work = np.empty((5, nb))
+    for j0 in range(first, nf, nb):
+        n = min(nb, nf - j0)
+        for jj in range(n):
+            om[jj] = omega[j0 + jj]
+            sq[jj] = math.sqrt(om[jj])
+        for i in range(nn - 1, -1, -1):
+            wf = wfac[i]
+            for jj in range(n):
+                w[jj] = wf * sq[jj]
+            _phi_block(w, n, method, tab_re, tab_im, phr, phi, work[0], work[1], work[2],
+                       work[3], work[4])
+            g0i = g0[i]
+            fai = fa[i]
+            fvi = fv[i]
+            ca = child_a[i]
+            cb = child_b[i]
+            for jj in range(n):
+                pr = phr[jj]
+                pim = phi[jj]
+                ir, ii = _recip(pr, pim)
+                gr = g0i * pr  # g = g0 phi, the same for both segments (Q20)
+                gi = g0i * pim
+                dr = gr * gr - gi * gi  # det of a segment = g^2
+                di = 2.0 * gr * gi
+                # Arterial segment.
+                f = om[jj] * fai
+                ur, ui, vr, vi = _segment_unit(f * ir, f * ii, pow2)
+                a11r = gr * ur - gi * ui
+                a11i = gr * ui + gi * ur
+                a12r = gr * vr - gi * vi
+                a12i = gr * vi + gi * vr
+                # Venous segment.
+                f = om[jj] * fvi
+                ur, ui, vr, vi = _segment_unit(f * ir, f * ii, pow2)
+                v11r = gr * ur - gi * ui
+                v11i = gr * ui + gi * ur
+                v12r = gr * vr - gi * vi
+                v12i = gr * vi + gi * vr
+                if ca < 0:
+                    # Terminal node: S(Y_A, Y_V).
+                    t11r, t11i = a11r, a11i
+                    t12r, t12i = a12r, a12i
+                    t22r, t22i = a11r, a11i
+                    tdr, tdi = dr, di
+                else:
+                    # S(Y_A, Y_children): den = A22 + C11.
+                    c11r = b11r[ca, jj] + b11r[cb, jj]
+                    c11i = b11i[ca, jj] + b11i[cb, jj]
+                    c12r = b12r[ca, jj] + b12r[cb, jj]
+                    c12i = b12i[ca, jj] + b12i[cb, jj]
+                    c22r = b22r[ca, jj] + b22r[cb, jj]
+                    c22i = b22i[ca, jj] + b22i[cb, jj]
+                    xr, xi = _recip(a11r + c11r, a11i + c11i)
+                    # t11 = (D_A + A11 C11)/den
+                    nr = dr + a11r * c11r - a11i * c11i
+                    ni = di + a11r * c11i + a11i * c11r
+                    t11r = nr * xr - ni * xi
+                    t11i = nr * xi + ni * xr
+                    # t12 = -A12 C12/den
+                    nr = -(a12r * c12r - a12i * c12i)
+                    ni = -(a12r * c12i + a12i * c12r)
+                    t12r = nr * xr - ni * xi
+                    t12i = nr * xi + ni * xr
+                    # t22 = (D_C + A22 C22)/den, D_C = C11 C22 - C12^2
+                    nr = (c11r * c22r - c11i * c22i) - (c12r * c12r - c12i * c12i) + (
+                        a11r * c22r - a11i * c22i)
+                    ni = (c11r * c22i + c11i * c22r) - 2.0 * c12r * c12i + (
+                        a11r * c22i + a11i * c22r)
+                    t22r = nr * xr - ni * xi
+                    t22i = nr * xi + ni * xr
+                    tdr = (t11r * t22r - t11i * t22i) - (t12r * t12r - t12i * t12i)
+                    tdi = (t11r * t22i + t11i * t22r) - 2.0 * t12r * t12i
+                # S(T, Y_V): den = T22 + V11.
+                xr, xi = _recip(t22r + v11r, t22i + v11i)
+                nr = tdr + t11r * v11r - t11i * v11i
+                ni = tdi + t11r * v11i + t11i * v11r
+                s11r = nr * xr - ni * xi
+                s11i = nr * xi + ni * xr
+                nr = -(t12r * v12r - t12i * v12i)
+                ni = -(t12r * v12i + t12i * v12r)
+                s12r = nr * xr - ni * xi
+                s12i = nr * xi + ni * xr
+                nr = dr + t22r * v11r - t22i * v11i
+                ni = di + t22r * v11i + t22i * v11r
+                s22r = nr * xr - ni * xi
+                s22i = nr * xi + ni * xr
+                b11r[i, jj] = s11r
+                b11i[i, jj] = s11i
+                b12r[i, jj] = s12r
+                b12i[i, jj] = s12i
+                b22r[i, jj] = s22r
+                b22i[i, jj] = s22i
+            if keep_all:
+                for jj in range(n):
+                    out_node[i, j0 + jj, 0] = complex(b11r[i, jj], b11i[i, jj])
+                    out_node[i, j0 + jj, 1] = complex(b12r[i, jj], b12i[i, jj])
+                    out_node[i, j0 + jj, 2] = complex(b22r[i, jj], b22i[i, jj])
+                _segments_into(om, n, phr, phi, g0i, fai, fvi, pow2, out_seg, i, j0)
+        if not keep_all:
+            for jj in range(n):
+                out_node[0, j0 + jj, 0] = complex(b11r[0, jj], b11i[0, jj])
+                out_node[0, j0 + jj, 1] = complex(b12r[0, jj], b12i[0, jj])
+                out_node[0, j0 + jj, 2] = complex(b22r[0, jj], b22i[0, jj])
+
+
+@njit(cache=True, error_model="numpy")
+def _segments_into(om, n, phr, phi, g0i, fai, fvi, pow2, out_seg, i, j0):
+    # Recompute the node's segment admittances for the distal march (keep_all only).
+    for jj in range(n):
+        g = g0i * complex(phr[jj], phi[jj])
+        ir, ii = _recip(phr[jj], phi[jj])
+        f = om[jj] * fai
+        ur, ui, vr, vi = _segment_unit(f * ir, f * ii, pow2)
+        out_seg[i, j0 + jj, 0] = g * complex(ur, ui)
+        out_seg[i, j0 + jj, 1] = g * complex(vr, vi)
+        f = om[jj] * fvi
+        ur, ui, vr, vi = _segment_unit(f * ir, f * ii, pow2)
+        out_seg[i, j0 + jj, 2] = g * complex(ur, ui)
+        out_seg[i, j0 + jj, 3] = g * complex(vr, vi)
+
+
+# --------------------------------------------------------------------------------------
+# Public tree functions
+# --------------------------------------------------------------------------------------
+
+
+def tree_frequencies(settings: Settings, n_samples: int | None = None) -> NDArray[np.float64]:
+    """Angular frequencies at which the structured tree is evaluated (SPEC 4.5, Q1).
+
+    Parameters
+    ----------
+    settings : Settings
+        ``tree_omega = 'nondimensional'``: ``2 pi j / 8.5`` (the nondimensional harmonics,
+        used as rad/s by the reference); ``'physical'``: ``2 pi j / 0.85`` rad/s.
+    n_samples : int, optional
+        Samples per period of the series the tree acts on; harmonics ``j = 0..n/2``.
+        Default ``settings.steps_per_period``.
+
+    Returns
+    -------
+    ndarray, (n_samples/2 + 1,)
+        Angular frequency actually used in the tree formulas. [rad/s]
+    """
+    n = settings.steps_per_period if n_samples is None else int(n_samples)
+    if n < 2 or n % 2:
+        raise ValueError(f"n_samples = {n} must be an even number >= 2")
+    period = SCALES.period_nd() if settings.tree_omega == "nondimensional" else PERIOD_S
+    return 2.0 * np.pi * np.arange(n // 2 + 1) / period
+
+
+def _tree_stiffness(params: ModelParameters, stiffness: float | None) -> float:
+    k = params.K_ST if stiffness is None else stiffness
+    try:
+        k = float(k)
+    except (TypeError, ValueError):
+        raise ParameterError(f"stiffness = {k!r} is not a number") from None
+    if not (math.isfinite(k) and k > 0):
+        raise ParameterError(f"stiffness = {k!r} dyn/cm^2 must be finite and positive")
+    return k
+
+
+def _evaluate(root_radius, params, settings, omega, stiffness, keep_all, blood):
+    settings = resolve(settings)
+    if not isinstance(params, ModelParameters):
+        raise TypeError(f"params must be ModelParameters, not {type(params).__name__}")
+    for name in ("lrr_A", "lrr_V"):
+        check_physical(name, float(getattr(params, name)))
+    k = _tree_stiffness(params, stiffness)
+    nodes = tree_nodes(float(root_radius), params.alpha, params.beta, params.r_min)
+    mu = settings_viscosity(nodes.radius, settings, blood)
+    nn, nf = nodes.count, omega.size
+    out_node = np.empty((nn if keep_all else 1, nf, 3), dtype=complex)
+    out_seg = np.empty((nn if keep_all else 0, nf, 4), dtype=complex)
+    tab_re, tab_im = _phi_tables(settings.womersley)
+    _tree_kernel(omega, nodes.radius, params.lrr_A * nodes.radius, params.lrr_V * nodes.radius,
+                 mu, k, nodes.child_alpha, nodes.child_beta, blood.rho,
+                 _method_code(settings.womersley), tab_re, tab_im, _pow2_table(), keep_all,
+                 out_node, out_seg)
+    if not np.all(np.isfinite(out_node)):
+        raise FloatingPointError(
+            f"non-finite structured-tree admittance for root radius {root_radius:g} cm and "
+            f"parameters {params.as_dict()}")
+    return nodes, out_node, out_seg
+
+
+def _as_matrix(y3: np.ndarray) -> np.ndarray:
+    out = np.empty(y3.shape[:-1] + (2, 2), dtype=complex)
+    out[..., 0, 0] = y3[..., 0]
+    out[..., 0, 1] = out[..., 1, 0] = y3[..., 1]
+    out[..., 1, 1] = y3[..., 2]
+    return out
+
+
+def grand_admittance(
+    root_radius: float,
+    params: ModelParameters,
+    settings: Settings | str | None = None,
+    *,
+    stiffness: float | None = None,
+    n_samples: int | None = None,
+    blood: Blood = DEFAULT_BLOOD,
+) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
+    """Grand admittance of the joined arterial/venous structured tree at each harmonic.
+
+    Parameters
+    ----------
+    root_radius : float
+        Radius of the terminal artery the tree hangs from; the venous tree has the same
+        root radius (Q20). [cm]
+    params : ModelParameters
+        Uses ``alpha``, ``beta``, ``lrr_A``, ``lrr_V``, ``r_min`` and ``K_ST``.
+    settings : Settings, preset name or None
+        ``tree_omega`` (Q1), ``viscosity_exp_coeff`` (Q7), ``viscosity_constants`` and
+        ``womersley`` (Q8); ``steps_per_period`` sets the number of harmonics.
+    stiffness : float, optional
+        Wall stiffness Eh/r0 of both trees, overriding ``params.K_ST``. [dyn/cm^2]
+    n_samples : int, optional
+        Samples per period (default ``settings.steps_per_period``): harmonics 0..n/2.
+    blood : Blood
+        Density and large-vessel viscosity.
+
+    Returns
+    -------
+    omega_rad_s : ndarray, (n/2 + 1,)
+        Angular frequency at which the tree was evaluated (see ``tree_omega``). [rad/s]
+    Y : ndarray of complex, (n/2 + 1, 2, 2)
+        ``[Q_art; Q_ven] = Y [P_art; P_ven]``, flows into the tree at its arterial and
+        venous roots; symmetric. [cm^3/s per dyn/cm^2]
+
+    Raises
+    ------
+    ParameterError
+        For impossible parameters, ``r_min >= root_radius`` or an absurdly large tree.
+
+    Notes
+    -----
+    For node (n, m) with segments :math:`Y_A`, :math:`Y_V` (:func:`segment_admittance`)
+    and series connection :math:`S`,
+    :math:`Y(n,m) = S(S(Y_A, Y(n+1,m) + Y(n,m+1)), Y_V)`, or :math:`S(Y_A, Y_V)` when its
+    radius is below ``r_min`` (SPEC 4.6). Nondimensional values (as in the reference's
+    files) are ``Y / SCALES.admittance``.
+
+    Examples
+    --------
+    >>> from model import preset, validate
+    >>> omega, Y = grand_admittance(0.829, validate({}), preset("reference"))
+    >>> Y.shape, round(float(Y[0, 0, 0].real / SCALES.admittance), 8)
+    ((4097, 2, 2), 0.23260002)
+    """
+    settings = resolve(settings)
+    omega = tree_frequencies(settings, n_samples)
+    _, out_node, _ = _evaluate(root_radius, params, settings, omega, stiffness, False, blood)
+    return omega, _as_matrix(out_node[0])
+
+
+@dataclass(frozen=True, slots=True)
+class NodeAdmittances:
+    """Admittances of every node of a tree and of its two segments (dimensional).
+
+    Attributes
+    ----------
+    nodes : TreeNodes
+    omega : ndarray, (F,)
+        Angular frequencies. [rad/s]
+    node : ndarray of complex, (N, F, 2, 2)
+        Grand admittance of the subtree rooted at each node. [cm^3/s per dyn/cm^2]
+    arterial, venous : ndarray of complex, (N, F, 2, 2)
+        Admittance of the node's own arterial / venous segment. [cm^3/s per dyn/cm^2]
+    """
+
+    nodes: TreeNodes
+    omega: np.ndarray
+    node: np.ndarray
+    arterial: np.ndarray
+    venous: np.ndarray
+
+
+def node_admittances(
+    root_radius: float,
+    params: ModelParameters,
+    settings: Settings | str | None = None,
+    *,
+    stiffness: float | None = None,
+    n_samples: int | None = None,
+    blood: Blood = DEFAULT_BLOOD,
+) -> NodeAdmittances:
+    """Admittances of all nodes and segments of a tree (for marching down pathways).
+
+    Same parameters as :func:`grand_admittance`; ``node[0]`` equals its ``Y``.
+
+    Returns
+    -------
+    NodeAdmittances
+    """
+    settings = resolve(settings)
+    omega = tree_frequencies(settings, n_samples)
+    nodes, out_node, out_seg = _evaluate(root_radius, params, settings, omega, stiffness,
+                                         True, blood)
+    seg_a = np.stack([out_seg[..., 0], out_seg[..., 1], out_seg[..., 0]], axis=-1)
+    seg_v = np.stack([out_seg[..., 2], out_seg[..., 3], out_seg[..., 2]], axis=-1)
+    return NodeAdmittances(nodes, omega, _as_matrix(out_node), _as_matrix(seg_a),
+                           _as_matrix(seg_v))
+
+
+def impulse_response(
+    root_radius: float,
+    params: ModelParameters,
+    settings: Settings | str | None = None,
+    *,
+    stiffness: float | None = None,
+    blood: Blood = DEFAULT_BLOOD,
+) -> NDArray[np.float64]:
+    """Nondimensional impulse responses of the tree over one period (SPEC 4.7).
+
+    Parameters
+    ----------
+    root_radius, params, settings, stiffness, blood
+        As for :func:`grand_admittance`.
+
+    Returns
+    -------
+    ndarray, (4, N_t)
+        ``(y11, y12, y21, y22)[m]`` at nondimensional times ``m k``, ``k = 8.5/N_t``:
+        ``y = (N_t/8.5) irfft(Y_nd, N_t)`` so that ``k sum(y) = Y_nd(0)``; the solver
+        convolves them with nondimensional pressures. [-]
+
+    Notes
+    -----
+    The period is the nondimensional 8.5 whatever ``tree_omega`` says: the solver is
+    nondimensional, only the frequencies fed into the tree formulas change (Q1).
+    """
+    settings = resolve(settings)
+    n_t = settings.steps_per_period
+    _, Y = grand_admittance(root_radius, params, settings, stiffness=stiffness, blood=blood)
+    y_nd = Y / SCALES.admittance
+    factor = n_t / SCALES.period_nd()
+    comps = (y_nd[:, 0, 0], y_nd[:, 0, 1], y_nd[:, 1, 0], y_nd[:, 1, 1])
+    return np.stack([factor * np.fft.irfft(c, n=n_t) for c in comps])

@@ -1,0 +1,144 @@
+"""The multiscale forward model against the reference output, conservation, refinement."""
+
+import gzip
+
+import numpy as np
+import pytest
+
+import model
+from model.network import from_table
+from model.solver import LOCATIONS, SimulationError, simulate
+
+
+@pytest.fixture(scope="module")
+def reference_table():
+    import csv
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "data" / "nominal_reference.csv.gz"
+    with gzip.open(path, "rt") as fh:
+        rows = list(csv.DictReader(fh))
+    out = {}
+    for name in ("pressure_mmHg", "flow_ml_s", "area_cm2", "time_in_cycle_s"):
+        arr = np.array([float(r[name]) for r in rows])
+        # rows are ordered (time, location, vessel)
+        out[name] = arr.reshape(512, 3, 27)
+    assert [r["vessel_name"] for r in rows[:2]] == ["MPA", "LPA"]
+    assert rows[27]["location"] == "mid"
+    return out
+
+
+@pytest.fixture(scope="module")
+def reference_run():
+    return simulate(preset="reference")
+
+
+@pytest.fixture(scope="module")
+def corrected_run():
+    return simulate()
+
+
+@pytest.mark.reference
+def test_reference_preset_reproduces_published_output(reference_run, reference_table):
+    sol = reference_run
+    assert sol.periods == 6  # converged after 5, the 6th written
+    np.testing.assert_allclose(sol.time_in_cycle_s, reference_table["time_in_cycle_s"][:, 0, 0],
+                               atol=1e-9)
+    dp = sol.pressure_mmhg - reference_table["pressure_mmHg"]
+    rms_p = np.sqrt(np.mean(dp**2, axis=0))
+    dq = sol.flow_ml_s - reference_table["flow_ml_s"]
+    peak = np.abs(reference_table["flow_ml_s"]).max(axis=0)
+    rms_q = np.sqrt(np.mean(dq**2, axis=0)) / peak
+    # A faithful port reaches ~1e-7 mmHg; anything above 1e-3 is a misread of the method.
+    assert rms_p.max() < 1e-5, rms_p.max()
+    assert rms_q.max() < 1e-6, rms_q.max()
+    np.testing.assert_allclose(sol.area_cm2, reference_table["area_cm2"], rtol=1e-7)
+
+
+@pytest.mark.reference
+def test_reference_summary_values(reference_run):
+    p = reference_run.pressure_mmhg[:, 0, 0]
+    assert (round(p.max(), 1), round(p.min(), 1), round(p.mean(), 1)) == (38.1, 5.4, 17.2)
+    assert reference_run.blood_flow_ml_s[:, 0, 0].mean() == pytest.approx(114.35, abs=0.01)
+
+
+def test_corrected_preset_conserves_mean_flow(corrected_run):
+    q = corrected_run.blood_flow_ml_s
+    q_in = q[:, 0, corrected_run.network.inflow].mean()
+    q_out = q[:, 0, corrected_run.network.la_outlets].sum(axis=1).mean()
+    assert abs(q_out - q_in) / q_in < 2e-3
+    # and at every junction the mean flows balance at the half-step level of the scheme
+    net = corrected_run.network
+    for p in net.junction_parents:
+        d1, d2 = net.daughters[p]
+        qp = q[:, 2, p].mean()
+        qd = q[:, 0, d1].mean() + q[:, 0, d2].mean()
+        assert abs(qp - qd) < 5e-3 * abs(qp)
+
+
+def test_corrected_preset_is_periodic_and_physiological(corrected_run):
+    sol = corrected_run
+    assert sol.sse_history[-1] < sol.settings.convergence_tol_mmhg2
+    p = sol.pressure_mmhg[:, 0, 0]
+    # Q1 fixed: physical tree frequencies give a normal resting PA pulse (about 25/10)
+    assert 20 < p.max() < 32 and 7 < p.min() < 13
+    assert p.mean() == pytest.approx(17.1, abs=0.5)
+
+
+def test_solution_is_labelled(corrected_run):
+    ds = corrected_run.to_xarray()
+    assert ds.pressure.dims == ("time", "location", "vessel")
+    assert list(ds.location.values) == list(LOCATIONS)
+    assert ds.vessel.values[19] == "LIV_D1"
+    assert ds.attrs["periods"] == corrected_run.periods
+    # venous blood flow toward the atrium is positive in the labelled data
+    assert float(ds.flow.sel(vessel="LIV", location="proximal").mean()) > 0
+
+
+def test_failure_is_loud():
+    with pytest.raises(SimulationError, match=r"no periodic convergence .* after 2 periods"):
+        simulate(settings=model.preset("reference", max_periods=2))
+    # a time step far beyond the CFL limit is detected and named
+    with pytest.raises(SimulationError, match=r"CFL condition violated .* in vessel \w+ at t ="):
+        simulate(settings=model.preset("reference", steps_per_period=1024))
+
+
+def test_bad_parameters_refused_before_work():
+    with pytest.raises(model.ParameterError, match="K_V = 5e\\+06 is outside"):
+        simulate({"K_V": 5e6})
+
+
+def _two_vessel_network():
+    rows = [
+        {"index": "0", "name": "A", "kind": "artery", "length_cm": "4.0", "radius_cm": "1.0",
+         "parent": "", "paired_vein": "V"},
+        {"index": "1", "name": "V", "kind": "vein", "length_cm": "4.0", "radius_cm": "1.0",
+         "parent": "", "paired_vein": ""},
+    ]
+    return from_table(rows, "two-vessel test")
+
+
+@pytest.mark.parametrize("preset, order", [("corrected", 2.0), ("reference", 1.0)])
+def test_single_vessel_convergence_order(preset, order):
+    """Artery and vein joined by a resistance, smooth inflow and left-atrial pressure: grid
+    refinement at fixed CFL (dx and dt halved together). The corrected preset converges at
+    second order; the reference preset is first order, because its LA half step takes the
+    old-time sample and its ghost fluxes lack the 11/10 factor (Q3)."""
+    net = _two_vessel_network()
+    results = []
+    for level, pts in enumerate((5, 10, 20, 40)):
+        nt = 4096 * 2**level
+        s = model.preset(preset, points_per_cm=float(pts), steps_per_period=nt,
+                         convergence_tol_mmhg2=1e-12, max_periods=80)
+        t = np.linspace(0.0, 1.0, nt + 1)
+        q = 80.0 + 60.0 * np.sin(2 * np.pi * t) + 20.0 * np.cos(4 * np.pi * t)
+        la = 6.0 + 2.0 * np.sin(2 * np.pi * t)
+        k = 8.5 / nt
+        G = 0.05  # nondimensional conductance of the outlet resistance
+        y = np.zeros((1, 4, nt))
+        y[0, :, 0] = np.array([1.0, -1.0, -1.0, 1.0]) * G / k
+        sol = simulate(settings=s, network=net, inflow=q, la=la, impulse_responses=y)
+        results.append(sol.pressure_mmhg.reshape(512, -1))
+    errors = [np.abs(results[i] - results[i + 1]).max() for i in range(len(results) - 1)]
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(np.abs(orders - order) < 0.15), (errors, orders)
