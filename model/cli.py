@@ -64,16 +64,17 @@ def _cmd_tree(args) -> int:
 
 def _cmd_simulate(args) -> int:
     point, settings, net = _validated(args)
-    try:
-        from .solver import simulate
-    except ImportError:
-        print(f"parameters valid: {point.as_dict()}; the solver is not available yet",
-              file=sys.stderr)
-        return 1
-    from . import io as _io
+    import warnings
 
-    result = simulate(point, settings=settings, inflow=args.inflow, la=args.la,
-                      allow_outside_prior=args.allow_outside_prior)
+    from . import io as _io
+    from .solver import simulate
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", _io.WaveformResampled)
+        result = simulate(point, settings=settings, inflow=args.inflow, la=args.la,
+                          allow_outside_prior=args.allow_outside_prior)
+    for w in caught:
+        print(f"note: {w.message}", file=sys.stderr)
     if args.output:
         _io.write_simulation_csv(result, args.output)
         print(f"wrote {args.output}")

@@ -418,6 +418,7 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
     Jw = np.empty((6, 6))
     fw = np.empty(6)
     dxw = np.empty(6)
+    xw6 = np.empty(6)
     nmax = 0
     for v in range(nv):
         if N[v] > nmax:
@@ -509,9 +510,16 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
             Qn[o] = Q[o] - thv[v] * (R2h[oh] - r2g) + kappa * (S2h[oh] + s2g)
         # --- junctions (SPEC 3.3), Newton started from the previous step's ghosts
         for j in range(jp.shape[0]):
+            # linear extrapolation of the ghosts of the two previous steps
+            for c in range(6):
+                cur = jghost[j, c]
+                xw6[c] = 2.0 * cur - jghost[j, 6 + c] if n > n0 else cur
+                jghost[j, 6 + c] = cur
             it = junction_solve(jp[j], jd1[j], jd2[j], A, Q, An, Qn, Ah, Qh, R2h, S2h, noff,
                                 hoff, N, A0v, A0sv, frv, thv, kappa, fr2, fric, gf,
-                                newton_tol_j, Jw, fw, dxw, jghost[j])
+                                newton_tol_j, Jw, fw, dxw, xw6)
+            for c in range(6):
+                jghost[j, c] = xw6[c]
             if it < 0:
                 err[0] = ERR_JUNCTION
                 err[1] = jp[j]

@@ -392,11 +392,12 @@ def simulate(
     jp = net.junction_parents.astype(np.int64)
     jd1 = net.daughters[jp, 0].astype(np.int64)
     jd2 = net.daughters[jp, 1].astype(np.int64)
-    jghost = np.empty((jp.size, 6))
+    jghost = np.empty((jp.size, 12))  # current ghosts, then the previous step's
     for j, (p_, d1_, d2_) in enumerate(zip(jp, jd1, jd2)):
         for c, node in enumerate((m.noff[p_] + m.N[p_], m.noff[d1_], m.noff[d2_])):
             jghost[j, 2 * c] = Q[node]
             jghost[j, 2 * c + 1] = A[node]
+    jghost[:, 6:] = jghost[:, :6]
     la_v = net.la_outlets.astype(np.int64)
     q_nd = q_in / SCALES.flow
     p_la_nd = p_la * DYN_PER_MMHG / SCALES.pressure
@@ -409,13 +410,17 @@ def simulate(
     mpa_col = net.inflow  # proximal block comes first in rec_nodes
     tol_j, tol_m = 1e-12, 1e-12
 
+    period_times: list[float] = []
+
     def run_period(n0: int) -> None:
+        tp = time.perf_counter()
         kernels.run_steps(
             n0, nt, A, Q, An, Qn, Ah, Qh, R2h, S2h, m.noff, m.hoff, m.N, m.A0v, m.A0sv,
             m.frv, m.thv, k, fr2, fric, ff, gf, p_scale, net.inflow, q_nd, la_v, p_la_nd,
             la_consistent, la_average, jp, jd1, jd2, jghost, ta, tv, y, H2, ghosts,
             memory_from, B, G, Xc, Cold, bitrev, tw, tol_j, tol_m, rec_every, rec,
             m.rec_nodes, err)
+        period_times.append(time.perf_counter() - tp)
         if err[0] != kernels.ERR_NONE:
             t_fail = err[2] * k * SCALES.time
             raise SimulationError(
@@ -482,6 +487,7 @@ def simulate(
         run_period(periods * nt)
         periods += 1
     timings["extrapolations"] = extrapolations
+    timings["period_times_s"] = period_times
     timings["time_stepping_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
