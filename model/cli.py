@@ -78,7 +78,7 @@ def _cmd_simulate(args) -> int:
     if args.output:
         _io.write_simulation_csv(result, args.output)
         print(f"wrote {args.output}")
-    if getattr(args, "output_dir", None):
+    if args.output_dir:
         _io.write_output_dir(result, args.output_dir)
         print(f"wrote {args.output_dir}")
     print(result.summary())

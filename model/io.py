@@ -283,5 +283,5 @@ def write_output_dir(solution, directory) -> None:
 
     ds = solution.to_xarray()
     tmp = directory / "solution.nc.tmp"
-    ds.to_netcdf(tmp, engine="h5netcdf")
+    ds.to_netcdf(tmp, engine="netcdf4")
     tmp.replace(directory / "solution.nc")

@@ -157,7 +157,7 @@ class Solution:
                 "sse_history_mmhg2": list(self.sse_history),
                 "wall_time_s": self.wall_time_s,
                 **{f"param_{k}": v for k, v in self.params.as_dict().items()},
-                **{f"setting_{k}": (str(v) if isinstance(v, str) else v)
+                **{f"setting_{k}": (int(v) if isinstance(v, bool) else v)
                    for k, v in self.settings.as_dict().items()},
             },
         )

@@ -21,6 +21,19 @@ grand_admittance    ``Y(omega)`` of a whole tree, physical units
 node_admittances    ``Y(omega)`` of every node and its segments (for the distal march)
 impulse_response    the four nondimensional impulse responses the 1D solver convolves with
 
+Notes
+-----
+Numerics and speed. A tree of ~200 nodes is evaluated at 4097 harmonics in ~30 ms. The
+kernel runs over blocks of 64 harmonics and, inside a block, node by node (children first)
+with the harmonics innermost, so that LLVM vectorises the loops: the hot code is
+branch-free, calls no library function but sqrt (sin/cos and exp are short polynomials
+after range reduction, accurate to ~1 ulp) and uses no complex division. The segment
+admittance is formed from ``E = exp(2 i kappa)`` on the half plane where ``|E| <= 1``,
+which cannot overflow for large ``|Im kappa|`` and does not cancel for small ``kappa``;
+``det Y_seg = g^2`` exactly. The exact Womersley factor (``womersley='bessel'``) comes
+from Chebyshev pieces fitted, once per process, to its power series (w < 22) and Hankel
+expansion (w >= 22); both and the pieces agree with scipy's Bessel functions to ~2e-14.
+
 References
 ----------
 .. [1] M. S. Olufsen, "Structured tree outflow condition for blood flow in larger systemic
@@ -50,6 +63,9 @@ from .units import PERIOD_S, SCALES, Blood
 #: Largest number of distinct (n, m) nodes a tree may have before it is refused. Within the
 #: prior a tree has 10^2 - 10^3 nodes; 10^6 nodes would take minutes per evaluation.
 MAX_TREE_NODES: int = 1_000_000
+
+#: Largest nodes x harmonics stored by :func:`node_admittances` (7 complex values each).
+MAX_STORED_VALUES: int = 20_000_000
 
 #: Diameter offset of the Pries law (below it the law diverges). [um]
 PRIES_DIAMETER_OFFSET_UM: float = 1.1
@@ -239,7 +255,7 @@ def _phi_exact(w):
     """Exact Womersley factor sqrt(1 - 2 J1(z)/(z J0(z))), z = i^{3/2} w (slow, ~1e-14)."""
     if w <= 0.0:
         return 0j
-    if w < 22.0:
+    if w < 22.0:  # BESSEL_SWITCH_W
         return _phi_series(w)
     return _phi_asymptotic(w)
 
@@ -252,7 +268,8 @@ def _phi_exact_array(w, out):
 
 #: Chebyshev pieces of the exact factor: psi(w) = phi(w)/w (analytic at w = 0) on the unit
 #: intervals [k, k + 1), k < BESSEL_TABLE_W, and phi itself as a function of
-#: s = BESSEL_TABLE_W/w in (0, 1] above. Degree 20 reaches ~1e-15 on every piece.
+#: s = BESSEL_TABLE_W/w in (0, 1] above. Degree 20 reaches ~1e-14 on every piece; the
+#: kernel's Clenshaw loop has this degree written in (see _phi_run).
 BESSEL_TABLE_W: int = 25
 BESSEL_TABLE_DEGREE: int = 20
 
@@ -277,98 +294,94 @@ def _bessel_table() -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(coef.real), np.ascontiguousarray(coef.imag)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _csqrt(x, y):
     # Principal square root of x + i y, branch-free (selects only).
     m = math.sqrt(x * x + y * y)
     u = math.sqrt(0.5 * (m + abs(x)))
-    v = 0.5 * y / u
+    v = 0.5 * y / u if u > 0.0 else 0.0
     re = u if x >= 0.0 else abs(v)
     im = v if x >= 0.0 else math.copysign(u, y)
     return re, im
 
 
 @njit(cache=True, error_model="numpy")
-def _phi_region(w, method):
-    """Piece of the Womersley approximation that covers w (w > 0)."""
+def _phi_region(w, method, top):
+    """Piece of the Womersley approximation that covers w > 0.
+
+    approx: 0 (w <= 2), 1 (2 < w <= 3), 2 (w > 3). bessel: the Chebyshev piece, floor(w)
+    below ``top`` (= BESSEL_TABLE_W) and ``top`` above.
+    """
     if method == 0:
         if w <= 2.0:
             return 0
         if w <= 3.0:
             return 1
         return 2
-    if w < 25.0:  # BESSEL_TABLE_W
+    if w < top:
         return int(w)
-    return 25
+    return top
 
 
 @njit(cache=True, error_model="numpy")
-def _phi_run(w, start, stop, method, region, tab_re, tab_im, out_re, out_im, b1r, b1i, b2r,
-             b2i, xs):
+def _phi_run(w, start, stop, method, region, tab_re, tab_im, out_re, out_im):
     """phi(w[j]) for start <= j < stop, all in one region (see _phi_region)."""
     if method == 0:
         # Reference approximations (SPEC 4.5): phi_S = sqrt(i w^2/8 + w^4/48) and
         # phi_L = sqrt(1 - (2/(sqrt(i) w)) (1 + 1/(2 w))), blended for 2 < w <= 3.
         h = math.sqrt(0.5)
-        for j in range(start, stop):
-            x = w[j]
-            w2 = x * x
-            sr, si = _csqrt(w2 * w2 / 48.0, w2 / 8.0)
-            t = (2.0 / x) * (1.0 + 1.0 / (2.0 * x))
-            lr, li = _csqrt(1.0 - t * h, t * h)
-            if region == 0:
-                out_re[j] = sr
-                out_im[j] = si
-            elif region == 2:
-                out_re[j] = lr
-                out_im[j] = li
-            else:
+        if region == 0:
+            for j in range(start, stop):
+                w2 = w[j] * w[j]
+                out_re[j], out_im[j] = _csqrt(w2 * w2 / 48.0, w2 / 8.0)
+        elif region == 2:
+            for j in range(start, stop):
+                t = (2.0 / w[j]) * (1.0 + 1.0 / (2.0 * w[j]))
+                out_re[j], out_im[j] = _csqrt(1.0 - t * h, t * h)
+        else:
+            for j in range(start, stop):
+                x = w[j]
+                w2 = x * x
+                sr, si = _csqrt(w2 * w2 / 48.0, w2 / 8.0)
+                t = (2.0 / x) * (1.0 + 1.0 / (2.0 * x))
+                lr, li = _csqrt(1.0 - t * h, t * h)
                 out_re[j] = (3.0 - x) * sr + (x - 2.0) * lr
                 out_im[j] = (3.0 - x) * si + (x - 2.0) * li
         return
-    # Exact factor from the Chebyshev pieces, by Clenshaw's recurrence.
+    # Exact factor from the Chebyshev pieces, by Clenshaw's recurrence. The degree is a
+    # literal (BESSEL_TABLE_DEGREE) so that LLVM unrolls it and vectorises over j.
     last = region == tab_re.shape[0] - 1
+    top = tab_re.shape[0] - 1.0
     for j in range(start, stop):
-        if last:
-            xs[j] = 2.0 * (tab_re.shape[0] - 1) / w[j] - 1.0
-        else:
-            xs[j] = 2.0 * (w[j] - region) - 1.0
-        b1r[j] = 0.0
-        b1i[j] = 0.0
-        b2r[j] = 0.0
-        b2i[j] = 0.0
-    for n in range(tab_re.shape[1] - 1, 0, -1):
-        cr = tab_re[region, n]
-        ci = tab_im[region, n]
-        for j in range(start, stop):
-            x2 = 2.0 * xs[j]
-            tr = cr + x2 * b1r[j] - b2r[j]
-            ti = ci + x2 * b1i[j] - b2i[j]
-            b2r[j] = b1r[j]
-            b2i[j] = b1i[j]
-            b1r[j] = tr
-            b1i[j] = ti
-    cr = tab_re[region, 0]
-    ci = tab_im[region, 0]
-    for j in range(start, stop):
-        fr = cr + xs[j] * b1r[j] - b2r[j]
-        fi = ci + xs[j] * b1i[j] - b2i[j]
+        x = 2.0 * top / w[j] - 1.0 if last else 2.0 * (w[j] - region) - 1.0
+        x2 = 2.0 * x
+        b1r = 0.0
+        b1i = 0.0
+        b2r = 0.0
+        b2i = 0.0
+        for n in range(20, 0, -1):
+            tr = tab_re[region, n] + x2 * b1r - b2r
+            ti = tab_im[region, n] + x2 * b1i - b2i
+            b2r = b1r
+            b2i = b1i
+            b1r = tr
+            b1i = ti
         scale = 1.0 if last else w[j]
-        out_re[j] = scale * fr
-        out_im[j] = scale * fi
+        out_re[j] = scale * (tab_re[region, 0] + x * b1r - b2r)
+        out_im[j] = scale * (tab_im[region, 0] + x * b1i - b2i)
 
 
 @njit(cache=True, error_model="numpy")
-def _phi_block(w, n, method, tab_re, tab_im, out_re, out_im, b1r, b1i, b2r, b2i, xs):
+def _phi_block(w, n, method, tab_re, tab_im, out_re, out_im):
     """phi(w[j]) for j < n, run by run of equal region."""
     start = 0
     while start < n:
-        region = _phi_region(w[start], method)
+        top = tab_re.shape[0] - 1
+        region = _phi_region(w[start], method, top)
         stop = start + 1
-        while stop < n and _phi_region(w[stop], method) == region:
+        while stop < n and _phi_region(w[stop], method, top) == region:
             stop += 1
-        _phi_run(w, start, stop, method, region, tab_re, tab_im, out_re, out_im, b1r, b1i,
-                 b2r, b2i, xs)
+        _phi_run(w, start, stop, method, region, tab_re, tab_im, out_re, out_im)
         start = stop
 
 
@@ -389,9 +402,7 @@ def _phi_values(w, method, tab_re, tab_im, out):
     n = w.size
     re = np.empty(n)
     im = np.empty(n)
-    work = np.empty((5, n))
-    _phi_block(w, n, method, tab_re, tab_im, re, im, work[0], work[1], work[2], work[3],
-               work[4])
+    _phi_block(w, n, method, tab_re, tab_im, re, im)
     for j in range(n):
         out[j] = complex(re[j], im[j]) if w[j] > 0.0 else 0j
 
@@ -440,7 +451,7 @@ def womersley_factor(w: ArrayLike, method: str = "bessel") -> NDArray[np.complex
 # --------------------------------------------------------------------------------------
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _cos_sin(a):
     """(cos a, sin a) from one range reduction and two Taylor polynomials, branch-free.
 
@@ -466,14 +477,16 @@ def _cos_sin(a):
     return (1.0 - 2.0 * (((q + 1) >> 1) & 1)) * cos_a, (1.0 - 2.0 * ((q >> 1) & 1)) * sin_a
 
 
-@njit(cache=True, error_model="numpy")
-def _exp_neg(b, pow2):
-    """(e^{-b}, e^{-b} - 1) for b >= 0, branch-free; pow2[k] = 2^{-k} (0 past the end).
+@njit(cache=True, error_model="numpy", inline="always")
+def _exp_neg(b):
+    """(e^{-b}, e^{-b} - 1) for b >= 0, branch-free and without table look-ups.
 
     b = k ln 2 + r with |r| <= ln2/2 (two-part ln 2), expm1(-r) by its Taylor polynomial
-    (truncation error r^14/14! < 1e-17), then scaling by the table; for k = 0 the expm1
-    value is returned directly, so it does not cancel for small b.
+    (truncation error r^14/14! < 1e-17) and 2^-k from the bits of k (a table would need
+    gathers, which stop the loops vectorising). For k = 0 the expm1 value is returned
+    directly, so it does not cancel for small b. b is capped at 700 (e^-700 = 1e-304).
     """
+    b = min(b, 700.0)
     k = np.floor(b * 1.4426950408889634 + 0.5)
     r = (b - k * 0.6931471803691238) - k * 1.9082149292705877e-10
     x = -r
@@ -481,13 +494,24 @@ def _exp_neg(b, pow2):
         1.0 / 720.0 + x * (1.0 / 5040.0 + x * (1.0 / 40320.0 + x * (1.0 / 362880.0 + x * (
             1.0 / 3628800.0 + x * (1.0 / 39916800.0 + x * (1.0 / 479001600.0 + x * (
                 1.0 / 6227020800.0)))))))))))))
-    ki = min(np.int64(k), pow2.size - 1)
-    e = (1.0 + p) * pow2[ki]
+    ki = np.int64(k)
+    scale = 1.0
+    scale *= 0.5 if (ki & 1) else 1.0
+    scale *= 0.25 if (ki & 2) else 1.0
+    scale *= 0.0625 if (ki & 4) else 1.0
+    scale *= 0.00390625 if (ki & 8) else 1.0
+    scale *= 1.52587890625e-05 if (ki & 16) else 1.0
+    scale *= 2.3283064365386963e-10 if (ki & 32) else 1.0
+    scale *= 5.421010862427522e-20 if (ki & 64) else 1.0
+    scale *= 2.938735877055719e-39 if (ki & 128) else 1.0
+    scale *= 8.636168555094445e-78 if (ki & 256) else 1.0
+    scale *= 7.458340731200207e-155 if (ki & 512) else 1.0
+    e = (1.0 + p) * scale
     em1 = p if ki == 0 else e - 1.0
     return e, em1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _recip(x, y):
     # 1/(x + i y) without the branches of the general complex division; magnitudes stay
     # far from the overflow/underflow limits for admittances in CGS units.
@@ -495,8 +519,8 @@ def _recip(x, y):
     return x * s, -y * s
 
 
-@njit(cache=True, error_model="numpy")
-def _segment_unit(kr, ki, pow2):
+@njit(cache=True, error_model="numpy", inline="always")
+def _segment_unit(kr, ki):
     """(Y11/g, Y12/g) of a segment as (re, im, re, im): -i cot(kappa) and i csc(kappa).
 
     With E = e^{2 i kappa} on the half plane where |E| <= 1 (reached by conjugation:
@@ -507,7 +531,7 @@ def _segment_unit(kr, ki, pow2):
     flip = ki < 0.0
     b = abs(ki)
     ca, sa = _cos_sin(kr)
-    e, em1 = _exp_neg(b, pow2)
+    e, em1 = _exp_neg(b)
     e2 = e * e
     s2a = 2.0 * sa * ca
     c2a = 1.0 - 2.0 * sa * sa
@@ -524,19 +548,13 @@ def _segment_unit(kr, ki, pow2):
     return sign * cr, ci, sign * sr, si
 
 
-def _pow2_table() -> np.ndarray:
-    return np.ldexp(1.0, -np.arange(1076))
-
-
 @njit(cache=True, error_model="numpy")
-def _segment_kernel(omega, radius, length, mu, stiffness, rho, method, tab_re, tab_im, pow2,
-                    out):
+def _segment_kernel(omega, radius, length, mu, stiffness, rho, method, tab_re, tab_im, out):
     # out[j, i, :] = (Y11, Y12) of segment i at omega[j]; Y22 = Y11, Y21 = Y12.
     nf = omega.size
     w = np.empty(nf)
     phr = np.empty(nf)
     phi = np.empty(nf)
-    work = np.empty((5, nf))
     for i in range(radius.size):
         r = radius[i]
         area = math.pi * r * r
@@ -549,8 +567,9 @@ def _segment_kernel(omega, radius, length, mu, stiffness, rho, method, tab_re, t
             w[j] = wfac * math.sqrt(omega[j])
         for j in range(nf):
             # One call per frequency: omega need not be sorted here.
-            _phi_run(w, j, j + 1, method, _phi_region(max(w[j], 1e-300), method), tab_re,
-                     tab_im, phr, phi, work[0], work[1], work[2], work[3], work[4])
+            _phi_run(w, j, j + 1, method, _phi_region(max(w[j], 1e-300), method,
+                                                       tab_re.shape[0] - 1), tab_re,
+                     tab_im, phr, phi)
         for j in range(nf):
             om = omega[j]
             if om == 0.0:
@@ -559,7 +578,7 @@ def _segment_kernel(omega, radius, length, mu, stiffness, rho, method, tab_re, t
                 continue
             ir, ii = _recip(phr[j], phi[j])
             f = om * length[i] / c0
-            ur, ui, vr, vi = _segment_unit(f * ir, f * ii, pow2)
+            ur, ui, vr, vi = _segment_unit(f * ir, f * ii)
             gr = g0 * phr[j]
             gi = g0 * phi[j]
             out[j, i, 0] = complex(gr * ur - gi * ui, gr * ui + gi * ur)
@@ -619,21 +638,23 @@ def segment_admittance(
     r = np.ascontiguousarray(np.atleast_1d(np.asarray(radius, dtype=float)))
     ln = np.broadcast_to(np.asarray(length, dtype=float), r.shape).copy()
     k = np.broadcast_to(np.asarray(stiffness, dtype=float), r.shape).copy()
-    if mu is None:
-        mu_arr = settings_viscosity(r, settings, blood)
-    else:
-        mu_arr = np.broadcast_to(np.asarray(mu, dtype=float), r.shape).copy()
     if om.ndim != 1 or r.ndim != 1:
         raise ValueError("omega and radius must be scalars or 1-d arrays")
     if np.any(~(om >= 0)) or np.any(~np.isfinite(om)):
         raise ValueError("angular frequencies must be finite and non-negative")
-    for name, arr in (("radius", r), ("length", ln), ("stiffness", k), ("viscosity", mu_arr)):
+    for name, arr in (("radius", r), ("length", ln), ("stiffness", k)):
         if np.any(~(arr > 0)) or np.any(~np.isfinite(arr)):
             raise ParameterError(f"segment {name} must be finite and positive")
+    if mu is None:
+        mu_arr = settings_viscosity(r, settings, blood)
+    else:
+        mu_arr = np.broadcast_to(np.asarray(mu, dtype=float), r.shape).copy()
+        if np.any(~(mu_arr > 0)) or np.any(~np.isfinite(mu_arr)):
+            raise ParameterError("segment viscosity must be finite and positive")
     buf = np.empty((om.size, r.size, 2), dtype=complex)
     tab_re, tab_im = _phi_tables(settings.womersley)
     _segment_kernel(om, r, ln, mu_arr, k, blood.rho, _method_code(settings.womersley), tab_re,
-                    tab_im, _pow2_table(), buf)
+                    tab_im, buf)
     out = np.empty((om.size, r.size, 2, 2), dtype=complex)
     out[..., 0, 0] = out[..., 1, 1] = buf[..., 0]
     out[..., 0, 1] = out[..., 1, 0] = buf[..., 1]
@@ -804,8 +825,9 @@ def tree_nodes(root_radius: float, alpha: float, beta: float, r_min: float) -> T
 # Tree assembly kernel (SPEC 4.6)
 # --------------------------------------------------------------------------------------
 
-#: Harmonics per block of the tree kernel (node buffers of 6 x N x block doubles).
-_BLOCK = 64
+#: Harmonics per block of the tree kernel (node buffers of 6 x nodes x block doubles, which
+#: stay in the L2 cache for trees of a few hundred nodes).
+TREE_BLOCK: int = 64
 
 
 @njit(cache=True, error_model="numpy")
@@ -857,7 +879,7 @@ def _tree_dc(radius, len_a, len_v, mu, child_a, child_b, keep_all, out_node, out
 
 @njit(cache=True, error_model="numpy")
 def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, rho, method,
-                 tab_re, tab_im, pow2, keep_all, out_node, out_seg):
+                 tab_re, tab_im, block, keep_all, out_node, out_seg):
     """Admittances of all nodes (dimensional), children before parents.
 
     ``out_node[i, j] = (Y11, Y12, Y22)`` of node i (only i = 0, the root, unless keep_all);
@@ -883,7 +905,7 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
         fa[i] = len_a[i] / c0
         fv[i] = len_v[i] / c0
         wfac[i] = radius[i] * math.sqrt(rho / mu[i])
-    nb = _BLOCK
+    nb = block
     # Node buffers (real/imaginary parts of Y11, Y12, Y22) for one block of harmonics.
     b11r = np.empty((nn, nb))
     b11i = np.empty((nn, nb))
@@ -896,7 +918,6 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
     w = np.empty(nb)
     phr = np.empty(nb)
     phi = np.empty(nb)
-    work = np.empty((5, nb))
     for j0 in range(first, nf, nb):
         n = min(nb, nf - j0)
         for jj in range(n):
@@ -906,8 +927,7 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
             wf = wfac[i]
             for jj in range(n):
                 w[jj] = wf * sq[jj]
-            _phi_block(w, n, method, tab_re, tab_im, phr, phi, work[0], work[1], work[2],
-                       work[3], work[4])
+            _phi_block(w, n, method, tab_re, tab_im, phr, phi)
             g0i = g0[i]
             fai = fa[i]
             fvi = fv[i]
@@ -923,14 +943,14 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
                 di = 2.0 * gr * gi
                 # Arterial segment.
                 f = om[jj] * fai
-                ur, ui, vr, vi = _segment_unit(f * ir, f * ii, pow2)
+                ur, ui, vr, vi = _segment_unit(f * ir, f * ii)
                 a11r = gr * ur - gi * ui
                 a11i = gr * ui + gi * ur
                 a12r = gr * vr - gi * vi
                 a12i = gr * vi + gi * vr
                 # Venous segment.
                 f = om[jj] * fvi
-                ur, ui, vr, vi = _segment_unit(f * ir, f * ii, pow2)
+                ur, ui, vr, vi = _segment_unit(f * ir, f * ii)
                 v11r = gr * ur - gi * ui
                 v11i = gr * ui + gi * ur
                 v12r = gr * vr - gi * vi
@@ -994,7 +1014,7 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
                     out_node[i, j0 + jj, 0] = complex(b11r[i, jj], b11i[i, jj])
                     out_node[i, j0 + jj, 1] = complex(b12r[i, jj], b12i[i, jj])
                     out_node[i, j0 + jj, 2] = complex(b22r[i, jj], b22i[i, jj])
-                _segments_into(om, n, phr, phi, g0i, fai, fvi, pow2, out_seg, i, j0)
+                _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg, i, j0)
         if not keep_all:
             for jj in range(n):
                 out_node[0, j0 + jj, 0] = complex(b11r[0, jj], b11i[0, jj])
@@ -1003,17 +1023,17 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
 
 
 @njit(cache=True, error_model="numpy")
-def _segments_into(om, n, phr, phi, g0i, fai, fvi, pow2, out_seg, i, j0):
+def _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg, i, j0):
     # Recompute the node's segment admittances for the distal march (keep_all only).
     for jj in range(n):
         g = g0i * complex(phr[jj], phi[jj])
         ir, ii = _recip(phr[jj], phi[jj])
         f = om[jj] * fai
-        ur, ui, vr, vi = _segment_unit(f * ir, f * ii, pow2)
+        ur, ui, vr, vi = _segment_unit(f * ir, f * ii)
         out_seg[i, j0 + jj, 0] = g * complex(ur, ui)
         out_seg[i, j0 + jj, 1] = g * complex(vr, vi)
         f = om[jj] * fvi
-        ur, ui, vr, vi = _segment_unit(f * ir, f * ii, pow2)
+        ur, ui, vr, vi = _segment_unit(f * ir, f * ii)
         out_seg[i, j0 + jj, 2] = g * complex(ur, ui)
         out_seg[i, j0 + jj, 3] = g * complex(vr, vi)
 
@@ -1068,12 +1088,16 @@ def _evaluate(root_radius, params, settings, omega, stiffness, keep_all, blood):
     nodes = tree_nodes(float(root_radius), params.alpha, params.beta, params.r_min)
     mu = settings_viscosity(nodes.radius, settings, blood)
     nn, nf = nodes.count, omega.size
+    if keep_all and nn * nf > MAX_STORED_VALUES:
+        raise ParameterError(
+            f"a tree of {nn} nodes at {nf} harmonics is too large to store node by node; "
+            f"check alpha = {params.alpha:g}, beta = {params.beta:g}, r_min = {params.r_min:g}")
     out_node = np.empty((nn if keep_all else 1, nf, 3), dtype=complex)
     out_seg = np.empty((nn if keep_all else 0, nf, 4), dtype=complex)
     tab_re, tab_im = _phi_tables(settings.womersley)
     _tree_kernel(omega, nodes.radius, params.lrr_A * nodes.radius, params.lrr_V * nodes.radius,
                  mu, k, nodes.child_alpha, nodes.child_beta, blood.rho,
-                 _method_code(settings.womersley), tab_re, tab_im, _pow2_table(), keep_all,
+                 _method_code(settings.womersley), tab_re, tab_im, TREE_BLOCK, keep_all,
                  out_node, out_seg)
     if not np.all(np.isfinite(out_node)):
         raise FloatingPointError(

@@ -1,0 +1,346 @@
+"""Pressures and flows inside the structured trees along the alpha and beta pathways (SPEC 6).
+
+Given one period of the pressure at the distal end of a terminal artery and of its paired
+vein, the pressures and flows of every node on the two extreme pathways of the tree (the
+alpha pathway, nodes ``(j, 0)``, and the beta pathway, nodes ``(0, j)``) follow from the
+node and segment admittances of :mod:`model.structured_tree`, harmonic by harmonic:
+
+1. at node nu, ``Q_A = Y11 P_A + Y12 P_V`` and ``Q_V = Y21 P_A + Y22 P_V`` from the node's
+   grand admittance (flows into the subtree at its arterial and venous ports);
+2. the pressure at the distal end of its arterial segment (inlet of both children) is
+   ``(Q_A - YA11 P_A)/YA12``, and at the capillary-side end of its venous segment (outlet of
+   both children) ``(Q_V - YV22 P_V)/YV21``;
+3. move to the next node of the pathway with these two pressures.
+
+From the time series follow the per-node quantities of interest of the paper's micro
+analysis: mean pressure and flow, cyclic stretch and mean wall shear stress, and their
+50-point profiles from the arterial root through the capillaries to the venous root.
+
+References
+----------
+.. [1] M. J. Colebank, N. C. Chesler, "Efficient uncertainty quantification in a multiscale
+   model of pulmonary arterial and venous hemodynamics", Biomech. Model. Mechanobiol.
+   (2024). doi:10.1007/s10237-024-01875-x
+.. [2] M. S. Olufsen, "Structured tree outflow condition for blood flow in larger systemic
+   arteries", Am. J. Physiol. 276 (1999) H257-H268. doi:10.1152/ajpheart.1999.276.1.H257
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .params import ModelParameters, ParameterError
+from .settings import Settings, resolve
+from .structured_tree import DEFAULT_BLOOD, node_admittances, settings_viscosity
+from .units import DYN_PER_MMHG, Blood
+
+#: Points of the normalised pathway profiles (SPEC 6.5).
+PROFILE_POINTS: int = 50
+
+QUANTITIES = ("pressure", "flow", "cs", "wss")
+
+
+def micro_stiffness(params: ModelParameters, settings: Settings) -> float:
+    """Wall stiffness of the distal trees in post-processing (Q19). [dyn/cm^2]
+
+    ``settings.micro_tree_K == 'K_V'`` (reference): the reference's micro driver passes the
+    proximal-vein stiffness K_V for both trees and for the radius law; ``'K_ST'``
+    (corrected): the structured-tree stiffness the 1D model itself uses.
+    """
+    return float(params.K_V if settings.micro_tree_K == "K_V" else params.K_ST)
+
+
+def area_law(settings: Settings) -> str:
+    """Pressure-area law of the cyclic-stretch and WSS radius (SPEC 6.4).
+
+    ``'legacy'`` when ``settings.la_area_law == 'legacy_inverse'`` (reference preset):
+    ``A = A0/(1 - p/((4/3) K))^2``, the law the reference's post-processing script uses
+    (the inverse of ``p = (4/3) K (1 - sqrt(A0/A))``, the same legacy law as Q2).
+    ``'linear'`` otherwise (corrected preset): the 1D solver's own law
+    ``p = (4/3) K (sqrt(A/A0) - 1)``, i.e. ``A = A0 (1 + p/((4/3) K))^2``. The switch is
+    shared with Q2 because both quirks are the same inverted p-A law.
+    """
+    return "legacy" if settings.la_area_law == "legacy_inverse" else "linear"
+
+
+def normalised_profile(values: ArrayLike, n_points: int = PROFILE_POINTS) -> NDArray:
+    """Resample per-node values on ``n_points`` equally spaced points of ``xi = j/J``.
+
+    Parameters
+    ----------
+    values : array_like, (J + 1,)
+        One value per pathway node, root first (J >= 1).
+    n_points : int
+        Points of the profile.
+
+    Returns
+    -------
+    ndarray, (n_points,)
+        Linear interpolation of ``values`` against the normalised node index.
+
+    Examples
+    --------
+    >>> normalised_profile([0.0, 1.0, 4.0], 5).tolist()
+    [0.0, 0.5, 1.0, 2.5, 4.0]
+    """
+    v = np.asarray(values, dtype=float)
+    if v.ndim != 1 or v.size < 2:
+        raise ValueError("a profile needs at least two nodes")
+    return np.interp(np.linspace(0.0, 1.0, n_points), np.linspace(0.0, 1.0, v.size), v)
+
+
+@dataclass(frozen=True, slots=True)
+class Pathway:
+    """Time series and per-node quantities along one pathway, root first.
+
+    Attributes
+    ----------
+    name : {'alpha', 'beta'}
+    n, m : ndarray of int, (J + 1,)
+        Powers of alpha and beta of the nodes; the last node is the first below r_min.
+    radius : ndarray, (J + 1,)
+        Reference radius of the node's arterial and venous segments. [cm]
+    p_art_mmhg, p_ven_mmhg : ndarray, (J + 1, N)
+        Pressure at the inlet of the node's arterial segment and at the outlet of its venous
+        segment. [mmHg]
+    q_art, q_ven : ndarray, (J + 1, N)
+        Flow into the node's subtree at its arterial inlet and at its venous port (so
+        ``q_ven`` is negative for flow towards the heart). [mL/s]
+    mean_p_art_mmhg, mean_p_ven_mmhg : ndarray, (J + 1,)
+        Time means of the pressures. [mmHg]
+    mean_q_art, mean_q_ven : ndarray, (J + 1,)
+        Time means of ``q_art`` and of the physiological venous flow ``-q_ven``. [mL/s]
+    cs_art_pct, cs_ven_pct : ndarray, (J + 1,)
+        Cyclic stretch ``100 (max r - min r)/min r``. [%]
+    wss_art, wss_ven : ndarray, (J + 1,)
+        Mean wall shear stress ``4 mu(r0) Qbar/(pi rbar^3)``. [dyn/cm^2]
+    """
+
+    name: str
+    n: np.ndarray
+    m: np.ndarray
+    radius: np.ndarray
+    p_art_mmhg: np.ndarray
+    p_ven_mmhg: np.ndarray
+    q_art: np.ndarray
+    q_ven: np.ndarray
+    mean_p_art_mmhg: np.ndarray
+    mean_p_ven_mmhg: np.ndarray
+    mean_q_art: np.ndarray
+    mean_q_ven: np.ndarray
+    cs_art_pct: np.ndarray
+    cs_ven_pct: np.ndarray
+    wss_art: np.ndarray
+    wss_ven: np.ndarray
+
+    @property
+    def n_nodes(self) -> int:
+        return int(self.n.size)
+
+    def node_values(self, quantity: str) -> tuple[np.ndarray, np.ndarray]:
+        """(arterial, venous) per-node values of 'pressure', 'flow', 'cs' or 'wss'."""
+        table = {
+            "pressure": (self.mean_p_art_mmhg, self.mean_p_ven_mmhg),
+            "flow": (self.mean_q_art, self.mean_q_ven),
+            "cs": (self.cs_art_pct, self.cs_ven_pct),
+            "wss": (self.wss_art, self.wss_ven),
+        }
+        if quantity not in table:
+            raise ValueError(f"quantity {quantity!r} must be one of {', '.join(QUANTITIES)}")
+        return table[quantity]
+
+    def profile(self, quantity: str, n_points: int = PROFILE_POINTS) -> np.ndarray:
+        """Normalised profile root -> capillaries -> venous root (SPEC 6.5).
+
+        Parameters
+        ----------
+        quantity : {'pressure', 'flow', 'cs', 'wss'}
+        n_points : int
+            Points per side.
+
+        Returns
+        -------
+        ndarray, (2 n_points,)
+            The arterial profile (index 0 = arterial root) followed by the reversed venous
+            profile (last index = venous root). [mmHg, mL/s, %, dyn/cm^2]
+        """
+        art, ven = self.node_values(quantity)
+        return np.concatenate([normalised_profile(art, n_points),
+                               normalised_profile(ven, n_points)[::-1]])
+
+
+@dataclass(frozen=True, slots=True)
+class DistalResult:
+    """Both pathways of one tree.
+
+    Attributes
+    ----------
+    alpha, beta : Pathway
+    omega_rad_s : ndarray, (N/2 + 1,)
+        Angular frequencies at which the tree was evaluated (Q1). [rad/s]
+    stiffness : float
+        Wall stiffness of the trees and of the radius law (Q19). [dyn/cm^2]
+    area_law : {'legacy', 'linear'}
+        Pressure-area law of the radius (see :func:`area_law`).
+    """
+
+    alpha: Pathway
+    beta: Pathway
+    omega_rad_s: np.ndarray
+    stiffness: float
+    area_law: str
+
+    def table_rows(self, tree: str) -> list[tuple]:
+        """Rows ``(tree, side, pathway, node, radius_cm, mean_pressure_mmHg,
+        mean_flow_ml_s, wss_dyn_cm2, cs_percent)`` of ``distal.csv``; node 0 is the root."""
+        rows = []
+        for side in ("arterial", "venous"):
+            for pw in (self.alpha, self.beta):
+                art = side == "arterial"
+                p = pw.mean_p_art_mmhg if art else pw.mean_p_ven_mmhg
+                q = pw.mean_q_art if art else pw.mean_q_ven
+                w = pw.wss_art if art else pw.wss_ven
+                c = pw.cs_art_pct if art else pw.cs_ven_pct
+                for j in range(pw.n_nodes):
+                    rows.append((tree, side, pw.name, j, float(pw.radius[j]), float(p[j]),
+                                 float(q[j]), float(w[j]), float(c[j])))
+        return rows
+
+    def pathway(self, name: str) -> Pathway:
+        if name not in ("alpha", "beta"):
+            raise ValueError(f"pathway {name!r} must be 'alpha' or 'beta'")
+        return self.alpha if name == "alpha" else self.beta
+
+
+def _series(p: ArrayLike, name: str) -> np.ndarray:
+    arr = np.asarray(p, dtype=float)
+    if arr.ndim != 1 or arr.size < 4 or arr.size % 2:
+        raise ValueError(f"{name} must be a 1-d series of an even number (>= 4) of samples "
+                         "over one period")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains non-finite values")
+    return arr
+
+
+def _radius_series(p_dyn: np.ndarray, r0: np.ndarray, k43: float, law: str) -> np.ndarray:
+    ratio = p_dyn / k43
+    if law == "legacy":
+        if np.any(ratio >= 1.0):
+            raise ValueError("pressure reaches (4/3) K: the legacy area law is singular")
+        scale = 1.0 / (1.0 - ratio)
+    else:
+        scale = 1.0 + ratio
+    # A = A0 scale^2 and r = sqrt(A/pi) = r0 |scale|.
+    return r0[:, None] * np.abs(scale)
+
+
+def march_pathways(
+    p_art_mmhg: ArrayLike,
+    p_ven_mmhg: ArrayLike,
+    root_radius: float,
+    params: ModelParameters,
+    settings: Settings | str | None = None,
+    *,
+    blood: Blood = DEFAULT_BLOOD,
+) -> DistalResult:
+    """Pressures, flows, cyclic stretch and WSS along the alpha and beta pathways.
+
+    Parameters
+    ----------
+    p_art_mmhg : array_like, (N,)
+        One period of the pressure at the distal end of the terminal artery, equally spaced
+        (N = 512 in the reference), N even. [mmHg]
+    p_ven_mmhg : array_like, (N,)
+        The paired vein's distal pressure at the same times. [mmHg]
+    root_radius : float
+        Radius of the terminal artery (root of both trees, Q20). [cm]
+    params : ModelParameters
+        Tree parameters; the stiffness is chosen by ``settings.micro_tree_K`` (Q19).
+    settings : Settings, preset name or None
+        Also chooses the tree frequencies (``tree_omega``, Q1: harmonic j at 2 pi j/8.5 or
+        2 pi j/0.85 rad/s), the viscosity law, the Womersley factor and the radius law
+        (:func:`area_law`).
+    blood : Blood
+
+    Returns
+    -------
+    DistalResult
+
+    Raises
+    ------
+    ParameterError
+        For impossible parameters (see :func:`model.structured_tree.grand_admittance`).
+    ValueError
+        For malformed pressure series.
+
+    Notes
+    -----
+    Transforms: :math:`\\hat P_j = \\frac1N \\sum_n p_n e^{-2\\pi i jn/N}` (dyn/cm^2), and
+    back :math:`x_n = N\\,\\mathrm{irfft}(\\hat X)_n`. Admittances are dimensional, so
+    flows come out in mL/s. The cyclic stretch and WSS use the radius
+    :math:`r(t) = r_0 \\sqrt{A(t)/A_0}` of the node's reference radius :math:`r_0`, with
+    :math:`\\bar Q` the trapezoidal mean over the N samples (``trapz(Q)/(N - 1)``) and the
+    viscosity law at :math:`r_0` (SPEC 6.4).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from model import preset, validate
+    >>> t = np.arange(512) / 512
+    >>> res = march_pathways(20 + 5 * np.sin(2 * np.pi * t), np.full(512, 8.0), 0.5,
+    ...                      validate({}), preset("reference"))
+    >>> res.alpha.n_nodes, res.beta.n_nodes
+    (23, 12)
+    """
+    settings = resolve(settings)
+    pa = _series(p_art_mmhg, "p_art_mmhg")
+    pv = _series(p_ven_mmhg, "p_ven_mmhg")
+    if pa.size != pv.size:
+        raise ValueError(f"p_art_mmhg ({pa.size}) and p_ven_mmhg ({pv.size}) differ in length")
+    n = pa.size
+    k = micro_stiffness(params, settings)
+    law = area_law(settings)
+    tree = node_admittances(root_radius, params, settings, stiffness=k, n_samples=n,
+                            blood=blood)
+    pa_hat = np.fft.rfft(pa * DYN_PER_MMHG) / n
+    pv_hat = np.fft.rfft(pv * DYN_PER_MMHG) / n
+    k43 = 4.0 / 3.0 * k
+    out = {}
+    for name in ("alpha", "beta"):
+        idx = tree.nodes.pathway(name)
+        p_a, p_v = pa_hat, pv_hat
+        spectra = np.empty((4, idx.size, pa_hat.size), dtype=complex)
+        for step, i in enumerate(idx):
+            y = tree.node[i]  # (F, 2, 2)
+            q_a = y[:, 0, 0] * p_a + y[:, 0, 1] * p_v
+            q_v = y[:, 1, 0] * p_a + y[:, 1, 1] * p_v
+            spectra[:, step] = p_a, p_v, q_a, q_v
+            ya, yv = tree.arterial[i], tree.venous[i]
+            p_a = (q_a - ya[:, 0, 0] * p_a) / ya[:, 0, 1]
+            p_v = (q_v - yv[:, 1, 1] * p_v) / yv[:, 1, 0]
+        series = n * np.fft.irfft(spectra, n=n, axis=-1)
+        p_art, p_ven = series[0] / DYN_PER_MMHG, series[1] / DYN_PER_MMHG
+        q_art, q_ven = series[2], series[3]
+        r0 = tree.nodes.radius[idx]
+        mu0 = settings_viscosity(r0, settings, blood)
+        cs, wss = [], []
+        for p_mmhg, q in ((p_art, q_art), (p_ven, -q_ven)):
+            r = _radius_series(p_mmhg * DYN_PER_MMHG, r0, k43, law)
+            cs.append(100.0 * (r.max(axis=1) - r.min(axis=1)) / r.min(axis=1))
+            q_mean = np.trapezoid(q, axis=1) / (n - 1)
+            wss.append(4.0 * mu0 * q_mean / (np.pi * r.mean(axis=1) ** 3))
+        out[name] = Pathway(
+            name=name, n=tree.nodes.n[idx].copy(), m=tree.nodes.m[idx].copy(), radius=r0,
+            p_art_mmhg=p_art, p_ven_mmhg=p_ven, q_art=q_art, q_ven=q_ven,
+            mean_p_art_mmhg=p_art.mean(axis=1), mean_p_ven_mmhg=p_ven.mean(axis=1),
+            mean_q_art=q_art.mean(axis=1), mean_q_ven=-q_ven.mean(axis=1),
+            cs_art_pct=cs[0], cs_ven_pct=cs[1], wss_art=wss[0], wss_ven=wss[1])
+    if not all(np.all(np.isfinite(getattr(out[w], f))) for w in out
+               for f in ("p_art_mmhg", "p_ven_mmhg", "q_art", "q_ven")):
+        raise ParameterError(
+            f"non-finite pathway pressures or flows for root radius {root_radius:g} cm and "
+            f"parameters {params.as_dict()}")
+    return DistalResult(out["alpha"], out["beta"], tree.omega, k, law)

@@ -1,0 +1,476 @@
+"""Structured-tree admittance (SPEC 4, 11.2): viscosity, Womersley factor, segments, trees."""
+
+import csv
+import math
+import os
+import subprocess
+import sys
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.special as sp
+
+from model import cli, preset, validate
+from model.params import ParameterError
+from model.structured_tree import (
+    _phi_exact_array,
+    grand_admittance,
+    impulse_response,
+    node_admittances,
+    segment_admittance,
+    tree_frequencies,
+    tree_nodes,
+    viscosity,
+    womersley_factor,
+)
+from model.units import SCALES
+
+DATA = Path(__file__).resolve().parent.parent / "data"
+REF = preset("reference")
+COR = preset("corrected")
+NOMINAL = validate({})
+
+
+def _summary() -> dict[str, dict[str, str]]:
+    with (DATA / "summary.csv").open() as fh:
+        return {row["case"]: row for row in csv.DictReader(fh)}
+
+
+def _case_params(row: dict[str, str]):
+    return validate(dict(K_ST=float(row["K_ST"]), alpha=float(row["alpha_b"]),
+                         beta=float(row["beta_b"]), lrr_A=float(row["lrrA"]),
+                         lrr_V=float(row["lrrV"]), r_min=float(row["rmin"])),
+                    allow_outside_prior=True, min_root_radius=None)
+
+
+def _exact_phi(w):
+    # sqrt(1 - 2 J1/(z J0)) = sqrt(-J2(z)/J0(z)) (J0 + J2 = 2 J1/z), free of the
+    # cancellation of the first form at small w.
+    z = np.asarray(w) * np.exp(0.75j * np.pi)
+    return np.sqrt(-sp.jv(2, z) / sp.jv(0, z))
+
+
+# ------------------------------------------------------------------------------------------
+# Viscosity (SPEC 4.3)
+# ------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("radius, expected", [
+    (0.5, 0.0320119), (0.01, 0.0285980), (0.005, 0.0253026), (0.002, 0.0209727),
+    (0.001, 0.0210774), (0.0005, 0.0353209)])
+@pytest.mark.parametrize("constants", ["float32", "float64"])
+def test_viscosity_sample_values_reference_law(radius, expected, constants):
+    mu = viscosity(radius, exp_coeff=0.17, constants=constants)
+    assert abs(mu - expected) < 6e-8
+
+
+def test_viscosity_by_hand_and_settings():
+    # Pries' law written out for D = 20 um with double constants and Pries' 0.085.
+    d = 20.0
+    eta = 6 * math.exp(-0.085 * d) + 3.2 - 2.44 * math.exp(-0.06 * d**0.645)
+    chi = (d / (d - 1.1)) ** 2
+    assert viscosity(0.001) == pytest.approx(0.032 * (1 + (eta - 1) * chi) * chi / 3.2,
+                                             rel=1e-15)
+    r = np.array([0.3, 0.01, 0.002])
+    # float32 constants shift the law by ~1e-8 relative, not more.
+    d32 = viscosity(r, exp_coeff=0.17, constants="float32")
+    d64 = viscosity(r, exp_coeff=0.17, constants="float64")
+    assert np.all(d32 != d64) and np.max(np.abs(d32 / d64 - 1)) < 1e-7
+    # Large vessels tend to mu0.
+    assert viscosity(10.0) == pytest.approx(0.032, rel=3e-5)
+    with pytest.raises(ValueError, match="1.1 um"):
+        viscosity(0.5e-4)
+
+
+# ------------------------------------------------------------------------------------------
+# Womersley factor (SPEC 4.5, Q8)
+# ------------------------------------------------------------------------------------------
+
+
+def _bessel_grid():
+    return np.concatenate([
+        np.geomspace(1e-4, 1.0, 300), np.linspace(1.0, 60.0, 30001)[1:],
+        [2.0, 3.0, 21.9999999, 22.0, 22.0000001, 24.9999999, 25.0, 25.0000001],
+        np.geomspace(60.0, 300.0, 200)])
+
+
+def test_bessel_factor_matches_scipy():
+    w = _bessel_grid()
+    expected = _exact_phi(w)
+    got = womersley_factor(w, "bessel")
+    rel = np.abs(got - expected) / np.abs(expected)
+    assert rel.max() < 5e-14
+    # The slow series/asymptotic evaluation the table is fitted to, on both sides of the
+    # switch point w = 22.
+    exact = np.empty(w.size, dtype=complex)
+    _phi_exact_array(w, exact)
+    assert (np.abs(exact - expected) / np.abs(expected)).max() < 5e-14
+
+
+def test_bessel_factor_original_form_and_limits():
+    # The defining form sqrt(1 - 2 J1(z)/(z J0(z))) where it does not cancel.
+    w = np.linspace(0.5, 30.0, 500)
+    z = w * np.exp(0.75j * np.pi)
+    expected = np.sqrt(1 - 2 * sp.jv(1, z) / (z * sp.jv(0, z)))
+    np.testing.assert_allclose(womersley_factor(w, "bessel"), expected, rtol=1e-12)
+    small = 1e-3
+    assert womersley_factor(small) == pytest.approx(
+        small * np.exp(0.25j * np.pi) / math.sqrt(8), rel=1e-6)
+    assert womersley_factor(0.0) == 0
+    assert abs(womersley_factor(1e6) - 1) < 2e-6
+
+
+def test_approx_factor_formulas():
+    sqrt_i = np.exp(0.25j * np.pi)
+
+    def phi_s(w):
+        return np.sqrt(1j * w**2 / 8 + w**4 / 48)
+
+    def phi_l(w):
+        return np.sqrt(1 - (2 / (sqrt_i * w)) * (1 + 1 / (2 * w)))
+
+    for w in (0.1, 1.0, 2.0):
+        assert womersley_factor(w, "approx") == pytest.approx(phi_s(w), rel=1e-14)
+    for w in (2.2, 2.5, 3.0):
+        assert womersley_factor(w, "approx") == pytest.approx(
+            (3 - w) * phi_s(w) + (w - 2) * phi_l(w), rel=1e-14)
+    for w in (3.0001, 7.0, 400.0):
+        assert womersley_factor(w, "approx") == pytest.approx(phi_l(w), rel=1e-14)
+    assert womersley_factor(0.0, "approx") == 0
+    with pytest.raises(ValueError, match="womersley"):
+        womersley_factor(1.0, "exact")
+    with pytest.raises(ValueError, match="non-negative"):
+        womersley_factor(-1.0)
+
+
+# ------------------------------------------------------------------------------------------
+# Segments (SPEC 4.4, 4.6)
+# ------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("settings", [REF, COR], ids=["reference", "corrected"])
+def test_segment_zero_frequency_limit_is_poiseuille(settings):
+    r, length, k = np.array([0.2, 0.01, 0.003]), np.array([5.0, 0.26, 0.05]), 2e5
+    y_dc = segment_admittance([0.0], r, length, k, settings=settings)[0]
+    mu = viscosity(r, exp_coeff=settings.viscosity_exp_coeff,
+                   constants=settings.viscosity_constants)
+    g = np.pi * r**4 / (8 * mu * length)
+    np.testing.assert_allclose(y_dc[:, 0, 0], g, rtol=1e-15)
+    np.testing.assert_allclose(y_dc[:, 0, 1], -g, rtol=1e-15)
+    # The oscillatory formula tends to it.
+    y_small = segment_admittance([1e-9], r, length, k, settings=settings)[0]
+    np.testing.assert_allclose(y_small[:, 0, 0], g, rtol=1e-7)
+    np.testing.assert_allclose(y_small[:, 0, 1], -g, rtol=1e-7)
+
+
+def test_segment_formula_and_symmetry():
+    omega = np.array([0.7, 7.0, 300.0, 3000.0])
+    r, length, k, rho = 0.05, 1.3, 3e5, 1.055
+    y = segment_admittance(omega, [r], [length], k, settings=COR)[:, 0]
+    mu = viscosity(r)
+    area = np.pi * r**2
+    c = 1.5 * area / k
+    phi = _exact_phi(r * np.sqrt(omega * rho / mu))
+    g = np.sqrt(c * area / rho) * phi
+    kappa = omega * length / (np.sqrt(area / (c * rho)) * phi)
+    expected11 = 1j * g / np.sin(kappa) * -np.cos(kappa)
+    expected12 = 1j * g / np.sin(kappa)
+    np.testing.assert_allclose(y[:, 0, 0], expected11, rtol=1e-12)
+    np.testing.assert_allclose(y[:, 0, 1], expected12, rtol=1e-12)
+    np.testing.assert_array_equal(y[:, 0, 1], y[:, 1, 0])
+    np.testing.assert_array_equal(y[:, 0, 0], y[:, 1, 1])
+
+
+def test_segment_bad_input():
+    with pytest.raises(ParameterError, match="radius"):
+        segment_admittance([1.0], [-0.1], [1.0], 2e5)
+    with pytest.raises(ParameterError, match="stiffness"):
+        segment_admittance([1.0], [0.1], [1.0], 0.0)
+
+
+# ------------------------------------------------------------------------------------------
+# Tree topology
+# ------------------------------------------------------------------------------------------
+
+
+def test_tree_nodes_spec_case():
+    t = tree_nodes(0.829, 0.83, 0.67, 0.0085)
+    assert (t.count, t.max_n, t.max_m) == (185, 25, 12)
+    # Parents come before children; terminal nodes are exactly those below r_min.
+    idx = np.arange(t.count)
+    interior = ~t.terminal
+    assert np.all(t.child_alpha[interior] > idx[interior])
+    assert np.all(t.child_beta[interior] > idx[interior])
+    np.testing.assert_array_equal(t.terminal, t.radius < 0.0085)
+    assert t.index(0, 0) == 0
+    # Pathways end at the first node below r_min.
+    a = t.pathway("alpha")
+    assert t.n[a].tolist() == list(range(26)) and t.radius[a[-2]] >= 0.0085 > t.radius[a[-1]]
+
+
+@pytest.mark.parametrize("case", ["T0", "T1", "T2"])
+def test_tree_nodes_match_reference_counts(case):
+    row = _summary()[case]
+    t = tree_nodes(float(row["r_root"]), float(row["alpha_b"]), float(row["beta_b"]),
+                   float(row["rmin"]))
+    assert t.count == int(row["count_DC_vessels"])
+    assert int(t.terminal.sum()) == int(row["endbranch_DC"])
+    assert (t.max_n, t.max_m) == (int(row["alphamax"]), int(row["betamax"]))
+
+
+# ------------------------------------------------------------------------------------------
+# Grand admittance and impulse response
+# ------------------------------------------------------------------------------------------
+
+
+def _poiseuille_resistance(root_radius, p, settings):
+    """Independent DC resistance of the tree by plain recursion. [dyn s/cm^5]"""
+
+    def mu(r):
+        d = 2e4 * r
+        c = [float(np.float32(x)) if settings.viscosity_constants == "float32" else x
+             for x in (3.2, 2.44, 0.06, 0.645, 1.1)]
+        eta = 6 * math.exp(-settings.viscosity_exp_coeff * d) + c[0] - c[1] * math.exp(
+            -c[2] * d ** c[3])
+        chi = (d / (d - c[4])) ** 2
+        return 0.032 * (1 + (eta - 1) * chi) * chi / c[0]
+
+    @cache
+    def res(n, m):
+        r = root_radius * p.alpha**n * p.beta**m
+        seg = 8 * mu(r) / (math.pi * r**4)
+        own = seg * (p.lrr_A * r) + seg * (p.lrr_V * r)
+        if r < p.r_min:
+            return own
+        return own + 1.0 / (1.0 / res(n + 1, m) + 1.0 / res(n, m + 1))
+
+    return res(0, 0)
+
+
+@pytest.mark.parametrize("settings", [REF, COR], ids=["reference", "corrected"])
+@pytest.mark.parametrize("root_radius", [0.829, 0.293])
+def test_dc_admittance_is_recursive_poiseuille(settings, root_radius):
+    omega, Y = grand_admittance(root_radius, NOMINAL, settings)
+    g = 1.0 / _poiseuille_resistance(root_radius, NOMINAL, settings)
+    assert omega[0] == 0
+    np.testing.assert_allclose(Y[0].real, g * np.array([[1, -1], [-1, 1]]), rtol=1e-12)
+    assert np.all(Y[0].imag == 0)
+
+
+@pytest.mark.parametrize("settings", [REF, COR], ids=["reference", "corrected"])
+def test_grand_admittance_shape_symmetry_and_frequencies(settings):
+    omega, Y = grand_admittance(0.829, NOMINAL, settings)
+    assert omega.shape == (4097,) and Y.shape == (4097, 2, 2)
+    np.testing.assert_array_equal(Y[:, 0, 1], Y[:, 1, 0])
+    assert np.all(np.isfinite(Y))
+    assert not np.allclose(Y[1:, 0, 0], Y[1:, 1, 1])  # lrr_A != lrr_V
+    period = 8.5 if settings.tree_omega == "nondimensional" else 0.85
+    np.testing.assert_allclose(omega, 2 * np.pi * np.arange(4097) / period, rtol=1e-15)
+    # Passive network: the real part of the input admittance is positive.
+    assert np.all(Y[:, 0, 0].real > 0)
+
+
+def test_corrected_preset_evaluates_physical_harmonics():
+    # Q1: the corrected tree at harmonic k equals the tree evaluated at 2 pi k/0.85 rad/s,
+    # i.e. the reference-convention tree at harmonic 10 k.
+    omega_c, y_c = grand_admittance(0.5, NOMINAL, COR)
+    np.testing.assert_allclose(omega_c[1], 2 * np.pi / 0.85)
+    s = COR.replace(tree_omega="nondimensional", steps_per_period=8192 * 10)
+    omega_n, y_n = grand_admittance(0.5, NOMINAL, s)
+    np.testing.assert_allclose(omega_n[10 * np.arange(4097)], omega_c, rtol=1e-14)
+    np.testing.assert_allclose(y_n[10 * np.arange(4097)], y_c, rtol=1e-10, atol=0)
+
+
+def test_stiffness_override_and_n_samples():
+    _, y_default = grand_admittance(0.5, NOMINAL, REF, n_samples=512)
+    _, y_kst = grand_admittance(0.5, NOMINAL, REF, n_samples=512, stiffness=NOMINAL.K_ST)
+    _, y_kv = grand_admittance(0.5, NOMINAL, REF, n_samples=512, stiffness=NOMINAL.K_V)
+    assert y_default.shape == (257, 2, 2)
+    np.testing.assert_array_equal(y_default, y_kst)
+    np.testing.assert_array_equal(y_default[0], y_kv[0])  # DC does not see the wall
+    assert not np.allclose(y_default[1:], y_kv[1:])
+
+
+@pytest.mark.parametrize("settings", [REF, COR], ids=["reference", "corrected"])
+def test_tree_equals_explicit_nodal_solve(settings):
+    # A root whose two children are terminal: 6 segments, 6 nodes. Eliminate the 4 inner
+    # nodes of the nodal admittance matrix and compare with the series/parallel recursion.
+    p = validate(dict(r_min=0.0085), allow_outside_prior=True, min_root_radius=None)
+    root = 0.0086
+    omega, Y = grand_admittance(root, p, settings, n_samples=64)
+    radii = np.array([root, root * p.alpha, root * p.beta])
+    seg_a = segment_admittance(omega, radii, p.lrr_A * radii, p.K_ST, settings=settings)
+    seg_v = segment_admittance(omega, radii, p.lrr_V * radii, p.K_ST, settings=settings)
+    # Nodes: 0 art root, 1 ven root, 2 root art/children junction, 3 children/ven junction,
+    # 4 and 5 the capillary joints of children alpha and beta.
+    edges = [(0, 2, seg_a[:, 0]), (3, 1, seg_v[:, 0]), (2, 4, seg_a[:, 1]),
+             (4, 3, seg_v[:, 1]), (2, 5, seg_a[:, 2]), (5, 3, seg_v[:, 2])]
+    for j in range(omega.size):
+        m = np.zeros((6, 6), dtype=complex)
+        for a, b, ys in edges:
+            idx = [a, b]
+            m[np.ix_(idx, idx)] += ys[j]
+        outer, inner = [0, 1], [2, 3, 4, 5]
+        schur = m[np.ix_(outer, outer)] - m[np.ix_(outer, inner)] @ np.linalg.solve(
+            m[np.ix_(inner, inner)], m[np.ix_(inner, outer)])
+        np.testing.assert_allclose(Y[j], schur, rtol=1e-10)
+
+
+def test_spec_11_2_values():
+    # The SPEC's Y table comes from a double-precision evaluation of section 4; its y table
+    # from the reference code (float32 viscosity constants).
+    s64 = REF.replace(viscosity_constants="float64")
+    _, Y = grand_admittance(0.829, NOMINAL, s64)
+    y = Y / SCALES.admittance
+    table = {0: (0.2326000159, -0.2326000159, 0.2326000159),
+             1: (0.2469328758 + 0.1408175820j, -0.2373180864 + 0.0429870569j,
+                 0.2356204698 + 0.0840281751j),
+             10: (0.4491224563 - 0.3515138910j, 0.0299800388 - 0.2578877778j,
+                  1.3531146392 - 0.2516182832j)}
+    for j, (y11, y12, y22) in table.items():
+        assert abs(y[j, 0, 0] - y11) < 1e-9
+        assert abs(y[j, 0, 1] - y12) < 1e-9
+        assert abs(y[j, 1, 1] - y22) < 1e-9
+    assert abs(y[100, 0, 0] - (0.4897363632 + 0.0016708573j)) < 1e-9
+    assert abs(y[100, 1, 1] - (0.5788793240 + 0.0627446803j)) < 1e-9
+    imp = impulse_response(0.829, NOMINAL, REF)
+    rows = {0: (571.04271493, -0.0097303511, 570.87380594),
+            1: (-2.7109369881, -0.0097643506, -2.5338114248),
+            2: (-1.3399438246, -0.0097991517, -1.5138262409),
+            100: (-0.470636506, -0.0147995326, -0.058844368),
+            8191: (0.4458494611, -0.0096971579, 0.6173944403)}
+    for m, (y11, y12, y22) in rows.items():
+        # to the printed digits (8 to 10 decimals)
+        assert imp[0, m] == pytest.approx(y11, abs=6e-9)
+        assert imp[1, m] == pytest.approx(y12, abs=6e-11)
+        assert imp[2, m] == imp[1, m]
+        assert imp[3, m] == pytest.approx(y22, abs=6e-9)
+
+
+@pytest.mark.parametrize("settings", [REF, COR], ids=["reference", "corrected"])
+def test_impulse_response_sums_to_dc_admittance(settings):
+    y = impulse_response(0.829, NOMINAL, settings)
+    _, Y = grand_admittance(0.829, NOMINAL, settings)
+    k = 8.5 / 8192
+    assert y.shape == (4, 8192)
+    np.testing.assert_allclose(k * y.sum(axis=1), Y[0].ravel().real / SCALES.admittance,
+                               rtol=1e-12)
+
+
+@pytest.mark.reference
+@pytest.mark.parametrize("case", ["T0", "T1"])
+def test_reference_trees_every_harmonic(case):
+    row = _summary()[case]
+    p = _case_params(row)
+    r_root = float(row["r_root"])
+    freq = np.loadtxt(DATA / f"{case}_freq.csv.gz", delimiter=",", skiprows=1)
+    omega, Y = grand_admittance(r_root, p, REF)
+    np.testing.assert_allclose(omega, freq[:, 1], rtol=1e-14, atol=1e-14)
+    ref = (freq[:, 2::2] + 1j * freq[:, 3::2]).reshape(-1, 2, 2)
+    got = Y / SCALES.admittance
+    rel = np.abs(got - ref) / np.abs(ref)
+    assert rel.max() < 1e-10  # the port agrees to ~4e-12; the task asks 1e-6
+    time = np.loadtxt(DATA / f"{case}_time.csv.gz", delimiter=",", skiprows=1)
+    y = impulse_response(r_root, p, REF)
+    scale = np.abs(time[:, 2:]).max(axis=0)
+    err = np.abs(y.T - time[:, 2:]).max(axis=0) / scale
+    assert err.max() < 1e-10
+
+
+@pytest.mark.parametrize("case", ["T0", "T1", "T2"])
+def test_reference_dc_values_from_summary(case):
+    row = _summary()[case]
+    p = _case_params(row)
+    _, Y = grand_admittance(float(row["r_root"]), p, REF, n_samples=16)
+    got = Y[0].real.ravel() / SCALES.admittance
+    expected = [float(row[f"Y{c}_0_re"]) for c in ("11", "12", "21", "22")]
+    np.testing.assert_allclose(got, expected, rtol=1e-10)
+
+
+# ------------------------------------------------------------------------------------------
+# Node admittances (for the distal march)
+# ------------------------------------------------------------------------------------------
+
+
+def test_node_admittances_consistent_with_grand():
+    na = node_admittances(0.514, NOMINAL, REF, n_samples=512)
+    _, Y = grand_admittance(0.514, NOMINAL, REF, n_samples=512)
+    np.testing.assert_array_equal(na.node[0], Y)
+    np.testing.assert_allclose(na.omega, tree_frequencies(REF, 512))
+    radius = na.nodes.radius
+    seg = segment_admittance(na.omega, radius, NOMINAL.lrr_A * radius, NOMINAL.K_ST,
+                             settings=REF)
+    np.testing.assert_allclose(np.moveaxis(na.arterial, 0, 1), seg, rtol=1e-13)
+
+
+# ------------------------------------------------------------------------------------------
+# Validation and the command line
+# ------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("change, name", [
+    (dict(alpha=1.2), "alpha"), (dict(beta=0.0), "beta"), (dict(r_min=-1.0), "r_min"),
+    (dict(lrr_A=-2.0), "lrr_A"), (dict(lrr_V=float("nan")), "lrr_V")])
+def test_bad_parameters_are_refused(change, name):
+    bad = NOMINAL.replace(**change)  # bypasses validate()
+    with pytest.raises(ParameterError, match=name):
+        grand_admittance(0.5, bad, REF)
+
+
+def test_bad_root_radius_stiffness_and_huge_trees():
+    with pytest.raises(ParameterError, match="r_min"):
+        grand_admittance(0.005, NOMINAL, REF)
+    with pytest.raises(ParameterError, match="root radius"):
+        grand_admittance(-1.0, NOMINAL, REF)
+    with pytest.raises(ParameterError, match="stiffness"):
+        grand_admittance(0.5, NOMINAL, REF, stiffness=-3.0)
+    with pytest.raises(ParameterError, match="alpha = 0.999"):
+        grand_admittance(0.5, NOMINAL.replace(alpha=0.999, beta=0.999), REF)
+    with pytest.raises(ParameterError, match="r_min"):
+        grand_admittance(0.5, NOMINAL.replace(r_min=5e-5), REF)
+
+
+def test_cli_tree_writes_columns_and_rows(tmp_path, capsys):
+    out = tmp_path / "tree.csv"
+    rc = cli.main(["tree", "--root-radius", "0.757", "--preset", "reference",
+                   "--output", str(out)])
+    assert rc == 0
+    with out.open() as fh:
+        header = fh.readline().strip().split(",")
+    assert header == ["k", "omega_rad_s", "Y11_re", "Y11_im", "Y12_re", "Y12_im", "Y21_re",
+                      "Y21_im", "Y22_re", "Y22_im"]
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert data.shape == (4097, 10)
+    np.testing.assert_array_equal(data[:, 0], np.arange(4097))
+    ref = np.loadtxt(DATA / "T0_freq.csv.gz", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(data[:, 1], ref[:, 1], rtol=1e-14)
+    np.testing.assert_allclose(data[:, 2:] / SCALES.admittance, ref[:, 2:], rtol=1e-8,
+                               atol=1e-12)
+    rc = cli.main(["tree", "--root-radius", "0.757", "alpha=2", "--output", str(out)])
+    assert rc == 2 and "alpha" in capsys.readouterr().err
+
+
+def test_kernels_without_jit_agree(tmp_path):
+    # JIT parity (STYLE 6.3): the same kernels run as plain Python.
+    code = """if True:
+        import sys
+        import numpy as np
+        from model import preset, validate
+        from model.structured_tree import grand_admittance, womersley_factor
+        p = validate(dict(r_min=0.0085), allow_outside_prior=True, min_root_radius=None)
+        parts = [grand_admittance(0.02, p, preset(n), n_samples=64)[1].ravel()
+                 for n in ("reference", "corrected")]
+        w = np.linspace(0.0, 40.0, 81)
+        parts += [womersley_factor(w, "bessel"), womersley_factor(w, "approx")]
+        np.save(sys.argv[1], np.concatenate(parts))
+    """
+    results = []
+    for flag in ("1", "0"):
+        path = tmp_path / f"jit{flag}.npy"
+        env = {**os.environ, "NUMBA_DISABLE_JIT": flag}
+        subprocess.run([sys.executable, "-W", "error", "-c", code, str(path)], env=env,
+                       check=True)
+        results.append(np.load(path))
+    np.testing.assert_allclose(results[0], results[1], rtol=1e-13, atol=0)
