@@ -86,27 +86,27 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    """The main job until the dashboard exists: a nominal tree summary."""
-    import numpy as np
-
-    from .io import load_network
-    from .settings import preset
+    """The main job until the dashboard exists: a nominal simulation, summarised."""
+    from .solver import simulate
     from .structured_tree import grand_admittance
-    from .units import SCALES
 
-    point = _params.validate({})
-    for name in PRESETS:
-        settings = preset(name)
-        net = load_network(settings.network)
-        print(f"preset {name}: network {net.source}, nominal parameters {point.as_dict()}")
-        for i in net.terminal_arteries:
-            omega, Y = grand_admittance(float(net.radius[i]), point, settings)
-            r_dc = 1.0 / Y[0, 0, 0].real
-            print(f"  tree at {net.names[i]:7s} r = {net.radius[i]:.3f} cm: DC resistance "
-                  f"{r_dc:10.2f} dyn s/cm^5, |Y11| at first harmonic "
-                  f"{abs(Y[1, 0, 0]) / SCALES.admittance:8.4f} (nondim)")
-        del omega
-    np.seterr(all="warn")
+    sol = simulate(preset=args.preset)
+    net = sol.network
+    print(f"nominal simulation, preset {args.preset} (network: {net.source})")
+    print(sol.summary())
+    cs = sol.cyclic_stretch_percent()
+    wss = sol.wall_shear_stress()
+    print(f"{'vessel':8s} {'p sys/dia/mean [mmHg]':>22s} {'mean flow [mL/s]':>17s} "
+          f"{'CS [%]':>7s} {'mean WSS [dyn/cm^2]':>20s}")
+    for v, name in enumerate(net.names):
+        p = sol.pressure_mmhg[:, 1, v]
+        print(f"{name:8s} {p.max():8.1f} {p.min():6.1f} {p.mean():6.1f} "
+              f"{sol.blood_flow_ml_s[:, 1, v].mean():17.2f} {cs[1, v]:7.2f} "
+              f"{wss[:, 1, v].mean():20.2f}")
+    for a in net.terminal_arteries:
+        _, Y = grand_admittance(float(net.radius[a]), sol.params, sol.settings)
+        print(f"structured tree at {net.names[a]:7s} (root radius {net.radius[a]:.3f} cm): "
+              f"resistance {1.0 / Y[0, 0, 0].real:8.1f} dyn s/cm^5")
     return 0
 
 
@@ -132,7 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--output-dir", default=None, help="directory for all output files")
     p.set_defaults(func=_cmd_simulate)
 
-    p = sub.add_parser("demo", help="nominal structured-tree summary (main job for now)")
+    p = sub.add_parser("demo", help="nominal simulation with a summary (main job for now)")
+    p.add_argument("--preset", choices=PRESETS, default=DEFAULT_PRESET)
     p.set_defaults(func=_cmd_demo)
 
     try:

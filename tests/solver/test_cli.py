@@ -48,3 +48,10 @@ def test_simulate_refuses_bad_parameters_before_work(tmp_path, capsys, args, mes
     assert main(["simulate", *args, "--output", str(out)]) == 2
     assert message in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_demo_main_job_summarises_a_nominal_run(capsys):
+    assert main(["demo", "--preset", "reference"]) == 0
+    out = capsys.readouterr().out
+    assert "MPA inlet pressure 38.1/5.4/17.2" in out
+    assert out.count("structured tree at") == 8
