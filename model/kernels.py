@@ -171,10 +171,15 @@ def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
             J[5, 0] = dpp1
             J[5, 4] = -_dp(a12, A0sv[d2], frv[d2]) * hq2
             _solve_dense(J, f, 6, dx)
+            # damped step: halve it until the ghost areas stay positive
+            lam = 1.0
+            while (x[1] + lam * dx[1] <= 0.0 or x[3] + lam * dx[3] <= 0.0
+                   or x[5] + lam * dx[5] <= 0.0) and lam > 1e-6:
+                lam *= 0.5
             dsum = 0.0
             for r in range(6):
-                x[r] += dx[r]
-                dsum += abs(dx[r])
+                x[r] += lam * dx[r]
+                dsum += abs(lam * dx[r])
             if x[1] <= 0.0 or x[3] <= 0.0 or x[5] <= 0.0 or not (dsum < 1e300):
                 return -1
             if dsum > tol:
@@ -259,10 +264,13 @@ def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0s
             J[3, 2] = -y22 * dpvh
             J[3, 3] = 0.5
             _solve_dense(J, f, 4, dx)
+            lam = 1.0
+            while (x[0] + lam * dx[0] <= 0.0 or x[2] + lam * dx[2] <= 0.0) and lam > 1e-6:
+                lam *= 0.5
             dsum = 0.0
             for r in range(4):
-                x[r] += dx[r]
-                dsum += abs(dx[r])
+                x[r] += lam * dx[r]
+                dsum += abs(lam * dx[r])
             if x[0] <= 0.0 or x[2] <= 0.0 or not (dsum < 1e300):
                 return -1
             if dsum > tol:

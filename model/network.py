@@ -95,7 +95,8 @@ class Network:
             N = np.array([int(math.floor(settings.points_per_cm * L)) for L in self.length])
             h = np.full(self.n_vessels, h0)
         else:
-            N = np.array([max(2, int(round(L / h0))) for L in self.length])
+            # floor keeps h >= h0, so the CFL margin is never below the reference grid's
+            N = np.array([max(2, int(math.floor(L / h0 + 1e-9))) for L in self.length])
             h = self.length / N
         return N, h
 

@@ -28,6 +28,9 @@ LOCATIONS = ("proximal", "mid", "distal")
 #: Block length of the partitioned history convolution (a power of two dividing 512).
 CONVOLUTION_BLOCK = 128
 
+#: Largest period-to-period decay ratio used for an extrapolation jump (factor 4).
+MAX_EXTRAPOLATION_RATIO = 0.8
+
 
 class SimulationError(RuntimeError):
     """The solver failed: CFL violation, Newton failure, non-finite state or no periodic
@@ -442,6 +445,8 @@ def simulate(
     prev_snap = [a.copy() for a in state] if settings.period_extrapolation else None
     last_diff: np.ndarray | None = None
     lam_known: float | None = None
+    pre_jump: list[np.ndarray] | None = None
+    mpa_pressure_before = prev
     while True:
         if periods >= settings.max_periods:
             raise SimulationError(
@@ -449,7 +454,20 @@ def simulate(
                 f"(t = {periods * PERIOD_S:.2f} s): sum of squared changes per period "
                 f"{', '.join(f'{s:.3g}' for s in sse)} mmHg^2, tolerance "
                 f"{settings.convergence_tol_mmhg2} mmHg^2")
-        run_period(periods * nt)
+        if prev is None and pre_jump is not None:
+            try:
+                run_period(periods * nt)
+            except SimulationError:
+                # the extrapolated state was not viable: go back and stop extrapolating
+                for arr, old in zip(state, pre_jump):
+                    arr[...] = old
+                prev_snap = None
+                pre_jump = None
+                prev = mpa_pressure_before
+                err[:] = 0
+                continue
+        else:
+            run_period(periods * nt)
         periods += 1
         cur = mpa_pressure()
         if prev is None:  # first period after an extrapolation: nothing to compare with
@@ -471,7 +489,10 @@ def simulate(
             if lam is not None:
                 if 0.0 < lam < 0.95:
                     lam_known = lam
-                    factor = lam / (1.0 - lam)
+                    factor = min(lam, MAX_EXTRAPOLATION_RATIO) / (1.0 - min(
+                        lam, MAX_EXTRAPOLATION_RATIO))
+                    pre_jump = snap
+                    mpa_pressure_before = cur
                     for arr, new, old in zip(state, snap, prev_snap):
                         arr[...] = new + factor * (new - old)
                     if np.all(A > 0.0):

@@ -1,0 +1,140 @@
+"""The ``ensemble`` subcommands of ``python -m model`` (registered by :mod:`model.cli`).
+
+::
+
+    python -m model ensemble run --store DIR --n N [--n-validation M] [--design sobol|lhs|random]
+        [--seed S] [--bounds NAME=LO:HI ...] [--preset P] [--inflow NAME|FILE]
+        [--workers W | --scheduler tcp://HOST:PORT] [--retry-failed]
+    python -m model ensemble status --store DIR [--json]
+
+``run`` checks every input before anything is written (exit 2 on refused input, with a message
+naming the culprit) and exits 0 when every planned sample is done, 1 when some failed or are
+still pending (re-run the same command to resume, add ``--retry-failed`` to re-run failures).
+The LocalCluster is created here, under the ``python -m model`` entry point, which is what
+Dask's process-spawning workers need.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from ..settings import DEFAULT_PRESET, PRESETS
+from .sampling import DESIGNS
+
+__all__ = ["register"]
+
+
+def _seed(text: str) -> int | None:
+    if text.lower() == "none":
+        return None
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed {text!r} must be a non-negative integer or "
+                                         "'none'") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"seed {value} must be non-negative")
+    return value
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .ensemble import resolve_evaluate, run_ensemble
+    from .sampling import parse_bounds
+
+    bounds = parse_bounds(args.bounds or [])
+    evaluate = resolve_evaluate(args.evaluate) if args.evaluate else None
+    try:
+        report = run_ensemble(
+            args.store, args.n, design=args.design, seed=args.seed, bounds=bounds,
+            preset=args.preset, inflow=args.inflow, workers=args.workers,
+            scheduler=args.scheduler, retry_failed=args.retry_failed, evaluate=evaluate,
+            n_validation=args.n_validation, allow_outside_prior=args.allow_outside_prior,
+            include_distal=not args.no_distal, dashboard_address=args.dashboard_address,
+            progress=not args.quiet)
+    except ConnectionError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"interrupted: completed samples are kept in {args.store}; re-run the same "
+              "command to resume", file=sys.stderr)
+        return 130
+    return 0 if report.done == report.planned else 1
+
+
+def _cmd_status(args: argparse.Namespace) -> int:
+    from .ensemble import ensemble_status, store_failures
+    from .store import EnsembleStore
+
+    status = ensemble_status(args.store)
+    if args.json:
+        print(json.dumps(status))
+        return 0
+    spec = EnsembleStore(args.store).read_spec()
+    bounds = ", ".join(f"{k}=[{lo:g}, {hi:g}]" for k, (lo, hi) in spec["bounds"].items())
+    print(f"store      {args.store}")
+    print(f"design     {spec['design']}, seed {spec['seed']}, {spec['n_training']} training + "
+          f"{spec['n_validation']} validation samples")
+    print(f"model      {spec['evaluate']}, preset {spec['preset']}, inflow {spec['inflow']}")
+    print(f"bounds     {bounds}")
+    print(f"samples    {status['done']} done, {status['failed']} failed, "
+          f"{status['pending']} pending of {status['planned']}")
+    failures = store_failures(args.store)
+    for sid, note in list(failures.items())[:10]:
+        print(f"  failed {sid}: {(note.get('error') or '').splitlines()[:1]}")
+    if len(failures) > 10:
+        print(f"  ... and {len(failures) - 10} more in {args.store}/failed/")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``ensemble`` command (``run``, ``status``) to a subparsers object."""
+    p = subparsers.add_parser(
+        "ensemble", help="resumable ensembles of full model solves on Dask",
+        description="Plan a design, store it, and evaluate it on a Dask cluster; re-running "
+                    "the same command resumes.")
+    sub = p.add_subparsers(dest="ensemble_command", required=True)
+
+    r = sub.add_parser("run", help="create or resume an ensemble",
+                       description="Evaluate the missing samples of an ensemble store.")
+    r.add_argument("--store", required=True, metavar="DIR", help="store directory")
+    r.add_argument("--n", type=int, required=True, metavar="N", help="training samples (> 0)")
+    r.add_argument("--n-validation", type=int, default=0, metavar="M",
+                   help="validation samples from an independent random stream (default 0)")
+    r.add_argument("--design", choices=DESIGNS, default=DESIGNS[0],
+                   help="training design (default: %(default)s)")
+    r.add_argument("--seed", type=_seed, default=0, metavar="S",
+                   help="root seed of the design, or 'none' for fresh entropy (default 0)")
+    r.add_argument("--bounds", nargs="+", action="extend", metavar="NAME=LO:HI",
+                   help="sampling bounds of some parameters (others: the Table-2 prior); "
+                        "must lie inside the prior unless --allow-outside-prior")
+    r.add_argument("--allow-outside-prior", action="store_true",
+                   help="accept bounds outside the prior (still physically possible ones)")
+    r.add_argument("--preset", choices=PRESETS, default=DEFAULT_PRESET,
+                   help="numerical settings preset (default: %(default)s)")
+    r.add_argument("--inflow", default="reconstructed",
+                   help="MPA inflow: reconstructed (default), generic or a file path")
+    where = r.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, metavar="W",
+                       help="worker processes of a local cluster (default: the cores)")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="use a running Dask scheduler, e.g. tcp://HOST:8786")
+    r.add_argument("--retry-failed", action="store_true",
+                   help="also re-run the samples recorded as failed")
+    r.add_argument("--no-distal", action="store_true",
+                   help="leave the distal-tree profiles out of the records")
+    r.add_argument("--evaluate", default=None, metavar="MODULE:FUNCTION",
+                   help="evaluate this module-level params -> record function instead of "
+                        "the model (for tests and analytic functions)")
+    r.add_argument("--dashboard-address", default=":8787", metavar="[HOST]:PORT",
+                   help="local cluster dashboard address (default %(default)s; :0 = any "
+                        "free port)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar or messages")
+    r.set_defaults(func=_cmd_run)
+
+    s = sub.add_parser("status", help="counts of done, failed and pending samples")
+    s.add_argument("--store", required=True, metavar="DIR", help="store directory")
+    s.add_argument("--json", action="store_true",
+                   help='one line: {"planned": .., "done": .., "failed": .., "pending": ..}')
+    s.set_defaults(func=_cmd_status)
