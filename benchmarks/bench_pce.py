@@ -6,15 +6,18 @@ The paper's macro study in size: 1900 training samples of the 8 Table-2 inputs, 
 - our ``fit_pce`` plus all first and total indices, for all outputs;
 - the same with chaospy (``fit_regression`` on an orthonormal ``generate_expansion``,
   then ``Sens_m`` and ``Sens_t``) on a few outputs, compared per output. chaospy's
-  Sobol' functions need minutes per call in 8 dimensions at degree 4 (they square the
-  polynomial symbolically), so they run on fewer outputs than the fit;
+  Sobol' functions expand squared polynomials symbolically; in 8 dimensions at degree 4
+  ``Sens_m`` alone took 1670 s for 20 outputs on the 2-core development machine, and
+  ``Sens_m`` + ``Sens_t`` on 2 outputs had not finished after 44 minutes, so they run only
+  when asked (``--chaospy-sobol K``). Without them the fit-only ratio is a lower
+  bound of the fit-plus-indices ratio;
 - this machine's GEMM rate on the fit's product shape and the fraction of that limit
   our fit reaches (the product costs 2 P n m = 37.6 GFLOP, 18.8 G multiply-adds);
 - prediction of all outputs at one point, per 10,000 outputs;
 - peak memory (tracemalloc, numpy allocations) of our fit, and of chaospy's fit.
 
     .venv/bin/python benchmarks/bench_pce.py [--outputs 20000] [--chaospy-fit 200]
-        [--chaospy-sobol 2] [--skip-chaospy]
+        [--chaospy-sobol 0] [--skip-chaospy]
 """
 
 from __future__ import annotations
@@ -80,8 +83,8 @@ def main() -> None:
     ap.add_argument("--degree", type=int, default=4)
     ap.add_argument("--chaospy-fit", type=int, default=200,
                     help="outputs for chaospy.fit_regression")
-    ap.add_argument("--chaospy-sobol", type=int, default=2,
-                    help="outputs for chaospy.Sens_m/Sens_t (minutes each)")
+    ap.add_argument("--chaospy-sobol", type=int, default=0,
+                    help="outputs for chaospy.Sens_m/Sens_t (over a minute per output)")
     ap.add_argument("--skip-chaospy", action="store_true")
     ap.add_argument("--seed", type=int, default=20240601)
     args = ap.parse_args()
@@ -175,10 +178,14 @@ def main() -> None:
             dev = max(np.abs(s_first - first[:, :ms]).max(), np.abs(s_total - total[:, :ms]).max())
             print(f"chaospy: Sens_m + Sens_t on {ms} outputs {t_sobol:.1f} s = "
                   f"{t_sobol / ms:.1f} s per output; max |index difference| {dev:.1e}")
+        else:
+            print("chaospy: Sens_m/Sens_t skipped (--chaospy-sobol K times them on K outputs)")
         per_ours = t_ours / m
         per_fit = t_cfit / mc
         print(f"\nratio per output, fit only: chaospy {per_fit * 1e3:.2f} ms / ours "
               f"{t_fit / m * 1e6:.1f} us = {per_fit / (t_fit / m):.0f}x")
+        print(f"ratio per output, chaospy fit only / our fit + indices: "
+              f"{per_fit / per_ours:.0f}x (a lower bound of the full ratio)")
         if ms > 0:
             per_c = per_fit + t_sobol / ms
             print(f"ratio per output, fit + first + total: chaospy {per_c:.2f} s / ours "

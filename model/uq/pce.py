@@ -397,8 +397,11 @@ class PCE:
 
     def _partials(self) -> PartialVariances:
         if self._partial is None:
-            self._partial = partial_variances(self._coef, self._alpha)
-            self._constant = zero_variance(self._mean, self._partial.variance)
+            partial = partial_variances(self._coef, self._alpha)
+            for arr in (partial.first, partial.total, partial.variance):
+                arr.flags.writeable = False  # cached and handed out: keep it intact
+            self._constant = zero_variance(self._mean, partial.variance)
+            self._partial = partial
         return self._partial
 
     @property

@@ -205,8 +205,13 @@ def sobol_indices(
     return out
 
 
-def _integrate(f: NDArray[np.float64], dx: NDArray[np.float64] | None, cumulative: bool):
-    """Trapezoid rule along the last axis; cumulative gives upper limits 1..n-1."""
+def _integrate(
+    f: NDArray[np.float64], dx: NDArray[np.float64] | None, cumulative: bool
+) -> NDArray[np.float64]:
+    """Twice the trapezoid rule along the last axis (the factor 1/2 cancels in ratios).
+
+    ``cumulative`` gives the integrals up to indices 1..n-1.
+    """
     segments = f[..., 1:] + f[..., :-1]
     if dx is not None:
         segments = segments * dx
