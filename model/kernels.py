@@ -121,6 +121,7 @@ def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
     ib2 = noff[d2]
     ih1 = hoff[d1]
     ih2 = hoff[d2]
+    step_converged = False
     for it in range(NEWTON_MAXIT):
         q1p, a1p, gqp, gap, hqp = _ghost_side(
             x[0], x[1], Q[ib0], A[ib0], Qh[ih0], R2h[ih0], S2h[ih0], A0v[p], A0sv[p],
@@ -145,7 +146,7 @@ def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
         fsum = 0.0
         for r in range(6):
             fsum += abs(f[r])
-        if not fsum <= tol:
+        if not (fsum <= tol or step_converged):
             if it == NEWTON_MAXIT - 1 or not (fsum < 1e300):
                 return -1
             for r in range(6):
@@ -182,18 +183,9 @@ def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
                 dsum += abs(lam * dx[r])
             if x[1] <= 0.0 or x[3] <= 0.0 or x[5] <= 0.0 or not (dsum < 1e300):
                 return -1
-            if dsum > tol:
-                continue
-            # converged on the step size: recompute boundary values at the new iterate
-            q1p, a1p, gqp, gap, hqp = _ghost_side(
-                x[0], x[1], Q[ib0], A[ib0], Qh[ih0], R2h[ih0], S2h[ih0], A0v[p], A0sv[p],
-                frv[p], thv[p], 1.0, kappa, fr2, fric, gf)
-            q11, a11, gq1, ga1, hq1 = _ghost_side(
-                x[2], x[3], Q[ib1], A[ib1], Qh[ih1], R2h[ih1], S2h[ih1], A0v[d1], A0sv[d1],
-                frv[d1], thv[d1], -1.0, kappa, fr2, fric, gf)
-            q12, a12, gq2, ga2, hq2 = _ghost_side(
-                x[4], x[5], Q[ib2], A[ib2], Qh[ih2], R2h[ih2], S2h[ih2], A0v[d2], A0sv[d2],
-                frv[d2], thv[d2], -1.0, kappa, fr2, fric, gf)
+            # converged on the step size: one more pass evaluates the new iterate
+            step_converged = dsum <= tol
+            continue
         Qn[ib0] = q1p
         An[ib0] = a1p
         Qn[ib1] = q11
@@ -222,6 +214,7 @@ def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0s
     y12 = k * y0[1]
     y21 = k * y0[2]
     y22 = k * y0[3]
+    step_converged = False
     for it in range(NEWTON_MAXIT):
         q1a, a1a, gqa, gaa, hqa = _ghost_side(
             x[1], x[0], Q[ia], A[ia], Qh[ha], R2h[ha], S2h[ha], A0v[a], A0sv[a], frv[a],
@@ -240,7 +233,7 @@ def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0s
         f[2] = 0.5 * (x[1] + Qh[ha]) - (sig_a + y11 * pah + y12 * pvh)
         f[3] = 0.5 * (x[3] + Qh[hv]) - (sig_v + y21 * pah + y22 * pvh)
         fsum = abs(f[0]) + abs(f[1]) + abs(f[2]) + abs(f[3])
-        if not fsum <= tol:
+        if not (fsum <= tol or step_converged):
             if it == NEWTON_MAXIT - 1 or not (fsum < 1e300):
                 return -1
             dpa1 = _dp(a1a, A0sv[a], frv[a]) * hqa  # d pa1 / d Qa_g
@@ -273,14 +266,8 @@ def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0s
                 dsum += abs(lam * dx[r])
             if x[0] <= 0.0 or x[2] <= 0.0 or not (dsum < 1e300):
                 return -1
-            if dsum > tol:
-                continue
-            q1a, a1a, gqa, gaa, hqa = _ghost_side(
-                x[1], x[0], Q[ia], A[ia], Qh[ha], R2h[ha], S2h[ha], A0v[a], A0sv[a], frv[a],
-                thv[a], 1.0, kappa, fr2, fric, gf)
-            q1v, a1v, gqv, gav, hqv = _ghost_side(
-                x[3], x[2], Q[iv], A[iv], Qh[hv], R2h[hv], S2h[hv], A0v[v], A0sv[v], frv[v],
-                thv[v], 1.0, kappa, fr2, fric, gf)
+            step_converged = dsum <= tol
+            continue
         Qn[ia] = q1a
         An[ia] = a1a
         Qn[iv] = q1v
