@@ -56,7 +56,19 @@ def _db(A, A0s, fr, fr2):
 def _solve_dense(J, f, n, dx):
     """dx = -J^{-1} f for an n x n system (Gaussian elimination, partial pivoting).
 
-    J and f are overwritten. A zero pivot is replaced by 1e-20 as in the reference."""
+    J and f are overwritten. Rows are equilibrated first (the reference's implicit row
+    scaling): the rows mix flows, areas and pressures whose Jacobian entries differ by
+    orders of magnitude. A zero pivot is replaced by 1e-20 as in the reference."""
+    for r in range(n):
+        big = 0.0
+        for j in range(n):
+            if abs(J[r, j]) > big:
+                big = abs(J[r, j])
+        if big > 0.0:
+            inv = 1.0 / big
+            for j in range(n):
+                J[r, j] *= inv
+            f[r] *= inv
     for c in range(n):
         p = c
         best = abs(J[c, c])
@@ -106,7 +118,7 @@ def _ghost_side(qg, ag, qb, ab, qh, r2h, s2h, A0, A0s, fr, th, sgn, kappa, fr2, 
 
 @njit(cache=True)
 def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
-                   A0v, A0sv, frv, thv, kappa, fr2, fric, gf, tol, J, f, dx, x):
+                   A0v, A0sv, frv, thv, kappa, fr2, fric, gf, tol, J, f, dx, x, xo):
     """Bifurcation at the parent's x = L and the daughters' x = 0 (SPEC 3.3).
 
     Unknowns x = (Qg, Ag) of parent, daughter 1, daughter 2 at the ghost half points,
@@ -122,6 +134,8 @@ def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
     ih1 = hoff[d1]
     ih2 = hoff[d2]
     step_converged = False
+    fprev = np.inf
+    lam = 1.0
     for it in range(NEWTON_MAXIT):
         q1p, a1p, gqp, gap, hqp = _ghost_side(
             x[0], x[1], Q[ib0], A[ib0], Qh[ih0], R2h[ih0], S2h[ih0], A0v[p], A0sv[p],
@@ -147,8 +161,17 @@ def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
         for r in range(6):
             fsum += abs(f[r])
         if not (fsum <= tol or step_converged):
-            if it == NEWTON_MAXIT - 1 or not (fsum < 1e300):
+            if it == NEWTON_MAXIT - 1:
                 return -1
+            if not (fsum < fprev):
+                # backtracking: the full Newton step did not reduce the residual
+                if it == 0 or lam < 1e-4:
+                    return -1
+                lam *= 0.5
+                for r in range(6):
+                    x[r] = xo[r] + lam * dx[r]
+                continue
+            fprev = fsum
             for r in range(6):
                 for c in range(6):
                     J[r, c] = 0.0
@@ -179,6 +202,7 @@ def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
                 lam *= 0.5
             dsum = 0.0
             for r in range(6):
+                xo[r] = x[r]
                 x[r] += lam * dx[r]
                 dsum += abs(lam * dx[r])
             if x[1] <= 0.0 or x[3] <= 0.0 or x[5] <= 0.0 or not (dsum < 1e300):
@@ -198,7 +222,7 @@ def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
 
 @njit(cache=True)
 def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0sv, frv, thv,
-                   kappa, fr2, fric, gf, k, y0, sig_a, sig_v, tol, J, f, dx, x, guess):
+                   kappa, fr2, fric, gf, k, y0, sig_a, sig_v, tol, J, f, dx, x, guess, xo):
     """Terminal artery a (x = L) and vein v (x = L) joined by the tree (SPEC 3.6).
 
     y0 = (y11[0], y12[0], y21[0], y22[0]); sig_a, sig_v the history sums. Unknowns
@@ -215,6 +239,8 @@ def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0s
     y21 = k * y0[2]
     y22 = k * y0[3]
     step_converged = False
+    fprev = np.inf
+    lam = 1.0
     for it in range(NEWTON_MAXIT):
         q1a, a1a, gqa, gaa, hqa = _ghost_side(
             x[1], x[0], Q[ia], A[ia], Qh[ha], R2h[ha], S2h[ha], A0v[a], A0sv[a], frv[a],
@@ -234,8 +260,17 @@ def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0s
         f[3] = 0.5 * (x[3] + Qh[hv]) - (sig_v + y21 * pah + y22 * pvh)
         fsum = abs(f[0]) + abs(f[1]) + abs(f[2]) + abs(f[3])
         if not (fsum <= tol or step_converged):
-            if it == NEWTON_MAXIT - 1 or not (fsum < 1e300):
+            if it == NEWTON_MAXIT - 1:
                 return -1
+            if not (fsum < fprev):
+                # backtracking: the full Newton step did not reduce the residual
+                if it == 0 or lam < 1e-4:
+                    return -1
+                lam *= 0.5
+                for r in range(4):
+                    x[r] = xo[r] + lam * dx[r]
+                continue
+            fprev = fsum
             dpa1 = _dp(a1a, A0sv[a], frv[a]) * hqa  # d pa1 / d Qa_g
             dpv1 = _dp(a1v, A0sv[v], frv[v]) * hqv
             dpah = 0.5 * _dp(aha, A0sv[a], frv[a])  # d pah / d Aa_g
@@ -262,6 +297,7 @@ def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0s
                 lam *= 0.5
             dsum = 0.0
             for r in range(4):
+                xo[r] = x[r]
                 x[r] += lam * dx[r]
                 dsum += abs(lam * dx[r])
             if x[0] <= 0.0 or x[2] <= 0.0 or not (dsum < 1e300):
@@ -414,6 +450,7 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
     fw = np.empty(6)
     dxw = np.empty(6)
     xw6 = np.empty(6)
+    xow = np.empty(6)
     nmax = 0
     for v in range(nv):
         if N[v] > nmax:
@@ -512,7 +549,7 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
                 jghost[j, 6 + c] = cur
             it = junction_solve(jp[j], jd1[j], jd2[j], A, Q, An, Qn, Ah, Qh, R2h, S2h, noff,
                                 hoff, N, A0v, A0sv, frv, thv, kappa, fr2, fric, gf,
-                                newton_tol_j, Jw, fw, dxw, xw6)
+                                newton_tol_j, Jw, fw, dxw, xw6, xow)
             for c in range(6):
                 jghost[j, c] = xw6[c]
             if it < 0:
@@ -548,7 +585,7 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
                 g[3] = Q[iv]
             it = matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v,
                                 A0sv, frv, thv, kappa, fr2, fric, gf, k, y[t, :, 0], sig_a,
-                                sig_v, newton_tol_m, Jw, fw, dxw, g, g)
+                                sig_v, newton_tol_m, Jw, fw, dxw, g, g, xow)
             if it < 0:
                 err[0] = ERR_MATCHING
                 err[1] = a

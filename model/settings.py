@@ -77,7 +77,9 @@ class Settings:
         Time steps per cardiac period.
     convergence_tol_mmhg2 : float
         Periodic convergence: stop when the sum over the 512 samples of the squared change of
-        MPA inlet pressure between consecutive periods is below this. [mmHg^2]
+        MPA inlet pressure between consecutive periods is below this: 1.0 in the reference
+        (Q10), 0.05 in corrected (RMS change 0.01 mmHg), tight enough that the volume drift
+        of the output period leaves mean inflow and venous return equal to 0.1 %. [mmHg^2]
     max_periods : int
         Give up (with an error) after this many periods without convergence.
     """
@@ -100,7 +102,7 @@ class Settings:
     output_extra_period: bool = False
     points_per_cm: float = 10.0
     steps_per_period: int = 8192
-    convergence_tol_mmhg2: float = 1.0
+    convergence_tol_mmhg2: float = 0.05
     max_periods: int = 40
 
     def __post_init__(self) -> None:
@@ -159,6 +161,7 @@ _REFERENCE = Settings(
     micro_tree_K="K_V",
     wia_vein_K="K_ST",
     initial_state="rest",
+    convergence_tol_mmhg2=1.0,
     period_extrapolation=False,
     output_extra_period=True,
 )

@@ -388,7 +388,11 @@ def simulate(
     # with FFT-partitioned kernels, the rest directly (fewer than B terms per step).
     B = CONVOLUTION_BLOCK
     G = kernels.partition_kernels(y, B)
-    Xc = np.zeros((T, 2, G.shape[2], B + 1), dtype=np.complex128)
+    # delay line of conjugated block spectra of the pressure history (all blocks of the
+    # initial history are the same constant, P(A0) = 0 at rest or the steady state)
+    block = np.fft.fft(np.r_[np.ones(B), np.zeros(B)])[:B + 1]
+    Xc = np.empty((T, 2, G.shape[2], B + 1), dtype=np.complex128)
+    Xc[...] = np.conj(block) * p_init_terminal[:, :, None, None]
     Cold = np.zeros((T, 2, B + 1))
     bitrev, tw = kernels.fft_tables(2 * B)
 
