@@ -56,19 +56,7 @@ def _db(A, A0s, fr, fr2):
 def _solve_dense(J, f, n, dx):
     """dx = -J^{-1} f for an n x n system (Gaussian elimination, partial pivoting).
 
-    J and f are overwritten. Rows are equilibrated first (the reference's implicit row
-    scaling): the rows mix flows, areas and pressures whose Jacobian entries differ by
-    orders of magnitude. A zero pivot is replaced by 1e-20 as in the reference."""
-    for r in range(n):
-        big = 0.0
-        for j in range(n):
-            if abs(J[r, j]) > big:
-                big = abs(J[r, j])
-        if big > 0.0:
-            inv = 1.0 / big
-            for j in range(n):
-                J[r, j] *= inv
-            f[r] *= inv
+    J and f are overwritten. A zero pivot is replaced by 1e-20 as in the reference."""
     for c in range(n):
         p = c
         best = abs(J[c, c])
