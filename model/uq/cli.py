@@ -88,8 +88,52 @@ def _cmd_status(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_study(args: argparse.Namespace) -> int:
+    from .study import run_study
+
+    try:
+        summary = run_study(args.preset, quick=args.quick, store=args.store,
+                            output=args.output, workers=args.workers, scheduler=args.scheduler,
+                            ship=args.ship, retry_failed=args.retry_failed,
+                            progress=not args.quiet)
+    except KeyboardInterrupt:
+        print("interrupted: completed runs are kept in the store; re-run the same command to "
+              "resume", file=sys.stderr)
+        return 130
+    status = summary["status"]
+    print(f"study {summary['preset']} ({summary['size']}): {status['done']} runs done, "
+          f"{status['failed']} failed; degree {summary['degree']} surrogate and "
+          f"{len(summary['figures'])} figure files in {summary['output']}")
+    return 0
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``ensemble`` command (``run``, ``status``) to a subparsers object."""
+    """Add the ``ensemble`` (``run``, ``status``) and ``study`` commands."""
+    st = subparsers.add_parser(
+        "study", help="the paper's UQ study: ensembles, PCEs, figures 2-10, surrogate",
+        description="Run or resume the 1900 + 100 run ensembles of a preset, fit PCEs of "
+                    "degree 2-4, and write figures 2-10 (PNG + HTML), the comparison table "
+                    "and the surrogate.")
+    st.add_argument("--preset", choices=PRESETS, default=DEFAULT_PRESET,
+                    help="numerical settings preset (default: %(default)s)")
+    st.add_argument("--quick", action="store_true",
+                    help="small design (96 + 24 runs, degrees 1-2): minutes on 2 cores")
+    st.add_argument("--store", default=None, metavar="DIR",
+                    help="ensemble store (default runs/PRESET[-quick])")
+    st.add_argument("--output", default=None, metavar="DIR",
+                    help="figures, table and surrogate (default out/study-PRESET[-quick])")
+    w = st.add_mutually_exclusive_group()
+    w.add_argument("--workers", type=int, default=None, metavar="W",
+                   help="worker processes of a local cluster (default: the cores)")
+    w.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="use a running Dask scheduler, e.g. tcp://HOST:8786")
+    st.add_argument("--retry-failed", action="store_true",
+                    help="re-run the ensemble samples recorded as failed")
+    st.add_argument("--ship", action="store_true",
+                    help="copy the surrogate to assets/surrogates/PRESET (full study only)")
+    st.add_argument("--quiet", action="store_true", help="no progress bar or messages")
+    st.set_defaults(func=_cmd_study)
+
     p = subparsers.add_parser(
         "ensemble", help="resumable ensembles of full model solves on Dask",
         description="Plan a design, store it, and evaluate it on a Dask cluster; re-running "

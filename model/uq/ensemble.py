@@ -33,6 +33,7 @@ Design choices
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import datetime as _dt
 import functools
 import importlib
@@ -98,6 +99,13 @@ _IDENTITY = {
 # --------------------------------------------------------------------------- evaluation
 
 
+#: The message start of a CFL violation (model.solver) and how often a sample retries with a
+#: halved time step. Halving dt at fixed dx keeps the scheme and grid; the refined run is a
+#: converged solution of the same model (MPA pressure changes by ~0.01 mmHg, issue 3 note).
+CFL_MESSAGE = "CFL condition violated"
+CFL_RETRIES = 2
+
+
 def model_evaluate(
     values: Mapping[str, float],
     *,
@@ -126,11 +134,38 @@ def model_evaluate(
         The record (:data:`model.records.RECORD_LAYOUT`).
     """
     from ..records import sample_record
-    from ..solver import simulate
+    from ..solver import SimulationError, simulate
 
-    solution = simulate(dict(values), settings=settings, inflow=inflow,
-                        allow_outside_prior=allow_outside_prior)
-    return sample_record(solution, solution.params, settings, include_distal=include_distal)
+    notes: dict[str, Any] = {}
+    run_settings = settings
+    for attempt in range(CFL_RETRIES + 1):
+        try:
+            solution = simulate(dict(values), settings=run_settings, inflow=inflow,
+                                allow_outside_prior=allow_outside_prior)
+            break
+        except SimulationError as exc:
+            if not str(exc).startswith(CFL_MESSAGE) or attempt == CFL_RETRIES:
+                if notes:
+                    raise SimulationError(f"{exc} (after {notes['cfl_retries']} CFL "
+                                          "retries with smaller time steps)") from exc
+                raise
+            # the time step, not the model, failed: refine dt and solve again
+            run_settings = dataclasses.replace(
+                run_settings, steps_per_period=2 * run_settings.steps_per_period)
+            notes = {"cfl_retries": attempt + 1,
+                     "steps_per_period": run_settings.steps_per_period,
+                     "first_error": notes.get("first_error", str(exc).split(";")[0])}
+    record = Record(sample_record(solution, solution.params, settings,
+                                  include_distal=include_distal))
+    record.notes = notes
+    return record
+
+
+class Record(dict):
+    """A record (name -> array) with ``notes``: what the evaluation did besides the plain
+    solve (e.g. CFL retries), written into the sample's metadata by the client."""
+
+    notes: dict[str, Any]
 
 
 def resolve_evaluate(spec: str) -> Evaluate:
@@ -174,6 +209,7 @@ def _evaluate_sample(evaluate: Evaluate, sample_id: int, values: dict[str, float
         raw = evaluate(dict(values))
         if not isinstance(raw, Mapping):
             raise TypeError(f"evaluate returned {type(raw).__name__}, not a mapping of arrays")
+        notes = dict(getattr(raw, "notes", None) or {})
         record = {}
         for name, value in raw.items():
             arr = np.asarray(value)
@@ -181,7 +217,7 @@ def _evaluate_sample(evaluate: Evaluate, sample_id: int, values: dict[str, float
                 raise TypeError(f"record entry {name!r} is not a numeric array "
                                 f"(dtype {arr.dtype})")
             record[name] = arr
-        return {"id": sample_id, "ok": True, "record": record,
+        return {"id": sample_id, "ok": True, "record": record, "notes": notes,
                 "elapsed_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
                 "worker": worker}
     except Exception as exc:  # any failure of the model is a result to record
@@ -517,7 +553,8 @@ def run_ensemble(
     with st.locked():
         states = st.states(planned)
         todo = states["pending"] + (states["failed"] if retry_failed else [])
-        todo.sort()
+        # validation runs first: a store stopped part-way can already be fitted and validated
+        todo.sort(key=lambda i: (i < n_train, i))
         if not todo:
             _say(f"store {st.path}: nothing to do ({len(states['done'])} done, "
                  f"{len(states['failed'])} failed of {planned})", progress)
@@ -592,6 +629,8 @@ def _execute(st: EnsembleStore, evaluate: Evaluate, X: np.ndarray, names: list[s
                 if result["elapsed_s"] is not None:
                     sample_s.append(float(result["elapsed_s"]))
                     sample_cpu_s.append(float(result["cpu_s"]))
+                if result.get("notes"):
+                    meta["notes"] = result["notes"]
                 if result["ok"]:
                     st.write_sample(sid, width, result["record"], meta)
                     done += 1

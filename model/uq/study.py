@@ -1,0 +1,323 @@
+"""The paper's UQ study in one call: ensembles, PCEs, validation, figures, surrogate, table.
+
+:func:`run_study` runs (or resumes, reusing the ensemble store) the training and validation
+ensembles (:func:`model.uq.ensemble.run_ensemble`), then
+
+1. fits PCEs of every degree in ``degrees`` to growing training subsets and measures their
+   validation MSE in the MPA and the four large veins (pressure, flow, WSS at the QoI location
+   and CS: paper Fig. 2, eq. 35);
+2. builds the full-record surrogate (:func:`model.uq.surrogate.build_surrogate`) of the best
+   degree on all training runs and records its validation error per quantity group;
+3. renders figures 2-10 (:mod:`model.uq.figures`) and the comparison table with the paper's
+   numbers.
+
+Outputs in ``output``::
+
+    fig02_validation.png/.html ... fig10_realisation.png/.html
+    comparison.md, comparison.csv   paper vs ours (this preset, and the other preset's shipped
+                                    surrogate where it exists)
+    validation.json                 Fig. 2 errors and the surrogate's per-group errors
+    surrogate/                      the surrogate (metadata.json + surrogate.npz)
+    study.json                      sizes, timings, failures
+
+``ship=True`` copies the surrogate to ``assets/surrogates/<preset>/`` (refused for a quick
+study: shipped surrogates come from the full 1900 + 100 design).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import shutil
+import subprocess
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import io
+from ..params import bounds as prior_bounds
+from ..settings import resolve
+from .ensemble import ensemble_status, load_ensemble, run_ensemble, store_failures
+from .pce import fit_pce
+from .surrogate import (
+    build_surrogate,
+    group_errors,
+    pod_errors,
+    record_output_layout,
+    surrogate_dir,
+)
+
+__all__ = ["FULL", "QUICK", "StudySize", "fig2_errors", "run_study"]
+
+#: The Fig. 2 quantities (record groups) and their display order.
+FIG2_QUANTITIES = ("pressure", "flow", "wss", "cs")
+
+
+@dataclass(frozen=True)
+class StudySize:
+    """Sizes of a study: design, degrees and the training sizes of Fig. 2."""
+
+    n_train: int
+    n_validation: int
+    degrees: tuple[int, ...]
+    fig2_sizes: tuple[int, ...]
+    shipped_degree: int | None = None  # None: the degree with the smallest validation error
+    label: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+#: The paper's study: 1900 training + 100 validation runs, degrees 2-4, degree 4 shipped.
+FULL = StudySize(1900, 100, (2, 3, 4), (500, 700, 900, 1100, 1300, 1500, 1700, 1900),
+                 shipped_degree=4, label="full")
+#: A smoke-sized study (minutes on 2 cores): degrees 1-2 only (degree 3 needs 165 runs at
+#: the very least, degree 4 495).
+QUICK = StudySize(96, 24, (1, 2), (48, 72, 96), label="quick")
+
+
+def _git_version() -> str:
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=io.ASSETS.parent,
+                             capture_output=True, text=True, timeout=10, check=False)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _package_version() -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version("pulmo-uq")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def fig2_errors(
+    X_train: np.ndarray,
+    records_train: dict[str, np.ndarray],
+    X_val: np.ndarray,
+    records_val: dict[str, np.ndarray],
+    degrees: Sequence[int],
+    sizes: Sequence[int],
+    vessels: Sequence[int],
+    vessel_names: Sequence[str],
+    location: int,
+) -> dict[int, dict[int, dict[str, dict[str, float]]]]:
+    """Validation MSE (paper eq. 35, averaged over time and held-out runs) of PCEs fitted to
+    the first ``n`` training runs, per degree, size, quantity and vessel.
+
+    Returns
+    -------
+    dict
+        ``errors[degree][n][quantity][vessel]`` [quantity unit^2]; sizes with fewer runs
+        than basis terms are left out.
+    """
+    bounds = prior_bounds()
+    cols = []
+    for q in FIG2_QUANTITIES:
+        a_tr = records_train[q][:, vessels, location]
+        a_va = records_val[q][:, vessels, location]
+        cols.append((q, a_tr.reshape(len(X_train), len(vessels), -1),
+                     a_va.reshape(len(X_val), len(vessels), -1)))
+    Ytr = np.concatenate([c[1].reshape(len(X_train), -1) for c in cols], axis=1).astype(float)
+    Yva = np.concatenate([c[2].reshape(len(X_val), -1) for c in cols], axis=1).astype(float)
+    out: dict[int, dict[int, dict[str, dict[str, float]]]] = {}
+    for deg in degrees:
+        out[deg] = {}
+        for n in sizes:
+            n = min(int(n), len(X_train))
+            if n < math.comb(len(bounds) + deg, deg):
+                continue
+            pce = fit_pce(X_train[:n], Ytr[:n], bounds, deg)
+            sq = (pce.predict(X_val) - Yva) ** 2
+            res: dict[str, dict[str, float]] = {}
+            start = 0
+            for q, _, va in cols:
+                width = va.shape[2]
+                res[q] = {}
+                for k, name in enumerate(vessel_names):
+                    sl = slice(start + k * width, start + (k + 1) * width)
+                    res[q][name] = float(sq[:, sl].mean())
+                start += len(vessels) * width
+            out[deg][n] = res
+    return out
+
+
+def _comparison_table(rows_by_preset: dict[str, list[dict[str, Any]]], path_md: Path,
+                      path_csv: Path) -> None:
+    presets = list(rows_by_preset)
+    first = rows_by_preset[presets[0]]
+    lines = ["| quantity | paper | " + " | ".join(presets) + " |",
+             "|---|---|" + "---|" * len(presets)]
+    csv = ["quantity,paper," + ",".join(presets)]
+    for i, row in enumerate(first):
+        ours = [str(rows_by_preset[p][i]["ours"]) for p in presets]
+        lines.append(f"| {row['quantity']} | {row['paper']} | " + " | ".join(ours) + " |")
+        csv.append(",".join(f'"{c}"' for c in [row["quantity"], row["paper"], *ours]))
+    path_md.write_text("\n".join(lines) + "\n")
+    path_csv.write_text("\n".join(csv) + "\n")
+
+
+def run_study(
+    preset: str = "corrected",
+    *,
+    quick: bool = False,
+    store: str | Path | None = None,
+    output: str | Path | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    ship: bool = False,
+    size: StudySize | None = None,
+    retry_failed: bool = False,
+    progress: bool = True,
+    dashboard_address: str = ":0",
+) -> dict[str, Any]:
+    """Run or resume the study of one preset (see the module docstring).
+
+    Parameters
+    ----------
+    preset : {'corrected', 'reference'}
+    quick : bool
+        Use :data:`QUICK` instead of :data:`FULL`.
+    store, output : path, optional
+        Ensemble store (default ``runs/<preset>[-quick]``) and output directory (default
+        ``out/study-<preset>[-quick]``).
+    workers, scheduler :
+        As :func:`model.uq.ensemble.run_ensemble`.
+    retry_failed : bool
+        Re-run the samples recorded as failed.
+    ship : bool
+        Copy the surrogate to ``assets/surrogates/<preset>`` (full study only).
+    size : StudySize, optional
+        Override the sizes (tests).
+
+    Returns
+    -------
+    dict
+        What ``study.json`` holds.
+    """
+    settings = resolve(preset)
+    size = size if size is not None else (QUICK if quick else FULL)
+    if ship and size is not FULL:
+        raise ValueError("ship=True needs the full study (1900 + 100 runs): shipped surrogates "
+                         "come from the paper's design")
+    suffix = "" if size is FULL else f"-{size.label or 'custom'}"
+    root = io.ASSETS.parent
+    store = Path(store) if store is not None else root / "runs" / f"{preset}{suffix}"
+    output = Path(output) if output is not None else root / "out" / f"study-{preset}{suffix}"
+    output.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+
+    t0 = time.perf_counter()
+    report = run_ensemble(store, size.n_train, n_validation=size.n_validation, preset=preset,
+                          workers=workers, scheduler=scheduler, progress=progress,
+                          retry_failed=retry_failed,
+                          dashboard_address=dashboard_address)
+    timings["ensemble_s"] = time.perf_counter() - t0
+    status = ensemble_status(store)
+    failures = store_failures(store)
+
+    t0 = time.perf_counter()
+    X_tr, rec_tr, ids_tr = load_ensemble(store, "training")
+    X_va, rec_va, ids_va = load_ensemble(store, "validation")
+    timings["load_s"] = time.perf_counter() - t0
+    if len(X_tr) == 0 or len(X_va) == 0:
+        raise RuntimeError(f"store {store} has no completed training or validation runs "
+                           f"({status}); nothing to fit")
+
+    network = io.load_network(settings.network)
+    layout = record_output_layout(network)
+    loc = layout["pressure"]["coords"]["location"].index(settings.qoi_location)
+    la = [int(i) for i in network.la_outlets]
+    vessels = [network.inflow, *la]
+    vnames = [network.names[i] for i in vessels]
+
+    t0 = time.perf_counter()
+    sizes = sorted({min(s, len(X_tr)) for s in size.fig2_sizes})
+    errors = fig2_errors(X_tr, rec_tr, X_va, rec_va, size.degrees, sizes, vessels, vnames, loc)
+    timings["fig2_fits_s"] = time.perf_counter() - t0
+
+    # the shipped degree: the paper's (4) or the best mean validation error at full size
+    fitted = [d for d in size.degrees if errors.get(d)]
+    if not fitted:
+        raise RuntimeError(f"too few completed training runs ({len(X_tr)}) for any degree in "
+                           f"{size.degrees}")
+    if size.shipped_degree in fitted:
+        degree = size.shipped_degree
+    else:
+        def score(d: int) -> float:
+            last = errors[d][max(errors[d])]
+            return float(np.mean([np.mean(list(v.values())) / max(
+                np.var(rec_va[q][:, vessels, loc]), 1e-300) for q, v in last.items()]))
+        degree = min(fitted, key=score)
+
+    t0 = time.perf_counter()
+    meta = {
+        "preset": preset,
+        "study": size.label,
+        "n_train": int(len(X_tr)),
+        "n_validation": int(len(X_va)),
+        "planned": {"n_train": size.n_train, "n_validation": size.n_validation},
+        "failed": {"count": len(failures),
+                   "ids": sorted(int(i) for i in failures),
+                   "errors": {str(i): f.get("error", "")[:300] for i, f in failures.items()}},
+        "degree": degree,
+        "settings": settings.as_dict() if hasattr(settings, "as_dict") else
+        {k: getattr(settings, k) for k in settings.__dataclass_fields__},
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "code_version": {"package": _package_version(), "git": _git_version()},
+        "store": str(store),
+    }
+    sur = build_surrogate(X_tr, rec_tr, degree, layout=layout, metadata=meta)
+    timings["surrogate_fit_s"] = time.perf_counter() - t0
+    val = group_errors(sur, X_va, rec_va)
+    for name, pod in pod_errors(sur, rec_va).items():
+        val[name]["pod_relative_rms"] = pod
+    sur.metadata["validation"] = val
+    sur.save(output / "surrogate")
+
+    t0 = time.perf_counter()
+    from . import figures
+
+    # Fig. 10: the training run nearest the centre of the prior
+    lo = np.array([b[0] for b in sur.bounds.values()])
+    hi = np.array([b[1] for b in sur.bounds.values()])
+    example = int(np.argmin(np.linalg.norm((X_tr - 0.5 * (lo + hi)) / (hi - lo), axis=1)))
+    realisation = {"time": np.asarray(layout["flow"]["coords"]["time"], dtype=float),
+                   "flow": rec_tr["flow"][example].astype(float),
+                   "pressure": rec_tr["pressure"][example].astype(float),
+                   "params": {k: float(v) for k, v in zip(sur.names, X_tr[example])},
+                   "id": int(ids_tr[example])}
+    paths = figures.render_figures(sur, errors, realisation, output, network=network)
+    timings["figures_s"] = time.perf_counter() - t0
+
+    rows = {preset: figures.comparison_rows(sur)}
+    other = "reference" if preset == "corrected" else "corrected"
+    if (surrogate_dir(other) / "metadata.json").exists():
+        from .surrogate import load_surrogate
+
+        rows[other] = figures.comparison_rows(load_surrogate(other))
+    ordered = {p: rows[p] for p in ("reference", "corrected") if p in rows}
+    _comparison_table(ordered, output / "comparison.md", output / "comparison.csv")
+
+    (output / "validation.json").write_text(json.dumps(
+        {"fig2_mse": {str(d): {str(n): v for n, v in e.items()} for d, e in errors.items()},
+         "surrogate": val, "degree": degree}, indent=1) + "\n")
+    if ship:
+        dest = surrogate_dir(preset)
+        if dest.exists():
+            shutil.rmtree(dest)
+        shutil.copytree(output / "surrogate", dest)
+    summary = {"preset": preset, "size": size.label, "store": str(store),
+               "output": str(output), "status": status, "degree": degree,
+               "timings": timings, "figures": [str(p) for p in paths],
+               "ensemble_report": {"evaluated": report.evaluated,
+                                   "newly_failed": report.newly_failed},
+               "shipped": bool(ship)}
+    (output / "study.json").write_text(json.dumps(summary, indent=1) + "\n")
+    return summary
