@@ -302,6 +302,81 @@ def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0s
     return -1
 
 
+@njit(cache=True)
+def matching_characteristic(a, v, A, Q, An, Qn, noff, N, A0v, A0sv, frv, thv, k, fr2, fric,
+                            gf, y0, sig_a, sig_v, tol, guess):
+    """Alternative to :func:`matching_solve`: the same tree coupling at n+1 with the outgoing
+    characteristic of each vessel instead of the ghost-point corrector.
+
+    The ghost-point equations can lose their root (with a stiff vein behind a compliant
+    tree the momentum flux makes the venous residual non-monotone in the ghost state). Then
+    each boundary node takes the upwind discretisation of its outgoing characteristic
+    (speed lambda+ = gf u + sqrt(gf (gf - 1) u^2 + c^2) > 0 at x = L, left eigenvector
+    (-lambda-, 1) of the flux Jacobian, frozen at time n):
+    Q1 = Q + lambda- (A1 - A) - k lambda+ (l . (U_N - U_{N-1}))/h + k fric Q/A,
+    linear in A1 with slope lambda- < 0, and the tree relations
+    Q1a = sig_a + y11 P(A1a) + y12 P(A1v), Q1v = sig_v + y21 P(A1a) + y22 P(A1v)
+    give a monotone 2 x 2 system in (A1a, A1v), solved by Newton. Returns the iterations,
+    or -1. The ghost state ``guess`` is set to the new boundary values."""
+    y11 = k * y0[0]
+    y12 = k * y0[1]
+    y21 = k * y0[2]
+    y22 = k * y0[3]
+    lm = np.empty(2)
+    rhs = np.empty(2)
+    a0 = np.empty(2)
+    for s in range(2):
+        w = a if s == 0 else v
+        i = noff[w] + N[w]
+        A1, Q1 = A[i], Q[i]
+        A2, Q2 = A[i - 1], Q[i - 1]
+        u = Q1 / A1
+        c2 = _db(A1, A0sv[w], frv[w], fr2)  # dB/dA
+        root = np.sqrt(gf * (gf - 1.0) * u * u + c2)
+        lp = gf * u + root
+        lmi = gf * u - root
+        # l . (U_N - U_{N-1}) with l = (-lambda-, 1)
+        dl = -lmi * (A1 - A2) + (Q1 - Q2)
+        lm[s] = lmi
+        rhs[s] = Q1 - lmi * A1 - thv[w] * lp * dl + k * fric * Q1 / A1
+        a0[s] = A1
+    xa, xv = a0[0], a0[1]
+    for it in range(NEWTON_MAXIT):
+        pa = _p(xa, A0sv[a], frv[a])
+        pv = _p(xv, A0sv[v], frv[v])
+        fa = rhs[0] + lm[0] * xa - (sig_a + y11 * pa + y12 * pv)
+        fv = rhs[1] + lm[1] * xv - (sig_v + y21 * pa + y22 * pv)
+        if abs(fa) + abs(fv) <= tol:
+            ia = noff[a] + N[a]
+            iv = noff[v] + N[v]
+            An[ia] = xa
+            Qn[ia] = rhs[0] + lm[0] * xa
+            An[iv] = xv
+            Qn[iv] = rhs[1] + lm[1] * xv
+            guess[0] = xa
+            guess[1] = Qn[ia]
+            guess[2] = xv
+            guess[3] = Qn[iv]
+            return it + 1
+        dpa = _dp(xa, A0sv[a], frv[a])
+        dpv = _dp(xv, A0sv[v], frv[v])
+        j11 = lm[0] - y11 * dpa
+        j12 = -y12 * dpv
+        j21 = -y21 * dpa
+        j22 = lm[1] - y22 * dpv
+        det = j11 * j22 - j12 * j21
+        da = -(fa * j22 - fv * j12) / det
+        dv = -(j11 * fv - j21 * fa) / det
+        lam = 1.0
+        while (xa + lam * da <= 0.0 or xv + lam * dv <= 0.0) and lam > 1e-6:
+            lam *= 0.5
+        xa += lam * da
+        xv += lam * dv
+        if not (xa > 0.0 and xv > 0.0 and abs(da) + abs(dv) < 1e300):
+            return -1
+    return -1
+
+
 @njit(cache=True, inline="always")
 def sample_index(n, nt):
     """Boundary-file sample used at global step n (SPEC 3.1, Q14): 0 at n = 0, then
@@ -414,7 +489,7 @@ def block_history(t, jB, B, nt, H2, G, Xc, xslot, Cold, z, bitrev, tw, need):
 def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
               noff, hoff, N, A0v, A0sv, frv, thv,
               k, fr2, fric, ff, gf, p_scale_mmhg,
-              inflow_v, q_in, la_v, p_la, la_consistent, la_average,
+              inflow_v, q_in, la_v, p_la, la_consistent, la_average, char_matching,
               jp, jd1, jd2, jghost, ta, tv, y, H2, ghosts, memory_from,
               B, G, Xc, Cold, bitrev, tw,
               newton_tol_j, newton_tol_m, rec_every, rec, rec_nodes, err):
@@ -429,6 +504,7 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
 
     Every ``rec_every`` steps the pressure [mmHg], flow and area at the nodes ``rec_nodes``
     (flat indices) are written to rec[sample, :, field]. On error err = (code, vessel, step).
+    ``char_matching`` selects :func:`matching_characteristic` over :func:`matching_solve`.
     """
     nt = y.shape[2]
     nv = N.shape[0]
@@ -571,9 +647,14 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
                 g[1] = Q[ia]
                 g[2] = A[iv]
                 g[3] = Q[iv]
-            it = matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v,
-                                A0sv, frv, thv, kappa, fr2, fric, gf, k, y[t, :, 0], sig_a,
-                                sig_v, newton_tol_m, Jw, fw, dxw, g, g, xow)
+            if char_matching:
+                it = matching_characteristic(a, v, A, Q, An, Qn, noff, N, A0v, A0sv, frv, thv,
+                                             k, fr2, fric, gf, y[t, :, 0], sig_a, sig_v,
+                                             newton_tol_m, g)
+            else:
+                it = matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v,
+                                    A0sv, frv, thv, kappa, fr2, fric, gf, k, y[t, :, 0],
+                                    sig_a, sig_v, newton_tol_m, Jw, fw, dxw, g, g, xow)
             if it < 0:
                 err[0] = ERR_MATCHING
                 err[1] = a

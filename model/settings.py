@@ -36,6 +36,14 @@ class Settings:
         ``A0/(1 - P/fr)^2`` (reference) or of the solver's own law ``A0 (1 + P/fr)^2``.
     la_half_step : {'old_sample', 'average'}
         Half-step LA area: from the old-time sample (reference) or the mean of the two.
+    matching : {'ghost', 'characteristic'}
+        Boundary values at a terminal artery-vein pair (SPEC 3.6): the ghost-point LW
+        corrector solved with the tree relations at n+1/2 and n+1 (reference), or the
+        upwind outgoing characteristic of each vessel with the tree relations at n+1
+        (corrected). The ghost-point system loses its root for stiff veins behind compliant
+        trees (low K_ST with high K_V in the paper geometry, ~15 % of prior samples); the
+        characteristic form is monotone and always solvable, and changes the nominal
+        solution by at most 0.006 mmHg RMS.
     ghost_flux_factor : float
         Q3. Momentum-flux factor at junction/matching ghost points: 1.0 (reference) or
         (gamma+2)/(gamma+1) = 1.1 as in the interior.
@@ -87,6 +95,7 @@ class Settings:
     tree_omega: Literal["nondimensional", "physical"] = "physical"
     la_area_law: Literal["legacy_inverse", "consistent"] = "consistent"
     la_half_step: Literal["old_sample", "average"] = "average"
+    matching: Literal["ghost", "characteristic"] = "characteristic"
     ghost_flux_factor: float = 1.1
     grid: Literal["floor", "exact_length"] = "exact_length"
     geometry: Literal["code", "paper"] = "paper"
@@ -110,6 +119,7 @@ class Settings:
             "tree_omega": ("nondimensional", "physical"),
             "la_area_law": ("legacy_inverse", "consistent"),
             "la_half_step": ("old_sample", "average"),
+            "matching": ("ghost", "characteristic"),
             "grid": ("floor", "exact_length"),
             "geometry": ("code", "paper"),
             "viscosity_constants": ("float32", "float64"),
@@ -151,6 +161,7 @@ _REFERENCE = Settings(
     tree_omega="nondimensional",
     la_area_law="legacy_inverse",
     la_half_step="old_sample",
+    matching="ghost",
     ghost_flux_factor=1.0,
     grid="floor",
     geometry="code",

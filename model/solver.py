@@ -410,6 +410,7 @@ def simulate(
     p_la_nd = p_la * DYN_PER_MMHG / SCALES.pressure
     la_consistent = settings.la_area_law == "consistent"
     la_average = settings.la_half_step == "average"
+    char_matching = settings.matching == "characteristic"
 
     rec_every = nt // SAMPLES_PER_PERIOD
     rec = np.zeros((SAMPLES_PER_PERIOD, m.rec_nodes.shape[0], 3))
@@ -424,7 +425,8 @@ def simulate(
         kernels.run_steps(
             n0, nt, A, Q, An, Qn, Ah, Qh, R2h, S2h, m.noff, m.hoff, m.N, m.A0v, m.A0sv,
             m.frv, m.thv, k, fr2, fric, ff, gf, p_scale, net.inflow, q_nd, la_v, p_la_nd,
-            la_consistent, la_average, jp, jd1, jd2, jghost, ta, tv, y, H2, ghosts,
+            la_consistent, la_average, char_matching, jp, jd1, jd2, jghost, ta, tv, y, H2,
+            ghosts,
             memory_from, B, G, Xc, Cold, bitrev, tw, tol_j, tol_m, rec_every, rec,
             m.rec_nodes, err)
         period_times.append(time.perf_counter() - tp)

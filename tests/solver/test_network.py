@@ -142,3 +142,23 @@ def test_single_vessel_convergence_order(preset, order):
     errors = [np.abs(results[i] - results[i + 1]).max() for i in range(len(results) - 1)]
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.all(np.abs(orders - order) < 0.15), (errors, orders)
+
+
+# A prior sample (paper geometry, low K_ST behind a stiff vein) whose ghost-point matching
+# equations lose their root in the first period (SPEC 3.6 as written); the characteristic
+# matching of the corrected preset solves it.
+STIFF_VEIN_POINT = {"K_A": 872556.3006103039, "K_ST": 196006.46561011672,
+                    "K_V": 980605.680225417, "alpha": 0.8853490839898587,
+                    "beta": 0.6310395296663046, "lrr_A": 17.645726092159748,
+                    "lrr_V": 37.67998557537794, "r_min": 0.002694458614103496}
+
+
+def test_characteristic_matching_solves_where_the_ghost_system_has_no_root():
+    with pytest.raises(SimulationError, match=r"matching Newton .* vessel LSA_D2 .*\(period 1,"):
+        simulate(STIFF_VEIN_POINT, settings=model.preset("corrected", matching="ghost"))
+    sol = simulate(STIFF_VEIN_POINT, preset="corrected")
+    q = sol.blood_flow_ml_s
+    q_in = q[:, 0, sol.network.inflow].mean()
+    q_out = q[:, 0, sol.network.la_outlets].sum(axis=1).mean()
+    assert abs(q_out - q_in) / q_in < 2e-3
+    assert 5.0 < sol.pressure_mmhg[:, 0, 0].mean() < 40.0
