@@ -72,7 +72,7 @@ SURROGATE_FORMAT = "pulmo-surrogate/1"
 
 #: Default POD tolerance: RMS reconstruction error of the training set relative to the group's
 #: RMS deviation from its mean.
-POD_TOL = 1e-3
+POD_TOL = 1e-2
 
 _ARRAYS = "surrogate.npz"
 _METADATA = "metadata.json"
@@ -182,6 +182,8 @@ class Surrogate:
         self._coef_all = np.concatenate([g.coef for g in groups.values()], axis=1)
         splits = np.cumsum([g.coef.shape[1] for g in groups.values()])[:-1]
         self._splits = splits
+        self._modes32 = {k: np.ascontiguousarray(g.modes, dtype=np.float32)
+                         for k, g in groups.items()}
         self._mean: Prediction | None = None
         self._sd: Prediction | None = None
 
@@ -280,13 +282,23 @@ class Surrogate:
         """
         x, single = self._points(params, check)
         psi = evaluate_basis(to_reference(x, self._lower, self._upper), self._alpha)
-        z = psi @ self._coef_all
-        parts = np.split(z, self._splits, axis=1)
+        # One point is a chain of matrix-vector products of a few million multiply-adds:
+        # numpy's own einsum loop runs them on one core in ~2 ms, where a threaded BLAS
+        # gemv stalls (tens of ms) whenever the other cores are busy (a server, an ensemble).
+        # Several points are real matrix products: BLAS.
+        if len(x) == 1:
+            z = np.einsum("kp,pr->kr", psi, self._coef_all)
+        else:
+            z = psi @ self._coef_all
+        parts = np.split(z.astype(np.float32), self._splits, axis=1)
         out = {}
         for (name, g), zg in zip(self._groups.items(), parts, strict=True):
             if groups is not None and name not in groups:
                 continue
-            y = zg @ g.modes
+            # the mode product in single precision (the modes are stored so; 1e-7 relative)
+            modes = self._modes32[name]
+            y = (np.einsum("kr,rm->km", zg, modes) if len(x) == 1 else zg @ modes
+                 ).astype(np.float64)
             y += g.offset
             shape = tuple(self.layout[name]["shape"])
             out[name] = y[0].reshape(shape) if single else y.reshape(len(x), *shape)

@@ -1,0 +1,74 @@
+"""``python -m app``: serve the dashboard on the loopback interface.
+
+Options: ``--port`` (default 5006), ``--address`` (default 127.0.0.1), ``--no-show`` (do not
+open a browser), ``--workers`` (solver processes of the Verify button at once).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m app", description="Serve the pulmonary hemodynamics dashboard.")
+    parser.add_argument("--port", type=int, default=5006, help="port to listen on (5006)")
+    parser.add_argument("--address", default="127.0.0.1",
+                        help="address to listen on (default 127.0.0.1: this machine only)")
+    parser.add_argument("--no-show", action="store_true", help="do not open a browser tab")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="full-solver runs at once for the Verify button (default 1, or "
+                             "PULMO_VERIFY_WORKERS)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.port <= 0 or args.port > 65535:
+        print(f"error: --port must be in 1..65535, got {args.port}", file=sys.stderr)
+        return 2
+    if args.workers is not None:
+        os.environ["PULMO_VERIFY_WORKERS"] = str(max(1, args.workers))
+    # One BLAS/OpenMP thread per process: sessions and solver workers run side by side, and
+    # on a loaded machine OpenBLAS threads waiting for each other made a 3 ms surrogate
+    # evaluation take 70 ms. Set before numpy loads (here and in the spawned workers).
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+    import panel as pn
+
+    from .dashboard import TITLE, Dashboard, available_models, get_predictor
+    from .verify import QUEUE, warm_up
+
+    pn.extension(notifications=False)
+    models = available_models()
+    for preset in models:  # load once, before the first page asks
+        get_predictor(preset)
+    if not models:
+        print("warning: no surrogate in assets/surrogates/; the page will say so",
+              file=sys.stderr)
+    QUEUE.submit(warm_up)  # start a solver process now, not on the first Verify
+
+    def stop(signum, frame):
+        QUEUE.shutdown()
+        raise SystemExit(0)
+
+    signal.signal(signal.SIGTERM, stop)
+    origins = [f"{args.address}:{args.port}", f"localhost:{args.port}",
+               f"127.0.0.1:{args.port}"]
+    try:
+        pn.serve({"/": Dashboard}, port=args.port, address=args.address,
+                 show=not args.no_show, title=TITLE, websocket_origin=origins,
+                 liveness=True, threaded=False)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        QUEUE.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,937 @@
+"""The dashboard: widgets, layout and callbacks around the shipped PCE surrogates.
+
+``Dashboard()`` is a :class:`panel.viewable.Viewer`: display it in a notebook, or serve it
+(``python -m app``, ``panel serve app/serve.py``). Its ``param`` parameters mirror the eight
+model parameters (:data:`model.params.PARAMETERS`) and the selections (surrogate, scenario,
+vessel, tree, location, sensitivity quantity); widgets are built from them with
+``from_param``. The logic without widgets lives in :mod:`app.state`, the figures in
+:mod:`app.views`, the background solver in :mod:`app.verify`.
+
+Update path of a slider move (measured by ``benchmarks/bench_app.py``): one surrogate
+evaluation of every output group, then new arrays for the sources of the nine plots and the
+readout text, sent to the browser in one batch (``pn.io.hold``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import functools
+import io
+import time
+import urllib.parse
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+import panel as pn
+import param
+from bokeh.models import CustomJSTickFormatter
+
+from model.io import load_network
+from model.params import NAMES, SPECS
+from model.uq.surrogate import Surrogate, load_surrogate, surrogate_dir
+
+from . import state as st
+from . import views
+from .evaluator import FastPredictor
+from .verify import QUEUE, QueueFull, SolverQueue, record_arrays, solve
+
+__all__ = ["Dashboard", "available_models", "get_predictor", "get_surrogate"]
+
+TITLE = "Pulmonary hemodynamics explorer"
+
+#: Delay between the last change and the URL update when served. [ms]
+URL_DELAY_MS = 400
+
+
+# --------------------------------------------------------------------------- shared data
+
+
+def available_models() -> tuple[str, ...]:
+    """Surrogate presets shipped now (``assets/surrogates/<preset>/metadata.json``)."""
+    found = []
+    for preset in st.MODELS:
+        try:
+            if (surrogate_dir(preset) / "metadata.json").exists():
+                found.append(preset)
+        except FileNotFoundError:
+            continue
+    return tuple(found)
+
+
+@functools.lru_cache(maxsize=4)
+def get_surrogate(preset: str) -> Surrogate:
+    """The shipped surrogate of a preset, loaded once per process (read-only, shared)."""
+    sur = load_surrogate(preset)
+    sur.mean, sur.sd  # noqa: B018 -- compute the prior statistics once, up front
+    return sur
+
+
+@functools.lru_cache(maxsize=4)
+def get_predictor(preset: str) -> FastPredictor:
+    """The slider-speed evaluator of a preset's surrogate (shared, read-only)."""
+    return FastPredictor(get_surrogate(preset))
+
+
+@functools.lru_cache(maxsize=512)
+def _sensitivity(preset: str, quantity: str, vessel: str) -> tuple[np.ndarray, np.ndarray]:
+    """First and total indices (8, 3 locations) of a quantity at a vessel (cached)."""
+    sur = get_surrogate(preset)
+    if quantity == "cs":
+        return sur.sobol("cs", vessel=vessel)
+    g = sur.generalized(quantity, axis="time", vessel=vessel)
+    return np.asarray(g.first), np.asarray(g.total)
+
+
+@functools.lru_cache(maxsize=1)
+def _network():
+    return load_network("paper")
+
+
+_NET = _network()
+_VESSELS = list(_NET.names)
+_TREES = [_NET.names[i] for i in _NET.terminal_arteries]
+_VESSEL_TREES = st.vessel_trees(_NET.names, _NET.parent, _NET.paired_vein)
+
+
+def _parameter(name: str) -> param.Number:
+    spec = SPECS[name]
+    return param.Number(default=spec.nominal, bounds=(spec.lower, spec.upper),
+                        doc=f"{spec.description} [{spec.unit}]")
+
+
+_UNIT_TEXT = {"dyn/cm^2": "dyn/cm²", "-": "", "cm": "cm"}
+# stiffnesses in scientific notation ("7.00e5"), the rest as plain decimals (numbro formats)
+_SLIDER_FORMAT = {"alpha": "0.000", "beta": "0.000", "lrr_A": "0.0", "lrr_V": "0.0",
+                  "r_min": "0.0000"}
+
+
+def _slider_format(name: str):
+    if name in _SLIDER_FORMAT:
+        return _SLIDER_FORMAT[name]
+    # a new model per widget: a Bokeh model belongs to one document (session)
+    return CustomJSTickFormatter(code="return tick.toExponential(3).replace('e+', 'e')")
+
+CSS = """
+:host { font-family: Inter, 'Segoe UI', Helvetica, Arial, sans-serif; }
+.hdr { display:flex; align-items:center; justify-content:space-between; gap:24px;
+       background: linear-gradient(90deg, #14325c, #1f4e8c); color:#fff;
+       padding: 12px 22px; border-radius: 0; }
+.hdr h1 { font-size: 21px; margin: 0; font-weight: 650; letter-spacing: .2px; }
+.hdr .sub { font-size: 12.5px; opacity: .85; margin-top: 3px; }
+.badge { font-size: 12px; background: rgba(255,255,255,.14); border-radius: 12px;
+         padding: 4px 11px; white-space: nowrap; }
+.badge.warn { background: #f5a623; color: #1f2d3d; font-weight: 600; }
+.sec { font-size: 12px; font-weight: 700; color: #14325c; text-transform: uppercase;
+       letter-spacing: .6px; margin: 4px 0 0 0; }
+.desc { font-size: 11.5px; color: #5b6b7b; line-height: 1.3; margin-top: -6px; }
+.note { font-size: 12px; color: #5b6b7b; line-height: 1.35; }
+.ro-row { display:flex; flex-wrap: wrap; gap: 10px; }
+.ro { background:#fff; border:1px solid #e3e8ee; border-radius: 8px; padding: 8px 14px;
+      min-width: 150px; flex: 1 1 150px; }
+.ro .lbl { font-size: 11.5px; color:#5b6b7b; text-transform: uppercase; letter-spacing: .4px; }
+.ro .val { font-size: 22px; font-weight: 650; color:#1f2d3d; margin-top: 2px; }
+.ro .val small { font-size: 12.5px; font-weight: 500; color:#5b6b7b; }
+.ro .val small.alt { display:block; font-size: 11.5px; margin-top: -2px; }
+.ro .ref { font-size: 11.5px; color:#7d8a97; margin-top: 1px; }
+.legend { display:flex; flex-wrap: wrap; gap: 18px; font-size: 12px; color:#34495e;
+          align-items:center; }
+.legend span.sw { display:inline-block; width: 22px; height: 0; vertical-align: middle;
+                  margin-right: 6px; border-top: 3px solid; }
+.legend span.band { display:inline-block; width: 22px; height: 10px; vertical-align: middle;
+                    margin-right: 6px; background: rgba(0,114,178,.18); }
+.card-title { font-size: 14px; font-weight: 650; color:#1f2d3d; margin: 0; }
+.card-sub { font-size: 12px; color:#5b6b7b; margin: 2px 0 0 0; }
+"""
+
+_CARD = {"background": "#ffffff", "border": "1px solid #e3e8ee", "border-radius": "10px",
+         "box-shadow": "0 1px 2px rgba(16,24,40,.05)", "padding": "6px 10px"}
+
+
+def _html(text: str, **kwargs) -> pn.pane.HTML:
+    kwargs.setdefault("margin", (2, 5))
+    return pn.pane.HTML(text, stylesheets=[CSS], **kwargs)
+
+
+def _card(title: str, subtitle: str, *objects, **kwargs) -> pn.Column:
+    head = []
+    if title or subtitle:
+        head = [_html(f"<div class='card-title'>{title}</div>"
+                      + (f"<div class='card-sub'>{subtitle}</div>" if subtitle else ""),
+                      sizing_mode="stretch_width")]
+    kwargs.setdefault("sizing_mode", "stretch_width")
+    return pn.Column(*head, *objects, styles=_CARD, margin=(6, 6), **kwargs)
+
+
+def _bokeh(fig, height: int) -> pn.pane.Bokeh:
+    return pn.pane.Bokeh(fig, sizing_mode="stretch_width", height=height, margin=(0, 2))
+
+
+def _served() -> bool:
+    doc = pn.state.curdoc
+    return bool(doc is not None and getattr(doc, "session_context", None) is not None)
+
+
+def _fmt(value: float, digits: int = 3) -> str:
+    if not np.isfinite(value):
+        return "–"
+    return f"{value:.{digits}g}" if abs(value) < 1000 else f"{value:,.0f}"
+
+
+# --------------------------------------------------------------------------- dashboard
+
+
+class Dashboard(pn.viewable.Viewer):
+    """Interactive explorer of the pulmonary model's surrogate, with full-solver checks.
+
+    Parameters
+    ----------
+    sync_url : bool, optional
+        Keep parameters, surrogate, scenario, vessel and tree in the page's query string
+        (default: when served).
+    location : panel.io.location.Location, optional
+        The location to sync with (default ``pn.state.location``; tests pass their own).
+    queue : SolverQueue, optional
+        Background queue of the Verify button (default the process-wide
+        :data:`app.verify.QUEUE`).
+    solver : callable, optional
+        ``solver(params, preset) -> dict(record=..., elapsed_s=...)`` run in the queue
+        (default :func:`app.verify.solve`; must be importable for process pools).
+    **params
+        Initial values of the parameters below.
+    """
+
+    K_A = _parameter("K_A")
+    K_ST = _parameter("K_ST")
+    K_V = _parameter("K_V")
+    alpha = _parameter("alpha")
+    beta = _parameter("beta")
+    lrr_A = _parameter("lrr_A")
+    lrr_V = _parameter("lrr_V")
+    r_min = _parameter("r_min")
+
+    model = param.Selector(default="corrected", objects=list(st.MODELS),
+                           doc="Surrogate preset: corrected or reference solver settings.")
+    scenario = param.Selector(default="nominal", objects=[*st.SCENARIOS, st.CUSTOM],
+                              doc="Teaching scenario the parameters equal, or custom.")
+    vessel = param.Selector(default="MPA", objects=_VESSELS, doc="Picked proximal vessel.")
+    tree = param.Selector(default=st.DEFAULT_TREE, objects=_TREES,
+                          doc="Structured tree of the distal profiles (its terminal artery).")
+    location = param.Selector(default="proximal", objects=list(st.LOCATIONS),
+                              doc="Location along the vessel for WIA, Sobol' bars and CS/WSS.")
+    sensitivity = param.Selector(default="pressure", objects=list(st.SENSITIVITY_QUANTITIES),
+                                 doc="Quantity of the Sobol' bars.")
+
+    def __init__(self, *, sync_url: bool | None = None, location=None,
+                 queue: SolverQueue | None = None,
+                 solver: Callable[..., Mapping[str, Any]] | None = None, **params):
+        self._models = available_models()
+        self._queue = queue if queue is not None else QUEUE
+        self._solver = solver if solver is not None else solve
+        self._url_messages: list[str] = []
+        self._url_timer = None
+        if location is None and (sync_url if sync_url is not None else _served()):
+            location = pn.state.location
+        self._location = location
+        if not self._models:
+            super().__init__(**params)
+            self._layout = self._no_surrogate_layout()
+            return
+        default = "corrected" if "corrected" in self._models else self._models[0]
+        if "model" in params and params["model"] not in self._models:
+            self._url_messages.append(f"The {params['model']} surrogate is not available yet; "
+                                      f"showing the {default} surrogate.")
+            params["model"] = default
+        params.setdefault("model", default)
+        if self._location is not None:
+            initial, self._url_messages = self._state_from_url(self._location.search,
+                                                               params["model"])
+            params.update(initial.params, model=initial.model, scenario=initial.scenario,
+                          vessel=initial.vessel, tree=initial.tree)
+        super().__init__(**params)
+        self.param.model.objects = list(self._models)
+        self._sur = get_surrogate(self.model)
+        self._predictor = get_predictor(self.model)
+        self._time = np.asarray(self._sur.layout["pressure"]["coords"]["time"], dtype=float)
+        self._pred = None
+        self._pinned: dict[str, np.ndarray] | None = None
+        self._solver_record: dict[str, np.ndarray] | None = None
+        self._verified_point: dict[str, float] | None = None
+        self._job: dict[str, Any] | None = None
+        #: Seconds per parameter update, server side (evaluation, plot data, dispatch).
+        self.update_times: collections.deque[float] = collections.deque(maxlen=1000)
+        self.last_update_s = float("nan")
+        self._build_widgets()
+        self._build_figures()
+        self._layout = self._build_layout()
+        self._predict()
+        self._refresh_all()
+        self.param.watch(self._params_changed, list(NAMES))
+        self.param.watch(self._scenario_changed, ["scenario"])
+        self.param.watch(self._model_changed, ["model"])
+        self.param.watch(self._vessel_changed, ["vessel"])
+        self.param.watch(self._tree_changed, ["tree"])
+        self.param.watch(self._location_changed, ["location"])
+        self.param.watch(self._sensitivity_changed, ["sensitivity"])
+        if self._location is not None:
+            self._flush_url()
+            self._location.param.watch(self._url_changed, ["search"])
+
+    def __panel__(self):
+        return self._layout
+
+    # ------------------------------------------------------------------ state
+
+    def point(self) -> dict[str, float]:
+        """The current eight parameters. [units of ``model.params.PARAMETERS``]"""
+        return {name: float(getattr(self, name)) for name in NAMES}
+
+    def view_state(self) -> st.ViewState:
+        """What the URL holds: parameters, surrogate, scenario, vessel and tree."""
+        return st.ViewState(self.point(), self.model, self.scenario, self.vessel, self.tree)
+
+    @property
+    def prediction(self):
+        """The surrogate's prediction at the current parameters (group -> ndarray)."""
+        return self._pred
+
+    def readout(self) -> st.Readout:
+        """Readout numbers of the current prediction."""
+        return st.compute_readout(self._pred, _VESSELS, _NET.la_outlets, self.vessel,
+                                  self.location)
+
+    def _nominal(self) -> dict[str, float]:
+        return self._sur.nominal()
+
+    # ------------------------------------------------------------------ URL
+
+    def _state_from_url(self, search: str, model: str) -> tuple[st.ViewState, list[str]]:
+        query = dict(urllib.parse.parse_qsl(search.lstrip("?"), keep_blank_values=True))
+        sur = get_surrogate(model if model in self._models else self._models[0])
+        return st.ViewState.from_query(query, nominal=sur.nominal(), bounds=sur.bounds,
+                                       models=self._models, vessels=_VESSELS, trees=_TREES,
+                                       default_model=model)
+
+    def _write_url(self) -> None:
+        """Write the view to the query string, 0.4 s after the last change when served.
+
+        Panel's location adds a browser-history entry per change; waiting until a slider
+        rests keeps one entry per setting instead of one per step.
+        """
+        if self._location is None:
+            return
+        if not _served():
+            self._flush_url()
+            return
+        if self._url_timer is not None:
+            self._url_timer.stop()
+        self._url_timer = pn.state.add_periodic_callback(self._flush_url, period=URL_DELAY_MS,
+                                                         count=1)
+
+    def _flush_url(self) -> None:
+        self._url_timer = None
+        search = "?" + urllib.parse.urlencode(self.view_state().to_query())
+        if self._location.search != search:
+            self._last_search = search
+            self._location.search = search
+
+    def _url_changed(self, event) -> None:
+        # the browser navigated (back/forward) to another query: apply it, clamped
+        if event.new == getattr(self, "_last_search", None):
+            return
+        state, messages = self._state_from_url(event.new, self.model)
+        self._url_messages = messages
+        self._show_url_messages()
+        self.param.update(**state.params, model=state.model, vessel=state.vessel,
+                          tree=state.tree)
+        self._flush_url()
+
+    def _show_url_messages(self) -> None:
+        if self._url_messages:
+            self._url_alert.object = ("**Some values in the link could not be used:**\n\n"
+                                      + "\n".join(f"- {m}" for m in self._url_messages))
+            self._url_alert.visible = True
+        else:
+            self._url_alert.visible = False
+
+    # ------------------------------------------------------------------ widgets
+
+    def _build_widgets(self) -> None:
+        labels = {"corrected": "Corrected", "reference": "Reference"}
+        self._model_widget = pn.widgets.RadioButtonGroup.from_param(
+            self.param.model, options={labels.get(m, m): m for m in self._models},
+            color="primary", variant="outline", sizing_mode="stretch_width",
+            margin=(2, 5))
+        missing = [m for m in st.MODELS if m not in self._models]
+        self._model_note = _html("", sizing_mode="stretch_width")
+        self._model_missing = missing
+        scenario_options = {s.label: key for key, s in st.SCENARIOS.items()}
+        scenario_options["Custom (edited)"] = st.CUSTOM
+        self._scenario_widget = pn.widgets.Select.from_param(
+            self.param.scenario, options=scenario_options, label="", sizing_mode="stretch_width",
+            margin=(2, 5), css_classes=["scenario-select"])
+        self._scenario_text = _html("", sizing_mode="stretch_width")
+        self._sliders: dict[str, pn.widgets.FloatSlider] = {}
+        self._slider_rows = []
+        for name in NAMES:
+            spec = SPECS[name]
+            lo, hi = self._sur.bounds[name]
+            unit = _UNIT_TEXT.get(spec.unit, spec.unit)
+            slider = pn.widgets.FloatSlider.from_param(
+                getattr(self.param, name), label=f"{spec.symbol}" + (f" [{unit}]" if unit else ""),
+                start=lo, end=hi, step=st.slider_step(lo, hi, spec.nominal),
+                format=_slider_format(name), sizing_mode="stretch_width",
+                css_classes=[f"slider-{name}"], margin=(2, 8), bar_color="#1f4e8c")
+            self._sliders[name] = slider
+            desc = _html(f"<div class='desc'>{spec.description}.</div>",
+                         sizing_mode="stretch_width", margin=(0, 10, 6, 10))
+            self._slider_rows.append(pn.Column(slider, desc, sizing_mode="stretch_width",
+                                               margin=0))
+        self._vessel_widget = pn.widgets.Select.from_param(
+            self.param.vessel, label="Vessel", options=[],
+            groups={"Arteries": [v for v in _VESSELS if not _NET.is_vein[_VESSELS.index(v)]],
+                    "Veins": [v for v in _VESSELS if _NET.is_vein[_VESSELS.index(v)]]},
+            width=130, margin=(2, 5), css_classes=["vessel-select"])
+        self._tree_widget = pn.widgets.Select.from_param(
+            self.param.tree, label="Structured tree",
+            options={f"{a} → {_NET.names[_NET.paired_vein[_NET.index(a)]]}": a for a in _TREES},
+            width=170, margin=(2, 5), css_classes=["tree-select"])
+        self._location_widget = pn.widgets.RadioButtonGroup.from_param(
+            self.param.location, color="primary", variant="outline",
+            margin=(2, 5), width=230, css_classes=["location-picker"])
+        self._sensitivity_widget = pn.widgets.RadioButtonGroup.from_param(
+            self.param.sensitivity, options={"pressure": "pressure", "flow": "flow",
+                                             "WSS": "wss", "CS": "cs"},
+            color="primary", variant="outline", margin=(2, 5), width=260)
+        self._pin_button = pn.widgets.Button(label="Pin as reference", color="default",
+                                             sizing_mode="stretch_width", margin=(4, 5),
+                                             css_classes=["pin-button"])
+        self._unpin_button = pn.widgets.Button(label="Clear pin", color="light",
+                                               disabled=True, width=100, margin=(4, 5))
+        self._pin_button.on_click(self._pin)
+        self._unpin_button.on_click(self._unpin)
+        self._download = pn.widgets.FileDownload(
+            callback=self._csv, filename=self._csv_name(), label="Download prediction (CSV)",
+            color="default", sizing_mode="stretch_width", margin=(4, 5), embed=False)
+        self._verify_button = pn.widgets.Button(label="Verify with the full solver",
+                                                color="primary",
+                                                sizing_mode="stretch_width", margin=(4, 5),
+                                                css_classes=["verify-button"])
+        self._cancel_button = pn.widgets.Button(label="Cancel", color="warning",
+                                                visible=False, width=90, margin=(4, 5))
+        self._verify_button.on_click(self._verify)
+        self._cancel_button.on_click(self._cancel)
+        self._progress = pn.indicators.Progress(active=True, value=-1, visible=False,
+                                                sizing_mode="stretch_width", height=8,
+                                                bar_color="primary", margin=(2, 8))
+        self._verify_text = _html("<div class='note'>Runs the 1D model for the current "
+                                  "parameters in a background process (a few seconds) and "
+                                  "overlays its curves (black dashed).</div>",
+                                  sizing_mode="stretch_width", css_classes=["verify-status"])
+        self._verify_alert = pn.pane.Alert("", alert_type="success", visible=False,
+                                           sizing_mode="stretch_width", margin=(4, 5),
+                                           css_classes=["verify-result"])
+        self._url_alert = pn.pane.Alert("", alert_type="warning", visible=False,
+                                        sizing_mode="stretch_width", margin=(6, 6),
+                                        css_classes=["url-alert"])
+        self._show_url_messages()
+        self._readout_pane = _html("", sizing_mode="stretch_width", margin=(4, 6))
+        self._legend_pane = _html("", sizing_mode="stretch_width", margin=(8, 10, 2, 10))
+        self._header = _html("", sizing_mode="stretch_width", margin=0)
+
+    def _build_figures(self) -> None:
+        h, h_top = 265, 350
+        self._figs = {
+            "pressure": views.CurveFigure(
+                "pressure", st.LOCATIONS, views.LOCATION_COLORS,
+                {k: k for k in st.LOCATIONS}, "time [s]", "pressure [mmHg]", height=h_top),
+            "flow": views.CurveFigure(
+                "flow", st.LOCATIONS, views.LOCATION_COLORS, {k: k for k in st.LOCATIONS},
+                "time [s]", "flow [mL/s]", height=h_top),
+            "wss": views.CurveFigure(
+                "wss", st.LOCATIONS, views.LOCATION_COLORS, {k: k for k in st.LOCATIONS},
+                "time [s]", "wall shear stress [dyn/cm²]", height=h),
+            "wave": views.CurveFigure(
+                "wave", tuple(views.WAVE_COLORS), views.WAVE_COLORS, views.WAVE_LABELS,
+                "time [s]", "wave intensity [W/m²]", band=False, legend=True, height=h),
+        }
+        hd = 235
+        self._distal = {
+            "distal_pressure": views.DistalFigure("distal_pressure", "mean pressure [mmHg]",
+                                                  height=hd, legend=True),
+            "distal_flow": views.DistalFigure("distal_flow", "mean flow [mL/s] (log)",
+                                              y_axis_type="log", height=hd),
+            "distal_wss": views.DistalFigure("distal_wss", "mean WSS [dyn/cm²]", height=hd),
+            "distal_cs": views.DistalFigure("distal_cs", "cyclic stretch [%]", height=hd),
+        }
+        self._distal_titles = {"distal_pressure": "Pressure", "distal_flow": "Flow",
+                               "distal_wss": "Wall shear stress", "distal_cs": "Cyclic stretch"}
+        self._sobol = views.SobolFigure(list(self._sur.names), height=h)
+        self._schematic = views.NetworkSchematic(_NET, on_vessel=self._tap_vessel,
+                                                 on_tree=self._tap_tree, height=h_top - 75)
+        self._panes = {k: _bokeh(f.figure, h_top if k in ("pressure", "flow") else h)
+                       for k, f in self._figs.items()}
+        self._panes.update({k: _bokeh(f.figure, hd) for k, f in self._distal.items()})
+        self._panes["sobol"] = _bokeh(self._sobol.figure, h)
+        self._panes["network"] = _bokeh(self._schematic.figure, h_top - 75)
+
+    def _build_layout(self):
+        sec = lambda text: _html(f"<div class='sec'>{text}</div>",  # noqa: E731
+                                 sizing_mode="stretch_width", margin=(10, 5, 2, 5))
+        sidebar = pn.Column(
+            sec("Surrogate model"), self._model_widget, self._model_note,
+            sec("Scenario"), self._scenario_widget, self._scenario_text,
+            sec("Parameters (Table 2 ranges)"), *self._slider_rows,
+            sec("Compare"), pn.Row(self._pin_button, self._unpin_button, margin=0,
+                                   sizing_mode="stretch_width"),
+            self._download,
+            sec("Check against the full solver"),
+            pn.Row(self._verify_button, self._cancel_button, margin=0,
+                   sizing_mode="stretch_width"),
+            self._progress, self._verify_text, self._verify_alert,
+            width=340, styles={**_CARD, "border-radius": "0 10px 10px 0", "padding": "4px 6px"},
+            margin=(6, 6, 6, 0), css_classes=["sidebar"])
+        pickers = pn.Row(self._vessel_widget, self._tree_widget, margin=(0, 0),
+                         sizing_mode="stretch_width")
+        top = pn.Row(
+            _card("Network", "Tap a vessel, or a tree bed, to pick it.", pickers,
+                  self._panes["network"], min_width=430),
+            _card("", "", self._panes["pressure"]),
+            _card("", "", self._panes["flow"]),
+            sizing_mode="stretch_width", margin=0)
+        self._sobol_sub = _html("", sizing_mode="stretch_width")
+        middle = pn.Row(
+            _card("", "", self._panes["wss"]),
+            _card("", "", self._panes["wave"]),
+            _card("", "", pn.Row(self._sensitivity_widget, margin=0), self._sobol_sub,
+                  self._panes["sobol"]),
+            sizing_mode="stretch_width", margin=0)
+        self._distal_card_title = _html("", sizing_mode="stretch_width")
+        distal = pn.Column(
+            self._distal_card_title,
+            pn.Row(*(self._panes[k] for k in self._distal), sizing_mode="stretch_width",
+                   margin=0),
+            styles=_CARD, margin=(6, 6), sizing_mode="stretch_width")
+        strip = pn.Row(self._legend_pane,
+                       _html("<div class='note' style='margin-top:7px'>Location for wave "
+                             "intensity, Sobol' bars, CS and WSS:</div>"),
+                       self._location_widget, sizing_mode="stretch_width", margin=(0, 6))
+        main = pn.Column(self._url_alert, self._readout_pane, strip, top, middle,
+                         distal, sizing_mode="stretch_width", margin=(4, 4))
+        return pn.Column(self._header, pn.Row(sidebar, main, sizing_mode="stretch_width",
+                                              margin=0),
+                         sizing_mode="stretch_width", styles={"background": "#f3f5f8"},
+                         margin=0, css_classes=["pulmo-dashboard"])
+
+    def _no_surrogate_layout(self):
+        where = "assets/surrogates/<preset>/"
+        alert = pn.pane.Alert(
+            "**No surrogate is shipped yet.** The dashboard evaluates the PCE surrogates in "
+            f"`{where}` (`corrected` or `reference`); build one with the ensemble and surrogate "
+            "commands (see the README), then reload this page.", alert_type="danger",
+            sizing_mode="stretch_width", css_classes=["url-alert"])
+        header = _html(f"<div class='hdr'><div><h1>{TITLE}</h1></div></div>",
+                       sizing_mode="stretch_width", margin=0)
+        return pn.Column(header, alert, sizing_mode="stretch_width")
+
+    # ------------------------------------------------------------------ callbacks
+
+    def _predict(self) -> None:
+        self._pred = self._predictor.predict(self.point())
+
+    def _params_changed(self, *events) -> None:
+        t0 = time.perf_counter()
+        self._predict()
+        match = st.match_scenario(self.point(), self._nominal(), self._sur.bounds)
+        with pn.io.hold():
+            if match != self.scenario:
+                self._setting_scenario = True
+                try:
+                    self.scenario = match
+                finally:
+                    self._setting_scenario = False
+            if self._solver_record is not None:
+                self._stale_verification()
+            self._draw_current()
+            self._draw_readout()
+            self._write_url()
+        self._push()
+        self.last_update_s = time.perf_counter() - t0
+        self.update_times.append(self.last_update_s)
+
+    def _scenario_changed(self, event) -> None:
+        self._draw_scenario_text()
+        if getattr(self, "_setting_scenario", False) or event.new == st.CUSTOM:
+            self._write_url()
+            return
+        point = st.SCENARIOS[event.new].apply(self._nominal(), self._sur.bounds)
+        self.param.update(**point)
+        self._write_url()
+
+    def _model_changed(self, event) -> None:
+        self._sur = get_surrogate(event.new)
+        self._predictor = get_predictor(event.new)
+        for name in NAMES:
+            lo, hi = self._sur.bounds[name]
+            self._sliders[name].param.update(start=lo, end=hi)
+        self._solver_record = None
+        self._verified_point = None
+        self._verify_alert.visible = False
+        self._predict()
+        self._refresh_all()
+        self._write_url()
+
+    def _vessel_changed(self, event) -> None:
+        trees = _VESSEL_TREES[event.new]
+        with pn.io.hold():
+            if trees and self.tree not in trees:
+                self.tree = trees[0]
+            self._schematic.show_vessel(event.new)
+            self._draw_proximal_all()
+            self._draw_sobol()
+            self._draw_readout()
+            self._write_url()
+        self._push()
+
+    def _tree_changed(self, event) -> None:
+        with pn.io.hold():
+            self._schematic.show_tree(event.new)
+            self._draw_distal_all()
+            self._write_url()
+        self._push()
+
+    def _location_changed(self, event) -> None:
+        with pn.io.hold():
+            self._draw_wave()
+            self._draw_sobol()
+            self._draw_readout()
+        self._push()
+
+    def _sensitivity_changed(self, event) -> None:
+        with pn.io.hold():
+            self._draw_sobol()
+        self._push()
+
+    def _tap_vessel(self, name: str) -> None:
+        self.vessel = name
+
+    def _tap_tree(self, name: str) -> None:
+        self.tree = name
+
+    def _pin(self, event=None) -> None:
+        self._pinned = {k: np.array(v) for k, v in self._pred.items()}
+        self._pinned_point = self.point()
+        self._unpin_button.disabled = False
+        with pn.io.hold():
+            self._draw_overlays()
+            self._draw_readout()
+            self._draw_legend()
+        self._push()
+
+    def _unpin(self, event=None) -> None:
+        self._pinned = None
+        self._unpin_button.disabled = True
+        with pn.io.hold():
+            self._draw_overlays()
+            self._draw_readout()
+            self._draw_legend()
+        self._push()
+
+    def _csv_name(self) -> str:
+        return f"pulmo_prediction_{self.model}.csv"
+
+    def _csv(self) -> io.StringIO:
+        header = {"source": f"pulmo-uq dashboard, {self.model} surrogate "
+                            f"(degree {self._sur.degree})",
+                  **{k: f"{v:.6g} {SPECS[k].unit}" for k, v in self.point().items()}}
+        return io.StringIO(st.prediction_csv(self._pred, self._sur.layout, header))
+
+    # ------------------------------------------------------------------ verify
+
+    async def _verify(self, event=None) -> None:
+        """Run the full solver in the background queue and overlay its curves."""
+        if self._job is not None:
+            return
+        point, preset = self.point(), self.model
+        try:
+            future = self._queue.submit(self._solver, point, preset)
+        except QueueFull as exc:
+            self._verify_alert.param.update(object=f"**Solver busy.** {exc}.",
+                                            alert_type="warning", visible=True)
+            return
+        job = {"future": future, "cancelled": False, "t0": time.perf_counter()}
+        self._job = job
+        self._verify_button.disabled = True
+        self._cancel_button.visible = True
+        self._progress.visible = True
+        self._verify_alert.visible = False
+        waiting = asyncio.wrap_future(future)
+        try:
+            while not job["cancelled"]:
+                done, _ = await asyncio.wait({waiting}, timeout=0.25)
+                if done:
+                    break
+                self._verify_status(job, preset)
+            if job["cancelled"]:
+                return
+            result = waiting.result()
+        except asyncio.CancelledError:
+            return
+        except Exception as exc:  # the solver's own errors arrive here from the worker
+            self._verify_alert.param.update(
+                object=f"**The full solver failed** ({type(exc).__name__}): {exc}",
+                alert_type="danger", visible=True)
+            self._verify_text.object = "<div class='note'>No solver curves to show.</div>"
+        else:
+            self._show_verification(result, point, preset)
+        finally:
+            if self._job is job:
+                self._job = None
+            self._verify_button.disabled = False
+            self._cancel_button.visible = False
+            self._progress.visible = False
+
+    def _verify_status(self, job: Mapping[str, Any], preset: str) -> None:
+        elapsed = time.perf_counter() - job["t0"]
+        ahead = self._queue.position(job["future"])
+        if ahead:
+            text = (f"The solver is busy: {ahead} run{'s' if ahead > 1 else ''} ahead of yours "
+                    f"(at most {self._queue.max_workers} at once on this server). Waiting "
+                    f"{elapsed:.1f} s…")
+        else:
+            text = f"Running the full solver ({preset} preset)… {elapsed:.1f} s"
+        self._verify_text.object = f"<div class='note verify-elapsed'>{text}</div>"
+
+    def _cancel(self, event=None) -> None:
+        job = self._job
+        if job is None:
+            return
+        job["cancelled"] = True
+        stopped = self._queue.cancel(job["future"])
+        self._job = None
+        self._verify_button.disabled = False
+        self._cancel_button.visible = False
+        self._progress.visible = False
+        self._verify_text.object = (
+            "<div class='note'>Verification cancelled"
+            + ("." if stopped else " (the solve already running finishes in the background; "
+               "its result is discarded).") + "</div>")
+
+    def _show_verification(self, result: Mapping[str, Any], point: Mapping[str, float],
+                           preset: str) -> None:
+        record = record_arrays(result)
+        # compare with the surrogate at the point that was solved, even if sliders moved since
+        pred = self._predictor.predict(point) if point != self.point() else self._pred
+        errors = st.rms_errors(pred, record)
+        elapsed = float(result.get("elapsed_s", time.perf_counter()))
+        current = point == self.point() and preset == self.model
+        self._verify_alert.param.update(
+            object=(f"**Full solver vs surrogate** ({preset} preset, solved in {elapsed:.1f} s; "
+                    "all 27 vessels × 3 locations × 128 times): "
+                    + st.format_errors(errors) + "."
+                    + ("" if current else " *Parameters changed during the run: curves not "
+                       "overlaid.*")),
+            alert_type="success" if current else "info", visible=True)
+        self._verify_text.object = ("<div class='note'>Solver curves: black dashed. They are "
+                                    "cleared when a parameter changes.</div>")
+        if current:
+            self._solver_record = record
+            self._verified_point = dict(point)
+            self.last_errors = errors
+            with pn.io.hold():
+                self._draw_overlays()
+                self._draw_readout()
+                self._draw_legend()
+            self._push()
+
+    def _stale_verification(self) -> None:
+        self._solver_record = None
+        self._verified_point = None
+        self._verify_alert.alert_type = "light"
+        text = self._verify_alert.object
+        if not text.startswith("*Last verification"):
+            self._verify_alert.object = "*Last verification, for earlier parameters:* " + text
+        self._draw_overlays()
+        self._draw_legend()
+
+    # ------------------------------------------------------------------ drawing
+
+    def _push(self) -> None:
+        # in a notebook, in-place changes of Bokeh models need an explicit push
+        if not _served():
+            from panel.io.notebook import push_notebook
+
+            push_notebook(*self._panes.values())
+
+    def _refresh_all(self) -> None:
+        with pn.io.hold():
+            self._schematic.show_vessel(self.vessel)
+            self._schematic.show_tree(self.tree)
+            self._draw_header()
+            self._draw_scenario_text()
+            self._draw_proximal_all()
+            self._draw_distal_all()
+            self._draw_sobol()
+            self._draw_readout()
+            self._draw_legend()
+        self._push()
+
+    def _k(self) -> int:
+        return _VESSELS.index(self.vessel)
+
+    def _tree_index(self) -> int:
+        return _TREES.index(self.tree)
+
+    def _loc(self) -> int:
+        return st.LOCATIONS.index(self.location)
+
+    def _draw_current(self) -> None:
+        k, t, pred = self._k(), self._time, self._pred
+        for group in ("pressure", "flow", "wss"):
+            self._figs[group].set_current(views.series_data(pred, group, k, t))
+        self._figs["wave"].set_current(views.wave_data(pred, k, self._loc(), t))
+        j = self._tree_index()
+        for group, fig in self._distal.items():
+            fig.set_current(views.profile_data(pred, group, j, self._floor(group)))
+
+    @staticmethod
+    def _floor(group: str) -> float | None:
+        return 1e-6 if group == "distal_flow" else None
+
+    def _draw_overlays(self) -> None:
+        k, t, loc, j = self._k(), self._time, self._loc(), self._tree_index()
+        for name, data in (("pinned", self._pinned), ("solver", self._solver_record)):
+            for group in ("pressure", "flow", "wss"):
+                fig = self._figs[group]
+                values = views.series_data(data, group, k, t) if data is not None else None
+                (fig.set_pinned if name == "pinned" else fig.set_solver)(values)
+            fig = self._figs["wave"]
+            values = views.wave_data(data, k, loc, t) if data is not None else None
+            (fig.set_pinned if name == "pinned" else fig.set_solver)(values)
+            for group, fig in self._distal.items():
+                values = (views.profile_data(data, group, j, self._floor(group))
+                          if data is not None else None)
+                (fig.set_pinned if name == "pinned" else fig.set_solver)(values)
+
+    def _draw_proximal_all(self) -> None:
+        k, t = self._k(), self._time
+        mean, sd = self._sur.mean, self._sur.sd
+        v, loc = self.vessel, self.location
+        titles = {"pressure": f"Pressure at {v}", "flow": f"Flow at {v}",
+                  "wss": f"Wall shear stress at {v}", "wave": f"Wave intensity at {v} ({loc})"}
+        for group in ("pressure", "flow", "wss"):
+            self._figs[group].set_band(views.band_data(mean, sd, group, k, t))
+        for group, fig in self._figs.items():
+            fig.set_title(titles[group])
+        self._draw_current()
+        self._draw_overlays()
+
+    def _draw_wave(self) -> None:
+        k, loc, t = self._k(), self._loc(), self._time
+        fig = self._figs["wave"]
+        fig.set_title(f"Wave intensity at {self.vessel} ({self.location})")
+        fig.set_current(views.wave_data(self._pred, k, loc, t))
+        for name, data in (("pinned", self._pinned), ("solver", self._solver_record)):
+            values = views.wave_data(data, k, loc, t) if data is not None else None
+            (fig.set_pinned if name == "pinned" else fig.set_solver)(values)
+
+    def _draw_distal_all(self) -> None:
+        j = self._tree_index()
+        mean, sd = self._sur.mean, self._sur.sd
+        vein = _NET.names[_NET.paired_vein[_NET.index(self.tree)]]
+        for group, fig in self._distal.items():
+            fig.set_band(views.profile_band_data(mean, sd, group, j,
+                                                 log=group == "distal_flow"))
+            fig.set_title(self._distal_titles[group])
+        self._distal_card_title.object = (
+            f"<div class='card-title'>Structured tree {self.tree} → {vein}: alpha and beta "
+            "pathways</div><div class='card-sub'>Time-mean values from the tree root through "
+            "the capillary bed to the venous root (as in the paper's Fig. 8); the shaded bands "
+            "are the prior mean ± 1 sd.</div>")
+        self._draw_current()
+        self._draw_overlays()
+
+    def _draw_sobol(self) -> None:
+        q = self.sensitivity
+        first, total = _sensitivity(self.model, q, self.vessel)
+        loc = self._loc()
+        self._sobol.set_indices(first[:, loc], total[:, loc])
+        label = st.SENSITIVITY_QUANTITIES[q][0]
+        self._sobol.set_title(f"Sobol' indices: {label} at {self.vessel} ({self.location})")
+        how = ("generalized indices of the whole waveform over the cycle" if q != "cs"
+               else "indices of the cyclic stretch")
+        self._sobol_sub.object = (f"<div class='card-sub'>Prior sensitivity over the Table-2 "
+                                  f"ranges: {how}.</div>")
+
+    def _draw_readout(self) -> None:
+        r = self.readout()
+        refs = []
+        if self._pinned is not None:
+            refs.append(("pinned", st.compute_readout(self._pinned, _VESSELS, _NET.la_outlets,
+                                                      self.vessel, self.location)))
+        if self._solver_record is not None:
+            refs.append(("solver", st.compute_readout(self._solver_record, _VESSELS,
+                                                      _NET.la_outlets, self.vessel,
+                                                      self.location)))
+
+        def card(label: str, value: str, unit: str, ref: Callable[[st.Readout], str],
+                 cls: str) -> str:
+            extra = "".join(f"<div class='ref'>{name}: {ref(x)}</div>" for name, x in refs)
+            return (f"<div class='ro {cls}'><div class='lbl'>{label}</div><div class='val'>"
+                    f"{value} <small>{unit}</small></div>{extra}</div>")
+
+        where = f"{r.vessel}, {r.location}"
+        cards = [
+            card("Systolic / diastolic PAP", f"{r.systolic:.1f} / {r.diastolic:.1f}", "mmHg",
+                 lambda x: f"{x.systolic:.1f} / {x.diastolic:.1f}", "ro-pap"),
+            card("Mean PAP", f"{r.mean:.1f}", "mmHg", lambda x: f"{x.mean:.1f}", "ro-mpap"),
+            card("Cardiac output", f"{r.cardiac_output:.2f}", "L/min",
+                 lambda x: f"{x.cardiac_output:.2f}", "ro-co"),
+            card("PVR", f"{r.pvr_wood:.2f}",
+                 f"WU</small><small class='alt'>{_fmt(r.pvr_dyn)} dyn·s·cm⁻⁵",
+                 lambda x: f"{x.pvr_wood:.2f} WU", "ro-pvr"),
+            card(f"Cyclic stretch · {where}", f"{r.cs:.2f}", "%", lambda x: f"{x.cs:.2f}",
+                 "ro-cs"),
+            card(f"Mean WSS · {where}", f"{r.mean_wss:.2f}", "dyn/cm²",
+                 lambda x: f"{x.mean_wss:.2f}", "ro-wss"),
+        ]
+        self._readout_pane.object = f"<div class='ro-row'>{''.join(cards)}</div>"
+
+    def _draw_legend(self) -> None:
+        items = [f"<span><span class='sw' style='border-color:{c}'></span>{k}</span>"
+                 for k, c in views.LOCATION_COLORS.items()]
+        items.append("<span><span class='band'></span>prior mean ± 1 sd</span>")
+        if self._pinned is not None:
+            items.append(f"<span><span class='sw' style='border-color:{views.PIN_COLOR}'>"
+                         "</span>pinned reference</span>")
+        if self._solver_record is not None:
+            items.append("<span><span class='sw' style='border-top:2px dashed #1a1a1a'></span>"
+                         "full solver</span>")
+        self._legend_pane.object = "<div class='legend'>" + "".join(items) + "</div>"
+
+    def _draw_scenario_text(self) -> None:
+        if self.scenario == st.CUSTOM:
+            text = "Parameters edited by hand; pick a scenario to reset them."
+        else:
+            text = st.SCENARIOS[self.scenario].description
+        self._scenario_text.object = f"<div class='note'>{text}</div>"
+
+    def _draw_header(self) -> None:
+        meta = self._sur.metadata
+        badges = [f"<span class='badge'>{self.model} surrogate · PCE degree "
+                  f"{self._sur.degree} · {meta.get('n_train', '?')} training runs</span>"]
+        if meta.get("provisional"):
+            badges.append("<span class='badge warn' title='Low-accuracy surrogate shipped "
+                          "until the full ensemble is done'>provisional: check with "
+                          "Verify</span>")
+        self._header.object = (
+            f"<div class='hdr'><div><h1>{TITLE}</h1><div class='sub'>Multiscale 1D model of "
+            "the pulmonary arteries and veins joined by structured trees (Colebank &amp; "
+            "Chesler) · instant answers from a polynomial-chaos surrogate</div></div>"
+            f"<div style='display:flex;gap:8px'>{''.join(badges)}</div></div>")
+        if self._model_missing:
+            names = " and ".join(self._model_missing)
+            self._model_note.object = (f"<div class='note'>The {names} surrogate is not "
+                                       "shipped yet; it appears here once it is.</div>")
+        self._download.filename = self._csv_name()

@@ -1,0 +1,13 @@
+"""Entry point for ``panel serve app/serve.py`` (one :class:`~app.Dashboard` per session).
+
+``python -m app`` does the same with loopback defaults and a clean shutdown of the solver
+workers; use this file when a Panel server setup (``--num-procs``, ``--prefix``, ...) is wanted.
+"""
+
+import panel as pn
+
+from app.dashboard import TITLE, Dashboard
+
+pn.extension(notifications=False)
+
+Dashboard().servable(title=TITLE)

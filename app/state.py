@@ -1,0 +1,634 @@
+"""Dashboard logic without a user interface: parameters, scenarios, URL state, readouts.
+
+Everything here is plain Python and numpy, so it is tested without Panel or a browser
+(``tests/app/test_state.py``). :mod:`app.dashboard` only wires these functions to widgets.
+
+Contents
+--------
+* :data:`SCENARIOS` -- teaching presets of the eight parameters, each with a sentence.
+* :func:`slider_step` -- a round step that lands on the bounds and the nominal value.
+* :class:`ViewState` with :meth:`ViewState.from_query` / :meth:`ViewState.to_query` -- the
+  URL query string <-> the view (parameters, surrogate, scenario, vessel, tree); bad values
+  are clamped or ignored with a message, never raised.
+* :func:`compute_readout` -- systolic/diastolic/mean PA pressure, cardiac output, PVR, CS and
+  WSS from a prediction or a solver record.
+* :func:`rms_errors` -- surrogate vs full-solver error per quantity.
+* :func:`prediction_csv` -- a prediction as a tidy CSV text.
+* :func:`vessel_trees` -- the structured trees fed (arteries) or drained (veins) by a vessel.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from model.params import NAMES, SPECS
+from model.units import DYN_PER_MMHG
+
+__all__ = [
+    "CUSTOM",
+    "DEFAULT_TREE",
+    "ERROR_QUANTITIES",
+    "UNIT_DISPLAY",
+    "LOCATIONS",
+    "MODELS",
+    "SCENARIOS",
+    "SENSITIVITY_QUANTITIES",
+    "ErrorSummary",
+    "Readout",
+    "Scenario",
+    "ViewState",
+    "compute_readout",
+    "dyn_s_cm5_per_wood",
+    "format_errors",
+    "match_scenario",
+    "prediction_csv",
+    "rms_errors",
+    "slider_step",
+    "vessel_trees",
+]
+
+#: Surrogate presets the dashboard knows, in the order offered.
+MODELS: tuple[str, ...] = ("corrected", "reference")
+
+#: Locations along each proximal vessel (``model.solver.LOCATIONS``).
+LOCATIONS: tuple[str, ...] = ("proximal", "mid", "distal")
+
+#: Quantities offered for the Sobol' bars: name -> (label, unit).
+SENSITIVITY_QUANTITIES: dict[str, tuple[str, str]] = {
+    "pressure": ("pressure", "mmHg"),
+    "flow": ("flow", "mL/s"),
+    "wss": ("WSS", "dyn/cm^2"),
+    "cs": ("cyclic stretch", "%"),
+}
+
+#: Tree shown first: the paper's Fig. 8 uses the RIA_D1/RIV_D1 structured tree.
+DEFAULT_TREE = "RIA_D1"
+
+#: mL/s -> L/min.
+_L_MIN_PER_ML_S = 60.0 / 1000.0
+
+
+def dyn_s_cm5_per_wood() -> float:
+    """dyn s cm^-5 in one Wood unit (mmHg min/L): 1333.22 * 60 / 1000 = 79.99."""
+    return DYN_PER_MMHG / (1000.0 / 60.0)
+
+
+# --------------------------------------------------------------------------- scenarios
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named parameter point for teaching.
+
+    Parameters
+    ----------
+    label : str
+        Name shown in the selector.
+    description : str
+        One or two sentences: what is changed and what to look for.
+    values : mapping name -> float
+        Parameters that differ from the nominal point. [units of ``model.params``]
+    """
+
+    label: str
+    description: str
+    values: Mapping[str, float] = field(default_factory=dict)
+
+    def apply(self, nominal: Mapping[str, float],
+              bounds: Mapping[str, tuple[float, float]]) -> dict[str, float]:
+        """The full parameter point: nominal values overridden, clipped to ``bounds``."""
+        point = {k: float(v) for k, v in nominal.items()}
+        for name, value in self.values.items():
+            lo, hi = bounds[name]
+            point[name] = min(max(float(value), lo), hi)
+        return point
+
+
+#: Teaching scenarios. Values stay inside the Table-2 priors (the surrogates' range), near
+#: the bounds so that the effect is visible.
+SCENARIOS: dict[str, Scenario] = {
+    "nominal": Scenario(
+        "Nominal",
+        "The paper's nominal parameters (Table 2): a normotensive adult lung with mean PA "
+        "pressure near 10-15 mmHg."),
+    "rarefaction": Scenario(
+        "Microvascular rarefaction",
+        "Lower radius scaling factors alpha and beta narrow every daughter vessel of the "
+        "structured trees, so fewer, smaller microvessels carry the flow: distal resistance "
+        "and mean PA pressure rise, as in pre-capillary pulmonary hypertension.",
+        {"alpha": 0.81, "beta": 0.61}),
+    "distal_remodelling": Scenario(
+        "Distal remodelling",
+        "A larger minimum radius r_min ends the structured trees at bigger vessels, as if the "
+        "smallest arterioles and venules were lost to remodelling: watch the distal profiles "
+        "and the capillary pressure.",
+        {"r_min": 0.0098}),
+    "stiff_arteries": Scenario(
+        "Stiffened proximal arteries",
+        "A high K_A stiffens the 15 large arteries: pulse pressure and wave speed rise and "
+        "reflected waves return earlier (larger backward waves), as in proximal arterial "
+        "stiffening in pulmonary hypertension.",
+        {"K_A": 1.0e6}),
+    "stiff_veins": Scenario(
+        "Stiffened proximal veins",
+        "A high K_V stiffens the 12 large veins, as in venous injury after left heart failure "
+        "(post-capillary disease): venous pulsatility and wave reflection change while mean "
+        "pressures barely move.",
+        {"K_V": 1.08e6}),
+    "stiff_microvessels": Scenario(
+        "Stiffened microvessels",
+        "A high K_ST stiffens every structured-tree vessel, arterial and venous: the distal "
+        "vessels stretch less (lower distal CS) and the impedance seen by the large vessels "
+        "changes.",
+        {"K_ST": 3.2e5}),
+}
+
+#: Selector value meaning "edited by hand".
+CUSTOM = "custom"
+
+
+def match_scenario(point: Mapping[str, float], nominal: Mapping[str, float],
+                   bounds: Mapping[str, tuple[float, float]], rtol: float = 1e-9) -> str:
+    """Key of the scenario that ``point`` equals, or ``'custom'``."""
+    for key, scenario in SCENARIOS.items():
+        target = scenario.apply(nominal, bounds)
+        if all(math.isclose(float(point[k]), target[k], rel_tol=rtol, abs_tol=0.0)
+               for k in target):
+            return key
+    return CUSTOM
+
+
+# --------------------------------------------------------------------------- sliders
+
+
+def slider_step(lower: float, upper: float, nominal: float | None = None,
+                min_steps: int = 50, max_steps: int = 250) -> float:
+    """A round slider step (1, 2, 2.5 or 5 x 10^k) that lands on the bounds and the nominal.
+
+    Parameters
+    ----------
+    lower, upper : float
+        Slider range. [parameter unit]
+    nominal : float, optional
+        A value that must be a whole number of steps from ``lower`` as well.
+    min_steps, max_steps : int
+        Wanted number of steps across the range.
+
+    Returns
+    -------
+    float
+        The coarsest round step with between ``min_steps`` and ``max_steps`` steps that
+        divides the range (and ``nominal - lower``); else ``(upper - lower) / 100``.
+
+    Examples
+    --------
+    >>> slider_step(5.6e5, 1.04e6, 7.0e5)
+    5000.0
+    >>> slider_step(0.001, 0.01, 0.0085)
+    0.0001
+    """
+    span = upper - lower
+    if not span > 0:
+        raise ValueError(f"slider range [{lower}, {upper}] is empty")
+    targets = [upper - lower] + ([nominal - lower] if nominal is not None else [])
+    exponent = math.floor(math.log10(span / min_steps))
+    candidates = []
+    for e in range(exponent, exponent - 4, -1):
+        for mantissa in (5.0, 2.5, 2.0, 1.0):
+            step = float(f"{mantissa}e{e}")
+            n = span / step
+            if min_steps <= n + 1e-9 and n <= max_steps + 1e-9:
+                candidates.append(step)
+    for step in sorted(candidates, reverse=True):
+        if all(abs(t / step - round(t / step)) < 1e-6 for t in targets):
+            return step
+    return span / 100.0
+
+
+# --------------------------------------------------------------------------- URL state
+
+
+#: Units as shown on the page.
+UNIT_DISPLAY = {"dyn/cm^2": "dyn/cm²", "W/m^2": "W/m²"}
+
+
+def _short(value: float) -> str:
+    """4 significant digits, exponent without '+0' padding: 7e5, 0.92, 1.05e6."""
+    text = f"{value:.4g}"
+    return text.replace("e+0", "e").replace("e+", "e").replace("e-0", "e-")
+
+
+def _unit(name: str) -> str:
+    unit = SPECS[name].unit
+    return "" if unit == "-" else " " + UNIT_DISPLAY.get(unit, unit)
+
+
+def _number(text: str) -> float | None:
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        return None
+    return value if math.isfinite(value) else None
+
+
+def _canonical(value: float) -> str:
+    """Shortest text that reads back to the same float, without noise digits."""
+    return repr(float(f"{value:.10g}"))
+
+
+@dataclass(frozen=True)
+class ViewState:
+    """What a link reproduces: parameters, surrogate, scenario, picked vessel and tree.
+
+    Parameters
+    ----------
+    params : mapping name -> float
+        The eight parameters. [units of ``model.params.PARAMETERS``]
+    model : str
+        Surrogate preset (``'corrected'`` or ``'reference'``).
+    scenario : str
+        Key of :data:`SCENARIOS`, or ``'custom'``.
+    vessel : str
+        Picked proximal vessel.
+    tree : str
+        Picked structured tree (named by its terminal artery).
+    """
+
+    params: Mapping[str, float]
+    model: str
+    scenario: str = "nominal"
+    vessel: str = "MPA"
+    tree: str = DEFAULT_TREE
+
+    #: Query keys besides the parameter names.
+    KEYS = ("model", "scenario", "vessel", "tree")
+
+    def to_query(self) -> dict[str, str]:
+        """Query-string values (strings) of every parameter and selection."""
+        out = {name: _canonical(float(self.params[name])) for name in NAMES}
+        out.update(model=self.model, scenario=self.scenario, vessel=self.vessel,
+                   tree=self.tree)
+        return out
+
+    def replace(self, **changes) -> ViewState:
+        return replace(self, **changes)
+
+    @classmethod
+    def from_query(
+        cls,
+        query: Mapping[str, str],
+        *,
+        nominal: Mapping[str, float],
+        bounds: Mapping[str, tuple[float, float]],
+        models: Sequence[str],
+        vessels: Sequence[str],
+        trees: Sequence[str],
+        default_model: str | None = None,
+    ) -> tuple[ViewState, list[str]]:
+        """Read a view from query-string values; bad values are clamped or ignored.
+
+        Parameters
+        ----------
+        query : mapping str -> str
+            Raw query values (e.g. ``dict(urllib.parse.parse_qsl(search[1:]))``); keys other
+            than the parameter names and :attr:`KEYS` are ignored with a message.
+        nominal, bounds : mapping
+            Defaults and allowed ranges of the parameters. [parameter units]
+        models, vessels, trees : sequence of str
+            Allowed surrogate presets (those shipped), vessel names and tree names.
+        default_model : str, optional
+            Used when the query names none or an unavailable one (default ``models[0]``).
+
+        Returns
+        -------
+        state : ViewState
+        messages : list of str
+            One sentence per value that was clamped or ignored (empty when all were fine).
+        """
+        if not models:
+            raise ValueError("no surrogate models are available")
+        messages: list[str] = []
+        model = default_model if default_model in models else models[0]
+        raw_model = query.get("model")
+        if raw_model is not None:
+            if raw_model in models:
+                model = raw_model
+            elif raw_model in MODELS:
+                messages.append(f"The {raw_model} surrogate is not available yet; showing the "
+                                f"{model} surrogate.")
+            else:
+                messages.append(f"Unknown model {raw_model!r} ignored (choose "
+                                f"{' or '.join(models)}).")
+
+        params = {k: float(v) for k, v in nominal.items()}
+        raw_scenario = query.get("scenario")
+        if raw_scenario is not None:
+            if raw_scenario in SCENARIOS:
+                params = SCENARIOS[raw_scenario].apply(nominal, bounds)
+            elif raw_scenario != CUSTOM:
+                messages.append(f"Unknown scenario {raw_scenario!r} ignored.")
+
+        for name in NAMES:
+            if name not in query:
+                continue
+            text = query[name]
+            value = _number(text)
+            unit = _unit(name)
+            if value is None:
+                messages.append(f"{name} = {text!r} is not a number; ignored (kept "
+                                f"{_short(params[name])}{unit}).")
+                continue
+            lo, hi = bounds[name]
+            if value < lo or value > hi:
+                clamped = min(max(value, lo), hi)
+                messages.append(f"{name} = {_short(value)}{unit} is outside the surrogate's "
+                                f"range [{_short(lo)}, {_short(hi)}]; clamped to "
+                                f"{_short(clamped)}.")
+                value = clamped
+            params[name] = value
+
+        vessel = "MPA" if "MPA" in vessels else vessels[0]
+        raw_vessel = query.get("vessel")
+        if raw_vessel is not None:
+            if raw_vessel in vessels:
+                vessel = raw_vessel
+            else:
+                messages.append(f"Unknown vessel {raw_vessel!r} ignored; showing {vessel}.")
+        tree = DEFAULT_TREE if DEFAULT_TREE in trees else trees[0]
+        raw_tree = query.get("tree")
+        if raw_tree is not None:
+            if raw_tree in trees:
+                tree = raw_tree
+            else:
+                messages.append(f"Unknown tree {raw_tree!r} ignored; showing {tree}.")
+
+        unknown = sorted(set(query) - set(NAMES) - set(cls.KEYS))
+        if unknown:
+            messages.append(f"Unknown URL parameter(s) ignored: {', '.join(unknown)}.")
+        # the scenario shown is the one the parameters equal (explicit values win)
+        scenario = match_scenario(params, nominal, bounds)
+        return cls(params, model, scenario, vessel, tree), messages
+
+
+# --------------------------------------------------------------------------- readouts
+
+
+@dataclass(frozen=True)
+class Readout:
+    """Clinical summary numbers of one prediction.
+
+    Attributes
+    ----------
+    systolic, diastolic, mean : float
+        MPA pressure at the inlet (proximal location) over the cycle. [mmHg]
+    la_mean : float
+        Mean pressure at the atrial ends of the four large veins. [mmHg]
+    cardiac_output : float
+        Mean MPA inflow. [L/min]
+    pvr_wood : float
+        Pulmonary vascular resistance (mean PA - mean LA) / CO. [Wood units, mmHg min/L]
+    pvr_dyn : float
+        The same resistance. [dyn s cm^-5]
+    cs : float
+        Cyclic stretch at the picked vessel and location. [%]
+    mean_wss : float
+        Cycle-mean wall shear stress at the picked vessel and location. [dyn/cm^2]
+    vessel, location : str
+        Where ``cs`` and ``mean_wss`` are taken.
+    """
+
+    systolic: float
+    diastolic: float
+    mean: float
+    la_mean: float
+    cardiac_output: float
+    pvr_wood: float
+    pvr_dyn: float
+    cs: float
+    mean_wss: float
+    vessel: str
+    location: str
+
+
+def compute_readout(
+    outputs: Mapping[str, np.ndarray],
+    vessels: Sequence[str],
+    la_outlets: Sequence[int],
+    vessel: str = "MPA",
+    location: str = "mid",
+    inflow: str = "MPA",
+) -> Readout:
+    """Systolic, diastolic and mean PA pressure, CO, PVR, CS and mean WSS.
+
+    Parameters
+    ----------
+    outputs : mapping
+        A prediction or solver record with ``pressure``, ``flow``, ``wss`` (vessel 27,
+        location 3, time 128) [mmHg, mL/s, dyn/cm^2] and ``cs`` (27, 3) [%].
+    vessels : sequence of str
+        Vessel names in the record's order.
+    la_outlets : sequence of int
+        Indices of the veins whose proximal end is the left atrium.
+    vessel, location : str
+        Where CS and WSS are read.
+    inflow : str
+        The main pulmonary artery.
+
+    Returns
+    -------
+    Readout
+
+    Notes
+    -----
+    The 128 time samples are equally spaced over one period without repeating the end
+    point, so cycle means are plain means. Cardiac output is the mean MPA inflow
+    ``Q [mL/s] * 60 / 1000`` [L/min]; ``PVR = (mPAP - mLAP) / CO`` [mmHg min/L = WU] and
+    1 WU = 79.99 dyn s cm^-5 (with 1 mmHg = 1333.22 dyn/cm^2).
+    """
+    names = list(vessels)
+    mpa = names.index(inflow)
+    k = names.index(vessel)
+    loc = LOCATIONS.index(location)
+    p_in = np.asarray(outputs["pressure"][mpa, 0], dtype=np.float64)
+    q_in = np.asarray(outputs["flow"][mpa, 0], dtype=np.float64)
+    p_la = np.asarray(outputs["pressure"][np.asarray(la_outlets), 0], dtype=np.float64)
+    mean = float(p_in.mean())
+    la_mean = float(p_la.mean())
+    co = float(q_in.mean()) * _L_MIN_PER_ML_S
+    pvr = (mean - la_mean) / co if co > 0 else float("nan")
+    return Readout(
+        systolic=float(p_in.max()), diastolic=float(p_in.min()), mean=mean, la_mean=la_mean,
+        cardiac_output=co, pvr_wood=pvr, pvr_dyn=pvr * dyn_s_cm5_per_wood(),
+        cs=float(outputs["cs"][k, loc]),
+        mean_wss=float(np.mean(outputs["wss"][k, loc], dtype=np.float64)),
+        vessel=vessel, location=location)
+
+
+# --------------------------------------------------------------------------- errors
+
+
+@dataclass(frozen=True)
+class ErrorSummary:
+    """Surrogate vs solver error of one quantity over all vessels, locations and times.
+
+    Attributes
+    ----------
+    rms : float
+        Root-mean-square difference. [quantity unit]
+    relative : float
+        ``rms`` over the RMS of the solver values. [%]
+    max_abs : float
+        Largest absolute difference. [quantity unit]
+    unit : str
+    """
+
+    rms: float
+    relative: float
+    max_abs: float
+    unit: str
+
+
+#: Quantities compared by the Verify button: name -> (label, unit).
+ERROR_QUANTITIES: dict[str, tuple[str, str]] = {
+    "pressure": ("pressure", "mmHg"),
+    "flow": ("flow", "mL/s"),
+    "wss": ("WSS", "dyn/cm^2"),
+}
+
+
+def rms_errors(prediction: Mapping[str, np.ndarray], record: Mapping[str, np.ndarray],
+               quantities: Sequence[str] = tuple(ERROR_QUANTITIES)) -> dict[str, ErrorSummary]:
+    """RMS error of the surrogate against the full solver, per quantity.
+
+    Parameters
+    ----------
+    prediction, record : mapping
+        Surrogate prediction and solver record (same groups and shapes).
+    quantities : sequence of str
+        Groups to compare.
+
+    Returns
+    -------
+    dict name -> ErrorSummary
+        ``rms = sqrt(mean((pred - rec)^2))`` over every entry of the group, and
+        ``relative = 100 * rms / sqrt(mean(rec^2))``. [unit, %]
+    """
+    out = {}
+    for name in quantities:
+        p = np.asarray(prediction[name], dtype=np.float64)
+        r = np.asarray(record[name], dtype=np.float64)
+        if p.shape != r.shape:
+            raise ValueError(f"{name}: prediction shape {p.shape} != record shape {r.shape}")
+        diff = p - r
+        rms = float(np.sqrt(np.mean(diff * diff)))
+        scale = float(np.sqrt(np.mean(r * r)))
+        unit = ERROR_QUANTITIES.get(name, (name, ""))[1]
+        out[name] = ErrorSummary(rms, 100.0 * rms / scale if scale > 0 else float("nan"),
+                                 float(np.max(np.abs(diff))), unit)
+    return out
+
+
+def format_errors(errors: Mapping[str, ErrorSummary]) -> str:
+    """One line per quantity: ``'pressure RMS error 0.81 mmHg (2.1 %)'``."""
+    lines = []
+    for name, e in errors.items():
+        label = ERROR_QUANTITIES.get(name, (name, ""))[0]
+        unit = UNIT_DISPLAY.get(e.unit, e.unit)
+        lines.append(f"{label} RMS error {e.rms:.3g} {unit} ({e.relative:.2g} %)")
+    return "; ".join(lines)
+
+
+# --------------------------------------------------------------------------- network
+
+
+def vessel_trees(names: Sequence[str], parent: Sequence[int], paired_vein: Sequence[int]
+                 ) -> dict[str, list[str]]:
+    """The structured trees (terminal-artery names) each vessel feeds or drains.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Vessel names.
+    parent : sequence of int
+        Parent index per vessel (-1 at the MPA inlet and the atrial ends).
+    paired_vein : sequence of int
+        For terminal arteries the vein joined through their tree, else -1.
+
+    Returns
+    -------
+    dict vessel -> list of tree names
+        Arteries: the trees downstream; veins: the trees upstream (draining into them).
+    """
+    out: dict[str, list[str]] = {n: [] for n in names}
+    for artery, vein in enumerate(paired_vein):
+        if vein < 0:
+            continue
+        for start in (artery, int(vein)):
+            v = start
+            while v >= 0:
+                out[names[v]].append(names[artery])
+                v = int(parent[v])
+    return out
+
+
+# --------------------------------------------------------------------------- export
+
+
+def prediction_csv(outputs: Mapping[str, np.ndarray], layout: Mapping[str, Mapping],
+                   header: Mapping[str, object] | None = None) -> str:
+    """Every output of a prediction as a tidy CSV text (one value per row).
+
+    Parameters
+    ----------
+    outputs : mapping group -> ndarray
+        A prediction (or record); shapes as in ``layout``.
+    layout : mapping
+        ``Surrogate.layout``: per group ``dims``, ``coords`` and ``unit``.
+    header : mapping, optional
+        Written first as ``# key: value`` lines (read back with ``comment='#'``).
+
+    Returns
+    -------
+    str
+        Columns ``quantity, unit, vessel, location, tree, side, pathway, axis, coordinate,
+        value``; ``axis`` names the coordinate (``time_s``, ``interval_start_s``, ``xi``
+        the normalised position along a pathway, or empty for the cyclic stretch).
+    """
+    import pandas as pd
+
+    frames = []
+    axis_names = {"time": "time_s", "interval": "interval_start_s", "point": "xi"}
+    for group, values in outputs.items():
+        spec = layout[group]
+        dims = list(spec["dims"])
+        arr = np.asarray(values)
+        coords = spec.get("coords", {})
+        grids = np.meshgrid(*[np.arange(n) for n in arr.shape], indexing="ij")
+        cols: dict[str, object] = {"quantity": group, "unit": spec.get("unit", "")}
+        for col in ("vessel", "location", "tree", "side", "pathway"):
+            if col in dims:
+                labels = np.asarray(coords[col], dtype=object)
+                cols[col] = labels[grids[dims.index(col)].ravel()]
+            else:
+                cols[col] = ""
+        last = dims[-1]
+        if last in axis_names:
+            cols["axis"] = axis_names[last]
+            cols["coordinate"] = np.asarray(coords[last], dtype=np.float64)[
+                grids[-1].ravel()]
+        else:
+            cols["axis"] = ""
+            cols["coordinate"] = np.nan
+        cols["value"] = arr.ravel().astype(np.float64)
+        frames.append(pd.DataFrame(cols))
+    table = pd.concat(frames, ignore_index=True)
+    text = io.StringIO()
+    for key, value in (header or {}).items():
+        text.write(f"# {key}: {value}\n")
+    table.to_csv(text, index=False, float_format="%.7g")
+    return text.getvalue()

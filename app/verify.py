@@ -1,0 +1,192 @@
+"""Full-solver runs for the dashboard's Verify button, in background processes.
+
+A solve costs a few seconds of CPU; run in the server process it would freeze every page of
+every user for that long. :data:`QUEUE` is one :class:`SolverQueue` per server process, shared
+by all sessions: a ``ProcessPoolExecutor`` with a bounded number of workers (the runs at once)
+and a bounded number of accepted runs (running plus waiting); a page asking for more is told
+the solver is busy instead of growing the queue without end.
+
+:func:`solve` is the function the worker processes run; it must live in an importable module
+(not in a served script) so that the ``spawn`` start method can find it. ``spawn`` rather than
+``fork`` because the server process has threads (Tornado, Bokeh), and forking a threaded
+process can deadlock.
+
+Environment
+-----------
+``PULMO_VERIFY_WORKERS``
+    Solver processes at once (default 1: the machines this runs on have few cores).
+``PULMO_VERIFY_MAX_PENDING``
+    Runs accepted at once, running plus waiting (default 4).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import threading
+import time
+from collections.abc import Callable, Mapping
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from typing import Any
+
+__all__ = ["QUEUE", "QueueFull", "SolverQueue", "solve", "warm_up"]
+
+
+def solve(params: Mapping[str, float], preset: str) -> dict[str, Any]:
+    """Run the full model and return its sample record (worker-process entry point).
+
+    Parameters
+    ----------
+    params : mapping name -> float
+        The eight parameters. [units of ``model.params.PARAMETERS``]
+    preset : str
+        Numerical preset of the solver (``'corrected'`` or ``'reference'``), the same as the
+        surrogate's.
+
+    Returns
+    -------
+    dict
+        ``record`` (group -> float32 array, the layout of a surrogate prediction),
+        ``elapsed_s`` (wall time of the solve [s]) and ``pid`` (the worker's process id).
+
+    Raises
+    ------
+    model.params.ParameterError
+        Invalid parameters.
+    model.solver.SimulationError
+        The solver failed (CFL, Newton, no periodic convergence, ...).
+    """
+    from model.records import sample_record
+    from model.solver import simulate
+
+    t0 = time.perf_counter()
+    solution = simulate(dict(params), preset=preset)
+    record = sample_record(solution)
+    return {"record": record, "elapsed_s": time.perf_counter() - t0, "pid": os.getpid()}
+
+
+def warm_up() -> int:
+    """Import the solver in a worker (numba loads its cached kernels); returns the pid."""
+    import model.records  # noqa: F401
+    import model.solver  # noqa: F401
+
+    return os.getpid()
+
+
+class QueueFull(RuntimeError):
+    """More runs were asked for than the queue accepts; try again later."""
+
+
+class SolverQueue:
+    """A bounded, shared queue of background solves.
+
+    Parameters
+    ----------
+    max_workers : int
+        Runs at once (worker processes).
+    max_pending : int
+        Runs accepted at once, running plus waiting; :meth:`submit` refuses more.
+    executor_factory : callable, optional
+        ``f(max_workers) -> Executor``; default a ``spawn`` ``ProcessPoolExecutor``. Tests
+        pass a thread pool.
+    """
+
+    def __init__(self, max_workers: int = 1, max_pending: int = 4,
+                 executor_factory: Callable[[int], Executor] | None = None):
+        if max_workers < 1 or max_pending < max_workers:
+            raise ValueError("need max_workers >= 1 and max_pending >= max_workers")
+        self.max_workers = int(max_workers)
+        self.max_pending = int(max_pending)
+        self._factory = executor_factory or _process_pool
+        self._executor: Executor | None = None
+        self._lock = threading.Lock()
+        self._pending: list[Future] = []  # submission order
+
+    @property
+    def executor(self) -> Executor:
+        with self._lock:
+            if self._executor is None:
+                self._executor = self._factory(self.max_workers)
+            return self._executor
+
+    @property
+    def pending(self) -> int:
+        """Runs accepted and not finished (running plus waiting)."""
+        with self._lock:
+            return len(self._pending)
+
+    def position(self, future: Future) -> int:
+        """Runs ahead of ``future`` beyond the free workers: 0 when it runs (or will at once)."""
+        with self._lock:
+            try:
+                i = self._pending.index(future)
+            except ValueError:
+                return 0
+        return max(0, i - self.max_workers + 1)
+
+    def busy(self) -> bool:
+        """Whether a new run would have to wait."""
+        return self.pending >= self.max_workers
+
+    def submit(self, fn: Callable, /, *args: Any) -> Future:
+        """Queue ``fn(*args)``. Raises :class:`QueueFull` when ``max_pending`` runs are queued."""
+        executor = self.executor
+        with self._lock:
+            if len(self._pending) >= self.max_pending:
+                raise QueueFull(f"the solver is busy: {len(self._pending)} runs are queued "
+                                f"(at most {self.max_pending}); try again in a minute")
+            future = executor.submit(fn, *args)
+            self._pending.append(future)
+        future.add_done_callback(self._finished)
+        return future
+
+    def _finished(self, future: Future) -> None:
+        with self._lock:
+            if future in self._pending:
+                self._pending.remove(future)
+
+    def cancel(self, future: Future) -> bool:
+        """Cancel a waiting run (True), or release a running one (False: it runs to its end
+        in the background and its result is discarded; it still counts as pending)."""
+        return future.cancel()
+
+    def shutdown(self) -> None:
+        """Stop the workers now (queued runs are cancelled, running ones killed)."""
+        with self._lock:
+            executor, self._executor = self._executor, None
+            self._pending.clear()
+        if executor is None:
+            return
+        processes = list(getattr(executor, "_processes", {}).values())
+        executor.shutdown(wait=False, cancel_futures=True)
+        for proc in processes:
+            if proc.is_alive():
+                proc.terminate()
+        for proc in processes:
+            proc.join(timeout=5)
+
+
+def _process_pool(max_workers: int) -> Executor:
+    return ProcessPoolExecutor(max_workers=max_workers,
+                               mp_context=multiprocessing.get_context("spawn"))
+
+
+def _env_int(name: str, default: int) -> int:
+    try:
+        return max(1, int(os.environ.get(name, default)))
+    except ValueError:
+        return default
+
+
+_WORKERS = _env_int("PULMO_VERIFY_WORKERS", 1)
+
+#: The queue shared by every session of this process.
+QUEUE = SolverQueue(max_workers=_WORKERS,
+                    max_pending=max(_WORKERS, _env_int("PULMO_VERIFY_MAX_PENDING", 4)))
+
+
+def record_arrays(result: Mapping[str, Any]) -> dict[str, Any]:
+    """The record of a :func:`solve` result as float64 arrays."""
+    import numpy as np
+
+    return {k: np.asarray(v, dtype=np.float64) for k, v in result["record"].items()}

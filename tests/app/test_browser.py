@@ -1,0 +1,157 @@
+"""UI tests in Chromium: the served dashboard redraws, picks, verifies and keeps its URL.
+
+One server (``python -m app``) serves the whole module; each test opens a fresh page, i.e. a
+new session. Plot contents are read from the Bokeh models in the page (sources and titles by
+name, see ``app.views``), because plots are drawn on a canvas. Screenshots go to
+``test-results/``.
+"""
+
+import re
+import urllib.parse
+
+import pytest
+
+pytestmark = pytest.mark.browser
+
+VIEWPORT = {"width": 1600, "height": 1000}
+
+# JavaScript helpers: find a Bokeh model by name in the page's documents.
+_FIND = """(name) => { for (const d of Bokeh.documents) { const m = d.get_model_by_name(name);
+    if (m) return m; } return null; }"""
+READY = f"""() => {{ if (!window.Bokeh || !Bokeh.documents.length) return false;
+    const m = ({_FIND})('cds-pressure-current'); return !!m && m.data.xs.length > 0; }}"""
+
+#: Curve order in the multi-line sources of the plots (see app.views.CurveFigure).
+CURVES = {"proximal": 0, "mid": 1, "distal": 2, "alpha": 0, "beta": 1}
+
+
+def column(page, source: str, curve: str) -> list[float]:
+    """The y values of one curve of a plot layer ([] while the layer is empty)."""
+    return page.evaluate(f"([s, i]) => {{ const ys = ({_FIND})(s).data.ys;"
+                         " return ys.length > i ? Array.from(ys[i]) : []; }",
+                         [source, CURVES[curve]])
+
+
+def title(page, fig: str) -> str:
+    return page.evaluate(f"(f) => ({_FIND})(f).title.text", fig)
+
+
+def open_app(page, url: str):
+    page.set_viewport_size(VIEWPORT)
+    page.goto(url)
+    page.wait_for_function(READY, timeout=90_000)
+    return page
+
+
+def text_of(locator) -> str:
+    """Text of a Panel pane (its content lives in the element's shadow root)."""
+    return locator.evaluate("el => (el.shadowRoot || el).textContent")
+
+
+def query(page) -> dict[str, str]:
+    return dict(urllib.parse.parse_qsl(urllib.parse.urlparse(page.url).query))
+
+
+def test_slider_moves_redraw_plots_and_readout(page, app_url, shot):
+    open_app(page, app_url)
+    page.get_by_text("Pulmonary hemodynamics explorer").wait_for()
+    shot(page, "dashboard")
+    before = column(page, "cds-pressure-current", "proximal")
+    distal_before = column(page, "cds-distal_pressure-current", "alpha")
+    readout = page.locator(".ro-mpap .val").inner_text()
+    handle = page.locator(".slider-alpha .noUi-handle")
+    handle.focus()
+    for _ in range(3):
+        handle.press("ArrowLeft")
+    page.wait_for_function(
+        f"(v) => Array.from(({_FIND})('cds-pressure-current').data.ys[0])[40] != v",
+        arg=before[40], timeout=10_000)
+    assert column(page, "cds-pressure-current", "proximal") != before
+    assert column(page, "cds-distal_pressure-current", "alpha") != distal_before
+    page.wait_for_function("(v) => document.location.search.includes('alpha=0.824')",
+                           arg=None, timeout=10_000)
+    assert page.locator(".ro-mpap .val").inner_text() != readout
+    assert page.locator(".scenario-select select").input_value() == "Custom (edited)"
+    shot(page, "after-slider-move")
+
+
+def test_vessel_pick_on_schematic_and_dropdown(page, app_url, shot):
+    open_app(page, app_url)
+    # click the LPA segment: data coordinates -> page pixels through the plot's scales
+    xy = page.evaluate(f"""() => {{
+        const src = ({_FIND})('cds-network-segments'); const i = src.data.name.indexOf('LPA');
+        const view = Bokeh.index.find_one(({_FIND})('fig-network'));
+        const box = view.el.getBoundingClientRect();
+        return [box.left + view.frame.x_scale.compute(src.data.xm[i]),
+                box.top + view.frame.y_scale.compute(src.data.ym[i])]; }}""")
+    page.mouse.click(*xy)
+    page.wait_for_function(f"() => ({_FIND})('fig-pressure').title.text === 'Pressure at LPA'",
+                           timeout=10_000)
+    assert page.locator(".vessel-select select").input_value() == "LPA"
+    page.wait_for_function("() => document.location.search.includes('vessel=LPA')",
+                           timeout=10_000)  # written once the view rests (0.4 s)
+    # the dropdown fallback; a vein takes the tree along with it
+    page.locator(".vessel-select select").select_option("LSV")
+    page.wait_for_function(f"() => ({_FIND})('fig-flow').title.text === 'Flow at LSV'",
+                           timeout=10_000)
+    assert title(page, "fig-wss") == "Wall shear stress at LSV"
+    assert page.locator(".tree-select select").input_value() == "LSA_D1 → LSV_D1"
+    page.wait_for_function("() => document.location.search.includes('tree=LSA_D1')",
+                           timeout=10_000)
+    shot(page, "vessel-LSV")
+
+
+def test_url_round_trip(page, app_url, context):
+    link = app_url + "?K_A=900000&beta=0.62&vessel=RIA&tree=RIA_D2"
+    open_app(page, link)
+    assert title(page, "fig-pressure") == "Pressure at RIA"
+    assert page.locator(".tree-select select").input_value() == "RIA_D2 → RIV_D2"
+    page.get_by_text("9.000e5").first.wait_for()
+    page.wait_for_function("() => document.location.search.includes('K_ST=')", timeout=10_000)
+    state = query(page)
+    assert float(state["K_A"]) == 900000.0 and float(state["beta"]) == 0.62
+    assert state["vessel"] == "RIA" and state["scenario"] == "custom"
+    assert set(state) >= {"K_A", "K_ST", "K_V", "alpha", "beta", "lrr_A", "lrr_V", "r_min",
+                          "model", "scenario", "vessel", "tree"}
+    # the written link reproduces the same view in a new page
+    pressure = column(page, "cds-pressure-current", "mid")
+    other = context.new_page()
+    open_app(other, page.url)
+    assert title(other, "fig-pressure") == "Pressure at RIA"
+    assert column(other, "cds-pressure-current", "mid") == pytest.approx(pressure, rel=1e-9)
+    assert query(other) == state
+    other.close()
+
+
+def test_bad_url_values_are_reported_not_fatal(page, app_url, shot):
+    open_app(page, app_url + "?K_A=abc&alpha=5&vessel=AORTA&model=nonsense&r_min=nan")
+    alert = page.locator(".url-alert")
+    alert.get_by_text("could not be used").wait_for()
+    text = text_of(alert)
+    assert "K_A = 'abc' is not a number" in text
+    assert re.search(r"alpha = 5 is outside .* clamped to 0\.92", text)
+    assert "Unknown vessel 'AORTA'" in text and "Unknown model 'nonsense'" in text
+    assert "r_min = 'nan' is not a number" in text
+    state = query(page)
+    assert float(state["alpha"]) == 0.92 and float(state["K_A"]) == 700000.0
+    assert state["vessel"] == "MPA"
+    assert len(column(page, "cds-pressure-current", "proximal")) == 128
+    shot(page, "bad-url")
+
+
+def test_verify_runs_the_solver_and_reports_rms(page, app_url, shot):
+    open_app(page, app_url)
+    page.get_by_role("button", name="Verify with the full solver").click()
+    page.get_by_role("button", name="Cancel").wait_for(timeout=10_000)
+    # the page stays responsive while the solver runs in its own process
+    page.locator(".vessel-select select").select_option("RPA")
+    page.wait_for_function(f"() => ({_FIND})('fig-pressure').title.text === 'Pressure at RPA'",
+                           timeout=10_000)
+    result = page.locator(".verify-result")
+    result.get_by_text("RMS").first.wait_for(timeout=240_000)
+    text = text_of(result)
+    assert re.search(r"pressure RMS error [0-9.e+-]+ mmHg \([0-9.e+-]+ %\)", text), text
+    assert "flow RMS error" in text and "WSS RMS error" in text
+    assert len(column(page, "cds-pressure-solver", "proximal")) == 128
+    assert len(column(page, "cds-distal_flow-solver", "beta")) == 100
+    shot(page, "verified")

@@ -1,0 +1,371 @@
+"""The Dashboard object without a browser: parameters in, plot sources and texts out.
+
+Following Panel's testing guide, these build the Viewer, set parameters or fire the widget
+callbacks, and assert on the state of the Bokeh sources and panes.
+"""
+
+import asyncio
+import re
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+from panel.io.location import Location
+
+from app import dashboard as dash_module
+from app.__main__ import build_parser, main
+from app.dashboard import Dashboard, get_predictor, get_surrogate
+from app.evaluator import FastPredictor
+from app.verify import QueueFull, SolverQueue, solve
+from model.params import NAMES, ParameterError
+from model.solver import SimulationError
+
+MODEL = dash_module.available_models()[0]
+
+
+def thread_queue(workers=1, pending=2):
+    return SolverQueue(workers, pending, executor_factory=lambda n: ThreadPoolExecutor(n))
+
+
+def fake_solver(params, preset):
+    """A 'solver' that returns the surrogate's prediction with a known pressure offset."""
+    pred = get_predictor(preset).predict(params)
+    record = {k: v.astype(np.float32) for k, v in pred.items()}
+    record["pressure"] = record["pressure"] + np.float32(0.5)
+    return {"record": record, "elapsed_s": 0.01}
+
+
+def failing_solver(params, preset):
+    raise SimulationError("Newton iteration did not converge at the LPA junction")
+
+
+@pytest.fixture(scope="module")
+def dash():
+    return Dashboard(queue=thread_queue(), solver=fake_solver)
+
+
+def run_async(coroutine_function):
+    """``asyncio.run`` in a fresh thread: pytest-playwright's sync API keeps an event loop
+    running in the main thread once a browser test has run in the session."""
+    result = {}
+
+    def target():
+        try:
+            result["value"] = asyncio.run(coroutine_function())
+        except BaseException as exc:  # re-raised in the test's thread
+            result["error"] = exc
+
+    thread = threading.Thread(target=target)
+    thread.start()
+    thread.join(timeout=60)
+    if "error" in result:
+        raise result["error"]
+    return result.get("value")
+
+
+def data(fig, layer="current"):
+    return fig.values(layer)
+
+
+# --------------------------------------------------------------------------- evaluation
+
+
+def test_fast_predictor_matches_the_surrogate():
+    sur = get_surrogate(MODEL)
+    point = dict(sur.nominal(), K_A=9.1e5, alpha=0.85, r_min=0.004)
+    fast = FastPredictor(sur).predict(point)
+    # the single-point (einsum) path against the batched (BLAS) path of Surrogate.predict
+    x = np.array([[point[k] for k in sur.names], [sur.nominal()[k] for k in sur.names]])
+    batch = sur.predict(x)
+    assert set(fast) == set(batch)
+    for group in batch:  # the modes are multiplied in float32 (1e-7 relative)
+        assert fast[group].shape == batch[group].shape[1:]
+        np.testing.assert_allclose(fast[group], batch[group][0], rtol=0,
+                                   atol=1e-5 * np.abs(batch[group][0]).max())
+
+
+# --------------------------------------------------------------------------- controls
+
+
+def test_sliders_cover_the_table2_ranges_with_units(dash):
+    sur = get_surrogate(MODEL)
+    assert list(dash._sliders) == list(NAMES)
+    for name, slider in dash._sliders.items():
+        assert (slider.start, slider.end) == sur.bounds[name]
+        assert slider.value == sur.nominal()[name]
+    assert dash._sliders["K_A"].label == "K_A [dyn/cm²]"
+    assert dash._sliders["r_min"].label == "r_min [cm]"
+    assert dash._sliders["alpha"].label == "alpha"
+
+
+def test_slider_move_updates_every_view(dash):
+    before = {k: data(f) for k, f in dash._figs.items()}
+    distal = {k: data(f) for k, f in dash._distal.items()}
+    readout = dash._readout_pane.object
+    dash._sliders["K_A"].value = 9.0e5  # as the browser would
+    try:
+        assert dash.K_A == 9.0e5 and dash.scenario == "custom"
+        for k, f in dash._figs.items():  # (the MPA inflow itself is prescribed)
+            after = data(f)
+            assert any(not np.allclose(after[c], before[k][c]) for c in f.keys), k
+        for k, f in dash._distal.items():
+            assert not np.allclose(data(f)["alpha"], distal[k]["alpha"]), k
+        assert dash._readout_pane.object != readout
+        pressure = data(dash._figs["pressure"])
+        expected = get_predictor(MODEL).predict(dash.point())["pressure"][0]
+        np.testing.assert_allclose(pressure["mid"], expected[1])
+        assert dash.last_update_s < 1.0
+    finally:
+        dash.scenario = "nominal"
+    assert dash.K_A == 7.0e5
+
+
+def test_readout_matches_the_prediction(dash):
+    r = dash.readout()
+    p = dash.prediction
+    assert r.mean == pytest.approx(p["pressure"][0, 0].mean())
+    assert r.cardiac_output == pytest.approx(p["flow"][0, 0].mean() * 0.06)
+    assert f"{r.mean:.1f}" in dash._readout_pane.object
+    assert "dyn·s·cm⁻⁵" in dash._readout_pane.object
+
+
+def test_scenarios_set_the_sliders(dash):
+    dash.scenario = "rarefaction"
+    try:
+        assert (dash.alpha, dash.beta) == (0.81, 0.61)
+        assert dash._sliders["alpha"].value == 0.81
+        assert "Lower radius scaling factors" in dash._scenario_text.object
+        dash.scenario = "stiff_arteries"
+        assert dash.K_A == 1.0e6 and dash.alpha == 0.83
+    finally:
+        dash.scenario = "nominal"
+    assert dash.point() == get_surrogate(MODEL).nominal()
+
+
+def test_vessel_pick_by_tap_and_dropdown(dash):
+    try:
+        dash._schematic._vessel_tapped("indices", [], [dash_module._VESSELS.index("RIA")])
+        assert dash.vessel == "RIA" and dash._vessel_widget.value == "RIA"
+        assert dash._figs["pressure"].figure.title.text == "Pressure at RIA"
+        assert dash.tree in ("RIA_D1", "RIA_D2")
+        assert "at RIA" in dash._sobol.figure.title.text
+        # a tap on empty space keeps the pick
+        dash._schematic._vessel_tapped("indices", [3], [])
+        assert list(dash._schematic.segments.selected.indices) == [
+            dash_module._VESSELS.index("RIA")]
+        dash._vessel_widget.value = "LSV_D2"
+        assert dash.vessel == "LSV_D2" and dash.tree == "LSA_D2"
+        assert dash._figs["wave"].figure.title.text == "Wave intensity at LSV_D2 (proximal)"
+        dash._schematic._tree_tapped("indices", [], [0])
+        assert dash.tree == dash_module._TREES[0]
+        assert "Structured tree LIA_D1 → LIV_D1" in dash._distal_card_title.object
+    finally:
+        dash.param.update(vessel="MPA", tree="RIA_D1")
+
+
+def test_sensitivity_bars(dash):
+    sur = get_surrogate(MODEL)
+    dash.param.update(sensitivity="cs", location="mid")
+    try:
+        first, total = sur.sobol("cs", vessel="MPA")
+        np.testing.assert_allclose(dash._sobol.source.data["first"], first[:, 1])
+        np.testing.assert_allclose(dash._sobol.source.data["total"], total[:, 1])
+        dash.sensitivity = "pressure"
+        g = sur.generalized("pressure", axis="time", vessel="MPA")
+        np.testing.assert_allclose(dash._sobol.source.data["total"], g.total[:, 1])
+        assert "generalized" in dash._sobol_sub.object
+    finally:
+        dash.param.update(sensitivity="pressure", location="proximal")
+
+
+def test_prior_band_is_mean_plus_minus_sd(dash):
+    sur = get_surrogate(MODEL)
+    band = data(dash._figs["flow"], "band")
+    np.testing.assert_allclose(band["distal_hi"], sur.mean["flow"][0, 2] + sur.sd["flow"][0, 2])
+
+
+def test_pin_keeps_curves_and_follows_the_vessel(dash):
+    assert len(dash._figs["pressure"].pinned.data["xs"]) == 0
+    dash._pin_button.clicks += 1
+    pinned = data(dash._figs["pressure"], "pinned")
+    dash.K_A = 8.0e5
+    try:
+        np.testing.assert_allclose(data(dash._figs["pressure"], "pinned")["mid"], pinned["mid"])
+        assert "pinned" in dash._readout_pane.object and "pinned reference" in \
+            dash._legend_pane.object
+        dash.vessel = "LPA"
+        expected = dash._pinned["pressure"][1, 1]
+        np.testing.assert_allclose(data(dash._figs["pressure"], "pinned")["mid"], expected)
+        dash._unpin_button.clicks += 1
+        assert len(dash._figs["pressure"].pinned.data["xs"]) == 0
+    finally:
+        dash.param.update(K_A=7.0e5, vessel="MPA")
+
+
+def test_csv_download(dash):
+    text = dash._csv().getvalue()
+    assert text.startswith("# source: pulmo-uq dashboard")
+    assert "# K_A: 700000 dyn/cm^2" in text
+    assert text.count("\n") == 78_733 + 1 + 1 + len(NAMES)  # values, column names, header
+    assert dash._download.filename == f"pulmo_prediction_{MODEL}.csv"
+
+
+# --------------------------------------------------------------------------- verify
+
+
+def test_verify_overlays_the_solver_and_reports_rms():
+    d = Dashboard(queue=thread_queue(), solver=fake_solver)
+    run_async(d._verify)
+    text = d._verify_alert.object
+    assert d._verify_alert.visible and d._verify_alert.alert_type == "success"
+    assert "pressure RMS error 0.5 mmHg" in text
+    assert re.search(r"flow RMS error [0-9.e-]+ mL/s \([0-9.e-]+ %\); WSS RMS error", text)
+    assert d.last_errors["flow"].rms < 1e-4  # float32 rounding only
+    solver = data(d._figs["pressure"], "solver")
+    np.testing.assert_allclose(solver["proximal"], d.prediction["pressure"][0, 0] + 0.5,
+                               rtol=1e-6)
+    assert len(d._distal["distal_cs"].solver.data["xs"][0]) == 100
+    assert d._figs["wave"]._solver_lines.visible
+    assert "full solver" in d._legend_pane.object and "solver:" in d._readout_pane.object
+    assert not d._verify_button.disabled and not d._cancel_button.visible
+    # moving a slider clears the overlay but keeps the numbers, marked as stale
+    d.beta = 0.65
+    assert len(d._figs["pressure"].solver.data["xs"]) == 0
+    assert d._verify_alert.object.startswith("*Last verification, for earlier parameters:*")
+
+
+def test_verify_reports_solver_failures():
+    d = Dashboard(queue=thread_queue(), solver=failing_solver)
+    run_async(d._verify)
+    assert d._verify_alert.alert_type == "danger"
+    assert "The full solver failed** (SimulationError): Newton iteration" in \
+        d._verify_alert.object
+    assert len(d._figs["pressure"].solver.data["xs"]) == 0
+
+
+def test_verify_when_the_queue_is_full_and_cancel():
+    gate = threading.Event()
+    queue = thread_queue(workers=1, pending=2)
+    blocker = queue.submit(gate.wait, 30)
+    d = Dashboard(queue=queue, solver=fake_solver)
+
+    async def run():
+        task = asyncio.create_task(d._verify())
+        await asyncio.sleep(0.6)
+        assert d._job is not None and d._cancel_button.visible
+        assert "The solver is busy: 1 run ahead of yours" in d._verify_text.object
+        assert d._verify_button.disabled
+        full = Dashboard(queue=queue, solver=fake_solver)  # a second user: queue is full
+        await full._verify()
+        assert full._verify_alert.alert_type == "warning"
+        assert "Solver busy" in full._verify_alert.object
+        d._cancel_button.clicks += 1
+        await asyncio.wait_for(task, 5)
+
+    try:
+        run_async(run)
+    finally:
+        gate.set()
+    blocker.result(timeout=5)
+    assert d._job is None and not d._verify_button.disabled
+    assert "Verification cancelled." in d._verify_text.object
+    assert not d._verify_alert.visible
+
+
+def test_solver_queue_bounds_and_positions():
+    gate = threading.Event()
+    queue = thread_queue(workers=1, pending=3)
+    futures = [queue.submit(gate.wait, 30) for _ in range(3)]
+    try:
+        assert queue.pending == 3 and queue.busy()
+        assert [queue.position(f) for f in futures] == [0, 1, 2]
+        with pytest.raises(QueueFull, match="at most 3"):
+            queue.submit(gate.wait, 30)
+        assert queue.cancel(futures[2]) and queue.pending == 2
+        assert not queue.cancel(futures[0])  # running: released, not stopped
+    finally:
+        gate.set()
+    futures[1].result(timeout=5)
+    assert queue.pending == 0 and not queue.busy()
+    queue.shutdown()
+    with pytest.raises(ValueError):
+        SolverQueue(2, 1)
+
+
+def test_solve_refuses_invalid_parameters_before_running():
+    with pytest.raises(ParameterError, match="alpha"):
+        solve({"alpha": 0.99}, "reference")
+
+
+# --------------------------------------------------------------------------- URL
+
+
+def test_url_is_read_clamped_and_written():
+    loc = Location(search="?K_A=abc&alpha=5&vessel=LPA&scenario=nominal")
+    d = Dashboard(location=loc)
+    assert d._url_alert.visible
+    assert "K_A = 'abc' is not a number" in d._url_alert.object
+    assert "clamped to 0.92" in d._url_alert.object
+    assert (d.vessel, d.alpha, d.K_A) == ("LPA", 0.92, 7.0e5)
+    assert d.scenario == "custom"
+    assert "alpha=0.92" in loc.search and "K_A=700000.0" in loc.search
+    assert f"model={d.model}" in loc.search and "vessel=LPA" in loc.search
+    d.r_min = 0.005
+    assert "r_min=0.005" in loc.search
+    d.tree = "LIA_D2"
+    assert "tree=LIA_D2" in loc.search
+    # the browser goes back to another link: applied, clamped, reported
+    loc.search = "?vessel=RSV&K_V=1e9"
+    assert d.vessel == "RSV" and d.K_V == 1.105e6
+    assert "K_V = 1e9" in d._url_alert.object
+    assert "K_V=1105000.0" in loc.search
+
+
+def test_unavailable_model_falls_back_with_a_message(monkeypatch):
+    if "corrected" in dash_module.available_models():
+        pytest.skip("the corrected surrogate is shipped")
+    d = Dashboard(model="corrected")
+    assert d.model == "reference"
+    assert d._url_alert.visible and "not available yet" in d._url_alert.object
+    assert "corrected surrogate is not shipped yet" in d._model_note.object
+    assert d._model_widget.options == {"Reference": "reference"}
+
+
+def test_model_selector_switches_surrogates(monkeypatch):
+    # stand in a second shipped preset ('corrected') by the one there is
+    real = get_surrogate(MODEL)
+    monkeypatch.setattr(dash_module, "available_models", lambda: ("corrected", "reference"))
+    monkeypatch.setattr(dash_module, "get_surrogate", lambda preset: real)
+    monkeypatch.setattr(dash_module, "get_predictor", lambda preset: get_predictor(MODEL))
+    # a private cache of Sobol' indices: the shared one must not remember the stand-in
+    monkeypatch.setattr(dash_module, "_sensitivity",
+                        dash_module.functools.lru_cache(maxsize=64)(
+                            dash_module._sensitivity.__wrapped__))
+    d = Dashboard(queue=thread_queue(), solver=fake_solver)
+    assert d.model == "corrected" and "corrected surrogate" in d._header.object
+    assert d._model_widget.options == {"Corrected": "corrected", "Reference": "reference"}
+    assert d._model_note.object == ""
+    run_async(d._verify)
+    assert d._solver_record is not None
+    d._model_widget.value = "reference"
+    assert d.model == "reference" and "reference surrogate" in d._header.object
+    assert d._solver_record is None and not d._verify_alert.visible
+    assert len(d._figs["pressure"].solver.data["xs"]) == 0
+    assert d._download.filename == "pulmo_prediction_reference.csv"
+
+
+def test_no_surrogate_at_all(monkeypatch):
+    monkeypatch.setattr(dash_module, "available_models", lambda: ())
+    d = Dashboard()
+    text = d.__panel__().objects[1].object
+    assert "No surrogate is shipped yet" in text
+
+
+# --------------------------------------------------------------------------- entry point
+
+
+def test_command_line():
+    args = build_parser().parse_args(["--port", "6001", "--no-show"])
+    assert (args.port, args.address, args.no_show) == (6001, "127.0.0.1", True)
+    assert main(["--port", "0"]) == 2
