@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Project set-up and entry points. Usage:
-#   scripts/dev.sh run  [ARGS...]   create/update .venv, install the project, run the main job
+#   scripts/dev.sh run  [ARGS...]   create/update .venv, install the project, run the main job:
+#                                   the dashboard (python -m app ARGS) on the shipped surrogates
+#   scripts/dev.sh model [ARGS...]  the same set-up, then python -m model ARGS (default: demo)
 #   scripts/dev.sh test [PYTEST ARGS...]  create/update .venv with test extras, install
 #                                   Debian's chromium when missing, lint, run the test suite
 set -euo pipefail
@@ -33,6 +35,10 @@ cmd="${1:-run}"; shift || true
 case "$cmd" in
     run)
         ensure_venv ""
+        exec .venv/bin/python -m app "$@"
+        ;;
+    model)
+        ensure_venv ""
         exec .venv/bin/python -m model "${@:-demo}"
         ;;
     test)
@@ -45,6 +51,6 @@ case "$cmd" in
         exec .venv/bin/python -m pytest "$@"
         ;;
     *)
-        echo "usage: scripts/dev.sh run|test [ARGS...]" >&2; exit 2
+        echo "usage: scripts/dev.sh run|model|test [ARGS...]" >&2; exit 2
         ;;
 esac

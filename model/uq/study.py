@@ -284,16 +284,14 @@ def run_study(
     t0 = time.perf_counter()
     from . import figures
 
-    # Fig. 10: the training run nearest the centre of the prior
-    lo = np.array([b[0] for b in sur.bounds.values()])
-    hi = np.array([b[1] for b in sur.bounds.values()])
-    example = int(np.argmin(np.linalg.norm((X_tr - 0.5 * (lo + hi)) / (hi - lo), axis=1)))
-    realisation = {"time": np.asarray(layout["flow"]["coords"]["time"], dtype=float),
-                   "flow": rec_tr["flow"][example].astype(float),
-                   "pressure": rec_tr["pressure"][example].astype(float),
-                   "params": {k: float(v) for k, v in zip(sur.names, X_tr[example])},
-                   "id": int(ids_tr[example])}
-    paths = figures.render_figures(sur, errors, realisation, output, network=network)
+    # Fig. 10: the training run whose large-vein flows show S1 and S2 in the most veins
+    time_s = np.asarray(layout["flow"]["coords"]["time"], dtype=float)
+    realisation = figures.select_realisation(
+        X_tr, {"flow": rec_tr["flow"], "pressure": rec_tr["pressure"]}, list(sur.names),
+        time_s, network=network, location=settings.qoi_location)
+    realisation["id"] = int(ids_tr[realisation["index"]])
+    paths = figures.render_figures(sur, errors, realisation, output, network=network,
+                                   location=settings.qoi_location)
     timings["figures_s"] = time.perf_counter() - t0
 
     rows = {preset: figures.comparison_rows(sur)}
