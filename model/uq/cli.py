@@ -117,7 +117,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     st.add_argument("--preset", choices=PRESETS, default=DEFAULT_PRESET,
                     help="numerical settings preset (default: %(default)s)")
     st.add_argument("--quick", action="store_true",
-                    help="small design (96 + 24 runs, degrees 1-2): minutes on 2 cores")
+                    help="small design (64 + 16 runs, degrees 1-2): minutes on 2 cores")
     st.add_argument("--store", default=None, metavar="DIR",
                     help="ensemble store (default runs/PRESET[-quick])")
     st.add_argument("--output", default=None, metavar="DIR",

@@ -74,9 +74,9 @@ class StudySize:
 #: The paper's study: 1900 training + 100 validation runs, degrees 2-4, degree 4 shipped.
 FULL = StudySize(1900, 100, (2, 3, 4), (500, 700, 900, 1100, 1300, 1500, 1700, 1900),
                  shipped_degree=4, label="full")
-#: A smoke-sized study (minutes on 2 cores): degrees 1-2 only (degree 3 needs 165 runs at
-#: the very least, degree 4 495).
-QUICK = StudySize(96, 24, (1, 2), (48, 72, 96), label="quick")
+#: A smoke-sized study (a few minutes on 2 cores): degrees 1-2 only (degree 3 needs at
+#: least 165 runs, degree 4 495).
+QUICK = StudySize(64, 16, (1, 2), (32, 48, 64), label="quick")
 
 
 def _git_version() -> str:

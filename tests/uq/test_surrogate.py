@@ -148,7 +148,7 @@ def test_shipped_surrogate(preset):
     for key in ("preset", "n_train", "n_validation", "degree", "validation", "settings",
                 "created", "code_version"):
         assert key in meta, key
-    assert meta["preset"] == preset and meta["settings"]["network"]
+    assert meta["preset"] == preset and meta["settings"]["geometry"] in ("code", "paper")
     for group, v in meta["validation"].items():
         assert {"mse", "relative"} <= set(v), group
     total = sum(f.stat().st_size for p in SHIPPED for f in surrogate_dir(p).iterdir())
