@@ -104,6 +104,11 @@ _IDENTITY = {
 #: converged solution of the same model (MPA pressure changes by ~0.01 mmHg, issue 3 note).
 CFL_MESSAGE = "CFL condition violated"
 CFL_RETRIES = 2
+#: A run that has not converged periodically within ``settings.max_periods`` is retried once
+#: with this many periods (some prior corners converge geometrically at a rate of ~0.9 per
+#: period, too slowly for the extrapolation's safeguard); the note records it.
+NO_CONVERGENCE_MESSAGE = "no periodic convergence"
+SLOW_CONVERGENCE_PERIODS = 120
 
 
 def model_evaluate(
@@ -138,23 +143,34 @@ def model_evaluate(
 
     notes: dict[str, Any] = {}
     run_settings = settings
-    for attempt in range(CFL_RETRIES + 1):
+    attempt = 0
+    while True:
         try:
             solution = simulate(dict(values), settings=run_settings, inflow=inflow,
                                 allow_outside_prior=allow_outside_prior)
             break
         except SimulationError as exc:
-            if not str(exc).startswith(CFL_MESSAGE) or attempt == CFL_RETRIES:
-                if notes:
-                    raise SimulationError(f"{exc} (after {notes['cfl_retries']} CFL "
-                                          "retries with smaller time steps)") from exc
-                raise
-            # the time step, not the model, failed: refine dt and solve again
-            run_settings = dataclasses.replace(
-                run_settings, steps_per_period=2 * run_settings.steps_per_period)
-            notes = {"cfl_retries": attempt + 1,
-                     "steps_per_period": run_settings.steps_per_period,
-                     "first_error": notes.get("first_error", str(exc).split(";")[0])}
+            text = str(exc)
+            if text.startswith(CFL_MESSAGE) and attempt < CFL_RETRIES:
+                # the time step, not the model, failed: refine dt and solve again
+                attempt += 1
+                run_settings = dataclasses.replace(
+                    run_settings, steps_per_period=2 * run_settings.steps_per_period)
+                notes.setdefault("first_error", text.split(";")[0])
+                notes.update(cfl_retries=attempt,
+                             steps_per_period=run_settings.steps_per_period)
+                continue
+            if (text.startswith(NO_CONVERGENCE_MESSAGE)
+                    and run_settings.max_periods < SLOW_CONVERGENCE_PERIODS):
+                # slowly (geometrically) converging trees: allow more periods, once
+                run_settings = dataclasses.replace(run_settings,
+                                                   max_periods=SLOW_CONVERGENCE_PERIODS)
+                notes.setdefault("first_error", text.split(":")[0])
+                notes["max_periods"] = SLOW_CONVERGENCE_PERIODS
+                continue
+            if notes:
+                raise SimulationError(f"{exc} (after retries: {notes})") from exc
+            raise
     record = Record(sample_record(solution, solution.params, settings,
                                   include_distal=include_distal))
     record.notes = notes

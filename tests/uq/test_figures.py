@@ -200,8 +200,16 @@ def test_validation_errors_of_an_exact_surrogate_are_tiny(sur, network):
     lo = np.array([b[0] for b in sur.bounds.values()])
     hi = np.array([b[1] for b in sur.bounds.values()])
     X = lo + (hi - lo) * rng.random((70, 8))
-    pred = sur.predict(X, groups=list(F.PROXIMAL_GROUPS))
-    rec = {q: np.asarray(pred[q]) for q in F.PROXIMAL_GROUPS}
+    # data that are exactly of degree 2 in the inputs: the prior mean of each output plus
+    # random linear terms and one interaction
+    u = 2.0 * (X - lo) / (hi - lo) - 1.0
+    rec = {}
+    for q in F.PROXIMAL_GROUPS:
+        mean = np.asarray(sur.mean[q])
+        lin = rng.normal(size=(8, *mean.shape))
+        inter = rng.normal(size=mean.shape)
+        rec[q] = (mean[None] + np.tensordot(u, lin, axes=1)
+                  + (u[:, 0] * u[:, 3])[(...,) + (None,) * mean.ndim] * inter[None])
     train = {q: v[:55] for q, v in rec.items()}
     val = {q: v[55:] for q, v in rec.items()}
     errors = F.validation_errors(X[:55], train, X[55:], val, degrees=(1, 2), sizes=(30, 55),

@@ -27,3 +27,17 @@ def test_cfl_violation_is_retried_with_half_the_time_step():
     assert record.notes["first_error"].startswith(CFL_MESSAGE)
     p = record["pressure"]
     assert np.isfinite(p).all() and 5.0 < p[0, 0].mean() < 60.0  # MPA inlet [mmHg]
+
+
+def test_no_periodic_convergence_is_retried_with_more_periods():
+    """A run stopped by ``max_periods`` is retried once with SLOW_CONVERGENCE_PERIODS."""
+    from model.settings import preset
+    from model.uq.ensemble import NO_CONVERGENCE_MESSAGE, SLOW_CONVERGENCE_PERIODS
+
+    settings = preset("reference", max_periods=3)  # the nominal run needs 5-6 periods
+    with pytest.raises(SimulationError, match=NO_CONVERGENCE_MESSAGE):
+        simulate(settings=settings)
+    record = model_evaluate({}, settings=settings)
+    assert record.notes["max_periods"] == SLOW_CONVERGENCE_PERIODS
+    assert record.notes["first_error"].startswith(NO_CONVERGENCE_MESSAGE)
+    np.testing.assert_allclose(record["pressure"][0, 0].mean(), 17.2, atol=0.2)  # [mmHg]
