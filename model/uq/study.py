@@ -47,6 +47,7 @@ from .pce import fit_pce
 from .surrogate import (
     build_surrogate,
     group_errors,
+    load_surrogate,
     pod_errors,
     record_output_layout,
     surrogate_dir,
@@ -275,6 +276,10 @@ def run_study(
     }
     sur = build_surrogate(X_tr, rec_tr, degree, layout=layout, metadata=meta)
     timings["surrogate_fit_s"] = time.perf_counter() - t0
+    # validate the stored surrogate (float16 modes, float32 coefficients), not the in-memory
+    # fit: what ships is what is measured
+    sur.save(output / "surrogate")
+    sur = load_surrogate(output / "surrogate")
     val = group_errors(sur, X_va, rec_va)
     for name, pod in pod_errors(sur, rec_va).items():
         val[name]["pod_relative_rms"] = pod
@@ -297,8 +302,6 @@ def run_study(
     rows = {preset: figures.comparison_rows(sur)}
     other = "reference" if preset == "corrected" else "corrected"
     if (surrogate_dir(other) / "metadata.json").exists():
-        from .surrogate import load_surrogate
-
         rows[other] = figures.comparison_rows(load_surrogate(other))
     ordered = {p: rows[p] for p in ("reference", "corrected") if p in rows}
     _comparison_table(ordered, output / "comparison.md", output / "comparison.csv")

@@ -389,7 +389,13 @@ class Surrogate:
     # --- persistence ------------------------------------------------------------------
 
     def save(self, directory: str | Path) -> Path:
-        """Write ``surrogate.npz`` (float32 modes, float64 coefficients) and metadata.json."""
+        """Write ``surrogate.npz`` and metadata.json.
+
+        The POD modes (orthonormal rows, entries of magnitude <= 1) are stored in float16
+        (relative rounding 5e-4 of each entry, far below the 1 % POD tolerance and the PCE
+        error; it halves the files), offsets and coefficients in float32. Validation errors
+        should be measured on the loaded copy (as :func:`model.uq.study.run_study` does).
+        """
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
         arrays: dict[str, np.ndarray] = {
@@ -398,7 +404,7 @@ class Surrogate:
         }
         for name, g in self._groups.items():
             arrays[f"{name}__offset"] = g.offset.astype(np.float32)
-            arrays[f"{name}__modes"] = g.modes.astype(np.float32)
+            arrays[f"{name}__modes"] = g.modes.astype(np.float16)
             arrays[f"{name}__coef"] = g.coef.astype(np.float32)
         meta = dict(self.metadata)
         meta["format"] = SURROGATE_FORMAT
