@@ -105,8 +105,10 @@ def test_save_load_round_trip(fitted, tmp_path):
     sur.save(tmp_path / "s")
     back = load_surrogate(tmp_path / "s")
     x = LO + (HI - LO) * rng.random((3, 8))
-    for k in ("curve", "flat"):  # float32 storage: ~1e-7 relative
-        np.testing.assert_allclose(back.predict(x)[k], sur.predict(x)[k], rtol=1e-5, atol=1e-5)
+    for k in ("curve", "flat"):  # float16 modes: 5e-4 of the deviation from the mean
+        a, b = back.predict(x)[k], sur.predict(x)[k]
+        scale = np.abs(b - sur.mean[k]).max()
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-3 * scale)
     assert back.metadata["preset"] == "test" and back.metadata["ranks"] == sur.ranks
     assert back.predict(back.nominal()).to_xarray()["curve"].dims == ("vessel", "time")
 
