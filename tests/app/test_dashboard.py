@@ -323,8 +323,8 @@ def test_url_is_read_clamped_and_written():
 
 
 def test_unavailable_model_falls_back_with_a_message(monkeypatch):
-    if "corrected" in dash_module.available_models():
-        pytest.skip("the corrected surrogate is shipped")
+    # a checkout that ships only the reference surrogate
+    monkeypatch.setattr(dash_module, "available_models", lambda: ("reference",))
     d = Dashboard(model="corrected")
     assert d.model == "reference"
     assert d._url_alert.visible and "not available yet" in d._url_alert.object

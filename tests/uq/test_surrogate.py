@@ -137,10 +137,9 @@ def test_record_layout_matches_records():
     assert len(layout["distal_cs"]["coords"]["tree"]) == 8
 
 
-SHIPPED = [p for p in ("corrected", "reference") if (surrogate_dir(p) / "metadata.json").exists()]
+SHIPPED = ("corrected", "reference")
 
 
-@pytest.mark.skipif(not SHIPPED, reason="no shipped surrogate in assets/surrogates")
 @pytest.mark.parametrize("preset", SHIPPED)
 def test_shipped_surrogate(preset):
     """Metadata, size and the nominal prediction of a shipped surrogate."""
@@ -151,6 +150,10 @@ def test_shipped_surrogate(preset):
                 "created", "code_version"):
         assert key in meta, key
     assert meta["preset"] == preset and meta["settings"]["geometry"] in ("code", "paper")
+    # built from the paper's full design: 1900 + 100 runs, failures recorded, not dropped
+    assert meta["planned"] == {"n_train": 1900, "n_validation": 100}
+    assert meta["n_train"] + len([i for i in meta["failed"]["ids"] if i < 1900]) == 1900
+    assert meta["n_validation"] == 100 and meta["degree"] == 4
     for group, v in meta["validation"].items():
         assert {"mse", "relative"} <= set(v), group
     total = sum(f.stat().st_size for p in SHIPPED for f in surrogate_dir(p).iterdir())
