@@ -107,6 +107,15 @@ def _cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_cluster_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--workers W | --scheduler ADDRESS``: where the ensemble runs."""
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, metavar="W",
+                       help="worker processes of a local cluster (default: the cores)")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="use a running Dask scheduler, e.g. tcp://HOST:8786")
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``ensemble`` (``run``, ``status``) and ``study`` commands."""
     st = subparsers.add_parser(
@@ -122,11 +131,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     help="ensemble store (default runs/PRESET[-quick])")
     st.add_argument("--output", default=None, metavar="DIR",
                     help="figures, table and surrogate (default out/study-PRESET[-quick])")
-    w = st.add_mutually_exclusive_group()
-    w.add_argument("--workers", type=int, default=None, metavar="W",
-                   help="worker processes of a local cluster (default: the cores)")
-    w.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="use a running Dask scheduler, e.g. tcp://HOST:8786")
+    _add_cluster_arguments(st)
     st.add_argument("--retry-failed", action="store_true",
                     help="re-run the ensemble samples recorded as failed")
     st.add_argument("--ship", action="store_true",
@@ -159,11 +164,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="numerical settings preset (default: %(default)s)")
     r.add_argument("--inflow", default="reconstructed",
                    help="MPA inflow: reconstructed (default), generic or a file path")
-    where = r.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=None, metavar="W",
-                       help="worker processes of a local cluster (default: the cores)")
-    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                       help="use a running Dask scheduler, e.g. tcp://HOST:8786")
+    _add_cluster_arguments(r)
     r.add_argument("--retry-failed", action="store_true",
                    help="also re-run the samples recorded as failed")
     r.add_argument("--no-distal", action="store_true",
