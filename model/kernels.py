@@ -302,6 +302,20 @@ def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0s
     return -1
 
 
+@njit(cache=True, inline="always")
+def _outgoing(A, Q, i, A0s, fr, th, k, fr2, fric, gf):
+    """Outgoing characteristic at the x = L node i, frozen at time n: returns (lambda-, r)
+    with Q1 = r + lambda- A1 the upwind discretisation (see :func:`matching_characteristic`)."""
+    A1, Q1 = A[i], Q[i]
+    u = Q1 / A1
+    root = np.sqrt(gf * (gf - 1.0) * u * u + _db(A1, A0s, fr, fr2))  # c^2 = dB/dA
+    lp = gf * u + root
+    lm = gf * u - root
+    # l . (U_N - U_{N-1}) with l = (-lambda-, 1)
+    dl = -lm * (A1 - A[i - 1]) + (Q1 - Q[i - 1])
+    return lm, Q1 - lm * A1 - th * lp * dl + k * fric * Q1 / A1
+
+
 @njit(cache=True)
 def matching_characteristic(a, v, A, Q, An, Qn, noff, N, A0v, A0sv, frv, thv, k, fr2, fric,
                             gf, y0, sig_a, sig_v, tol, guess):
@@ -322,37 +336,21 @@ def matching_characteristic(a, v, A, Q, An, Qn, noff, N, A0v, A0sv, frv, thv, k,
     y12 = k * y0[1]
     y21 = k * y0[2]
     y22 = k * y0[3]
-    lm = np.empty(2)
-    rhs = np.empty(2)
-    a0 = np.empty(2)
-    for s in range(2):
-        w = a if s == 0 else v
-        i = noff[w] + N[w]
-        A1, Q1 = A[i], Q[i]
-        A2, Q2 = A[i - 1], Q[i - 1]
-        u = Q1 / A1
-        c2 = _db(A1, A0sv[w], frv[w], fr2)  # dB/dA
-        root = np.sqrt(gf * (gf - 1.0) * u * u + c2)
-        lp = gf * u + root
-        lmi = gf * u - root
-        # l . (U_N - U_{N-1}) with l = (-lambda-, 1)
-        dl = -lmi * (A1 - A2) + (Q1 - Q2)
-        lm[s] = lmi
-        rhs[s] = Q1 - lmi * A1 - thv[w] * lp * dl + k * fric * Q1 / A1
-        a0[s] = A1
-    xa, xv = a0[0], a0[1]
+    lma, rha = _outgoing(A, Q, noff[a] + N[a], A0sv[a], frv[a], thv[a], k, fr2, fric, gf)
+    lmv, rhv = _outgoing(A, Q, noff[v] + N[v], A0sv[v], frv[v], thv[v], k, fr2, fric, gf)
+    xa, xv = A[noff[a] + N[a]], A[noff[v] + N[v]]
     for it in range(NEWTON_MAXIT):
         pa = _p(xa, A0sv[a], frv[a])
         pv = _p(xv, A0sv[v], frv[v])
-        fa = rhs[0] + lm[0] * xa - (sig_a + y11 * pa + y12 * pv)
-        fv = rhs[1] + lm[1] * xv - (sig_v + y21 * pa + y22 * pv)
+        fa = rha + lma * xa - (sig_a + y11 * pa + y12 * pv)
+        fv = rhv + lmv * xv - (sig_v + y21 * pa + y22 * pv)
         if abs(fa) + abs(fv) <= tol:
             ia = noff[a] + N[a]
             iv = noff[v] + N[v]
             An[ia] = xa
-            Qn[ia] = rhs[0] + lm[0] * xa
+            Qn[ia] = rha + lma * xa
             An[iv] = xv
-            Qn[iv] = rhs[1] + lm[1] * xv
+            Qn[iv] = rhv + lmv * xv
             guess[0] = xa
             guess[1] = Qn[ia]
             guess[2] = xv
@@ -360,10 +358,10 @@ def matching_characteristic(a, v, A, Q, An, Qn, noff, N, A0v, A0sv, frv, thv, k,
             return it + 1
         dpa = _dp(xa, A0sv[a], frv[a])
         dpv = _dp(xv, A0sv[v], frv[v])
-        j11 = lm[0] - y11 * dpa
+        j11 = lma - y11 * dpa
         j12 = -y12 * dpv
         j21 = -y21 * dpa
-        j22 = lm[1] - y22 * dpv
+        j22 = lmv - y22 * dpv
         det = j11 * j22 - j12 * j21
         da = -(fa * j22 - fv * j12) / det
         dv = -(j11 * fv - j21 * fa) / det

@@ -33,7 +33,7 @@ import shutil
 import subprocess
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -69,7 +69,6 @@ class StudySize:
     fig2_sizes: tuple[int, ...]
     shipped_degree: int | None = None  # None: the degree with the smallest validation error
     label: str = ""
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 #: The paper's study: 1900 training + 100 validation runs, degrees 2-4, degree 4 shipped.
@@ -268,8 +267,7 @@ def run_study(
                    "ids": sorted(int(i) for i in failures),
                    "errors": {str(i): f.get("error", "")[:300] for i, f in failures.items()}},
         "degree": degree,
-        "settings": settings.as_dict() if hasattr(settings, "as_dict") else
-        {k: getattr(settings, k) for k in settings.__dataclass_fields__},
+        "settings": settings.as_dict(),
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "code_version": {"package": _package_version(), "git": _git_version()},
         "store": str(store),

@@ -49,7 +49,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import io
-from ..params import NAMES, ModelParameters
+from ..params import ModelParameters
 from ..params import bounds as prior_bounds
 from ..params import nominal as nominal_params
 from .basis import evaluate_basis, to_reference
@@ -155,7 +155,7 @@ class Prediction(Mapping):
 @dataclass(frozen=True)
 class _Group:
     offset: NDArray[np.float64]  # (m_g,) training mean
-    modes: NDArray[np.float64]  # (r_g, m_g) POD modes (rows)
+    modes: NDArray[np.floating]  # (r_g, m_g) POD modes (rows); float32 when loaded
     coef: NDArray[np.float64]  # (P, r_g) PCE coefficients of the modal coordinates
 
 
@@ -228,8 +228,7 @@ class Surrogate:
 
     def _points(self, params: Any, check: bool) -> tuple[NDArray[np.float64], bool]:
         if isinstance(params, ModelParameters):
-            params = params.as_dict() if hasattr(params, "as_dict") else {
-                k: getattr(params, k) for k in self.names}
+            params = params.as_dict()
         if isinstance(params, Mapping):
             unknown = sorted(set(params) - set(self.names))
             missing = [k for k in self.names if k not in params]
@@ -461,7 +460,8 @@ def load_surrogate(preset: str | Path = "corrected") -> Surrogate:
     for name in meta["layout"]:
         groups[name] = _Group(
             offset=arrays[f"{name}__offset"].astype(np.float64),
-            modes=arrays[f"{name}__modes"].astype(np.float64),
+            # float16 on disk: float32 holds them exactly (and is what predict multiplies)
+            modes=arrays[f"{name}__modes"].astype(np.float32),
             coef=arrays[f"{name}__coef"].astype(np.float64),
         )
     bounds = {k: tuple(v) for k, v in meta["bounds"].items()}
@@ -537,9 +537,7 @@ def build_surrogate(
     metadata : mapping, optional
         Stored with the surrogate; ``compression`` (per-group rank and POD error) is added.
     """
-    if bounds is None:
-        bounds = prior_bounds()
-    bounds = {k: tuple(bounds[k]) for k in (bounds if bounds is not None else NAMES)}
+    bounds = {k: tuple(v) for k, v in (prior_bounds() if bounds is None else bounds).items()}
     if layout is None:
         layout = record_output_layout()
     X = np.asarray(X, dtype=np.float64)
@@ -574,7 +572,7 @@ def pod_errors(surrogate: Surrogate, records: Mapping[str, ArrayLike]) -> dict[s
     for name, arr in records.items():
         g = surrogate._groups[name]
         y = np.asarray(arr, dtype=np.float64).reshape(len(arr), -1) - g.offset
-        q, _ = np.linalg.qr(g.modes.T)
+        q, _ = np.linalg.qr(g.modes.T.astype(np.float64))
         res = y - (y @ q) @ q.T
         den = float(np.sum(y * y))
         out[name] = math.sqrt(float(np.sum(res * res)) / den) if den > 0 else 0.0
