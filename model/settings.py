@@ -73,9 +73,11 @@ class Settings:
         history filled with it, which removes the slow filling transient.
     period_extrapolation : bool
         Accelerate periodic convergence: when two consecutive period-to-period changes of
-        the MPA inlet pressure decay geometrically with ratio lambda, jump the whole state
-        (vessel A, Q, tree pressure history) to x + lambda/(1 - lambda) (x - x_prev). The
-        convergence test then resumes on two consecutive simulated periods.
+        the MPA inlet pressure are one geometric mode with ratio lambda
+        (:func:`model.solver.single_mode_ratio`), jump the whole state (vessel A, Q, tree
+        pressure history) to x + lambda/(1 - lambda) (x - x_prev). The next period is
+        compared with the extrapolated MPA pressure p + lambda/(1 - lambda) (p - p_prev)
+        by the same criterion; if the jump missed, the test resumes on consecutive periods.
     output_extra_period : bool
         Simulate one more period after the convergence test passes and output it (the
         reference's behaviour, Q10) instead of outputting the period that passed.

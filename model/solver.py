@@ -31,6 +31,32 @@ CONVOLUTION_BLOCK = 128
 #: Largest period-to-period decay ratio used for an extrapolation jump (factor 4).
 MAX_EXTRAPOLATION_RATIO = 0.8
 
+#: A period-to-period change d_n counts as one geometric mode, d_n = lambda d_{n-1}, when
+#: the part of d_n not explained by lambda d_{n-1} is below this fraction of |d_n|.
+SINGLE_MODE_RESIDUAL = 0.25
+
+
+def single_mode_ratio(diff: np.ndarray, diff_prev: np.ndarray | None) -> float | None:
+    """Decay ratio lambda of two consecutive period-to-period changes, if they are one mode.
+
+    Returns ``lambda = d_n . d_{n-1} / |d_{n-1}|^2`` when 0 < lambda < 0.95 and
+    ``|d_n - lambda d_{n-1}| <= SINGLE_MODE_RESIDUAL |d_n|``, else None. The first
+    changes after a start or a jump still carry the fast transients (wave reflections
+    that die out within a period) and fail the test; the slow mode left after them (the
+    network's mean volume relaxing through the trees, lambda ~ 0.5) passes it.
+    """
+    if diff_prev is None:
+        return None
+    norm_prev = float(diff_prev @ diff_prev)
+    norm = float(diff @ diff)
+    if not (norm_prev > 0.0 and norm > 0.0):
+        return None
+    lam = float(diff @ diff_prev) / norm_prev
+    resid = diff - lam * diff_prev
+    if 0.0 < lam < 0.95 and float(resid @ resid) <= SINGLE_MODE_RESIDUAL**2 * norm:
+        return lam
+    return None
+
 
 class SimulationError(RuntimeError):
     """The solver failed: CFL violation, Newton failure, non-finite state or no periodic
@@ -447,12 +473,12 @@ def simulate(
 
     run_period(0)
     periods = 1
-    prev: np.ndarray | None = mpa_pressure()
-    prev_snap = [a.copy() for a in state] if settings.period_extrapolation else None
-    last_diff: np.ndarray | None = None
-    lam_known: float | None = None
+    prev = mpa_pressure()
+    snap_prev = [a.copy() for a in state] if settings.period_extrapolation else None
+    diff_prev: np.ndarray | None = None
+    # after a jump the next period is a settling period: nothing to compare it with
+    settling = False
     pre_jump: list[np.ndarray] | None = None
-    mpa_pressure_before = prev
     while True:
         if periods >= settings.max_periods:
             raise SimulationError(
@@ -460,56 +486,51 @@ def simulate(
                 f"(t = {periods * PERIOD_S:.2f} s): sum of squared changes per period "
                 f"{', '.join(f'{s:.3g}' for s in sse)} mmHg^2, tolerance "
                 f"{settings.convergence_tol_mmhg2} mmHg^2")
-        if prev is None and pre_jump is not None:
-            try:
-                run_period(periods * nt)
-            except SimulationError:
-                # the extrapolated state was not viable: go back and stop extrapolating
-                for arr, old in zip(state, pre_jump):
-                    arr[...] = old
-                prev_snap = None
-                pre_jump = None
-                prev = mpa_pressure_before
-                err[:] = 0
-                continue
-        else:
+        try:
             run_period(periods * nt)
+        except SimulationError:
+            if not settling or pre_jump is None:
+                raise
+            # the extrapolated state was not viable: go back and stop extrapolating
+            for arr, old in zip(state, pre_jump):
+                arr[...] = old
+            err[:] = 0
+            snap_prev = None
+            settling = False
+            pre_jump = None
+            continue
         periods += 1
         cur = mpa_pressure()
-        if prev is None:  # first period after an extrapolation: nothing to compare with
-            prev = cur
-            prev_snap = [a.copy() for a in state]
-            continue
+        # after a jump, the period is compared with the extrapolated limit cycle
         diff = cur - prev
         sse.append(float(diff @ diff))
         prev = cur
         if sse[-1] < settings.convergence_tol_mmhg2:
             break
-        if prev_snap is not None:
-            snap = [a.copy() for a in state]
-            lam = None
-            if last_diff is not None:
-                lam = float(diff @ last_diff) / float(last_diff @ last_diff)
-            elif lam_known is not None:
-                lam = lam_known  # the decay ratio of the dominant mode, estimated before
-            if lam is not None:
-                if 0.0 < lam < 0.95:
-                    lam_known = lam
-                    factor = min(lam, MAX_EXTRAPOLATION_RATIO) / (1.0 - min(
-                        lam, MAX_EXTRAPOLATION_RATIO))
-                    pre_jump = snap
-                    mpa_pressure_before = cur
-                    for arr, new, old in zip(state, snap, prev_snap):
-                        arr[...] = new + factor * (new - old)
-                    if np.all(A > 0.0):
-                        extrapolations += 1
-                        prev = None
-                        last_diff = None
-                        continue
-                    for arr, new in zip(state, snap):  # refuse a jump to negative areas
-                        arr[...] = new
-            prev_snap = snap
-            last_diff = diff
+        if settling:  # the jump missed: start a new pair of period-to-period changes
+            settling = False
+            snap_prev = [a.copy() for a in state]
+            diff_prev = None
+            continue
+        if snap_prev is None:
+            continue
+        snap = [a.copy() for a in state]
+        lam = single_mode_ratio(diff, diff_prev)
+        if lam is not None:
+            lam = min(lam, MAX_EXTRAPOLATION_RATIO)
+            factor = lam / (1.0 - lam)
+            for arr, new, old in zip(state, snap, snap_prev):
+                arr[...] = new + factor * (new - old)
+            if np.all(A > 0.0):
+                extrapolations += 1
+                pre_jump = snap
+                settling = True
+                prev = cur + factor * diff  # MPA pressure of the extrapolated limit cycle
+                continue
+            for arr, new in zip(state, snap):  # refuse a jump to negative areas
+                arr[...] = new
+        snap_prev = snap
+        diff_prev = diff
     if settings.output_extra_period:
         run_period(periods * nt)
         periods += 1

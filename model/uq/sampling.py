@@ -41,7 +41,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import qmc
 
 from .. import params as _params
 
@@ -137,6 +136,9 @@ def unit_design(n: int, d: int, design: str = "sobol", seed: SeedLike = None
             raise ValueError(f"{name} = {value!r} must be a positive integer")
     n, d = int(n), int(d)
     rng = rng_from_seed(seed)
+    if design != "random":
+        from scipy.stats import qmc  # imported here: scipy.stats takes ~0.5 s to import
+
     if design == "sobol":
         engine = qmc.Sobol(d, scramble=True, rng=rng)
         return engine.random_base2(max(0, math.ceil(math.log2(n))))[:n]

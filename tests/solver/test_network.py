@@ -85,6 +85,35 @@ def test_corrected_preset_is_periodic_and_physiological(corrected_run):
     assert p.mean() == pytest.approx(17.1, abs=0.5)
 
 
+def test_period_extrapolation_lands_on_the_limit_cycle(corrected_run):
+    # The jump along the slow mode (mean volume relaxing through the trees) must give the
+    # same periodic state as simulating until period-to-period changes are 5000x below
+    # the tolerance, in fewer periods.
+    slow = simulate(settings=model.preset("corrected", period_extrapolation=False,
+                                          convergence_tol_mmhg2=1e-5))
+    fast = corrected_run
+    assert fast.timings["extrapolations"] >= 1
+    assert fast.periods <= slow.periods - 5
+    rms = np.sqrt(((fast.pressure_mmhg - slow.pressure_mmhg) ** 2).mean(axis=0))
+    assert rms.max() < 0.01  # mmHg, at every vessel and location
+    q_fast = fast.blood_flow_ml_s[:, 0, 0].mean()
+    assert q_fast == pytest.approx(slow.blood_flow_ml_s[:, 0, 0].mean(), rel=1e-4)
+
+
+def test_single_mode_ratio_detects_one_geometric_mode():
+    from model.solver import single_mode_ratio
+
+    rng = np.random.default_rng(0)
+    mode = rng.normal(size=512)
+    assert single_mode_ratio(0.5 * mode, mode) == pytest.approx(0.5)
+    assert single_mode_ratio(0.5 * mode, None) is None
+    # a change still carrying a transient of its own is not extrapolated
+    assert single_mode_ratio(0.5 * mode + 0.5 * rng.normal(size=512), mode) is None
+    # growth or oscillation is never extrapolated
+    assert single_mode_ratio(1.2 * mode, mode) is None
+    assert single_mode_ratio(-0.5 * mode, mode) is None
+
+
 def test_solution_is_labelled(corrected_run):
     ds = corrected_run.to_xarray()
     assert ds.pressure.dims == ("time", "location", "vessel")
