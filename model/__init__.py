@@ -6,24 +6,35 @@ Parameters : PARAMETERS, NAMES, nominal, bounds, validate, ModelParameters, Para
 Settings   : Settings, preset, PRESETS
 Network    : load_network, Network
 Trees      : grand_admittance, impulse_response
+
+The names are loaded on first use (PEP 562), so that ``python -m model`` can set up the
+process (thread pools) before numpy is imported.
 """
 
-from .io import load_inflow, load_la_pressure, load_network
-from .network import Network
-from .params import (
-    NAMES,
-    PARAMETERS,
-    ModelParameters,
-    ParameterError,
-    bounds,
-    nominal,
-    validate,
-)
-from .settings import PRESETS, Settings, preset
+from __future__ import annotations
 
-__all__ = [
-    "NAMES", "PARAMETERS", "ModelParameters", "ParameterError", "bounds", "nominal",
-    "validate", "PRESETS", "Settings", "preset", "Network", "load_network", "load_inflow",
-    "load_la_pressure",
-]
+import importlib
+
+_EXPORTS = {
+    "NAMES": "params", "PARAMETERS": "params", "ModelParameters": "params",
+    "ParameterError": "params", "bounds": "params", "nominal": "params",
+    "validate": "params", "PRESETS": "settings", "Settings": "settings",
+    "preset": "settings", "Network": "network", "load_network": "io", "load_inflow": "io",
+    "load_la_pressure": "io", "grand_admittance": "structured_tree",
+    "impulse_response": "structured_tree",
+}
+
+__all__ = sorted(_EXPORTS)
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

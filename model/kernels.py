@@ -30,29 +30,29 @@ ERROR_CAUSES = {
 NEWTON_MAXIT = 60
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _p(A, A0s, fr):
     """Pressure P(A); A0s = sqrt(A0)."""
     return fr * (np.sqrt(A) / A0s - 1.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _dp(A, A0s, fr):
     return fr / (2.0 * np.sqrt(A) * A0s)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _b(A, A0, A0s, fr, fr2):
     """B(A) = fr/(3 Fr^2) (A^{3/2}/sqrt(A0) - A0)."""
     return fr / (3.0 * fr2) * (A * np.sqrt(A) / A0s - A0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _db(A, A0s, fr, fr2):
     return fr * np.sqrt(A) / (A0s * 2.0 * fr2)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _solve_dense(J, f, n, dx):
     """dx = -J^{-1} f for an n x n system (Gaussian elimination, partial pivoting).
 
@@ -88,7 +88,7 @@ def _solve_dense(J, f, n, dx):
         dx[c] = s / J[c, c]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _ghost_side(qg, ag, qb, ab, qh, r2h, s2h, A0, A0s, fr, th, sgn, kappa, fr2, fric, gf):
     """Boundary values at n+1 from the ghost state (qg, ag) by the LW corrector.
 
@@ -104,7 +104,7 @@ def _ghost_side(qg, ag, qb, ab, qh, r2h, s2h, A0, A0s, fr, th, sgn, kappa, fr2, 
     return q1, a1, dq1_dq, dq1_da, -sgn * th
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
                    A0v, A0sv, frv, thv, kappa, fr2, fric, gf, tol, J, f, dx, x, xo):
     """Bifurcation at the parent's x = L and the daughters' x = 0 (SPEC 3.3).
@@ -208,7 +208,7 @@ def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0sv, frv, thv,
                    kappa, fr2, fric, gf, k, y0, sig_a, sig_v, tol, J, f, dx, x, guess, xo):
     """Terminal artery a (x = L) and vein v (x = L) joined by the tree (SPEC 3.6).
@@ -302,7 +302,7 @@ def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0s
     return -1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _outgoing(A, Q, i, A0s, fr, th, k, fr2, fric, gf):
     """Outgoing characteristic at the x = L node i, frozen at time n: returns (lambda-, r)
     with Q1 = r + lambda- A1 the upwind discretisation (see :func:`matching_characteristic`)."""
@@ -316,7 +316,7 @@ def _outgoing(A, Q, i, A0s, fr, th, k, fr2, fric, gf):
     return lm, Q1 - lm * A1 - th * lp * dl + k * fric * Q1 / A1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def matching_characteristic(a, v, A, Q, An, Qn, noff, N, A0v, A0sv, frv, thv, k, fr2, fric,
                             gf, y0, sig_a, sig_v, tol, guess):
     """Alternative to :func:`matching_solve`: the same tree coupling at n+1 with the outgoing
@@ -375,7 +375,7 @@ def matching_characteristic(a, v, A, Q, An, Qn, noff, N, A0v, A0sv, frv, thv, k,
     return -1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def sample_index(n, nt):
     """Boundary-file sample used at global step n (SPEC 3.1, Q14): 0 at n = 0, then
     1 + ((n - 1) mod nt), so samples 1..nt are cycled."""
@@ -384,7 +384,7 @@ def sample_index(n, nt):
     return 1 + (n - 1) % nt
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def fft_inplace(z, inverse, bitrev, tw):
     """Iterative radix-2 complex FFT of length L = z.size (unnormalised).
 
@@ -438,7 +438,7 @@ def partition_kernels(y, B):
     return np.ascontiguousarray(np.fft.fft(segs, axis=-1)[..., :B + 1])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def block_history(t, jB, B, nt, H2, G, Xc, xslot, Cold, z, bitrev, tw, need):
     """History sums of all targets of the block starting at global step jB.
 
@@ -483,7 +483,7 @@ def block_history(t, jB, B, nt, H2, G, Xc, xslot, Cold, z, bitrev, tw, need):
         Cold[t, 1, r] = z[r].imag / L
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
               noff, hoff, N, A0v, A0sv, frv, thv,
               k, fr2, fric, ff, gf, p_scale_mmhg,
@@ -528,7 +528,8 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
             for t in range(T):
                 block_history(t, n, B, nt, H2, G, Xc, (n // B) % G.shape[2], Cold, z,
                               bitrev, tw, need)
-        # --- predictor with CFL check, then the interior corrector, vessel by vessel
+        # --- predictor with CFL check, then the interior corrector, vessel by vessel.
+        # The loops are branch-free over the nodes of a vessel, so that they vectorise.
         for v in range(nv):
             o = noff[v]
             oh = hoff[v]
@@ -539,37 +540,48 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
             th = thv[v]
             bcoef = fr / (3.0 * fr2)
             ccoef = fr / (A0s * 2.0 * fr2)
-            cfl = 0.0
+            speed_limit = 1.0 / th
+            a_ = A[o:o + Nv + 1]
+            q_ = Q[o:o + Nv + 1]
+            bad = False
             for i in range(Nv + 1):
-                a = A[o + i]
-                q = Q[o + i]
+                a = a_[i]
+                q = q_[i]
                 sa = np.sqrt(a)
                 u = q / a
                 R2n[i] = ff * q * u + bcoef * (a * sa / A0s - A0)
                 S2n[i] = fric * u
-                w = abs(u) + np.sqrt(ccoef * sa)
-                if not (w <= cfl):
-                    cfl = w
-                if cfl != cfl:
-                    break
-            if not (cfl * th <= 1.0):
-                err[0] = ERR_CFL if cfl == cfl else ERR_NAN
+                # CFL: |u| + c <= 1/th, c^2 = ccoef sqrt(a); false for NaN too
+                margin = speed_limit - abs(u)
+                bad |= not (margin >= 0.0 and ccoef * sa <= margin * margin)
+            if bad:
+                err[0] = ERR_CFL
+                for i in range(Nv + 1):
+                    w = abs(q_[i] / a_[i]) + np.sqrt(ccoef * np.sqrt(a_[i]))
+                    if w != w:
+                        err[0] = ERR_NAN
                 err[1] = v
                 err[2] = n
                 return
+            ah_ = Ah[oh:oh + Nv]
+            qh_ = Qh[oh:oh + Nv]
+            rh_ = R2h[oh:oh + Nv]
+            sh_ = S2h[oh:oh + Nv]
             for i in range(Nv):
-                ah = 0.5 * (A[o + i] + A[o + i + 1]) - 0.5 * th * (Q[o + i + 1] - Q[o + i])
-                qh = (0.5 * (Q[o + i] + Q[o + i + 1]) - 0.5 * th * (R2n[i + 1] - R2n[i])
+                ah = 0.5 * (a_[i] + a_[i + 1]) - 0.5 * th * (q_[i + 1] - q_[i])
+                qh = (0.5 * (q_[i] + q_[i + 1]) - 0.5 * th * (R2n[i + 1] - R2n[i])
                       + 0.5 * kappa * (S2n[i] + S2n[i + 1]))
                 uh = qh / ah
-                Ah[oh + i] = ah
-                Qh[oh + i] = qh
-                R2h[oh + i] = ff * qh * uh + bcoef * (ah * np.sqrt(ah) / A0s - A0)
-                S2h[oh + i] = fric * uh
+                ah_[i] = ah
+                qh_[i] = qh
+                rh_[i] = ff * qh * uh + bcoef * (ah * np.sqrt(ah) / A0s - A0)
+                sh_[i] = fric * uh
+            an_ = An[o:o + Nv + 1]
+            qn_ = Qn[o:o + Nv + 1]
             for i in range(1, Nv):
-                An[o + i] = A[o + i] - th * (Qh[oh + i] - Qh[oh + i - 1])
-                Qn[o + i] = (Q[o + i] - th * (R2h[oh + i] - R2h[oh + i - 1])
-                             + kappa * (S2h[oh + i] + S2h[oh + i - 1]))
+                an_[i] = a_[i] - th * (qh_[i] - qh_[i - 1])
+                qn_[i] = (q_[i] - th * (rh_[i] - rh_[i - 1])
+                          + kappa * (sh_[i] + sh_[i - 1]))
         s_old = sample_index(n, nt)
         s_new = sample_index(n + 1, nt)
         # --- MPA inflow (SPEC 3.2)
