@@ -106,7 +106,7 @@ def _ghost_side(qg, ag, qb, ab, qh, r2h, s2h, A0, A0s, fr, th, sgn, kappa, fr2, 
 
 @njit(cache=True, error_model="numpy")
 def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
-                   A0v, A0sv, frv, thv, kappa, fr2, fric, gf, tol, J, f, dx, x, xo):
+                   A0v, A0sv, frv, thv, kappa, fr2, fric, gf, tol, f, dx, x, xo):
     """Bifurcation at the parent's x = L and the daughters' x = 0 (SPEC 3.3).
 
     Unknowns x = (Qg, Ag) of parent, daughter 1, daughter 2 at the ghost half points,
@@ -160,29 +160,24 @@ def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
                     x[r] = xo[r] + lam * dx[r]
                 continue
             fprev = fsum
-            for r in range(6):
-                for c in range(6):
-                    J[r, c] = 0.0
-            J[0, 0] = 0.5
-            J[0, 2] = -0.5
-            J[0, 4] = -0.5
-            J[1, 0] = gqp
-            J[1, 1] = gap
-            J[1, 2] = -gq1
-            J[1, 3] = -ga1
-            J[1, 4] = -gq2
-            J[1, 5] = -ga2
+            # Newton step J dx = -f by elimination: rows 2-5 give the daughters' ghost
+            # areas from the parent's (dx3, dx5 from dx1) and their ghost flows from the
+            # parent's (dx2, dx4 from dx0); then row 0 holds dx0 alone and row 1 dx1.
             dpph = 0.5 * _dp(ahp, A0sv[p], frv[p])
             dpp1 = _dp(a1p, A0sv[p], frv[p]) * hqp
-            J[2, 1] = dpph
-            J[2, 3] = -0.5 * _dp(ah1, A0sv[d1], frv[d1])
-            J[3, 1] = dpph
-            J[3, 5] = -0.5 * _dp(ah2, A0sv[d2], frv[d2])
-            J[4, 0] = dpp1
-            J[4, 2] = -_dp(a11, A0sv[d1], frv[d1]) * hq1
-            J[5, 0] = dpp1
-            J[5, 4] = -_dp(a12, A0sv[d2], frv[d2]) * hq2
-            _solve_dense(J, f, 6, dx)
+            s1 = 0.5 * _dp(ah1, A0sv[d1], frv[d1])
+            s2 = 0.5 * _dp(ah2, A0sv[d2], frv[d2])
+            e1 = _dp(a11, A0sv[d1], frv[d1]) * hq1
+            e2 = _dp(a12, A0sv[d2], frv[d2]) * hq2
+            dx[0] = ((-f[0] + 0.5 * (f[4] / e1 + f[5] / e2))
+                     / (0.5 - 0.5 * dpp1 * (1.0 / e1 + 1.0 / e2)))
+            dx[2] = (f[4] + dpp1 * dx[0]) / e1
+            dx[4] = (f[5] + dpp1 * dx[0]) / e2
+            dx[1] = ((-f[1] - gqp * dx[0] + gq1 * dx[2] + gq2 * dx[4]
+                      + ga1 * f[2] / s1 + ga2 * f[3] / s2)
+                     / (gap - dpph * (ga1 / s1 + ga2 / s2)))
+            dx[3] = (f[2] + dpph * dx[1]) / s1
+            dx[5] = (f[3] + dpph * dx[1]) / s2
             # damped step: halve it until the ghost areas stay positive
             lam = 1.0
             while (x[1] + lam * dx[1] <= 0.0 or x[3] + lam * dx[3] <= 0.0
@@ -439,7 +434,7 @@ def partition_kernels(y, B):
 
 
 @njit(cache=True, error_model="numpy")
-def block_history(t, jB, B, nt, H2, G, Xc, xslot, Cold, z, bitrev, tw, need):
+def block_history(t, jB, B, nt, H2, G, Xc, xslot, Cold, z, acc, bitrev, tw, need):
     """History sums of all targets of the block starting at global step jB.
 
     Pushes the spectrum of the newest B pressures (P[jB - i], i < B; artery as real part,
@@ -465,18 +460,22 @@ def block_history(t, jB, B, nt, H2, G, Xc, xslot, Cold, z, bitrev, tw, need):
         Xc[t, 1, slot, f] = xv.conjugate()
     if not need:
         return
-    for f in range(L):
-        z[f] = 0.0
+    # spectra of the artery and vein sums over the partitions (bins 0..B), then the packed
+    # inverse transform of the two real series: z = Sa + i Sv, z[L - f] = conj(Sa) + i conj(Sv)
+    for f in range(B + 1):
+        acc[0, f] = 0.0
+        acc[1, f] = 0.0
     for q in range(P):
         sq = (slot - q) % P
         for f in range(B + 1):
             xa = Xc[t, 0, sq, f]
             xv = Xc[t, 1, sq, f]
-            sa = G[t, 0, q, f] * xa + G[t, 1, q, f] * xv
-            sv = G[t, 2, q, f] * xa + G[t, 3, q, f] * xv
-            z[f] += sa + 1j * sv
-            if 0 < f < B:
-                z[L - f] += sa.conjugate() + 1j * sv.conjugate()
+            acc[0, f] += G[t, 0, q, f] * xa + G[t, 1, q, f] * xv
+            acc[1, f] += G[t, 2, q, f] * xa + G[t, 3, q, f] * xv
+    for f in range(B + 1):
+        z[f] = acc[0, f] + 1j * acc[1, f]
+    for f in range(1, B):
+        z[L - f] = acc[0, f].conjugate() + 1j * acc[1, f].conjugate()
     fft_inplace(z, True, bitrev, tw)
     for r in range(1, B + 1):
         Cold[t, 0, r] = z[r].real / L
@@ -520,6 +519,7 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
     R2n = np.empty(nmax + 1)
     S2n = np.empty(nmax + 1)
     z = np.empty(2 * B, dtype=np.complex128)
+    acc = np.empty((2, B + 1), dtype=np.complex128)
     for step in range(nsteps):
         n = n0 + step
         r = n % B + 1
@@ -527,7 +527,7 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
             need = n + B > memory_from
             for t in range(T):
                 block_history(t, n, B, nt, H2, G, Xc, (n // B) % G.shape[2], Cold, z,
-                              bitrev, tw, need)
+                              acc, bitrev, tw, need)
         # --- predictor with CFL check, then the interior corrector, vessel by vessel.
         # The loops are branch-free over the nodes of a vessel, so that they vectorise.
         for v in range(nv):
@@ -623,7 +623,7 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
                 jghost[j, 6 + c] = cur
             it = junction_solve(jp[j], jd1[j], jd2[j], A, Q, An, Qn, Ah, Qh, R2h, S2h, noff,
                                 hoff, N, A0v, A0sv, frv, thv, kappa, fr2, fric, gf,
-                                newton_tol_j, Jw, fw, dxw, xw6, xow)
+                                newton_tol_j, fw, dxw, xw6, xow)
             for c in range(6):
                 jghost[j, c] = xw6[c]
             if it < 0:
@@ -641,10 +641,11 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
             if n >= memory_from:
                 sig_a = Cold[t, 0, r]
                 sig_v = Cold[t, 1, r]
+                # P[n + 1 - m], m < r, lie in this block: slots base - m, no wrap-around
+                base = n % nt + 1
                 for m in range(1, r):
-                    sl = (n + 1 - m) % nt
-                    pa = H2[t, 0, sl]
-                    pv = H2[t, 1, sl]
+                    pa = H2[t, 0, base - m]
+                    pv = H2[t, 1, base - m]
                     sig_a += y[t, 0, m] * pa + y[t, 1, m] * pv
                     sig_v += y[t, 2, m] * pa + y[t, 3, m] * pv
                 sig_a *= k
