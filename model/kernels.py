@@ -10,7 +10,13 @@ Everything is nondimensional (SPEC 1.2). The pressure law is linear in sqrt(A/A0
 The Newton systems of the reference formulation (18 unknowns per junction, 8 per terminal
 pair) contain linear equations that give the boundary values at n+1 and n+1/2 explicitly
 in terms of the ghost half-point values. They are eliminated exactly, leaving 6 unknowns per
-junction and 4 per terminal pair: the same root, found with a fraction of the work.
+junction and 4 per terminal pair: the same root, found with a fraction of the work. The
+Newton steps of these are solved by elimination too (their Jacobians are sparse: the
+pressure and half-step rows give some unknowns in terms of others), leaving one 1 x 1 pair
+per junction and one 2 x 2 system per terminal pair instead of dense Gaussian elimination.
+
+The kernels use numba's numpy error model (no exception checks on division), so that the
+loops over the nodes of a vessel vectorise; non-finite states are detected explicitly.
 """
 
 from __future__ import annotations
@@ -50,42 +56,6 @@ def _b(A, A0, A0s, fr, fr2):
 @njit(cache=True, inline="always", error_model="numpy")
 def _db(A, A0s, fr, fr2):
     return fr * np.sqrt(A) / (A0s * 2.0 * fr2)
-
-
-@njit(cache=True, error_model="numpy")
-def _solve_dense(J, f, n, dx):
-    """dx = -J^{-1} f for an n x n system (Gaussian elimination, partial pivoting).
-
-    J and f are overwritten. A zero pivot is replaced by 1e-20 as in the reference."""
-    for c in range(n):
-        p = c
-        best = abs(J[c, c])
-        for r in range(c + 1, n):
-            if abs(J[r, c]) > best:
-                best = abs(J[r, c])
-                p = r
-        if p != c:
-            for j in range(n):
-                tmp = J[c, j]
-                J[c, j] = J[p, j]
-                J[p, j] = tmp
-            tmp = f[c]
-            f[c] = f[p]
-            f[p] = tmp
-        if J[c, c] == 0.0:
-            J[c, c] = 1e-20
-        piv = J[c, c]
-        for r in range(c + 1, n):
-            m = J[r, c] / piv
-            if m != 0.0:
-                for j in range(c, n):
-                    J[r, j] -= m * J[c, j]
-                f[r] -= m * f[c]
-    for c in range(n - 1, -1, -1):
-        s = -f[c]
-        for j in range(c + 1, n):
-            s -= J[c, j] * dx[j]
-        dx[c] = s / J[c, c]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -205,7 +175,7 @@ def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
 
 @njit(cache=True, error_model="numpy")
 def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0sv, frv, thv,
-                   kappa, fr2, fric, gf, k, y0, sig_a, sig_v, tol, J, f, dx, x, guess, xo):
+                   kappa, fr2, fric, gf, k, y0, sig_a, sig_v, tol, f, dx, x, guess, xo):
     """Terminal artery a (x = L) and vein v (x = L) joined by the tree (SPEC 3.6).
 
     y0 = (y11[0], y12[0], y21[0], y22[0]); sig_a, sig_v the history sums. Unknowns
@@ -258,23 +228,30 @@ def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0s
             dpv1 = _dp(a1v, A0sv[v], frv[v]) * hqv
             dpah = 0.5 * _dp(aha, A0sv[a], frv[a])  # d pah / d Aa_g
             dpvh = 0.5 * _dp(ahv, A0sv[v], frv[v])
-            J[0, 0] = gaa
-            J[0, 1] = gqa - y11 * dpa1
-            J[0, 2] = 0.0
-            J[0, 3] = -y12 * dpv1
-            J[1, 0] = 0.0
-            J[1, 1] = -y21 * dpa1
-            J[1, 2] = gav
-            J[1, 3] = gqv - y22 * dpv1
-            J[2, 0] = -y11 * dpah
-            J[2, 1] = 0.5
-            J[2, 2] = -y12 * dpvh
-            J[2, 3] = 0.0
-            J[3, 0] = -y21 * dpah
-            J[3, 1] = 0.0
-            J[3, 2] = -y22 * dpvh
-            J[3, 3] = 0.5
-            _solve_dense(J, f, 4, dx)
+            # Newton step J dx = -f by elimination: the half-step rows 2, 3 give the ghost
+            # flows from the ghost areas, dQ = q0 + q1 dAa + q2 dAv; rows 0, 1 are then a
+            # 2 x 2 system in (dAa, dAv).
+            qa0 = -2.0 * f[2]
+            qa1 = 2.0 * y11 * dpah
+            qa2 = 2.0 * y12 * dpvh
+            qv0 = -2.0 * f[3]
+            qv1 = 2.0 * y21 * dpah
+            qv2 = 2.0 * y22 * dpvh
+            c01 = gqa - y11 * dpa1
+            c03 = -y12 * dpv1
+            c11 = -y21 * dpa1
+            c13 = gqv - y22 * dpv1
+            m11 = gaa + c01 * qa1 + c03 * qv1
+            m12 = c01 * qa2 + c03 * qv2
+            m21 = c11 * qa1 + c13 * qv1
+            m22 = gav + c11 * qa2 + c13 * qv2
+            r1 = -f[0] - c01 * qa0 - c03 * qv0
+            r2 = -f[1] - c11 * qa0 - c13 * qv0
+            det = m11 * m22 - m12 * m21
+            dx[0] = (r1 * m22 - m12 * r2) / det
+            dx[2] = (m11 * r2 - m21 * r1) / det
+            dx[1] = qa0 + qa1 * dx[0] + qa2 * dx[2]
+            dx[3] = qv0 + qv1 * dx[0] + qv2 * dx[2]
             lam = 1.0
             while (x[0] + lam * dx[0] <= 0.0 or x[2] + lam * dx[2] <= 0.0) and lam > 1e-6:
                 lam *= 0.5
@@ -507,7 +484,6 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
     nv = N.shape[0]
     T = ta.shape[0]
     kappa = 0.5 * k
-    Jw = np.empty((6, 6))
     fw = np.empty(6)
     dxw = np.empty(6)
     xw6 = np.empty(6)
@@ -665,7 +641,7 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
             else:
                 it = matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v,
                                     A0sv, frv, thv, kappa, fr2, fric, gf, k, y[t, :, 0],
-                                    sig_a, sig_v, newton_tol_m, Jw, fw, dxw, g, g, xow)
+                                    sig_a, sig_v, newton_tol_m, fw, dxw, g, g, xow)
             if it < 0:
                 err[0] = ERR_MATCHING
                 err[1] = a

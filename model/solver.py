@@ -26,7 +26,7 @@ from .units import DYN_PER_MMHG, PERIOD_S, SAMPLES_PER_PERIOD, SCALES, Blood
 LOCATIONS = ("proximal", "mid", "distal")
 
 #: Block length of the partitioned history convolution (a power of two dividing 512).
-CONVOLUTION_BLOCK = 128
+CONVOLUTION_BLOCK = 256
 
 #: Largest period-to-period decay ratio used for an extrapolation jump (factor 4).
 MAX_EXTRAPOLATION_RATIO = 0.8
