@@ -303,14 +303,21 @@ def matching_characteristic(a, v, A, Q, An, Qn, noff, N, A0v, A0sv, frv, thv, k,
     linear in A1 with slope lambda- < 0, and the tree relations
     Q1a = sig_a + y11 P(A1a) + y12 P(A1v), Q1v = sig_v + y21 P(A1a) + y22 P(A1v)
     give a monotone 2 x 2 system in (A1a, A1v), solved by Newton. Returns the iterations,
-    or -1. The ghost state ``guess`` is set to the new boundary values."""
+    or -1. ``guess[:4]`` is set to the new boundary values (A, Q of artery and vein),
+    ``guess[4:6]`` holds the areas of the step before, for the initial guess."""
     y11 = k * y0[0]
     y12 = k * y0[1]
     y21 = k * y0[2]
     y22 = k * y0[3]
     lma, rha = _outgoing(A, Q, noff[a] + N[a], A0sv[a], frv[a], thv[a], k, fr2, fric, gf)
     lmv, rhv = _outgoing(A, Q, noff[v] + N[v], A0sv[v], frv[v], thv[v], k, fr2, fric, gf)
-    xa, xv = A[noff[a] + N[a]], A[noff[v] + N[v]]
+    xa0, xv0 = A[noff[a] + N[a]], A[noff[v] + N[v]]
+    # Newton starts from the linear extrapolation of the two previous steps' areas
+    xa, xv = 2.0 * xa0 - guess[4], 2.0 * xv0 - guess[5]
+    if not (xa > 0.0 and xv > 0.0):
+        xa, xv = xa0, xv0
+    guess[4] = xa0
+    guess[5] = xv0
     for it in range(NEWTON_MAXIT):
         pa = _p(xa, A0sv[a], frv[a])
         pv = _p(xv, A0sv[v], frv[v])
@@ -592,10 +599,17 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
             Qn[o] = Q[o] - thv[v] * (R2h[oh] - r2g) + kappa * (S2h[oh] + s2g)
         # --- junctions (SPEC 3.3), Newton started from the previous step's ghosts
         for j in range(jp.shape[0]):
-            # linear extrapolation of the ghosts of the two previous steps
+            # quadratic extrapolation of the ghosts of the three previous steps
             for c in range(6):
                 cur = jghost[j, c]
-                xw6[c] = 2.0 * cur - jghost[j, 6 + c] if n > n0 else cur
+                prev = jghost[j, 6 + c]
+                if n >= 2:
+                    xw6[c] = 3.0 * (cur - prev) + jghost[j, 12 + c]
+                elif n == 1:
+                    xw6[c] = 2.0 * cur - prev
+                else:
+                    xw6[c] = cur
+                jghost[j, 12 + c] = prev
                 jghost[j, 6 + c] = cur
             it = junction_solve(jp[j], jd1[j], jd2[j], A, Q, An, Qn, Ah, Qh, R2h, S2h, noff,
                                 hoff, N, A0v, A0sv, frv, thv, kappa, fr2, fric, gf,

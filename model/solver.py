@@ -404,11 +404,13 @@ def simulate(
     y = np.ascontiguousarray(y)
     # history of the distal pressures: P(A0) = 0 at rest, or the steady state
     H2 = np.repeat(p_init_terminal[:, :, None], nt, axis=2)
-    ghosts = np.empty((T, 4))
+    ghosts = np.empty((T, 6))  # ghost (or boundary) A, Q of artery and vein; areas before
     ghosts[:, 0] = A[m.noff[ta] + m.N[ta]]
     ghosts[:, 1] = Q[m.noff[ta] + m.N[ta]]
     ghosts[:, 2] = A[m.noff[tv] + m.N[tv]]
     ghosts[:, 3] = Q[m.noff[tv] + m.N[tv]]
+    ghosts[:, 4] = ghosts[:, 0]
+    ghosts[:, 5] = ghosts[:, 2]
     memory_from = 0 if settings.first_period_memory else nt + 1
     # Block convolution: the history known at the start of each block of B steps is summed
     # with FFT-partitioned kernels, the rest directly (fewer than B terms per step).
@@ -425,12 +427,12 @@ def simulate(
     jp = net.junction_parents.astype(np.int64)
     jd1 = net.daughters[jp, 0].astype(np.int64)
     jd2 = net.daughters[jp, 1].astype(np.int64)
-    jghost = np.empty((jp.size, 12))  # current ghosts, then the previous step's
+    jghost = np.empty((jp.size, 18))  # current ghosts, then those of the two steps before
     for j, (p_, d1_, d2_) in enumerate(zip(jp, jd1, jd2)):
         for c, node in enumerate((m.noff[p_] + m.N[p_], m.noff[d1_], m.noff[d2_])):
             jghost[j, 2 * c] = Q[node]
             jghost[j, 2 * c + 1] = A[node]
-    jghost[:, 6:] = jghost[:, :6]
+    jghost[:, 6:12] = jghost[:, 12:] = jghost[:, :6]
     la_v = net.la_outlets.astype(np.int64)
     q_nd = q_in / SCALES.flow
     p_la_nd = p_la * DYN_PER_MMHG / SCALES.pressure
