@@ -173,6 +173,102 @@ def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
     return -1
 
 
+#: Rows of the per-step junction inputs (see :func:`junction_batch`), per side c = 0, 1, 2
+#: (parent at x = L, daughter 1, daughter 2 at x = 0): row 6 c + (Q, A at the boundary node,
+#: Qh, R2h, S2h, Ah at the adjacent half point).
+JB_DYNAMIC = 6
+#: Rows of the constant junction data, per side: 4 c + (A0, sqrt(A0), fr, h/k).
+JB_STATIC = 4
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _junction_residual(x0, x1, x2, x3, x4, x5, dyn, j, A0s0, fr0, th0, A00, A01, A0s1, fr1,
+                       th1, A02, A0s2, fr2_, th2, kappa, fr2, fric, gf, step):
+    """Residual of one junction at the ghosts x (see :func:`junction_solve`) and, if
+    ``step``, the Newton iterate after it; returns the new x, the boundary values and |f|."""
+    q1p, a1p, gqp, gap, hqp = _ghost_side(
+        x0, x1, dyn[0, j], dyn[1, j], dyn[2, j], dyn[3, j], dyn[4, j], A00, A0s0, fr0, th0,
+        1.0, kappa, fr2, fric, gf)
+    q11, a11, gq1, ga1, hq1 = _ghost_side(
+        x2, x3, dyn[6, j], dyn[7, j], dyn[8, j], dyn[9, j], dyn[10, j], A01, A0s1, fr1, th1,
+        -1.0, kappa, fr2, fric, gf)
+    q12, a12, gq2, ga2, hq2 = _ghost_side(
+        x4, x5, dyn[12, j], dyn[13, j], dyn[14, j], dyn[15, j], dyn[16, j], A02, A0s2, fr2_,
+        th2, -1.0, kappa, fr2, fric, gf)
+    ahp = 0.5 * (x1 + dyn[5, j])
+    ah1 = 0.5 * (x3 + dyn[11, j])
+    ah2 = 0.5 * (x5 + dyn[17, j])
+    pph = _p(ahp, A0s0, fr0)
+    pp1 = _p(a1p, A0s0, fr0)
+    f0 = 0.5 * (x0 + dyn[2, j]) - 0.5 * (x2 + dyn[8, j]) - 0.5 * (x4 + dyn[14, j])
+    f1 = q1p - q11 - q12
+    f2 = pph - _p(ah1, A0s1, fr1)
+    f3 = pph - _p(ah2, A0s2, fr2_)
+    f4 = pp1 - _p(a11, A0s1, fr1)
+    f5 = pp1 - _p(a12, A0s2, fr2_)
+    fsum = abs(f0) + abs(f1) + abs(f2) + abs(f3) + abs(f4) + abs(f5)
+    if step:
+        # the elimination of junction_solve
+        dpph = 0.5 * _dp(ahp, A0s0, fr0)
+        dpp1 = _dp(a1p, A0s0, fr0) * hqp
+        s1 = 0.5 * _dp(ah1, A0s1, fr1)
+        s2 = 0.5 * _dp(ah2, A0s2, fr2_)
+        e1 = _dp(a11, A0s1, fr1) * hq1
+        e2 = _dp(a12, A0s2, fr2_) * hq2
+        d0 = (-f0 + 0.5 * (f4 / e1 + f5 / e2)) / (0.5 - 0.5 * dpp1 * (1.0 / e1 + 1.0 / e2))
+        d2 = (f4 + dpp1 * d0) / e1
+        d4 = (f5 + dpp1 * d0) / e2
+        d1 = ((-f1 - gqp * d0 + gq1 * d2 + gq2 * d4 + ga1 * f2 / s1 + ga2 * f3 / s2)
+              / (gap - dpph * (ga1 / s1 + ga2 / s2)))
+        x0 += d0
+        x1 += d1
+        x2 += d2
+        x3 += (f2 + dpph * d1) / s1
+        x4 += d4
+        x5 += (f3 + dpph * d1) / s2
+    return x0, x1, x2, x3, x4, x5, q1p, a1p, q11, a11, q12, a12, fsum
+
+
+@njit(cache=True, error_model="numpy")
+def junction_batch(nj, dyn, sta, kappa, fr2, fric, gf, X, out):
+    """Two undamped Newton steps of every junction at once, then the residual.
+
+    The same equations as :func:`junction_solve`, in straight-line code over the junctions
+    (no data-dependent branches, so that the solves overlap). ``X`` (6, nj) holds the
+    initial guesses and receives the iterates; ``out`` (7, nj) the boundary values q1, a1 of
+    the three sides and the residual sum |f|, +inf for a non-positive or non-finite state.
+    A junction whose residual is not below the tolerance is left to :func:`junction_solve`."""
+    for j in range(nj):
+        A00, A0s0, fr0, th0 = sta[0, j], sta[1, j], sta[2, j], sta[3, j]
+        A01, A0s1, fr1, th1 = sta[4, j], sta[5, j], sta[6, j], sta[7, j]
+        A02, A0s2, fr2_, th2 = sta[8, j], sta[9, j], sta[10, j], sta[11, j]
+        x0, x1, x2, x3, x4, x5 = X[0, j], X[1, j], X[2, j], X[3, j], X[4, j], X[5, j]
+        x0, x1, x2, x3, x4, x5, _, _, _, _, _, _, _ = _junction_residual(
+            x0, x1, x2, x3, x4, x5, dyn, j, A0s0, fr0, th0, A00, A01, A0s1, fr1, th1, A02,
+            A0s2, fr2_, th2, kappa, fr2, fric, gf, True)
+        x0, x1, x2, x3, x4, x5, _, _, _, _, _, _, _ = _junction_residual(
+            x0, x1, x2, x3, x4, x5, dyn, j, A0s0, fr0, th0, A00, A01, A0s1, fr1, th1, A02,
+            A0s2, fr2_, th2, kappa, fr2, fric, gf, True)
+        _, _, _, _, _, _, q1p, a1p, q11, a11, q12, a12, fsum = _junction_residual(
+            x0, x1, x2, x3, x4, x5, dyn, j, A0s0, fr0, th0, A00, A01, A0s1, fr1, th1, A02,
+            A0s2, fr2_, th2, kappa, fr2, fric, gf, False)
+        X[0, j] = x0
+        X[1, j] = x1
+        X[2, j] = x2
+        X[3, j] = x3
+        X[4, j] = x4
+        X[5, j] = x5
+        out[0, j] = q1p
+        out[1, j] = a1p
+        out[2, j] = q11
+        out[3, j] = a11
+        out[4, j] = q12
+        out[5, j] = a12
+        # NaN (e.g. from a non-positive area) fails the comparisons too
+        ok = (x1 > 0.0) & (x3 > 0.0) & (x5 > 0.0) & (a1p > 0.0) & (a11 > 0.0) & (a12 > 0.0)
+        out[6, j] = fsum if ok else np.inf
+
+
 @njit(cache=True, error_model="numpy")
 def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0sv, frv, thv,
                    kappa, fr2, fric, gf, k, y0, sig_a, sig_v, tol, f, dx, x, guess, xo):
@@ -303,8 +399,8 @@ def matching_characteristic(a, v, A, Q, An, Qn, noff, N, A0v, A0sv, frv, thv, k,
     linear in A1 with slope lambda- < 0, and the tree relations
     Q1a = sig_a + y11 P(A1a) + y12 P(A1v), Q1v = sig_v + y21 P(A1a) + y22 P(A1v)
     give a monotone 2 x 2 system in (A1a, A1v), solved by Newton. Returns the iterations,
-    or -1. ``guess[:4]`` is set to the new boundary values (A, Q of artery and vein),
-    ``guess[4:6]`` holds the areas of the step before, for the initial guess."""
+    or -1. ``guess[:4]`` is set to the new boundary values (A, Q of artery and vein);
+    ``guess[4]``, ``guess[6]`` hold the areas of the step before, for the initial guess."""
     y11 = k * y0[0]
     y12 = k * y0[1]
     y21 = k * y0[2]
@@ -313,11 +409,11 @@ def matching_characteristic(a, v, A, Q, An, Qn, noff, N, A0v, A0sv, frv, thv, k,
     lmv, rhv = _outgoing(A, Q, noff[v] + N[v], A0sv[v], frv[v], thv[v], k, fr2, fric, gf)
     xa0, xv0 = A[noff[a] + N[a]], A[noff[v] + N[v]]
     # Newton starts from the linear extrapolation of the two previous steps' areas
-    xa, xv = 2.0 * xa0 - guess[4], 2.0 * xv0 - guess[5]
+    xa, xv = 2.0 * xa0 - guess[4], 2.0 * xv0 - guess[6]
     if not (xa > 0.0 and xv > 0.0):
         xa, xv = xa0, xv0
     guess[4] = xa0
-    guess[5] = xv0
+    guess[6] = xv0
     for it in range(NEWTON_MAXIT):
         pa = _p(xa, A0sv[a], frv[a])
         pv = _p(xv, A0sv[v], frv[v])
@@ -466,6 +562,20 @@ def block_history(t, jB, B, nt, H2, G, Xc, xslot, Cold, z, acc, bitrev, tw, need
         Cold[t, 1, r] = z[r].imag / L
 
 
+@njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract"})
+def recent_sums(y11, y12, y21, y22, pa, pv, start, count):
+    """sum_m (y11[m] pa[start + m] + y12[m] pv[start + m]) and the same with y21, y22,
+    m < count: the recent part of the history convolution (reassociated, so it vectorises)."""
+    sa = 0.0
+    sv = 0.0
+    for m in range(count):
+        a = pa[start + m]
+        b = pv[start + m]
+        sa += y11[m] * a + y12[m] * b
+        sv += y21[m] * a + y22[m] * b
+    return sa, sv
+
+
 @njit(cache=True, error_model="numpy")
 def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
               noff, hoff, N, A0v, A0sv, frv, thv,
@@ -503,6 +613,27 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
     S2n = np.empty(nmax + 1)
     z = np.empty(2 * B, dtype=np.complex128)
     acc = np.empty((2, B + 1), dtype=np.complex128)
+    Rb = np.zeros((T, 2, B))  # this block's terminal pressures, time reversed
+    # junction data in structure-of-arrays form for junction_batch
+    nj = jp.shape[0]
+    jnode = np.empty((nj, 3), dtype=np.int64)
+    jhalf = np.empty((nj, 3), dtype=np.int64)
+    jsta = np.empty((JB_STATIC * 3, nj))
+    for j in range(nj):
+        jnode[j, 0] = noff[jp[j]] + N[jp[j]]
+        jhalf[j, 0] = hoff[jp[j]] + N[jp[j]] - 1
+        jnode[j, 1] = noff[jd1[j]]
+        jhalf[j, 1] = hoff[jd1[j]]
+        jnode[j, 2] = noff[jd2[j]]
+        jhalf[j, 2] = hoff[jd2[j]]
+        for c, vv in enumerate((jp[j], jd1[j], jd2[j])):
+            jsta[4 * c, j] = A0v[vv]
+            jsta[4 * c + 1, j] = A0sv[vv]
+            jsta[4 * c + 2, j] = frv[vv]
+            jsta[4 * c + 3, j] = thv[vv]
+    jdyn = np.empty((JB_DYNAMIC * 3, nj))
+    jX = np.empty((6, nj))
+    jout = np.empty((7, nj))
     for step in range(nsteps):
         n = n0 + step
         r = n % B + 1
@@ -597,20 +728,44 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
             s2g = fric * qg / ag
             An[o] = a1
             Qn[o] = Q[o] - thv[v] * (R2h[oh] - r2g) + kappa * (S2h[oh] + s2g)
-        # --- junctions (SPEC 3.3), Newton started from the previous step's ghosts
-        for j in range(jp.shape[0]):
+        # --- junctions (SPEC 3.3), Newton started from the previous step's ghosts: all at
+        # once (junction_batch), and by the damped scalar solver where that is not enough
+        for j in range(nj):
             # quadratic extrapolation of the ghosts of the three previous steps
             for c in range(6):
                 cur = jghost[j, c]
                 prev = jghost[j, 6 + c]
                 if n >= 2:
-                    xw6[c] = 3.0 * (cur - prev) + jghost[j, 12 + c]
+                    g0 = 3.0 * (cur - prev) + jghost[j, 12 + c]
                 elif n == 1:
-                    xw6[c] = 2.0 * cur - prev
+                    g0 = 2.0 * cur - prev
                 else:
-                    xw6[c] = cur
+                    g0 = cur
+                jX[c, j] = g0
                 jghost[j, 12 + c] = prev
                 jghost[j, 6 + c] = cur
+                jghost[j, c] = g0
+            for c in range(3):
+                ib = jnode[j, c]
+                ih = jhalf[j, c]
+                jdyn[6 * c, j] = Q[ib]
+                jdyn[6 * c + 1, j] = A[ib]
+                jdyn[6 * c + 2, j] = Qh[ih]
+                jdyn[6 * c + 3, j] = R2h[ih]
+                jdyn[6 * c + 4, j] = S2h[ih]
+                jdyn[6 * c + 5, j] = Ah[ih]
+        junction_batch(nj, jdyn, jsta, kappa, fr2, fric, gf, jX, jout)
+        for j in range(nj):
+            if jout[6, j] <= newton_tol_j:
+                for c in range(6):
+                    jghost[j, c] = jX[c, j]
+                for c in range(3):
+                    ib = jnode[j, c]
+                    Qn[ib] = jout[2 * c, j]
+                    An[ib] = jout[2 * c + 1, j]
+                continue
+            for c in range(6):
+                xw6[c] = jghost[j, c]  # the extrapolated guess
             it = junction_solve(jp[j], jd1[j], jd2[j], A, Q, An, Qn, Ah, Qh, R2h, S2h, noff,
                                 hoff, N, A0v, A0sv, frv, thv, kappa, fr2, fric, gf,
                                 newton_tol_j, fw, dxw, xw6, xow)
@@ -629,17 +784,11 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
             sig_a = 0.0
             sig_v = 0.0
             if n >= memory_from:
-                sig_a = Cold[t, 0, r]
-                sig_v = Cold[t, 1, r]
-                # P[n + 1 - m], m < r, lie in this block: slots base - m, no wrap-around
-                base = n % nt + 1
-                for m in range(1, r):
-                    pa = H2[t, 0, base - m]
-                    pv = H2[t, 1, base - m]
-                    sig_a += y[t, 0, m] * pa + y[t, 1, m] * pv
-                    sig_v += y[t, 2, m] * pa + y[t, 3, m] * pv
-                sig_a *= k
-                sig_v *= k
+                # P[n + 1 - m] for m < r were computed in this block: Rb[t, :, B - r + m]
+                rec_a, rec_v = recent_sums(y[t, 0, 1:], y[t, 1, 1:], y[t, 2, 1:],
+                                           y[t, 3, 1:], Rb[t, 0], Rb[t, 1], B - r + 1, r - 1)
+                sig_a = k * (Cold[t, 0, r] + rec_a)
+                sig_v = k * (Cold[t, 1, r] + rec_v)
             g = ghosts[t]
             if n <= nt:  # first period: start Newton from the boundary values
                 ia = noff[a] + N[a]
@@ -648,6 +797,13 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
                 g[1] = Q[ia]
                 g[2] = A[iv]
                 g[3] = Q[iv]
+            if not char_matching:
+                # linear extrapolation of the ghosts of the two previous steps
+                for c in range(4):
+                    cur = g[c]
+                    if n > nt + 1:
+                        g[c] = 2.0 * cur - g[4 + c]
+                    g[4 + c] = cur
             if char_matching:
                 it = matching_characteristic(a, v, A, Q, An, Qn, noff, N, A0v, A0sv, frv, thv,
                                              k, fr2, fric, gf, y[t, :, 0], sig_a, sig_v,
@@ -663,8 +819,12 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
                 return
             ia = noff[a] + N[a]
             iv = noff[v] + N[v]
-            H2[t, 0, s0] = _p(An[ia], A0sv[a], frv[a])
-            H2[t, 1, s0] = _p(An[iv], A0sv[v], frv[v])
+            pa1 = _p(An[ia], A0sv[a], frv[a])
+            pv1 = _p(An[iv], A0sv[v], frv[v])
+            H2[t, 0, s0] = pa1
+            H2[t, 1, s0] = pv1
+            Rb[t, 0, B - r] = pa1  # P[jB + r], newest first
+            Rb[t, 1, B - r] = pv1
         # --- advance
         for i in range(A.shape[0]):
             A[i] = An[i]

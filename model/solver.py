@@ -404,13 +404,13 @@ def simulate(
     y = np.ascontiguousarray(y)
     # history of the distal pressures: P(A0) = 0 at rest, or the steady state
     H2 = np.repeat(p_init_terminal[:, :, None], nt, axis=2)
-    ghosts = np.empty((T, 6))  # ghost (or boundary) A, Q of artery and vein; areas before
+    # ghost (or boundary) A, Q of artery and vein at the terminal pairs, then the step before's
+    ghosts = np.empty((T, 8))
     ghosts[:, 0] = A[m.noff[ta] + m.N[ta]]
     ghosts[:, 1] = Q[m.noff[ta] + m.N[ta]]
     ghosts[:, 2] = A[m.noff[tv] + m.N[tv]]
     ghosts[:, 3] = Q[m.noff[tv] + m.N[tv]]
-    ghosts[:, 4] = ghosts[:, 0]
-    ghosts[:, 5] = ghosts[:, 2]
+    ghosts[:, 4:] = ghosts[:, :4]
     memory_from = 0 if settings.first_period_memory else nt + 1
     # Block convolution: the history known at the start of each block of B steps is summed
     # with FFT-partitioned kernels, the rest directly (fewer than B terms per step).
