@@ -43,6 +43,7 @@ def main() -> None:
                     for _ in range(3)]
             cpu = min(r[0] for r in runs)
             wall = min(r[1] for r in runs)
+            simulate(preset=preset)  # in-process numba start-up, so that it is not a tree cost
             sol = simulate(preset=preset)
             t = sol.timings
             per = np.array(t["period_times_s"])
@@ -53,6 +54,9 @@ def main() -> None:
                   f"{t['time_stepping_s']:.3f} s over {sol.periods} periods "
                   f"({per.mean() * 1e3:.0f} ms/period, {per.mean() / 8192 * 1e6:.1f} us/step), "
                   f"output {t['output_s'] * 1e3:.1f} ms, extrapolations {t['extrapolations']}")
+            rest = cpu - t["trees_s"] - t["time_stepping_s"] - t["output_s"]
+            print(f"    rest of the process (interpreter, imports, numba start-up, CSV): "
+                  f"{rest:.2f} CPU-s")
             if preset == "reference":
                 conv = per[1:].mean() - per[0]
                 print(f"    history convolution ~{conv * 1e3:.0f} ms/period "
