@@ -526,8 +526,7 @@ def block_history(t, jB, B, nt, H2, G, Xc, xslot, Cold, z, acc, bitrev, tw, need
     for i in range(L):
         z[i] = 0.0
     for i in range(B):
-        s = jB - i
-        sl = s % nt if s >= 0 else 0
+        sl = (jB - i) % nt  # before t = 0: the periodic initial history
         z[i] = complex(H2[t, 0, sl], H2[t, 1, sl])
     fft_inplace(z, False, bitrev, tw)
     slot = xslot

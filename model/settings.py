@@ -67,10 +67,13 @@ class Settings:
         Q22. Stiffness in the venous wave speed of wave-intensity analysis.
     qoi_location : {'mid', 'proximal', 'distal'}
         Location whose series feed the proximal quantities of interest (SPEC 5.3).
-    initial_state : {'rest', 'steady'}
+    initial_state : {'rest', 'steady', 'periodic'}
         State at t = 0: the reference's rest state (A = A0, Q = 10 mL/s everywhere, tree
-        history P = 0) or the steady (mean-flow) solution of the network, with the tree
-        history filled with it, which removes the slow filling transient.
+        history P = 0), the steady (mean-flow) solution of the network with the tree
+        history filled with it, which removes the slow filling transient, or that plus the
+        periodic solution of the network linearised about it (frequency domain,
+        :mod:`model.linear_network`), with the tree history over the last period, which
+        removes most of the pulse's start-up transient.
     period_extrapolation : bool
         Accelerate periodic convergence: when two consecutive period-to-period changes of
         the MPA inlet pressure are one geometric mode with ratio lambda
@@ -108,7 +111,7 @@ class Settings:
     micro_tree_K: Literal["K_V", "K_ST"] = "K_ST"
     wia_vein_K: Literal["K_ST", "K_V"] = "K_V"
     qoi_location: Literal["mid", "proximal", "distal"] = "mid"
-    initial_state: Literal["rest", "steady"] = "steady"
+    initial_state: Literal["rest", "steady", "periodic"] = "periodic"
     period_extrapolation: bool = True
     output_extra_period: bool = False
     points_per_cm: float = 10.0
@@ -129,7 +132,7 @@ class Settings:
             "micro_tree_K": ("K_V", "K_ST"),
             "wia_vein_K": ("K_ST", "K_V"),
             "qoi_location": ("mid", "proximal", "distal"),
-            "initial_state": ("rest", "steady"),
+            "initial_state": ("rest", "steady", "periodic"),
         }
         for name, allowed in choices.items():
             value = getattr(self, name)

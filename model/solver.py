@@ -18,6 +18,7 @@ import numpy as np
 
 from . import io as _io
 from . import kernels
+from .linear_network import periodic_state
 from .network import Network
 from .params import ModelParameters, validate
 from .settings import Settings, resolve
@@ -287,6 +288,21 @@ def steady_state(net: Network, m: _Model, y: np.ndarray, k: float, fric: float, 
     return ends, flows
 
 
+def initial_delay_line(H2: np.ndarray, B: int, P: int) -> np.ndarray:
+    """Conjugated block spectra of the history before t = 0 (see kernels.block_history).
+
+    Slot (-q) mod P holds the block pushed at step -q B: the pressures P[-q B - i], i < B,
+    of the periodic history H2 (T, 2, nt), zero-padded to 2 B and transformed."""
+    nt = H2.shape[2]
+    Xc = np.empty(H2.shape[:2] + (P, B + 1), dtype=np.complex128)
+    i = np.arange(B)
+    for q in range(P):
+        block = np.zeros(H2.shape[:2] + (2 * B,))
+        block[..., :B] = H2[..., (-q * B - i) % nt]
+        Xc[:, :, (-q) % P] = np.conj(np.fft.rfft(block, axis=-1))
+    return Xc
+
+
 def tree_impulse_responses(net: Network, point: ModelParameters,
                            settings: Settings) -> np.ndarray:
     """Impulse responses (T, 4, N_t) of the trees at the terminal arteries (SPEC 4.7).
@@ -382,28 +398,34 @@ def simulate(
     n_nodes = int((m.N + 1).sum())
     A = np.repeat(m.A0v, m.N + 1).copy()
     Q = np.full(n_nodes, 1.0)  # SPEC 2.1: Q = 10 mL/s everywhere at t = 0
-    p_init_terminal = np.zeros((net.terminal_arteries.size, 2))
-    if settings.initial_state == "steady":
+    T = net.terminal_arteries.size
+    # history of the distal pressures over the last period: P(A0) = 0 at rest
+    H2 = np.zeros((T, 2, nt))
+    if settings.initial_state in ("steady", "periodic"):
         ends, flows = steady_state(
             net, m, y, k, fric, fr2, float(np.mean(q_in[1:])) / SCALES.flow,
             float(np.mean(p_la[1:])) * DYN_PER_MMHG / SCALES.pressure)
-        for v in range(net.n_vessels):
-            sl = slice(m.noff[v], m.noff[v] + m.N[v] + 1)
-            pv = np.linspace(ends[v, 0], ends[v, 1], m.N[v] + 1)
-            A[sl] = m.A0v[v] * (1.0 + pv / m.frv[v]) ** 2
-            Q[sl] = flows[v]
-        p_init_terminal[:, 0] = ends[net.terminal_arteries, 1]
-        p_init_terminal[:, 1] = ends[net.paired_vein[net.terminal_arteries], 1]
+        P = np.concatenate([np.linspace(ends[v, 0], ends[v, 1], m.N[v] + 1)
+                            for v in range(net.n_vessels)])
+        Q = np.repeat(flows, m.N + 1)
+        H2[:, 0, :] = ends[net.terminal_arteries, 1][:, None]
+        H2[:, 1, :] = ends[net.paired_vein[net.terminal_arteries], 1][:, None]
+        if settings.initial_state == "periodic":
+            lin = periodic_state(
+                net, m.noff, m.N, m.hv, m.A0v, m.frv, y, k, fric, fr2,
+                q_in[:nt] / SCALES.flow, p_la[:nt] * DYN_PER_MMHG / SCALES.pressure, ends,
+                flows)
+            fr_nodes = np.repeat(m.frv, m.N + 1)
+            if np.all(1.0 + lin.pressure / fr_nodes > 0.1):  # else keep the steady state
+                P, Q, H2 = lin.pressure, lin.flow, lin.terminal_history
+        A = np.repeat(m.A0v, m.N + 1) * (1.0 + P / np.repeat(m.frv, m.N + 1)) ** 2
     An, Qn = A.copy(), Q.copy()
     n_half = int(m.N.sum())
     Ah, Qh, R2h, S2h = (np.zeros(n_half) for _ in range(4))
 
     ta = net.terminal_arteries.astype(np.int64)
     tv = net.paired_vein[ta].astype(np.int64)
-    T = ta.size
     y = np.ascontiguousarray(y)
-    # history of the distal pressures: P(A0) = 0 at rest, or the steady state
-    H2 = np.repeat(p_init_terminal[:, :, None], nt, axis=2)
     # ghost (or boundary) A, Q of artery and vein at the terminal pairs, then the step before's
     ghosts = np.empty((T, 8))
     ghosts[:, 0] = A[m.noff[ta] + m.N[ta]]
@@ -416,11 +438,7 @@ def simulate(
     # with FFT-partitioned kernels, the rest directly (fewer than B terms per step).
     B = CONVOLUTION_BLOCK
     G = kernels.partition_kernels(y, B)
-    # delay line of conjugated block spectra of the pressure history (all blocks of the
-    # initial history are the same constant, P(A0) = 0 at rest or the steady state)
-    block = np.fft.fft(np.r_[np.ones(B), np.zeros(B)])[:B + 1]
-    Xc = np.empty((T, 2, G.shape[2], B + 1), dtype=np.complex128)
-    Xc[...] = np.conj(block) * p_init_terminal[:, :, None, None]
+    Xc = initial_delay_line(H2, B, G.shape[2])
     Cold = np.zeros((T, 2, B + 1))
     bitrev, tw = kernels.fft_tables(2 * B)
 

@@ -85,19 +85,38 @@ def test_corrected_preset_is_periodic_and_physiological(corrected_run):
     assert p.mean() == pytest.approx(17.1, abs=0.5)
 
 
-def test_period_extrapolation_lands_on_the_limit_cycle(corrected_run):
-    # The jump along the slow mode (mean volume relaxing through the trees) must give the
-    # same periodic state as simulating until period-to-period changes are 5000x below
-    # the tolerance, in fewer periods.
-    slow = simulate(settings=model.preset("corrected", period_extrapolation=False,
+@pytest.fixture(scope="module")
+def limit_cycle():
+    """Corrected nominal run from the steady state, without acceleration, until the
+    period-to-period change is 5000x below the preset's tolerance."""
+    return simulate(settings=model.preset("corrected", initial_state="steady",
+                                          period_extrapolation=False,
                                           convergence_tol_mmhg2=1e-5))
-    fast = corrected_run
-    assert fast.timings["extrapolations"] >= 1
-    assert fast.periods <= slow.periods - 5
-    rms = np.sqrt(((fast.pressure_mmhg - slow.pressure_mmhg) ** 2).mean(axis=0))
+
+
+def _assert_same_cycle(sol, ref):
+    rms = np.sqrt(((sol.pressure_mmhg - ref.pressure_mmhg) ** 2).mean(axis=0))
     assert rms.max() < 0.01  # mmHg, at every vessel and location
-    q_fast = fast.blood_flow_ml_s[:, 0, 0].mean()
-    assert q_fast == pytest.approx(slow.blood_flow_ml_s[:, 0, 0].mean(), rel=1e-4)
+    q = sol.blood_flow_ml_s[:, 0, 0].mean()
+    assert q == pytest.approx(ref.blood_flow_ml_s[:, 0, 0].mean(), rel=1e-4)
+
+
+def test_period_extrapolation_lands_on_the_limit_cycle(limit_cycle):
+    # From the steady state, the jump along the slow mode (mean volume relaxing through
+    # the trees) gives the same periodic state in fewer periods.
+    fast = simulate(settings=model.preset("corrected", initial_state="steady"))
+    assert fast.timings["extrapolations"] >= 1
+    assert fast.periods <= limit_cycle.periods - 5
+    _assert_same_cycle(fast, limit_cycle)
+
+
+def test_linear_periodic_start_is_on_the_limit_cycle(corrected_run, limit_cycle):
+    # The linearised network's periodic state leaves so little transient that the first
+    # two periods already agree within the tolerance, and they are the limit cycle.
+    assert corrected_run.settings.initial_state == "periodic"
+    assert corrected_run.periods == 2
+    assert corrected_run.timings["extrapolations"] == 0
+    _assert_same_cycle(corrected_run, limit_cycle)
 
 
 def test_single_mode_ratio_detects_one_geometric_mode():
@@ -184,6 +203,9 @@ STIFF_VEIN_POINT = {"K_A": 872556.3006103039, "K_ST": 196006.46561011672,
 
 def test_characteristic_matching_solves_where_the_ghost_system_has_no_root():
     with pytest.raises(SimulationError, match=r"matching Newton .* vessel LSA_D2 .*\(period 1,"):
+        simulate(STIFF_VEIN_POINT, settings=model.preset("corrected", matching="ghost",
+                                                         initial_state="steady"))
+    with pytest.raises(SimulationError, match=r"matching Newton .* vessel LSA_D1 .*\(period 1,"):
         simulate(STIFF_VEIN_POINT, settings=model.preset("corrected", matching="ghost"))
     sol = simulate(STIFF_VEIN_POINT, preset="corrected")
     q = sol.blood_flow_ml_s
