@@ -374,7 +374,7 @@ def simulate(
             raise ValueError(f"{name} must hold {nt + 1} finite samples over one period, "
                              f"got shape {arr.shape}")
 
-    timings: dict[str, float] = {}
+    timings: dict = {}  # seconds, and the periods, extrapolations and initial state
     t0 = time.perf_counter()
     if impulse_responses is None:
         y = tree_impulse_responses(net, point, settings)
@@ -399,6 +399,8 @@ def simulate(
     A = np.repeat(m.A0v, m.N + 1).copy()
     Q = np.full(n_nodes, 1.0)  # SPEC 2.1: Q = 10 mL/s everywhere at t = 0
     T = net.terminal_arteries.size
+    timings["initial_state"] = settings.initial_state
+    used_linear = False
     # history of the distal pressures over the last period: P(A0) = 0 at rest
     H2 = np.zeros((T, 2, nt))
     if settings.initial_state in ("steady", "periodic"):
@@ -416,8 +418,12 @@ def simulate(
                 q_in[:nt] / SCALES.flow, p_la[:nt] * DYN_PER_MMHG / SCALES.pressure, ends,
                 flows)
             fr_nodes = np.repeat(m.frv, m.N + 1)
-            if np.all(1.0 + lin.pressure / fr_nodes > 0.1):  # else keep the steady state
+            if np.all(1.0 + lin.pressure / fr_nodes > 0.1):
                 P, Q, H2 = lin.pressure, lin.flow, lin.terminal_history
+                used_linear = True
+            else:
+                timings["initial_state"] = ("steady: the linearised periodic state has "
+                                            "near-zero areas")
         A = np.repeat(m.A0v, m.N + 1) * (1.0 + P / np.repeat(m.frv, m.N + 1)) ** 2
     An, Qn = A.copy(), Q.copy()
     n_half = int(m.N.sum())
@@ -491,7 +497,18 @@ def simulate(
     def mpa_pressure() -> np.ndarray:
         return rec[:, mpa_col, 0].copy()
 
-    run_period(0)
+    try:
+        run_period(0)
+    except SimulationError as exc:
+        if not used_linear:
+            raise
+        # the linear start may be far off in extreme corners: start again from the steady
+        # state (the trees are reused), and say so
+        sol = simulate(point, settings=settings.replace(initial_state="steady"),
+                       inflow=q_in, la=p_la, allow_outside_prior=allow_outside_prior,
+                       network=net, impulse_responses=y)
+        sol.timings["initial_state"] = f"steady: the linearised periodic start failed ({exc})"
+        return sol
     periods = 1
     prev = mpa_pressure()
     snap_prev = [a.copy() for a in state] if settings.period_extrapolation else None

@@ -85,3 +85,26 @@ def test_linear_state_satisfies_the_boundary_data():
             assert lin.pressure[m.noff[d]] == pytest.approx(lin.pressure[end_p], abs=1e-9)
         q_d = sum(lin.flow[m.noff[d]] for d in net.daughters[p])
         assert q_d == pytest.approx(lin.flow[end_p], abs=1e-9)
+
+
+def test_failed_linear_start_falls_back_to_the_steady_state(monkeypatch):
+    # A linear start that the scheme cannot take (here: flows 50x too large, a CFL
+    # violation in the first period) is replaced by the steady start, and recorded.
+    from dataclasses import replace
+
+    import model.solver as solver
+
+    real = solver.periodic_state
+
+    def broken(*args, **kwargs):
+        lin = real(*args, **kwargs)
+        return replace(lin, flow=50.0 * lin.flow)
+
+    monkeypatch.setattr(solver, "periodic_state", broken)
+    sol = simulate(preset="corrected")
+    assert sol.timings["initial_state"].startswith("steady: the linearised periodic start "
+                                                   "failed (CFL condition violated")
+    assert sol.settings.initial_state == "steady"
+    monkeypatch.setattr(solver, "periodic_state", real)
+    ref = simulate(settings=model.preset("corrected", initial_state="steady"))
+    np.testing.assert_allclose(sol.pressure_mmhg, ref.pressure_mmhg, atol=1e-12)
