@@ -371,6 +371,98 @@ def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0s
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _matching_residual(x0, x1, x2, x3, dyn, t, A0a, A0sa, fra, tha, A0v_, A0sv_, frv_, thv_,
+                       y11, y12, y21, y22, sig_a, sig_v, kappa, fr2, fric, gf, step):
+    """Residual of one ghost-point matching at x = (Aa_g, Qa_g, Av_g, Qv_g) (see
+    :func:`matching_solve`) and, if ``step``, the Newton iterate after it; returns the new x,
+    the boundary values (q1a, a1a, q1v, a1v) and |f|."""
+    q1a, a1a, gqa, gaa, hqa = _ghost_side(
+        x1, x0, dyn[0, t], dyn[1, t], dyn[2, t], dyn[3, t], dyn[4, t], A0a, A0sa, fra, tha,
+        1.0, kappa, fr2, fric, gf)
+    q1v, a1v, gqv, gav, hqv = _ghost_side(
+        x3, x2, dyn[6, t], dyn[7, t], dyn[8, t], dyn[9, t], dyn[10, t], A0v_, A0sv_, frv_,
+        thv_, 1.0, kappa, fr2, fric, gf)
+    pa1 = _p(a1a, A0sa, fra)
+    pv1 = _p(a1v, A0sv_, frv_)
+    aha = 0.5 * (dyn[5, t] + x0)
+    ahv = 0.5 * (dyn[11, t] + x2)
+    pah = _p(aha, A0sa, fra)
+    pvh = _p(ahv, A0sv_, frv_)
+    f0 = q1a - (sig_a + y11 * pa1 + y12 * pv1)
+    f1 = q1v - (sig_v + y21 * pa1 + y22 * pv1)
+    f2 = 0.5 * (x1 + dyn[2, t]) - (sig_a + y11 * pah + y12 * pvh)
+    f3 = 0.5 * (x3 + dyn[8, t]) - (sig_v + y21 * pah + y22 * pvh)
+    fsum = abs(f0) + abs(f1) + abs(f2) + abs(f3)
+    if step:
+        # the elimination of matching_solve
+        dpa1 = _dp(a1a, A0sa, fra) * hqa
+        dpv1 = _dp(a1v, A0sv_, frv_) * hqv
+        dpah = 0.5 * _dp(aha, A0sa, fra)
+        dpvh = 0.5 * _dp(ahv, A0sv_, frv_)
+        qa0 = -2.0 * f2
+        qa1 = 2.0 * y11 * dpah
+        qa2 = 2.0 * y12 * dpvh
+        qv0 = -2.0 * f3
+        qv1 = 2.0 * y21 * dpah
+        qv2 = 2.0 * y22 * dpvh
+        c01 = gqa - y11 * dpa1
+        c03 = -y12 * dpv1
+        c11 = -y21 * dpa1
+        c13 = gqv - y22 * dpv1
+        m11 = gaa + c01 * qa1 + c03 * qv1
+        m12 = c01 * qa2 + c03 * qv2
+        m21 = c11 * qa1 + c13 * qv1
+        m22 = gav + c11 * qa2 + c13 * qv2
+        r1 = -f0 - c01 * qa0 - c03 * qv0
+        r2 = -f1 - c11 * qa0 - c13 * qv0
+        det = m11 * m22 - m12 * m21
+        d0 = (r1 * m22 - m12 * r2) / det
+        d2 = (m11 * r2 - m21 * r1) / det
+        x0 += d0
+        x1 += qa0 + qa1 * d0 + qa2 * d2
+        x2 += d2
+        x3 += qv0 + qv1 * d0 + qv2 * d2
+    return x0, x1, x2, x3, q1a, a1a, q1v, a1v, fsum
+
+
+@njit(cache=True, error_model="numpy")
+def matching_batch(T, dyn, sta, yk, sig, kappa, fr2, fric, gf, X, out):
+    """Two undamped Newton steps of every ghost-point matching at once, then the residual
+    (as :func:`junction_batch` for :func:`matching_solve`).
+
+    dyn (12, T): per side (artery 0, vein 1) rows 6 c + (Q, A at the x = L node, Qh, R2h,
+    S2h, Ah at the last half point); sta (8, T): 4 c + (A0, sqrt(A0), fr, h/k); yk (4, T):
+    k y[0] of (y11, y12, y21, y22); sig (2, T): the history sums. X (4, T): guesses in,
+    iterates out; out (5, T): q1a, a1a, q1v, a1v and |f| (+inf for a non-positive or
+    non-finite state)."""
+    for t in range(T):
+        A0a, A0sa, fra, tha = sta[0, t], sta[1, t], sta[2, t], sta[3, t]
+        A0v_, A0sv_, frv_, thv_ = sta[4, t], sta[5, t], sta[6, t], sta[7, t]
+        y11, y12, y21, y22 = yk[0, t], yk[1, t], yk[2, t], yk[3, t]
+        sig_a, sig_v = sig[0, t], sig[1, t]
+        x0, x1, x2, x3 = X[0, t], X[1, t], X[2, t], X[3, t]
+        x0, x1, x2, x3, _, _, _, _, _ = _matching_residual(
+            x0, x1, x2, x3, dyn, t, A0a, A0sa, fra, tha, A0v_, A0sv_, frv_, thv_, y11, y12,
+            y21, y22, sig_a, sig_v, kappa, fr2, fric, gf, True)
+        x0, x1, x2, x3, _, _, _, _, _ = _matching_residual(
+            x0, x1, x2, x3, dyn, t, A0a, A0sa, fra, tha, A0v_, A0sv_, frv_, thv_, y11, y12,
+            y21, y22, sig_a, sig_v, kappa, fr2, fric, gf, True)
+        _, _, _, _, q1a, a1a, q1v, a1v, fsum = _matching_residual(
+            x0, x1, x2, x3, dyn, t, A0a, A0sa, fra, tha, A0v_, A0sv_, frv_, thv_, y11, y12,
+            y21, y22, sig_a, sig_v, kappa, fr2, fric, gf, False)
+        X[0, t] = x0
+        X[1, t] = x1
+        X[2, t] = x2
+        X[3, t] = x3
+        out[0, t] = q1a
+        out[1, t] = a1a
+        out[2, t] = q1v
+        out[3, t] = a1v
+        ok = (x0 > 0.0) & (x2 > 0.0) & (a1a > 0.0) & (a1v > 0.0)
+        out[4, t] = fsum if ok else np.inf
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _outgoing(A, Q, i, A0s, fr, th, k, fr2, fric, gf):
     """Outgoing characteristic at the x = L node i, frozen at time n: returns (lambda-, r)
     with Q1 = r + lambda- A1 the upwind discretisation (see :func:`matching_characteristic`)."""
@@ -631,6 +723,21 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
             jsta[4 * c + 2, j] = frv[vv]
             jsta[4 * c + 3, j] = thv[vv]
     jdyn = np.empty((JB_DYNAMIC * 3, nj))
+    # terminal pairs in structure-of-arrays form for matching_batch
+    msta = np.empty((8, T))
+    myk = np.empty((4, T))
+    for t in range(T):
+        for c, vv in enumerate((ta[t], tv[t])):
+            msta[4 * c, t] = A0v[vv]
+            msta[4 * c + 1, t] = A0sv[vv]
+            msta[4 * c + 2, t] = frv[vv]
+            msta[4 * c + 3, t] = thv[vv]
+        for o in range(4):
+            myk[o, t] = k * y[t, o, 0]
+    mdyn = np.empty((12, T))
+    msig = np.empty((2, T))
+    mX = np.empty((4, T))
+    mout = np.empty((5, T))
     jX = np.empty((6, nj))
     jout = np.empty((7, nj))
     for step in range(nsteps):
@@ -788,6 +895,8 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
                                            y[t, 3, 1:], Rb[t, 0], Rb[t, 1], B - r + 1, r - 1)
                 sig_a = k * (Cold[t, 0, r] + rec_a)
                 sig_v = k * (Cold[t, 1, r] + rec_v)
+            msig[0, t] = sig_a
+            msig[1, t] = sig_v
             g = ghosts[t]
             if n <= nt:  # first period: start Newton from the boundary values
                 ia = noff[a] + N[a]
@@ -796,30 +905,61 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
                 g[1] = Q[ia]
                 g[2] = A[iv]
                 g[3] = Q[iv]
-            if not char_matching:
-                # linear extrapolation of the ghosts of the two previous steps
-                for c in range(4):
-                    cur = g[c]
-                    if n > nt + 1:
-                        g[c] = 2.0 * cur - g[4 + c]
-                    g[4 + c] = cur
             if char_matching:
                 it = matching_characteristic(a, v, A, Q, An, Qn, noff, N, A0v, A0sv, frv, thv,
                                              k, fr2, fric, gf, y[t, :, 0], sig_a, sig_v,
                                              newton_tol_m, g)
-            else:
+                if it < 0:
+                    err[0] = ERR_MATCHING
+                    err[1] = a
+                    err[2] = n
+                    return
+                continue
+            # linear extrapolation of the ghosts of the two previous steps
+            for c in range(4):
+                cur = g[c]
+                if n > nt + 1:
+                    g[c] = 2.0 * cur - g[4 + c]
+                g[4 + c] = cur
+                mX[c, t] = g[c]
+            for c, (ib, ih) in enumerate(((noff[a] + N[a], hoff[a] + N[a] - 1),
+                                          (noff[v] + N[v], hoff[v] + N[v] - 1))):
+                mdyn[6 * c, t] = Q[ib]
+                mdyn[6 * c + 1, t] = A[ib]
+                mdyn[6 * c + 2, t] = Qh[ih]
+                mdyn[6 * c + 3, t] = R2h[ih]
+                mdyn[6 * c + 4, t] = S2h[ih]
+                mdyn[6 * c + 5, t] = Ah[ih]
+        if not char_matching:
+            # all ghost-point matchings at once, the damped solver where that is not enough
+            matching_batch(T, mdyn, msta, myk, msig, kappa, fr2, fric, gf, mX, mout)
+            for t in range(T):
+                a = ta[t]
+                v = tv[t]
+                g = ghosts[t]
+                ia = noff[a] + N[a]
+                iv = noff[v] + N[v]
+                if mout[4, t] <= newton_tol_m:
+                    for c in range(4):
+                        g[c] = mX[c, t]
+                    Qn[ia] = mout[0, t]
+                    An[ia] = mout[1, t]
+                    Qn[iv] = mout[2, t]
+                    An[iv] = mout[3, t]
+                    continue
                 it = matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v,
                                     A0sv, frv, thv, kappa, fr2, fric, gf, k, y[t, :, 0],
-                                    sig_a, sig_v, newton_tol_m, fw, dxw, g, g, xow)
-            if it < 0:
-                err[0] = ERR_MATCHING
-                err[1] = a
-                err[2] = n
-                return
-            ia = noff[a] + N[a]
-            iv = noff[v] + N[v]
-            pa1 = _p(An[ia], A0sv[a], frv[a])
-            pv1 = _p(An[iv], A0sv[v], frv[v])
+                                    msig[0, t], msig[1, t], newton_tol_m, fw, dxw, g, g, xow)
+                if it < 0:
+                    err[0] = ERR_MATCHING
+                    err[1] = a
+                    err[2] = n
+                    return
+        for t in range(T):
+            a = ta[t]
+            v = tv[t]
+            pa1 = _p(An[noff[a] + N[a]], A0sv[a], frv[a])
+            pv1 = _p(An[noff[v] + N[v]], A0sv[v], frv[v])
             H2[t, 0, s0] = pa1
             H2[t, 1, s0] = pv1
             Rb[t, 0, B - r] = pa1  # P[jB + r], newest first

@@ -205,7 +205,7 @@ def test_characteristic_matching_solves_where_the_ghost_system_has_no_root():
     with pytest.raises(SimulationError, match=r"matching Newton .* vessel LSA_D2 .*\(period 1,"):
         simulate(STIFF_VEIN_POINT, settings=model.preset("corrected", matching="ghost",
                                                          initial_state="steady"))
-    with pytest.raises(SimulationError, match=r"matching Newton .* vessel LSA_D1 .*\(period 1,"):
+    with pytest.raises(SimulationError, match=r"matching Newton .* vessel LSA_D[12] .*\(period 1,"):
         simulate(STIFF_VEIN_POINT, settings=model.preset("corrected", matching="ghost"))
     sol = simulate(STIFF_VEIN_POINT, preset="corrected")
     q = sol.blood_flow_ml_s
