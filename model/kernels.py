@@ -74,6 +74,20 @@ def _ghost_side(qg, ag, qb, ab, qh, r2h, s2h, A0, A0s, fr, th, sgn, kappa, fr2, 
     return q1, a1, dq1_dq, dq1_da, -sgn * th
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _junction_step(f0, f1, f2, f3, f4, f5, dpph, dpp1, s1, s2, e1, e2, gqp, gap, gq1, ga1,
+                   gq2, ga2):
+    """Newton step J dx = -f of a junction by elimination: rows 2-5 give the daughters'
+    ghost areas from the parent's (dx3, dx5 from dx1) and their ghost flows from the
+    parent's (dx2, dx4 from dx0); then row 0 holds dx0 alone and row 1 dx1."""
+    d0 = (-f0 + 0.5 * (f4 / e1 + f5 / e2)) / (0.5 - 0.5 * dpp1 * (1.0 / e1 + 1.0 / e2))
+    d2 = (f4 + dpp1 * d0) / e1
+    d4 = (f5 + dpp1 * d0) / e2
+    d1 = ((-f1 - gqp * d0 + gq1 * d2 + gq2 * d4 + ga1 * f2 / s1 + ga2 * f3 / s2)
+          / (gap - dpph * (ga1 / s1 + ga2 / s2)))
+    return d0, d1, d2, (f2 + dpph * d1) / s1, d4, (f3 + dpph * d1) / s2
+
+
 @njit(cache=True, error_model="numpy")
 def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
                    A0v, A0sv, frv, thv, kappa, fr2, fric, gf, tol, f, dx, x, xo):
@@ -130,24 +144,16 @@ def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
                     x[r] = xo[r] + lam * dx[r]
                 continue
             fprev = fsum
-            # Newton step J dx = -f by elimination: rows 2-5 give the daughters' ghost
-            # areas from the parent's (dx3, dx5 from dx1) and their ghost flows from the
-            # parent's (dx2, dx4 from dx0); then row 0 holds dx0 alone and row 1 dx1.
+            # Newton step by elimination (_junction_step)
             dpph = 0.5 * _dp(ahp, A0sv[p], frv[p])
             dpp1 = _dp(a1p, A0sv[p], frv[p]) * hqp
             s1 = 0.5 * _dp(ah1, A0sv[d1], frv[d1])
             s2 = 0.5 * _dp(ah2, A0sv[d2], frv[d2])
             e1 = _dp(a11, A0sv[d1], frv[d1]) * hq1
             e2 = _dp(a12, A0sv[d2], frv[d2]) * hq2
-            dx[0] = ((-f[0] + 0.5 * (f[4] / e1 + f[5] / e2))
-                     / (0.5 - 0.5 * dpp1 * (1.0 / e1 + 1.0 / e2)))
-            dx[2] = (f[4] + dpp1 * dx[0]) / e1
-            dx[4] = (f[5] + dpp1 * dx[0]) / e2
-            dx[1] = ((-f[1] - gqp * dx[0] + gq1 * dx[2] + gq2 * dx[4]
-                      + ga1 * f[2] / s1 + ga2 * f[3] / s2)
-                     / (gap - dpph * (ga1 / s1 + ga2 / s2)))
-            dx[3] = (f[2] + dpph * dx[1]) / s1
-            dx[5] = (f[3] + dpph * dx[1]) / s2
+            dx[0], dx[1], dx[2], dx[3], dx[4], dx[5] = _junction_step(
+                f[0], f[1], f[2], f[3], f[4], f[5], dpph, dpp1, s1, s2, e1, e2, gqp, gap,
+                gq1, ga1, gq2, ga2)
             # damped step: halve it until the ghost areas stay positive
             lam = 1.0
             while (x[1] + lam * dx[1] <= 0.0 or x[3] + lam * dx[3] <= 0.0
@@ -215,17 +221,14 @@ def _junction_residual(x0, x1, x2, x3, x4, x5, dyn, j, A0s0, fr0, th0, A00, A01,
         s2 = 0.5 * _dp(ah2, A0s2, fr2_)
         e1 = _dp(a11, A0s1, fr1) * hq1
         e2 = _dp(a12, A0s2, fr2_) * hq2
-        d0 = (-f0 + 0.5 * (f4 / e1 + f5 / e2)) / (0.5 - 0.5 * dpp1 * (1.0 / e1 + 1.0 / e2))
-        d2 = (f4 + dpp1 * d0) / e1
-        d4 = (f5 + dpp1 * d0) / e2
-        d1 = ((-f1 - gqp * d0 + gq1 * d2 + gq2 * d4 + ga1 * f2 / s1 + ga2 * f3 / s2)
-              / (gap - dpph * (ga1 / s1 + ga2 / s2)))
+        d0, d1, d2, d3, d4, d5 = _junction_step(f0, f1, f2, f3, f4, f5, dpph, dpp1, s1, s2,
+                                                e1, e2, gqp, gap, gq1, ga1, gq2, ga2)
         x0 += d0
         x1 += d1
         x2 += d2
-        x3 += (f2 + dpph * d1) / s1
+        x3 += d3
         x4 += d4
-        x5 += (f3 + dpph * d1) / s2
+        x5 += d5
     return x0, x1, x2, x3, x4, x5, q1p, a1p, q11, a11, q12, a12, fsum
 
 
@@ -267,6 +270,34 @@ def junction_batch(nj, dyn, sta, kappa, fr2, fric, gf, X, out):
         # NaN (e.g. from a non-positive area) fails the comparisons too
         ok = (x1 > 0.0) & (x3 > 0.0) & (x5 > 0.0) & (a1p > 0.0) & (a11 > 0.0) & (a12 > 0.0)
         out[6, j] = fsum if ok else np.inf
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _matching_step(f0, f1, f2, f3, y11, y12, y21, y22, gqa, gaa, gqv, gav, dpa1, dpv1, dpah,
+                   dpvh):
+    """Newton step J dx = -f of a ghost-point matching, dx = (dAa, dQa, dAv, dQv), by
+    elimination: the half-step rows 2, 3 give the ghost flows from the ghost areas,
+    dQ = q0 + q1 dAa + q2 dAv; rows 0, 1 are then a 2 x 2 system in (dAa, dAv)."""
+    qa0 = -2.0 * f2
+    qa1 = 2.0 * y11 * dpah
+    qa2 = 2.0 * y12 * dpvh
+    qv0 = -2.0 * f3
+    qv1 = 2.0 * y21 * dpah
+    qv2 = 2.0 * y22 * dpvh
+    c01 = gqa - y11 * dpa1
+    c03 = -y12 * dpv1
+    c11 = -y21 * dpa1
+    c13 = gqv - y22 * dpv1
+    m11 = gaa + c01 * qa1 + c03 * qv1
+    m12 = c01 * qa2 + c03 * qv2
+    m21 = c11 * qa1 + c13 * qv1
+    m22 = gav + c11 * qa2 + c13 * qv2
+    r1 = -f0 - c01 * qa0 - c03 * qv0
+    r2 = -f1 - c11 * qa0 - c13 * qv0
+    det = m11 * m22 - m12 * m21
+    da = (r1 * m22 - m12 * r2) / det
+    dv = (m11 * r2 - m21 * r1) / det
+    return da, qa0 + qa1 * da + qa2 * dv, dv, qv0 + qv1 * da + qv2 * dv
 
 
 @njit(cache=True, error_model="numpy")
@@ -324,30 +355,9 @@ def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0s
             dpv1 = _dp(a1v, A0sv[v], frv[v]) * hqv
             dpah = 0.5 * _dp(aha, A0sv[a], frv[a])  # d pah / d Aa_g
             dpvh = 0.5 * _dp(ahv, A0sv[v], frv[v])
-            # Newton step J dx = -f by elimination: the half-step rows 2, 3 give the ghost
-            # flows from the ghost areas, dQ = q0 + q1 dAa + q2 dAv; rows 0, 1 are then a
-            # 2 x 2 system in (dAa, dAv).
-            qa0 = -2.0 * f[2]
-            qa1 = 2.0 * y11 * dpah
-            qa2 = 2.0 * y12 * dpvh
-            qv0 = -2.0 * f[3]
-            qv1 = 2.0 * y21 * dpah
-            qv2 = 2.0 * y22 * dpvh
-            c01 = gqa - y11 * dpa1
-            c03 = -y12 * dpv1
-            c11 = -y21 * dpa1
-            c13 = gqv - y22 * dpv1
-            m11 = gaa + c01 * qa1 + c03 * qv1
-            m12 = c01 * qa2 + c03 * qv2
-            m21 = c11 * qa1 + c13 * qv1
-            m22 = gav + c11 * qa2 + c13 * qv2
-            r1 = -f[0] - c01 * qa0 - c03 * qv0
-            r2 = -f[1] - c11 * qa0 - c13 * qv0
-            det = m11 * m22 - m12 * m21
-            dx[0] = (r1 * m22 - m12 * r2) / det
-            dx[2] = (m11 * r2 - m21 * r1) / det
-            dx[1] = qa0 + qa1 * dx[0] + qa2 * dx[2]
-            dx[3] = qv0 + qv1 * dx[0] + qv2 * dx[2]
+            dx[0], dx[1], dx[2], dx[3] = _matching_step(
+                f[0], f[1], f[2], f[3], y11, y12, y21, y22, gqa, gaa, gqv, gav, dpa1, dpv1,
+                dpah, dpvh)
             lam = 1.0
             while (x[0] + lam * dx[0] <= 0.0 or x[2] + lam * dx[2] <= 0.0) and lam > 1e-6:
                 lam *= 0.5
@@ -399,29 +409,12 @@ def _matching_residual(x0, x1, x2, x3, dyn, t, A0a, A0sa, fra, tha, A0v_, A0sv_,
         dpv1 = _dp(a1v, A0sv_, frv_) * hqv
         dpah = 0.5 * _dp(aha, A0sa, fra)
         dpvh = 0.5 * _dp(ahv, A0sv_, frv_)
-        qa0 = -2.0 * f2
-        qa1 = 2.0 * y11 * dpah
-        qa2 = 2.0 * y12 * dpvh
-        qv0 = -2.0 * f3
-        qv1 = 2.0 * y21 * dpah
-        qv2 = 2.0 * y22 * dpvh
-        c01 = gqa - y11 * dpa1
-        c03 = -y12 * dpv1
-        c11 = -y21 * dpa1
-        c13 = gqv - y22 * dpv1
-        m11 = gaa + c01 * qa1 + c03 * qv1
-        m12 = c01 * qa2 + c03 * qv2
-        m21 = c11 * qa1 + c13 * qv1
-        m22 = gav + c11 * qa2 + c13 * qv2
-        r1 = -f0 - c01 * qa0 - c03 * qv0
-        r2 = -f1 - c11 * qa0 - c13 * qv0
-        det = m11 * m22 - m12 * m21
-        d0 = (r1 * m22 - m12 * r2) / det
-        d2 = (m11 * r2 - m21 * r1) / det
+        d0, d1, d2, d3 = _matching_step(f0, f1, f2, f3, y11, y12, y21, y22, gqa, gaa, gqv,
+                                        gav, dpa1, dpv1, dpah, dpvh)
         x0 += d0
-        x1 += qa0 + qa1 * d0 + qa2 * d2
+        x1 += d1
         x2 += d2
-        x3 += qv0 + qv1 * d0 + qv2 * d2
+        x3 += d3
     return x0, x1, x2, x3, q1a, a1a, q1v, a1v, fsum
 
 
@@ -653,6 +646,18 @@ def block_history(t, jB, B, nt, H2, G, Xc, xslot, Cold, z, acc, bitrev, tw, need
         Cold[t, 1, r] = z[r].imag / L
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _gather_side(dyn, row, col, ib, ih, Q, A, Qh, R2h, S2h, Ah):
+    """dyn[row:row + 6, col] = Q, A at boundary node ib and Qh, R2h, S2h, Ah at half point ih
+    (the per-step inputs of :func:`junction_batch` and :func:`matching_batch`)."""
+    dyn[row, col] = Q[ib]
+    dyn[row + 1, col] = A[ib]
+    dyn[row + 2, col] = Qh[ih]
+    dyn[row + 3, col] = R2h[ih]
+    dyn[row + 4, col] = S2h[ih]
+    dyn[row + 5, col] = Ah[ih]
+
+
 @njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract"})
 def recent_sums(y11, y12, y21, y22, pa, pv, start, count):
     """sum_m (y11[m] pa[start + m] + y12[m] pv[start + m]) and the same with y21, y22,
@@ -852,14 +857,7 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
                 jghost[j, 6 + c] = cur
                 jghost[j, c] = g0
             for c in range(3):
-                ib = jnode[j, c]
-                ih = jhalf[j, c]
-                jdyn[6 * c, j] = Q[ib]
-                jdyn[6 * c + 1, j] = A[ib]
-                jdyn[6 * c + 2, j] = Qh[ih]
-                jdyn[6 * c + 3, j] = R2h[ih]
-                jdyn[6 * c + 4, j] = S2h[ih]
-                jdyn[6 * c + 5, j] = Ah[ih]
+                _gather_side(jdyn, 6 * c, j, jnode[j, c], jhalf[j, c], Q, A, Qh, R2h, S2h, Ah)
         junction_batch(nj, jdyn, jsta, kappa, fr2, fric, gf, jX, jout)
         for j in range(nj):
             if jout[6, j] <= newton_tol_j:
@@ -922,14 +920,10 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
                     g[c] = 2.0 * cur - g[4 + c]
                 g[4 + c] = cur
                 mX[c, t] = g[c]
-            for c, (ib, ih) in enumerate(((noff[a] + N[a], hoff[a] + N[a] - 1),
-                                          (noff[v] + N[v], hoff[v] + N[v] - 1))):
-                mdyn[6 * c, t] = Q[ib]
-                mdyn[6 * c + 1, t] = A[ib]
-                mdyn[6 * c + 2, t] = Qh[ih]
-                mdyn[6 * c + 3, t] = R2h[ih]
-                mdyn[6 * c + 4, t] = S2h[ih]
-                mdyn[6 * c + 5, t] = Ah[ih]
+            _gather_side(mdyn, 0, t, noff[a] + N[a], hoff[a] + N[a] - 1, Q, A, Qh, R2h, S2h,
+                         Ah)
+            _gather_side(mdyn, 6, t, noff[v] + N[v], hoff[v] + N[v] - 1, Q, A, Qh, R2h, S2h,
+                         Ah)
         if not char_matching:
             # all ghost-point matchings at once, the damped solver where that is not enough
             matching_batch(T, mdyn, msta, myk, msig, kappa, fr2, fric, gf, mX, mout)

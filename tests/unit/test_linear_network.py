@@ -10,23 +10,29 @@ from model.solver import _compile, simulate, steady_state, tree_impulse_response
 from model.units import DYN_PER_MMHG, PERIOD_S, SAMPLES_PER_PERIOD, SCALES, Blood
 
 
-def _linear_inlet_pressure(q_in, settings):
-    """MPA inlet pressure [mmHg] of the linear model at the solver's output samples."""
+def _linear_state(settings, q_in, n_harmonics=64):
+    """The nominal network's linear periodic state for an inflow (8193,) [mL/s]."""
     net = io.load_network(settings.network)
     point = model.validate({})
     nt = settings.steps_per_period
     k = SCALES.period_nd(PERIOD_S) / nt
     m = _compile(net, point, settings, k)
     y = tree_impulse_responses(net, point, settings)
-    blood = Blood()
-    fric = -2.0 * np.pi * (blood.gamma + 2.0) / SCALES.reynolds
+    fric = -2.0 * np.pi * (Blood().gamma + 2.0) / SCALES.reynolds
     p_la = io.resample_period(io.load_la_pressure(None), nt + 1)
     q_nd = q_in[:nt] / SCALES.flow
     p_la_nd = p_la[:nt] * DYN_PER_MMHG / SCALES.pressure
     ends, flows = steady_state(net, m, y, k, fric, SCALES.froude2, q_nd.mean(),
                                p_la_nd.mean())
     lin = periodic_state(net, m.noff, m.N, m.hv, m.A0v, m.frv, y, k, fric, SCALES.froude2,
-                         q_nd, p_la_nd, ends, flows)
+                         q_nd, p_la_nd, ends, flows, n_harmonics=n_harmonics)
+    return lin, net, m, q_nd, p_la_nd
+
+
+def _linear_inlet_pressure(q_in, settings):
+    """MPA inlet pressure [mmHg] of the linear model at the solver's output samples."""
+    lin = _linear_state(settings, q_in)[0]
+    nt = settings.steps_per_period
     every = nt // SAMPLES_PER_PERIOD
     samples = (np.arange(1, SAMPLES_PER_PERIOD + 1) * every) % nt  # the solver's output times
     return lin.inlet_pressure[samples] * SCALES.pressure / DYN_PER_MMHG
@@ -54,20 +60,9 @@ def test_linear_network_predicts_small_pulses_of_the_nonlinear_solver(eps):
 def test_linear_state_satisfies_the_boundary_data():
     # At t = 0 the linear state carries the prescribed MPA inflow and LA pressure.
     settings = model.preset("corrected")
-    net = io.load_network(settings.network)
-    point = model.validate({})
     nt = settings.steps_per_period
-    k = SCALES.period_nd(PERIOD_S) / nt
-    m = _compile(net, point, settings, k)
-    y = tree_impulse_responses(net, point, settings)
-    fric = -2.0 * np.pi * (Blood().gamma + 2.0) / SCALES.reynolds
-    q_nd = io.resample_period(io.load_inflow("reconstructed"), nt + 1)[:nt] / SCALES.flow
-    p_la_nd = (io.resample_period(io.load_la_pressure(None), nt + 1)[:nt] * DYN_PER_MMHG
-               / SCALES.pressure)
-    ends, flows = steady_state(net, m, y, k, fric, SCALES.froude2, q_nd.mean(),
-                               p_la_nd.mean())
-    lin = periodic_state(net, m.noff, m.N, m.hv, m.A0v, m.frv, y, k, fric, SCALES.froude2,
-                         q_nd, p_la_nd, ends, flows, n_harmonics=nt // 2)
+    q = io.resample_period(io.load_inflow("reconstructed"), nt + 1)
+    lin, net, m, q_nd, p_la_nd = _linear_state(settings, q, n_harmonics=nt // 2)
     # with all harmonics (but Nyquist's) the boundary values at t = 0 are the data's
     def band_limited_start(x):
         spec = np.fft.rfft(x)
