@@ -50,11 +50,13 @@ def main() -> None:
             print(f"[{preset}] whole process: {cpu:.2f} CPU-s ({wall:.2f} s wall), "
                   f"{REFERENCE_CPU_S / cpu:.1f}x faster than the reference's "
                   f"{REFERENCE_CPU_S} CPU-s; goal 1.6 CPU-s")
-            print(f"    in process: trees {t['trees_s']:.3f} s, time stepping "
+            print(f"    in process: trees {t['trees_s']:.3f} s, initial state "
+                  f"{t['initial_state_s'] * 1e3:.0f} ms ({t['initial_state']}), time stepping "
                   f"{t['time_stepping_s']:.3f} s over {sol.periods} periods "
                   f"({per.mean() * 1e3:.0f} ms/period, {per.mean() / 8192 * 1e6:.1f} us/step), "
                   f"output {t['output_s'] * 1e3:.1f} ms, extrapolations {t['extrapolations']}")
-            rest = cpu - t["trees_s"] - t["time_stepping_s"] - t["output_s"]
+            rest = (cpu - t["trees_s"] - t["initial_state_s"] - t["time_stepping_s"]
+                    - t["output_s"])
             print(f"    rest of the process (interpreter, imports, numba start-up, CSV): "
                   f"{rest:.2f} CPU-s")
             if preset == "reference":

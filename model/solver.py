@@ -401,6 +401,7 @@ def simulate(
     T = net.terminal_arteries.size
     timings["initial_state"] = settings.initial_state
     used_linear = False
+    t0 = time.perf_counter()
     # history of the distal pressures over the last period: P(A0) = 0 at rest
     H2 = np.zeros((T, 2, nt))
     if settings.initial_state in ("steady", "periodic"):
@@ -425,6 +426,7 @@ def simulate(
                 timings["initial_state"] = ("steady: the linearised periodic state has "
                                             "near-zero areas")
         A = np.repeat(m.A0v, m.N + 1) * (1.0 + P / np.repeat(m.frv, m.N + 1)) ** 2
+    timings["initial_state_s"] = time.perf_counter() - t0
     An, Qn = A.copy(), Q.copy()
     n_half = int(m.N.sum())
     Ah, Qh, R2h, S2h = (np.zeros(n_half) for _ in range(4))
