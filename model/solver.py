@@ -517,7 +517,8 @@ def simulate(
     diff_prev: np.ndarray | None = None
     # after a jump the next period is a settling period: nothing to compare it with
     settling = False
-    pre_jump: list[np.ndarray] | None = None
+    pre_jump: list[np.ndarray] | None = None  # the state before a jump, and its period's
+    pre_jump_pressure = prev  # MPA pressure, to return to if the jump is not viable
     while True:
         if periods >= settings.max_periods:
             raise SimulationError(
@@ -534,6 +535,7 @@ def simulate(
             for arr, old in zip(state, pre_jump):
                 arr[...] = old
             err[:] = 0
+            prev = pre_jump_pressure
             snap_prev = None
             settling = False
             pre_jump = None
@@ -562,7 +564,7 @@ def simulate(
                 arr[...] = new + factor * (new - old)
             if np.all(A > 0.0):
                 extrapolations += 1
-                pre_jump = snap
+                pre_jump, pre_jump_pressure = snap, cur
                 settling = True
                 prev = cur + factor * diff  # MPA pressure of the extrapolated limit cycle
                 continue

@@ -213,3 +213,31 @@ def test_characteristic_matching_solves_where_the_ghost_system_has_no_root():
     q_out = q[:, 0, sol.network.la_outlets].sum(axis=1).mean()
     assert abs(q_out - q_in) / q_in < 2e-3
     assert 5.0 < sol.pressure_mmhg[:, 0, 0].mean() < 40.0
+
+
+def test_a_jump_the_scheme_cannot_take_is_undone(monkeypatch):
+    # Make the period after the first extrapolation jump fail (as a CFL violation would):
+    # the solver must return to the state before the jump and go on without extrapolating,
+    # which is exactly the run without extrapolation.
+    from model import kernels
+
+    real = kernels.run_steps
+    calls = []
+
+    def failing_after_jump(*args):
+        calls.append(args[0])
+        if len(calls) == 5:  # the steady start jumps after its 4th period
+            err = args[-1]
+            err[0], err[1], err[2] = kernels.ERR_CFL, 0, args[0]
+            return None
+        return real(*args)
+
+    monkeypatch.setattr(kernels, "run_steps", failing_after_jump)
+    sol = simulate(settings=model.preset("corrected", initial_state="steady"))
+    monkeypatch.setattr(kernels, "run_steps", real)
+    plain = simulate(settings=model.preset("corrected", initial_state="steady",
+                                           period_extrapolation=False))
+    assert sol.timings["extrapolations"] == 1
+    assert sol.periods == plain.periods
+    assert sol.sse_history == plain.sse_history
+    np.testing.assert_array_equal(sol.pressure_mmhg, plain.pressure_mmhg)
