@@ -55,3 +55,27 @@ def test_demo_main_job_summarises_a_nominal_run(capsys):
     out = capsys.readouterr().out
     assert "MPA inlet pressure 38.1/5.4/17.2" in out
     assert out.count("structured tree at") == 8
+
+
+def test_console_script_and_single_solve_threads(monkeypatch):
+    # `pulmo` is the installed entry point of `python -m model`; a single-solve command gets
+    # single-threaded BLAS (idle OpenBLAS threads would spin), a value set by the user stays,
+    # and the study keeps threaded BLAS for its fits.
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from model.__main__ import THREAD_VARIABLES, configure_threads
+
+    script = Path(sys.executable).with_name("pulmo")
+    done = subprocess.run([str(script), "--help"], capture_output=True, text=True, check=True)
+    assert "simulate" in done.stdout
+    for var in THREAD_VARIABLES:
+        monkeypatch.delenv(var, raising=False)
+    configure_threads(["study", "--quick"])
+    assert all(var not in os.environ for var in THREAD_VARIABLES)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    configure_threads(["simulate", "K_A=8e5"])
+    assert {v: os.environ[v] for v in THREAD_VARIABLES} == {
+        "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "3", "MKL_NUM_THREADS": "1"}
