@@ -426,7 +426,7 @@ class Dashboard(pn.viewable.Viewer):
                                                 sizing_mode="stretch_width", height=8,
                                                 bar_color="primary", margin=(2, 8))
         self._verify_text = _html("<div class='note'>Runs the 1D model for the current "
-                                  "parameters in a background process (a few seconds) and "
+                                  "parameters in a background process (about a second) and "
                                   "overlays its curves (black dashed).</div>",
                                   sizing_mode="stretch_width", css_classes=["verify-status"])
         self._verify_alert = pn.pane.Alert("", alert_type="success", visible=False,

@@ -1,8 +1,9 @@
 """Full-solver runs for the dashboard's Verify button, in background processes.
 
-A solve costs a few seconds of CPU; run in the server process it would freeze every page of
-every user for that long. :data:`QUEUE` is one :class:`SolverQueue` per server process, shared
-by all sessions: a ``ProcessPoolExecutor`` with a bounded number of workers (the runs at once)
+A solve costs 0.5-1.5 s of CPU (the first in a worker also loads the compiled kernels); run
+in the server process it would freeze every page of every user for that long. :data:`QUEUE`
+is one :class:`SolverQueue` per server process, shared by all sessions: a
+``ProcessPoolExecutor`` with a bounded number of workers (the runs at once)
 and a bounded number of accepted runs (running plus waiting); a page asking for more is told
 the solver is busy instead of growing the queue without end.
 
