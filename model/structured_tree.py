@@ -175,6 +175,13 @@ def settings_viscosity(radius: ArrayLike, settings: Settings, blood: Blood = DEF
                      constants=settings.viscosity_constants, mu0=blood.mu)
 
 
+#: Floating-point freedoms of the hot tree loops: fused multiply-adds, reciprocal
+#: multiplication for division and no signed-zero care (no reassociation, no NaN/inf
+#: assumptions). They change results in the last bits only (the tests hold to 1e-12
+#: relative) and make the admittance ~30 % cheaper.
+FAST = {"contract", "arcp", "nsz"}
+
+
 # --------------------------------------------------------------------------------------
 # Womersley factor (SPEC 4.5, Q8)
 # --------------------------------------------------------------------------------------
@@ -323,7 +330,7 @@ def _phi_region(w, method, top):
     return top
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FAST)
 def _phi_run(w, start, stop, method, region, tab_re, tab_im, out_re, out_im):
     """phi(w[j]) for start <= j < stop, all in one region (see _phi_region)."""
     if method == 0:
@@ -371,7 +378,7 @@ def _phi_run(w, start, stop, method, region, tab_re, tab_im, out_re, out_im):
         out_im[j] = scale * (tab_im[region, 0] + x * b1i - b2i)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FAST)
 def _phi_block(w, n, method, tab_re, tab_im, out_re, out_im):
     """phi(w[j]) for j < n, run by run of equal region."""
     start = 0
@@ -548,7 +555,7 @@ def _segment_unit(kr, ki):
     return sign * cr, ci, sign * sr, si
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FAST)
 def _segment_kernel(omega, radius, length, mu, stiffness, rho, method, tab_re, tab_im, out):
     # out[j, i, :] = (Y11, Y12) of segment i at omega[j]; Y22 = Y11, Y21 = Y12.
     nf = omega.size
@@ -877,7 +884,7 @@ def _tree_dc(radius, len_a, len_v, mu, child_a, child_b, keep_all, out_node, out
         out_node[0, j, 2] = y22[0]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FAST)
 def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, rho, method,
                  tab_re, tab_im, block, keep_all, out_node, out_seg):
     """Admittances of all nodes (dimensional), children before parents.
@@ -1022,7 +1029,7 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
                 out_node[0, j0 + jj, 2] = complex(b22r[0, jj], b22i[0, jj])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FAST)
 def _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg, i, j0):
     # Recompute the node's segment admittances for the distal march (keep_all only).
     for jj in range(n):
