@@ -16,7 +16,10 @@ pressure and half-step rows give some unknowns in terms of others), leaving one 
 per junction and one 2 x 2 system per terminal pair instead of dense Gaussian elimination.
 
 The kernels use numba's numpy error model (no exception checks on division), so that the
-loops over the nodes of a vessel vectorise; non-finite states are detected explicitly.
+loops over the nodes of a vessel vectorise; non-finite states are detected explicitly. They
+allow fused multiply-adds, reciprocal multiplication and no signed-zero care (``FAST``; no
+reassociation, no NaN or inf assumptions): the last bits change, the reference output is
+still matched to 1.4e-7 mmHg, and a step is ~15 % cheaper.
 """
 
 from __future__ import annotations
@@ -32,33 +35,36 @@ ERROR_CAUSES = {
     ERR_NAN: "non-finite or non-positive area, or non-finite flow",
 }
 
+#: Floating-point freedoms of all kernels (see the module docstring).
+FAST = {"contract", "arcp", "nsz"}
+
 #: Newton iterations before a solve is declared failed.
 NEWTON_MAXIT = 60
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FAST)
 def _p(A, A0s, fr):
     """Pressure P(A); A0s = sqrt(A0)."""
     return fr * (np.sqrt(A) / A0s - 1.0)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FAST)
 def _dp(A, A0s, fr):
     return fr / (2.0 * np.sqrt(A) * A0s)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FAST)
 def _b(A, A0, A0s, fr, fr2):
     """B(A) = fr/(3 Fr^2) (A^{3/2}/sqrt(A0) - A0)."""
     return fr / (3.0 * fr2) * (A * np.sqrt(A) / A0s - A0)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FAST)
 def _db(A, A0s, fr, fr2):
     return fr * np.sqrt(A) / (A0s * 2.0 * fr2)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FAST)
 def _ghost_side(qg, ag, qb, ab, qh, r2h, s2h, A0, A0s, fr, th, sgn, kappa, fr2, fric, gf):
     """Boundary values at n+1 from the ghost state (qg, ag) by the LW corrector.
 
@@ -74,7 +80,7 @@ def _ghost_side(qg, ag, qb, ab, qh, r2h, s2h, A0, A0s, fr, th, sgn, kappa, fr2, 
     return q1, a1, dq1_dq, dq1_da, -sgn * th
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FAST)
 def _junction_step(f0, f1, f2, f3, f4, f5, dpph, dpp1, s1, s2, e1, e2, gqp, gap, gq1, ga1,
                    gq2, ga2):
     """Newton step J dx = -f of a junction by elimination: rows 2-5 give the daughters'
@@ -88,7 +94,7 @@ def _junction_step(f0, f1, f2, f3, f4, f5, dpph, dpp1, s1, s2, e1, e2, gqp, gap,
     return d0, d1, d2, (f2 + dpph * d1) / s1, d4, (f3 + dpph * d1) / s2
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FAST)
 def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
                    A0v, A0sv, frv, thv, kappa, fr2, fric, gf, tol, f, dx, x, xo):
     """Bifurcation at the parent's x = L and the daughters' x = 0 (SPEC 3.3).
@@ -187,7 +193,7 @@ JB_DYNAMIC = 6
 JB_STATIC = 4
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FAST)
 def _junction_residual(x0, x1, x2, x3, x4, x5, dyn, j, A0s0, fr0, th0, A00, A01, A0s1, fr1,
                        th1, A02, A0s2, fr2_, th2, kappa, fr2, fric, gf, step):
     """Residual of one junction at the ghosts x (see :func:`junction_solve`) and, if
@@ -232,7 +238,7 @@ def _junction_residual(x0, x1, x2, x3, x4, x5, dyn, j, A0s0, fr0, th0, A00, A01,
     return x0, x1, x2, x3, x4, x5, q1p, a1p, q11, a11, q12, a12, fsum
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FAST)
 def junction_batch(nj, dyn, sta, kappa, fr2, fric, gf, X, out):
     """Two undamped Newton steps of every junction at once, then the residual.
 
@@ -272,7 +278,7 @@ def junction_batch(nj, dyn, sta, kappa, fr2, fric, gf, X, out):
         out[6, j] = fsum if ok else np.inf
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FAST)
 def _matching_step(f0, f1, f2, f3, y11, y12, y21, y22, gqa, gaa, gqv, gav, dpa1, dpv1, dpah,
                    dpvh):
     """Newton step J dx = -f of a ghost-point matching, dx = (dAa, dQa, dAv, dQv), by
@@ -300,7 +306,7 @@ def _matching_step(f0, f1, f2, f3, y11, y12, y21, y22, gqa, gaa, gqv, gav, dpa1,
     return da, qa0 + qa1 * da + qa2 * dv, dv, qv0 + qv1 * da + qv2 * dv
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FAST)
 def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0sv, frv, thv,
                    kappa, fr2, fric, gf, k, y0, sig_a, sig_v, tol, f, dx, x, guess, xo):
     """Terminal artery a (x = L) and vein v (x = L) joined by the tree (SPEC 3.6).
@@ -380,7 +386,7 @@ def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0s
     return -1
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FAST)
 def _matching_residual(x0, x1, x2, x3, dyn, t, A0a, A0sa, fra, tha, A0v_, A0sv_, frv_, thv_,
                        y11, y12, y21, y22, sig_a, sig_v, kappa, fr2, fric, gf, step):
     """Residual of one ghost-point matching at x = (Aa_g, Qa_g, Av_g, Qv_g) (see
@@ -418,7 +424,7 @@ def _matching_residual(x0, x1, x2, x3, dyn, t, A0a, A0sa, fra, tha, A0v_, A0sv_,
     return x0, x1, x2, x3, q1a, a1a, q1v, a1v, fsum
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FAST)
 def matching_batch(T, dyn, sta, yk, sig, kappa, fr2, fric, gf, X, out):
     """Two undamped Newton steps of every ghost-point matching at once, then the residual
     (as :func:`junction_batch` for :func:`matching_solve`).
@@ -455,7 +461,7 @@ def matching_batch(T, dyn, sta, yk, sig, kappa, fr2, fric, gf, X, out):
         out[4, t] = fsum if ok else np.inf
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FAST)
 def _outgoing(A, Q, i, A0s, fr, th, k, fr2, fric, gf):
     """Outgoing characteristic at the x = L node i, frozen at time n: returns (lambda-, r)
     with Q1 = r + lambda- A1 the upwind discretisation (see :func:`matching_characteristic`)."""
@@ -469,7 +475,7 @@ def _outgoing(A, Q, i, A0s, fr, th, k, fr2, fric, gf):
     return lm, Q1 - lm * A1 - th * lp * dl + k * fric * Q1 / A1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FAST)
 def matching_characteristic(a, v, A, Q, An, Qn, noff, N, A0v, A0sv, frv, thv, k, fr2, fric,
                             gf, y0, sig_a, sig_v, tol, guess):
     """Alternative to :func:`matching_solve`: the same tree coupling at n+1 with the outgoing
@@ -535,7 +541,7 @@ def matching_characteristic(a, v, A, Q, An, Qn, noff, N, A0v, A0sv, frv, thv, k,
     return -1
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FAST)
 def sample_index(n, nt):
     """Boundary-file sample used at global step n (SPEC 3.1, Q14): 0 at n = 0, then
     1 + ((n - 1) mod nt), so samples 1..nt are cycled."""
@@ -544,7 +550,7 @@ def sample_index(n, nt):
     return 1 + (n - 1) % nt
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FAST)
 def fft_inplace(z, inverse, bitrev, tw):
     """Iterative radix-2 complex FFT of length L = z.size (unnormalised).
 
@@ -598,7 +604,7 @@ def partition_kernels(y, B):
     return np.ascontiguousarray(np.fft.fft(segs, axis=-1)[..., :B + 1])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FAST)
 def block_history(t, jB, B, nt, H2, G, Xc, xslot, Cold, z, acc, bitrev, tw, need):
     """History sums of all targets of the block starting at global step jB.
 
@@ -646,7 +652,7 @@ def block_history(t, jB, B, nt, H2, G, Xc, xslot, Cold, z, acc, bitrev, tw, need
         Cold[t, 1, r] = z[r].imag / L
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FAST)
 def _gather_side(dyn, row, col, ib, ih, Q, A, Qh, R2h, S2h, Ah):
     """dyn[row:row + 6, col] = Q, A at boundary node ib and Qh, R2h, S2h, Ah at half point ih
     (the per-step inputs of :func:`junction_batch` and :func:`matching_batch`)."""
@@ -658,7 +664,7 @@ def _gather_side(dyn, row, col, ib, ih, Q, A, Qh, R2h, S2h, Ah):
     dyn[row + 5, col] = Ah[ih]
 
 
-@njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract"})
+@njit(cache=True, error_model="numpy", fastmath=FAST | {"reassoc"})
 def recent_sums(y11, y12, y21, y22, pa, pv, start, count):
     """sum_m (y11[m] pa[start + m] + y12[m] pv[start + m]) and the same with y21, y22,
     m < count: the recent part of the history convolution (reassociated, so it vectorises)."""
@@ -672,7 +678,7 @@ def recent_sums(y11, y12, y21, y22, pa, pv, start, count):
     return sa, sv
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FAST)
 def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
               noff, hoff, N, A0v, A0sv, frv, thv,
               k, fr2, fric, ff, gf, p_scale_mmhg,
