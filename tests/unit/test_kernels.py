@@ -90,3 +90,29 @@ def test_matching_batch_finds_the_root_of_matching_solve():
     assert out[4, 0] <= 1e-12
     np.testing.assert_allclose(X[:, 0], g[:4], rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(out[:4, 0], [Qn[ia], An[ia], Qn[iv], An[iv]], rtol=1e-10)
+
+
+def test_block_convolution_of_a_periodic_history_equals_the_direct_sum():
+    # The partitioned (FFT) history sums at the first block, from the delay line built of
+    # a periodic initial history, against k-free direct sums
+    # sum_{m >= r} y[m] P[(r - m) mod nt], r = 1..B.
+    from model.solver import initial_delay_line
+
+    rng = np.random.default_rng(6)
+    nt, B = 1024, 64
+    y = rng.standard_normal((1, 4, nt)) * np.exp(-np.arange(nt) / 200.0)
+    H2 = rng.standard_normal((1, 2, nt))
+    G = K.partition_kernels(y, B)
+    Xc = initial_delay_line(H2, B, G.shape[2])
+    Cold = np.zeros((1, 2, B + 1))
+    bitrev, tw = K.fft_tables(2 * B)
+    K.block_history(0, 0, B, nt, H2, G, Xc, 0, Cold, np.empty(2 * B, dtype=complex),
+                    np.empty((2, B + 1), dtype=complex), bitrev, tw, True)
+    m = np.arange(nt)
+    for r in (1, 2, B // 2, B):
+        idx = (r - m[r:]) % nt
+        pa, pv = H2[0, 0, idx], H2[0, 1, idx]
+        want_a = y[0, 0, r:] @ pa + y[0, 1, r:] @ pv
+        want_v = y[0, 2, r:] @ pa + y[0, 3, r:] @ pv
+        assert Cold[0, 0, r] == pytest.approx(want_a, rel=1e-10, abs=1e-12)
+        assert Cold[0, 1, r] == pytest.approx(want_v, rel=1e-10, abs=1e-12)
