@@ -228,6 +228,19 @@ def _unit(name: str) -> str:
     return "" if unit == "-" else " " + UNIT_DISPLAY.get(unit, unit)
 
 
+def _choice(query, key: str, choices, default: str, messages: list[str]) -> str:
+    """query[key] if it is one of ``choices``, else ``default`` (or the first choice when
+    the default is not one), with a message for an unknown value."""
+    chosen = default if default in choices else choices[0]
+    raw = query.get(key)
+    if raw is None:
+        return chosen
+    if raw in choices:
+        return raw
+    messages.append(f"Unknown {key} {raw!r} ignored; showing {chosen}.")
+    return chosen
+
+
 def _number(text: str) -> float | None:
     try:
         value = float(text)
@@ -352,20 +365,8 @@ class ViewState:
                 value = clamped
             params[name] = value
 
-        vessel = "MPA" if "MPA" in vessels else vessels[0]
-        raw_vessel = query.get("vessel")
-        if raw_vessel is not None:
-            if raw_vessel in vessels:
-                vessel = raw_vessel
-            else:
-                messages.append(f"Unknown vessel {raw_vessel!r} ignored; showing {vessel}.")
-        tree = DEFAULT_TREE if DEFAULT_TREE in trees else trees[0]
-        raw_tree = query.get("tree")
-        if raw_tree is not None:
-            if raw_tree in trees:
-                tree = raw_tree
-            else:
-                messages.append(f"Unknown tree {raw_tree!r} ignored; showing {tree}.")
+        vessel = _choice(query, "vessel", vessels, "MPA", messages)
+        tree = _choice(query, "tree", trees, DEFAULT_TREE, messages)
 
         unknown = sorted(set(query) - set(NAMES) - set(cls.KEYS))
         if unknown:
