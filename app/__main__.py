@@ -40,9 +40,10 @@ def main(argv: list[str] | None = None) -> int:
 
     import panel as pn
 
-    from .dashboard import TITLE, Dashboard, available_models, get_predictor
+    from .dashboard import TITLE, Dashboard, available_models, get_predictor, prepare_server
     from .verify import QUEUE, warm_up
 
+    prepare_server()
     pn.extension(notifications=False)
     models = available_models()
     for preset in models:  # load once, before the first page asks

@@ -17,6 +17,7 @@ from __future__ import annotations
 import asyncio
 import collections
 import functools
+import html
 import io
 import time
 import urllib.parse
@@ -141,6 +142,10 @@ CSS = """
                   margin-right: 6px; border-top: 3px solid; }
 .legend span.band { display:inline-block; width: 22px; height: 10px; vertical-align: middle;
                     margin-right: 6px; background: rgba(0,114,178,.18); }
+.notice { border-radius: 6px; padding: 8px 12px; font-size: 13px; line-height: 1.4;
+          overflow-wrap: anywhere; }
+.notice ul { margin: 4px 0 0 0; padding-left: 20px; }
+.notice-warning { background: #fff4e0; border: 1px solid #f5c26b; color: #5c3b00; }
 .card-title { font-size: 14px; font-weight: 650; color:#1f2d3d; margin: 0; }
 .card-sub { font-size: 12px; color:#5b6b7b; margin: 2px 0 0 0; }
 """
@@ -152,6 +157,45 @@ _CARD = {"background": "#ffffff", "border": "1px solid #e3e8ee", "border-radius"
 def _html(text: str, **kwargs) -> pn.pane.HTML:
     kwargs.setdefault("margin", (2, 5))
     return pn.pane.HTML(text, stylesheets=[CSS], **kwargs)
+
+
+#: Digits Python may convert to an int in this process (see :func:`prepare_server`).
+_INT_DIGITS = 1 << 17
+
+
+def prepare_server() -> None:
+    """Process set-up of a dashboard server, before the first request.
+
+    Panel parses every query string into Python values when a session opens (its
+    ``Location``), before this app sees the link; a value of more than 4300 digits then
+    raised Python's integer-conversion limit and the page was a bare 500 error. Tornado caps
+    the request head at 64 KiB, so raising the limit to 2**17 digits bounds the conversion
+    (about 30 ms at worst) and lets the page open; the app's own reader
+    (:func:`app.state.read_query`) then refuses the value with a notice.
+    """
+    import sys
+
+    if sys.get_int_max_str_digits() and sys.get_int_max_str_digits() < _INT_DIGITS:
+        sys.set_int_max_str_digits(_INT_DIGITS)
+
+
+def escape(text: Any) -> str:
+    """Text for an HTML pane: ``<``, ``>`` and ``&`` escaped, so it shows as plain text."""
+    return html.escape(str(text), quote=False)
+
+
+def markdown_plain(text: Any) -> str:
+    """Text for a Markdown pane shown literally: every ASCII punctuation character
+    backslash-escaped (CommonMark), so no markup, link or HTML can come out of it."""
+    return "".join("\\" + c if (c.isascii() and not c.isalnum() and not c.isspace()) else c
+                   for c in str(text))
+
+
+def notice_html(title: str, lines: list[str], kind: str = "warning") -> str:
+    """An alert box of plain-text lines (escaped): a title and a bulleted list."""
+    items = "".join(f"<li>{escape(line)}</li>" for line in lines)
+    return (f"<div class='notice notice-{kind}' role='alert'><b>{escape(title)}</b>"
+            f"<ul>{items}</ul></div>")
 
 
 def _card(title: str, subtitle: str, *objects, **kwargs) -> pn.Column:
@@ -307,11 +351,12 @@ class Dashboard(pn.viewable.Viewer):
     # ------------------------------------------------------------------ URL
 
     def _state_from_url(self, search: str, model: str) -> tuple[st.ViewState, list[str]]:
-        query = dict(urllib.parse.parse_qsl(search.lstrip("?"), keep_blank_values=True))
+        query, read_messages = st.read_query(search)
         sur = get_surrogate(model if model in self._models else self._models[0])
-        return st.ViewState.from_query(query, nominal=sur.nominal(), bounds=sur.bounds,
-                                       models=self._models, vessels=_VESSELS, trees=_TREES,
-                                       default_model=model)
+        state, messages = st.ViewState.from_query(
+            query, nominal=sur.nominal(), bounds=sur.bounds, models=self._models,
+            vessels=_VESSELS, trees=_TREES, default_model=model)
+        return state, read_messages + messages
 
     def _write_url(self) -> None:
         """Write the view to the query string, 0.4 s after the last change when served.
@@ -349,8 +394,8 @@ class Dashboard(pn.viewable.Viewer):
 
     def _show_url_messages(self) -> None:
         if self._url_messages:
-            self._url_alert.object = ("**Some values in the link could not be used:**\n\n"
-                                      + "\n".join(f"- {m}" for m in self._url_messages))
+            self._url_alert.object = notice_html("Some values in the link could not be used:",
+                                                 self._url_messages)
             self._url_alert.visible = True
         else:
             self._url_alert.visible = False
@@ -432,9 +477,9 @@ class Dashboard(pn.viewable.Viewer):
         self._verify_alert = pn.pane.Alert("", alert_type="success", visible=False,
                                            sizing_mode="stretch_width", margin=(4, 5),
                                            css_classes=["verify-result"])
-        self._url_alert = pn.pane.Alert("", alert_type="warning", visible=False,
-                                        sizing_mode="stretch_width", margin=(6, 6),
-                                        css_classes=["url-alert"])
+        # user text (the link) is shown as escaped plain text, never as Markdown or HTML
+        self._url_alert = _html("", visible=False, sizing_mode="stretch_width",
+                                margin=(6, 6), css_classes=["url-alert"])
         self._show_url_messages()
         self._readout_pane = _html("", sizing_mode="stretch_width", margin=(4, 6))
         self._legend_pane = _html("", sizing_mode="stretch_width", margin=(8, 10, 2, 10))
@@ -657,7 +702,7 @@ class Dashboard(pn.viewable.Viewer):
         try:
             future = self._queue.submit(self._solver, point, preset)
         except QueueFull as exc:
-            self._verify_alert.param.update(object=f"**Solver busy.** {exc}.",
+            self._verify_alert.param.update(object=f"**Solver busy.** {markdown_plain(exc)}.",
                                             alert_type="warning", visible=True)
             return
         job = {"future": future, "cancelled": False, "t0": time.perf_counter()}
@@ -680,7 +725,8 @@ class Dashboard(pn.viewable.Viewer):
             return
         except Exception as exc:  # the solver's own errors arrive here from the worker
             self._verify_alert.param.update(
-                object=f"**The full solver failed** ({type(exc).__name__}): {exc}",
+                object=(f"**The full solver failed** ({type(exc).__name__}): "
+                        f"{markdown_plain(exc)}"),
                 alert_type="danger", visible=True)
             self._verify_text.object = "<div class='note'>No solver curves to show.</div>"
         else:

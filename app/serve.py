@@ -6,8 +6,9 @@ workers; use this file when a Panel server setup (``--num-procs``, ``--prefix``,
 
 import panel as pn
 
-from app.dashboard import TITLE, Dashboard
+from app.dashboard import TITLE, Dashboard, prepare_server
 
+prepare_server()
 pn.extension(notifications=False)
 
 Dashboard().servable(title=TITLE)

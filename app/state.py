@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import io
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
@@ -47,6 +48,8 @@ __all__ = [
     "format_errors",
     "match_scenario",
     "prediction_csv",
+    "quote",
+    "read_query",
     "rms_errors",
     "slider_step",
     "vessel_trees",
@@ -228,6 +231,93 @@ def _unit(name: str) -> str:
     return "" if unit == "-" else " " + UNIT_DISPLAY.get(unit, unit)
 
 
+#: Longest query string read (characters after '?'); a longer one is ignored whole. A full
+#: view link is about 250 characters.
+MAX_QUERY_CHARS = 16384
+#: Longest value of one key that is read; longer values are ignored with a notice.
+MAX_VALUE_CHARS = 64
+#: Most key=value fields read from one query string.
+MAX_FIELDS = 40
+#: Characters of user text quoted in a notice.
+_QUOTE_CHARS = 32
+
+
+def quote(text: str, limit: int = _QUOTE_CHARS) -> str:
+    """``repr`` of user text for a notice, shortened to ``limit`` characters (with '…').
+
+    The result is plain text: callers that render it as HTML must escape it
+    (``app.dashboard`` shows notices as escaped text, never as Markdown or HTML).
+
+    Examples
+    --------
+    >>> quote("abc")
+    "'abc'"
+    >>> quote("1" * 100)
+    "'11111111111111111111111111111111…' (100 characters)"
+    """
+    text = str(text)
+    if len(text) <= limit:
+        return repr(text)
+    return f"{text[:limit]!r}"[:-1] + f"…' ({len(text)} characters)"
+
+
+def read_query(search: str) -> tuple[dict[str, str], list[str]]:
+    """The app's own reader of a URL query string: bounded, never raises.
+
+    Parameters
+    ----------
+    search : str
+        ``location.search`` (with or without the leading ``'?'``).
+
+    Returns
+    -------
+    query : dict str -> str
+        Raw values by key. A repeated key keeps its first value; values longer than
+        :data:`MAX_VALUE_CHARS`, fields beyond :data:`MAX_FIELDS` and a query string longer
+        than :data:`MAX_QUERY_CHARS` are dropped.
+    messages : list of str
+        One plain-text sentence per thing dropped (user text quoted by :func:`quote`).
+
+    Examples
+    --------
+    >>> query, messages = read_query("?alpha=0.85&alpha=0.9&vessel=RIA")
+    >>> query
+    {'alpha': '0.85', 'vessel': 'RIA'}
+    >>> messages
+    ["'alpha' is given 2 times; the first value '0.85' is used."]
+    """
+    import urllib.parse
+
+    text = (search or "")
+    text = text[1:] if text.startswith("?") else text
+    messages: list[str] = []
+    if len(text) > MAX_QUERY_CHARS:
+        return {}, [f"The link's query string is too long ({len(text)} characters, at most "
+                    f"{MAX_QUERY_CHARS}); it was ignored."]
+    fields = [f for f in re.split(r"[&;]", text) if f]
+    if len(fields) > MAX_FIELDS:
+        messages.append(f"The link has {len(fields)} fields; only the first {MAX_FIELDS} "
+                        "were read.")
+        fields = fields[:MAX_FIELDS]
+    query: dict[str, str] = {}
+    counts: dict[str, int] = {}
+    for item in fields:
+        key, _, value = item.partition("=")
+        key = urllib.parse.unquote_plus(key, errors="replace")
+        value = urllib.parse.unquote_plus(value, errors="replace")
+        counts[key] = counts.get(key, 0) + 1
+        if len(value) > MAX_VALUE_CHARS:
+            messages.append(f"The value of {quote(key)} is too long ({len(value)} characters, "
+                            f"at most {MAX_VALUE_CHARS}); ignored.")
+            continue
+        query.setdefault(key, value)
+    for key, n in counts.items():
+        if n > 1 and key in query:
+            messages.append(f"{quote(key)} is given {n} times; the first value "
+                            f"{quote(query[key])} is used.")
+    return query, messages
+
+
 def _choice(query, key: str, choices, default: str, messages: list[str]) -> str:
     """query[key] if it is one of ``choices``, else ``default`` (or the first choice when
     the default is not one), with a message for an unknown value."""
@@ -237,7 +327,7 @@ def _choice(query, key: str, choices, default: str, messages: list[str]) -> str:
         return chosen
     if raw in choices:
         return raw
-    messages.append(f"Unknown {key} {raw!r} ignored; showing {chosen}.")
+    messages.append(f"Unknown {key} {quote(raw)} ignored; showing {chosen}.")
     return chosen
 
 
@@ -335,7 +425,7 @@ class ViewState:
                 messages.append(f"The {raw_model} surrogate is not available yet; showing the "
                                 f"{model} surrogate.")
             else:
-                messages.append(f"Unknown model {raw_model!r} ignored (choose "
+                messages.append(f"Unknown model {quote(raw_model)} ignored (choose "
                                 f"{' or '.join(models)}).")
 
         params = {k: float(v) for k, v in nominal.items()}
@@ -344,7 +434,7 @@ class ViewState:
             if raw_scenario in SCENARIOS:
                 params = SCENARIOS[raw_scenario].apply(nominal, bounds)
             elif raw_scenario != CUSTOM:
-                messages.append(f"Unknown scenario {raw_scenario!r} ignored.")
+                messages.append(f"Unknown scenario {quote(raw_scenario)} ignored.")
 
         for name in NAMES:
             if name not in query:
@@ -353,7 +443,7 @@ class ViewState:
             value = _number(text)
             unit = _unit(name)
             if value is None:
-                messages.append(f"{name} = {text!r} is not a number; ignored (kept "
+                messages.append(f"{name} = {quote(text)} is not a number; ignored (kept "
                                 f"{_short(params[name])}{unit}).")
                 continue
             lo, hi = bounds[name]
@@ -370,7 +460,9 @@ class ViewState:
 
         unknown = sorted(set(query) - set(NAMES) - set(cls.KEYS))
         if unknown:
-            messages.append(f"Unknown URL parameter(s) ignored: {', '.join(unknown)}.")
+            shown = ", ".join(quote(k) for k in unknown[:5])
+            more = f" and {len(unknown) - 5} more" if len(unknown) > 5 else ""
+            messages.append(f"Unknown URL parameter(s) ignored: {shown}{more}.")
         # the scenario shown is the one the parameters equal (explicit values win)
         scenario = match_scenario(params, nominal, bounds)
         return cls(params, model, scenario, vessel, tree), messages

@@ -8,6 +8,7 @@ name, see ``app.views``), because plots are drawn on a canvas. Screenshots go to
 
 import re
 import urllib.parse
+import urllib.request
 
 import pytest
 
@@ -155,3 +156,67 @@ def test_verify_runs_the_solver_and_reports_rms(page, app_url, shot):
     assert len(column(page, "cds-pressure-solver", "proximal")) == 128
     assert len(column(page, "cds-distal_flow-solver", "beta")) == 100
     shot(page, "verified")
+
+
+#: Script-injection payloads a shared link might carry (tags, event handlers, javascript:
+#: URLs, Markdown links, attribute break-outs).
+XSS_PAYLOADS = [
+    "<script>alert(1)</script>",
+    "<img src=x onerror=alert(1)>",
+    "<svg onload=alert(1)>",
+    '"><iframe src="javascript:alert(1)"></iframe>',
+    "javascript:alert(1)",
+    "[click](javascript:alert(1))",
+    "<a href=javascript:alert(1)>x</a>",
+]
+
+# Elements anywhere in the page, shadow roots included, that a payload could have made.
+_INJECTED = """() => { const found = [];
+  const walk = (root) => { for (const el of root.querySelectorAll('*')) {
+      const tag = el.tagName.toLowerCase();
+      if (['iframe', 'svg', 'img'].includes(tag) && (el.getAttribute('src') === 'x'
+          || (el.getAttribute('src') || '').startsWith('javascript') || el.hasAttribute('onload')))
+        found.push(el.outerHTML);
+      if (tag === 'a' && (el.getAttribute('href') || '').startsWith('javascript')) found.push(el.outerHTML);
+      if (tag === 'script' && (el.textContent || '').includes('alert(1)')) found.push(el.outerHTML);
+      for (const a of el.getAttributeNames()) if (a.startsWith('on') && (el.getAttribute(a) || '').includes('alert'))
+        found.push(el.outerHTML);
+      if (el.shadowRoot) walk(el.shadowRoot); } };
+  walk(document); return found; }"""
+
+
+@pytest.mark.parametrize("where", ["value", "key"])
+def test_link_payloads_never_run_or_render_as_markup(page, app_url, where):
+    dialogs = []
+    page.on("dialog", lambda d: (dialogs.append(d.message), d.dismiss()))
+    for payload in XSS_PAYLOADS:
+        q = urllib.parse.quote(payload, safe="")
+        search = (f"?vessel={q}&model={q}&alpha={q}&tree={q}&scenario={q}" if where == "value"
+                  else f"?{q}=1&K_A=8e5")
+        open_app(page, app_url + search)
+        alert = page.locator(".url-alert")
+        alert.get_by_text("could not be used").wait_for()
+        text = text_of(alert)
+        assert payload[:20] in text  # shown literally, as text
+        tags = alert.evaluate("el => Array.from((el.shadowRoot || el).querySelectorAll("
+                              "'.notice *')).map(e => e.tagName.toLowerCase())")
+        assert set(tags) <= {"b", "ul", "li"}, (payload, tags)
+        assert page.evaluate(_INJECTED) == [], payload
+        page.wait_for_timeout(200)
+    assert dialogs == []
+
+
+def test_long_numbers_and_repeated_keys_in_a_link_are_reported(page, app_url):
+    digits = "1" * 5000
+    with urllib.request.urlopen(app_url + f"?K_A={digits}", timeout=60) as resp:
+        assert resp.status == 200
+    open_app(page, app_url + f"?K_A={digits}&alpha=0.85&alpha=0.9")
+    alert = page.locator(".url-alert")
+    alert.get_by_text("could not be used").wait_for()
+    text = text_of(alert)
+    assert "The value of 'K_A' is too long (5000 characters" in text
+    assert "'alpha' is given 2 times; the first value '0.85' is used." in text
+    assert digits[:100] not in text
+    page.wait_for_function("() => document.location.search.includes('alpha=0.85')",
+                           timeout=10_000)
+    assert float(query(page)["K_A"]) == 700000.0

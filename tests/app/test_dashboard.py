@@ -10,6 +10,7 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
+import panel as pn
 import pytest
 from panel.io.location import Location
 
@@ -369,3 +370,46 @@ def test_command_line():
     args = build_parser().parse_args(["--port", "6001", "--no-show"])
     assert (args.port, args.address, args.no_show) == (6001, "127.0.0.1", True)
     assert main(["--port", "0"]) == 2
+
+
+XSS = ["<script>alert(1)</script>", "<img src=x onerror=alert(1)>",
+       "[link](javascript:alert(1))", "**bold** `code` <b>b</b> &amp;"]
+
+
+@pytest.mark.parametrize("payload", XSS)
+def test_link_text_is_shown_escaped_never_as_markup(payload):
+    import urllib.parse
+
+    quoted = urllib.parse.quote(payload)
+    loc = Location(search=f"?vessel={quoted}&model={quoted}&alpha={quoted}&{quoted}=1")
+    d = Dashboard(location=loc)
+    html_text = d._url_alert.object
+    assert d._url_alert.visible and isinstance(d._url_alert, pn.pane.HTML)
+    # every '<' of the page's notice is one of the notice's own tags
+    tags = [t.split(">")[0].split()[0] for t in html_text.split("<")[1:]]
+    assert set(tags) <= {"div", "/div", "b", "/b", "ul", "/ul", "li", "/li"}, tags
+    assert dash_module.escape(payload[:32]) in html_text
+    assert (d.vessel, d.alpha) == ("MPA", 0.83)
+
+
+def test_solver_failure_text_is_shown_literally_in_markdown():
+    text = dash_module.markdown_plain("<img src=x onerror=alert(1)> [a](javascript:x) **b**")
+    import html
+
+    # the pane sends its HTML escaped once more to the browser, which sets it as innerHTML
+    rendered = html.unescape(pn.pane.Markdown(text)._transform_object(text)["object"])
+    assert "<img" not in rendered and "<a" not in rendered and "<strong>" not in rendered
+    assert "&lt;img src=x onerror=alert(1)&gt;" in rendered and "**b**" in rendered
+
+
+def test_prepare_server_lets_a_long_number_reach_the_app_reader():
+    import sys
+
+    from panel.util import parse_query
+
+    before = sys.get_int_max_str_digits()
+    try:
+        dash_module.prepare_server()
+        assert parse_query("?K_A=" + "1" * 60000)["K_A"] > 0  # Panel's parser, as in a session
+    finally:
+        sys.set_int_max_str_digits(before)

@@ -287,3 +287,40 @@ def test_prediction_csv_holds_every_value():
               & (table.pathway == "beta")]
     assert len(d) == 50 and d.value.iloc[-1] == pytest.approx(outputs["distal_wss"][7, 1, 1, -1],
                                                                rel=1e-6)
+
+
+# --------------------------------------------------------------------------- query reader
+
+
+def test_read_query_keeps_the_first_of_repeated_keys_and_says_so():
+    query, messages = st.read_query("?alpha=0.85&vessel=RIA&alpha=0.9&alpha=0.88")
+    assert query == {"alpha": "0.85", "vessel": "RIA"}
+    assert messages == ["'alpha' is given 3 times; the first value '0.85' is used."]
+
+
+def test_read_query_refuses_long_values_and_long_query_strings():
+    digits = "1" * 5000
+    query, messages = st.read_query(f"?K_A={digits}&beta=0.62")
+    assert query == {"beta": "0.62"}
+    assert len(messages) == 1 and "'K_A'" in messages[0] and "5000 characters" in messages[0]
+    assert digits[:100] not in messages[0]  # a notice quotes at most a short prefix
+    query, messages = st.read_query("?" + "&".join(f"k{i}=1" for i in range(3000)))
+    assert query == {} and "too long" in messages[0]
+    query, messages = st.read_query("?" + "&".join(f"k{i}=1" for i in range(60)))
+    assert len(query) == st.MAX_FIELDS and "only the first 40" in messages[0]
+
+
+def test_read_query_decodes_and_never_raises():
+    query, messages = st.read_query("?vessel=%3Cscript%3E&x&=1&%ZZ=%E2%82")
+    assert query["vessel"] == "<script>" and query["x"] == "" and query[""] == "1"
+    assert "%ZZ" in query and messages == []
+    assert st.read_query("") == ({}, []) and st.read_query("?") == ({}, [])
+
+
+def test_query_notices_quote_user_text_shortened():
+    payload = "<img src=x onerror=alert(1)>" * 3
+    state, messages = from_query({"vessel": payload, payload: "1"})
+    assert state.vessel == "MPA"
+    assert all(len(m) < 200 for m in messages)
+    assert any("Unknown vessel '<img src=x onerror=alert(1)><img…' (84 characters)" in m
+               for m in messages)
