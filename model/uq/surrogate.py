@@ -52,11 +52,13 @@ from .. import io
 from ..params import ModelParameters
 from ..params import bounds as prior_bounds
 from ..params import nominal as nominal_params
-from .basis import evaluate_basis, to_reference
+from .marginals import TensorBasis
 from .pce import PCE, fit_pce
 
 __all__ = [
     "SURROGATE_FORMAT",
+    "ErrorModel",
+    "OutputTransform",
     "Prediction",
     "Surrogate",
     "build_surrogate",
@@ -73,6 +75,13 @@ SURROGATE_FORMAT = "pulmo-surrogate/1"
 #: Default POD tolerance: RMS reconstruction error of the training set relative to the group's
 #: RMS deviation from its mean.
 POD_TOL = 1e-2
+
+#: QMC points of the sampled prior mean and sd of transformed groups.
+STAT_SAMPLES = 1 << 14
+#: Base points (each of A and B) of the sampled Sobol' indices of transformed groups.
+SOBOL_SAMPLES = 1 << 14
+#: Seed of the scrambled Sobol' points of both.
+STAT_SEED = 20261214
 
 _ARRAYS = "surrogate.npz"
 _METADATA = "metadata.json"
@@ -119,9 +128,14 @@ class Prediction(Mapping):
     :meth:`to_xarray` a labelled :class:`xarray.Dataset`.
     """
 
-    def __init__(self, arrays: dict[str, NDArray[np.float64]], layout: dict[str, Any]):
+    def __init__(self, arrays: dict[str, NDArray[np.float64]], layout: dict[str, Any],
+                 error: dict[str, NDArray[np.float64]] | None = None):
         self._arrays = arrays
         self.layout = layout
+        #: group -> half-width of the surrogate's 90 % error band (same shape and unit), when
+        #: asked for with ``predict(..., error=True)``; None otherwise.
+        self.error: Prediction | None = (Prediction(error, layout) if error is not None
+                                         else None)
 
     def __getitem__(self, key: str) -> NDArray[np.float64]:
         return self._arrays[key]
@@ -153,10 +167,73 @@ class Prediction(Mapping):
 
 
 @dataclass(frozen=True)
+class OutputTransform:
+    """Map of a group's outputs before POD and regression: ``t = log(y + shift)`` or none.
+
+    Pressure rises steeply toward the prior's corners (8-170 mmHg mean PA pressure): its
+    logarithm is far closer to a low-degree polynomial, and the back-transformed prediction
+    can never fall below ``-shift``.
+    """
+
+    kind: str = "none"
+    shift: float = 0.0
+
+    def __post_init__(self):
+        if self.kind not in ("none", "log"):
+            raise ValueError(f"unknown output transform {self.kind!r}; choose none or log")
+
+    @property
+    def identity(self) -> bool:
+        return self.kind == "none"
+
+    def forward(self, y: NDArray[np.float64]) -> NDArray[np.float64]:
+        if self.identity:
+            return y
+        if not np.all(y + self.shift > 0):
+            raise ValueError(f"log transform with shift {self.shift}: outputs reach "
+                             f"{float(np.min(y)):.4g}, not above -{self.shift}")
+        return np.log(y + self.shift)
+
+    def inverse(self, t: NDArray[np.floating]) -> NDArray[np.float64]:
+        return t if self.identity else np.exp(t) - self.shift
+
+    def slope(self, y: NDArray[np.float64]) -> NDArray[np.float64]:
+        """dy/dt at the output y (1 for none): turns transformed errors into output units."""
+        return np.ones_like(y) if self.identity else y + self.shift
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "shift": self.shift}
+
+
+@dataclass(frozen=True)
+class ErrorModel:
+    """A group's own error estimate: the 90 % half-width ``z90 * sigma * w(x)`` (transformed
+    units, times the transform's slope in output units).
+
+    ``sigma`` (m_g,) is each output's leave-one-out RMS residual over the training runs,
+    ``w(x) = exp(psi(x) . coef)`` a low-degree fit of where in the prior the group is hard
+    (the per-run RMS of the normalised residuals), and ``z90`` the 90 % quantile of the
+    normalised leave-one-out residuals (see :func:`model.uq.accurate.fit_error_model`).
+    """
+
+    sigma: NDArray[np.floating]
+    basis: TensorBasis
+    coef: NDArray[np.float64]
+    z90: float
+
+    def half_width(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(k, m_g) transformed-space half-widths at k points."""
+        w = np.exp(np.clip(self.basis.evaluate(x) @ self.coef, -20.0, 20.0))
+        return (self.z90 * w)[:, None] * np.asarray(self.sigma, dtype=np.float64)[None, :]
+
+
+@dataclass(frozen=True)
 class _Group:
     offset: NDArray[np.float64]  # (m_g,) training mean
     modes: NDArray[np.floating]  # (r_g, m_g) POD modes (rows); float32 when loaded
     coef: NDArray[np.float64]  # (P, r_g) PCE coefficients of the modal coordinates
+    transform: OutputTransform = OutputTransform()
+    error: ErrorModel | None = None
 
 
 class Surrogate:
@@ -169,12 +246,17 @@ class Surrogate:
 
     def __init__(self, multi_indices: NDArray[np.int64], bounds: Mapping[str, Sequence[float]],
                  groups: dict[str, _Group], layout: dict[str, Any],
-                 metadata: dict[str, Any] | None = None):
+                 metadata: dict[str, Any] | None = None, *,
+                 input_maps: Mapping[str, str] | None = None,
+                 statistics: Mapping[str, tuple[NDArray, NDArray]] | None = None):
         self._alpha = np.asarray(multi_indices, dtype=np.int64)
         self.names: tuple[str, ...] = tuple(bounds)
         self.bounds = {k: (float(v[0]), float(v[1])) for k, v in bounds.items()}
         self._lower = np.array([b[0] for b in self.bounds.values()])
         self._upper = np.array([b[1] for b in self.bounds.values()])
+        #: input -> map of the basis variable ('linear', 'log', ...; model.uq.marginals)
+        self.input_maps = {k: (input_maps or {}).get(k, "linear") for k in self.names}
+        self.basis = TensorBasis.from_maps(self.input_maps, self.bounds, self._alpha)
         self._groups = groups
         self.layout = {k: layout[k] for k in groups}
         self.metadata = dict(metadata or {})
@@ -186,6 +268,10 @@ class Surrogate:
                          for k, g in groups.items()}
         self._mean: Prediction | None = None
         self._sd: Prediction | None = None
+        #: prior mean and sd of the groups with an output transform (sampled at build time)
+        self._sampled_stats = {k: (np.asarray(m, np.float64), np.asarray(v, np.float64))
+                               for k, (m, v) in (statistics or {}).items()}
+        self._pick_freeze: dict[str, Any] = {}
 
     # --- description ------------------------------------------------------------------
 
@@ -205,6 +291,15 @@ class Surrogate:
     @property
     def n_terms(self) -> int:
         return int(self._alpha.shape[0])
+
+    @property
+    def has_error_model(self) -> bool:
+        """Whether ``predict(..., error=True)`` can give error bands (every group has one)."""
+        return all(g.error is not None for g in self._groups.values())
+
+    def transform(self, group: str) -> OutputTransform:
+        """The output transform of a group (identity for the paper's surrogates)."""
+        return self._groups[group].transform
 
     def __repr__(self) -> str:
         m = sum(math.prod(s["shape"]) for s in self.layout.values())
@@ -259,7 +354,7 @@ class Surrogate:
         return x, single
 
     def predict(self, params: Any, *, check: bool = True,
-                groups: Sequence[str] | None = None) -> Prediction:
+                groups: Sequence[str] | None = None, error: bool = False) -> Prediction:
         """All outputs at one or several points.
 
         Parameters
@@ -272,6 +367,10 @@ class Surrogate:
             the range); with False they are extrapolated.
         groups : sequence of str, optional
             Evaluate only these groups (default all).
+        error : bool
+            Also estimate the surrogate's own error: ``result.error[group]`` is the
+            half-width of its 90 % band around each output (same shape and unit). Needs a
+            surrogate built with an error model (``has_error_model``).
 
         Returns
         -------
@@ -280,7 +379,10 @@ class Surrogate:
             points), in the group's unit.
         """
         x, single = self._points(params, check)
-        psi = evaluate_basis(to_reference(x, self._lower, self._upper), self._alpha)
+        if error and not self.has_error_model:
+            raise ValueError("this surrogate has no error model (the paper's OLS surrogates "
+                             "do not); build one with `python -m model surrogate build`")
+        psi = self.basis.evaluate(x)
         # One point is a chain of matrix-vector products of a few million multiply-adds:
         # numpy's own einsum loop runs them on one core in ~2 ms, where a threaded BLAS
         # gemv stalls (tens of ms) whenever the other cores are busy (a server, an ensemble).
@@ -290,7 +392,7 @@ class Surrogate:
         else:
             z = psi @ self._coef_all
         parts = np.split(z.astype(np.float32), self._splits, axis=1)
-        out = {}
+        out, err = {}, {}
         for (name, g), zg in zip(self._groups.items(), parts, strict=True):
             if groups is not None and name not in groups:
                 continue
@@ -299,9 +401,14 @@ class Surrogate:
             y = (np.einsum("kr,rm->km", zg, modes) if len(x) == 1 else zg @ modes
                  ).astype(np.float64)
             y += g.offset
+            y = g.transform.inverse(y)
             shape = tuple(self.layout[name]["shape"])
             out[name] = y[0].reshape(shape) if single else y.reshape(len(x), *shape)
-        return Prediction(out, self.layout)
+            if error:
+                assert g.error is not None
+                e = g.error.half_width(x) * g.transform.slope(y)
+                err[name] = e[0].reshape(shape) if single else e.reshape(len(x), *shape)
+        return Prediction(out, self.layout, err if error else None)
 
     # --- statistics and sensitivity ---------------------------------------------------
 
@@ -312,8 +419,123 @@ class Surrogate:
         -------
         PCE
             Outputs of the group's shape without the selected dims (``output_layout`` has
-            one group of that name), so all of :class:`~model.uq.pce.PCE` applies.
+            one group of that name), so all of :class:`~model.uq.pce.PCE` applies. Its
+            coefficients are on this surrogate's basis (``basis``); for transformed inputs
+            use them for statistics, and :meth:`predict` for values.
+
+        Raises
+        ------
+        ValueError
+            For a group with an output transform (its outputs are not a polynomial; use
+            :meth:`sobol`, :meth:`generalized`, ``mean`` and ``sd``, which sample).
         """
+        g = self._groups[group]
+        if not g.transform.identity:
+            raise ValueError(f"group {group!r} is fitted as {g.transform.kind}(y + "
+                             f"{g.transform.shift:g}): it has no PCE in its own units; "
+                             "sobol(), generalized(), mean and sd sample it instead")
+        index, kept, coords = self._selection(group, selection)
+        spec = self.layout[group]
+        coef = g.coef @ g.modes[:, index.ravel()]
+        coef[0] += g.offset[index.ravel()]
+        layout = {group: {"dims": kept, "shape": list(index.shape), "unit": spec.get("unit"),
+                          "coords": {d: coords[d] for d in kept if d in coords}}}
+        return PCE(self._alpha, coef, self.bounds, self.names, layout)
+
+    def _statistics(self) -> None:
+        mean, sd = {}, {}
+        const = np.flatnonzero(~self._alpha.any(axis=1))[0]
+        for name, g in self._groups.items():
+            shape = tuple(self.layout[name]["shape"])
+            if not g.transform.identity:
+                m, v = self._sampled_stats.get(name) or self._sample_statistics(name)
+                mean[name], sd[name] = m.reshape(shape), v.reshape(shape)
+                continue
+            mean[name] = (g.offset + g.coef[const] @ g.modes).reshape(shape)
+            rest = np.delete(g.coef, const, axis=0)
+            # Var = sum_alpha (rest @ modes)^2 = diag(modes^T (rest^T rest) modes)
+            gram = rest.T @ rest
+            var = np.einsum("ij,ik,kj->j", g.modes, gram, g.modes, optimize=True)
+            sd[name] = np.sqrt(np.maximum(var, 0.0)).reshape(shape)
+        self._mean = Prediction(mean, self.layout)
+        self._sd = Prediction(sd, self.layout)
+
+    # --- sampled statistics (groups with an output transform) -------------------------
+
+    def _modal_samples(self, group: str, x: NDArray[np.float64], chunk: int = 8192
+                       ) -> NDArray[np.float32]:
+        """Modal coordinates (k, r_g) of a group at k points, in chunks."""
+        g = self._groups[group]
+        out = np.empty((len(x), g.coef.shape[1]), dtype=np.float32)
+        for i in range(0, len(x), chunk):
+            out[i:i + chunk] = self.basis.evaluate(x[i:i + chunk]) @ g.coef
+        return out
+
+    def _sample_statistics(self, group: str, n: int = STAT_SAMPLES
+                           ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Prior mean and sd of a transformed group by scrambled-Sobol' QMC (n points)."""
+        from scipy.stats import qmc
+
+        g = self._groups[group]
+        u = qmc.Sobol(len(self.names), scramble=True, seed=STAT_SEED).random(n)
+        x = self._lower + u * (self._upper - self._lower)
+        z = self._modal_samples(group, x)
+        s1 = np.zeros(g.offset.size)
+        s2 = np.zeros(g.offset.size)
+        for i in range(0, n, 1024):
+            y = g.transform.inverse(z[i:i + 1024].astype(np.float64) @ g.modes + g.offset)
+            s1 += y.sum(axis=0)
+            s2 += (y * y).sum(axis=0)
+        m = s1 / n
+        v = np.maximum(s2 / n - m * m, 0.0) * n / (n - 1)
+        self._sampled_stats[group] = (m, np.sqrt(v))
+        return self._sampled_stats[group]
+
+    def _pick_freeze_partials(self, group: str, index: NDArray[np.int64]
+                              ) -> tuple[NDArray, NDArray, NDArray]:
+        """Sampled partial variances ``(D_i, D_Ti, V)`` of selected outputs of a group.
+
+        Pick-freeze on scrambled Sobol' points (A, B and A with column i from B, N =
+        :data:`SOBOL_SAMPLES` each): ``D_i = mean(f_B (f_ABi - f_A))`` (Saltelli et al.
+        2010), ``D_Ti = mean((f_A - f_ABi)^2) / 2`` (Jansen 1999), ``V`` the variance of
+        ``f_A`` and ``f_B`` together. The modal coordinates at the points are computed once
+        per group and reused for every selection.
+        """
+        from scipy.stats import qmc
+
+        g = self._groups[group]
+        if group not in self._pick_freeze:
+            d = len(self.names)
+            n = SOBOL_SAMPLES
+            ab = qmc.Sobol(2 * d, scramble=True, seed=STAT_SEED).random(n)
+            a = self._lower + ab[:, :d] * (self._upper - self._lower)
+            b = self._lower + ab[:, d:] * (self._upper - self._lower)
+            pts = [a, b]
+            for i in range(d):
+                abi = a.copy()
+                abi[:, i] = b[:, i]
+                pts.append(abi)
+            z = self._modal_samples(group, np.concatenate(pts))
+            self._pick_freeze[group] = z.reshape(d + 2, n, -1)
+        z = self._pick_freeze[group].astype(np.float64)
+        flat = index.ravel()
+        d = len(self.names)
+        var = np.empty(flat.size)
+        first = np.empty((d, flat.size))
+        total = np.empty((d, flat.size))
+        for j in range(0, flat.size, 64):  # (d + 2) N x 64 outputs at a time
+            cols = flat[j:j + 64]
+            f = g.transform.inverse(np.einsum("snr,rm->snm", z, g.modes[:, cols])
+                                    + g.offset[cols])
+            fa, fb, fab = f[0], f[1], f[2:]
+            var[j:j + 64] = np.concatenate([fa, fb]).var(axis=0, ddof=1)
+            first[:, j:j + 64] = np.mean(fb[None] * (fab - fa[None]), axis=1)
+            total[:, j:j + 64] = 0.5 * np.mean((fa[None] - fab) ** 2, axis=1)
+        shape = index.shape
+        return (first.reshape(-1, *shape), total.reshape(-1, *shape), var.reshape(shape))
+
+    def _selection(self, group: str, selection: Mapping[str, Any]
+                   ) -> tuple[NDArray[np.int64], list[str], dict[str, Any]]:
         spec = self.layout[group]
         g = self._groups[group]
         index = np.arange(g.offset.size).reshape(spec["shape"])
@@ -327,25 +549,7 @@ class Surrogate:
             take[ax] = (self.index(dim, label, group) if dim in coords else int(label))
         index = index[tuple(take)]
         kept = [d for d, t in zip(dims, take, strict=True) if isinstance(t, slice)]
-        coef = g.coef @ g.modes[:, index.ravel()]
-        coef[0] += g.offset[index.ravel()]
-        layout = {group: {"dims": kept, "shape": list(index.shape), "unit": spec.get("unit"),
-                          "coords": {d: coords[d] for d in kept if d in coords}}}
-        return PCE(self._alpha, coef, self.bounds, self.names, layout)
-
-    def _statistics(self) -> None:
-        mean, sd = {}, {}
-        const = np.flatnonzero(~self._alpha.any(axis=1))[0]
-        for name, g in self._groups.items():
-            shape = tuple(self.layout[name]["shape"])
-            mean[name] = (g.offset + g.coef[const] @ g.modes).reshape(shape)
-            rest = np.delete(g.coef, const, axis=0)
-            # Var = sum_alpha (rest @ modes)^2 = diag(modes^T (rest^T rest) modes)
-            gram = rest.T @ rest
-            var = np.einsum("ij,ik,kj->j", g.modes, gram, g.modes, optimize=True)
-            sd[name] = np.sqrt(np.maximum(var, 0.0)).reshape(shape)
-        self._mean = Prediction(mean, self.layout)
-        self._sd = Prediction(sd, self.layout)
+        return index, kept, coords
 
     @property
     def mean(self) -> Prediction:
@@ -364,7 +568,19 @@ class Surrogate:
         return self._sd
 
     def sobol(self, group: str, **selection: Any) -> tuple[NDArray, NDArray]:
-        """First-order and total Sobol' indices of a group's outputs, each (8,) + shape."""
+        """First-order and total Sobol' indices of a group's outputs, each (8,) + shape.
+
+        Exact from the coefficients for an untransformed group; sampled (pick-freeze,
+        :meth:`_pick_freeze_partials`) for a group with an output transform.
+        """
+        if not self._groups[group].transform.identity:
+            index, _, _ = self._selection(group, selection)
+            first, total, var = self._pick_freeze_partials(group, index)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                flat = var > 0
+                s1 = np.where(flat, first / np.where(flat, var, 1.0), 0.0)
+                st = np.where(flat, total / np.where(flat, var, 1.0), 0.0)
+            return np.clip(s1, 0.0, 1.0), np.clip(st, 0.0, 1.0)
         p = self.pce(group, **selection)
         shape = tuple(p.output_layout[group]["shape"])
         return (p.first_order().reshape(len(self.names), *shape),
@@ -378,6 +594,19 @@ class Surrogate:
         GeneralizedIndices
             ``first`` and ``total`` of shape (8,) + the remaining dims.
         """
+        if not self._groups[group].transform.identity:
+            from .sensitivity import generalized_indices
+
+            index, kept, coords = self._selection(group, selection)
+            if axis not in kept:
+                raise ValueError(f"axis {axis!r} is not a remaining dimension of {group!r} "
+                                 f"(dims {kept})")
+            first, total, var = self._pick_freeze_partials(group, index)
+            coord = coords.get(axis)
+            coordinate = (np.asarray(coord, dtype=np.float64) if coord is not None and all(
+                isinstance(c, int | float) for c in coord) else None)
+            return generalized_indices(np.maximum(first, 0.0), total, var,
+                                       axis=kept.index(axis), coordinate=coordinate)
         p = self.pce(group, **selection)
         coord = p.output_layout[group]["coords"].get(axis)
         coordinate = None
@@ -401,12 +630,28 @@ class Surrogate:
             "multi_indices": self._alpha.astype(np.int8),
             "lower": self._lower, "upper": self._upper,
         }
+        transforms, errors = {}, {}
         for name, g in self._groups.items():
             arrays[f"{name}__offset"] = g.offset.astype(np.float32)
             arrays[f"{name}__modes"] = g.modes.astype(np.float16)
             arrays[f"{name}__coef"] = g.coef.astype(np.float32)
+            if not g.transform.identity:
+                transforms[name] = g.transform.as_dict()
+                m, v = self._sampled_stats.get(name) or self._sample_statistics(name)
+                arrays[f"{name}__mean"] = m.astype(np.float32)
+                arrays[f"{name}__sd"] = v.astype(np.float32)
+            if g.error is not None:
+                arrays[f"{name}__err_sigma"] = np.asarray(g.error.sigma, dtype=np.float32)
+                arrays[f"{name}__err_coef"] = g.error.coef.astype(np.float64)
+                arrays[f"{name}__err_alpha"] = g.error.basis.multi_indices.astype(np.int8)
+                errors[name] = {"z90": float(g.error.z90)}
         meta = dict(self.metadata)
         meta["format"] = SURROGATE_FORMAT
+        meta["input_maps"] = dict(self.input_maps)
+        if transforms:
+            meta["output_transforms"] = transforms
+        if errors:
+            meta["error_model"] = errors
         meta["names"] = list(self.names)
         meta["bounds"] = {k: list(v) for k, v in self.bounds.items()}
         meta["degree"] = self.degree
@@ -456,17 +701,29 @@ def load_surrogate(preset: str | Path = "corrected") -> Surrogate:
         raise ValueError(f"{path} holds format {meta.get('format')!r}, not {SURROGATE_FORMAT}")
     with np.load(path / _ARRAYS, allow_pickle=False) as data:
         arrays = {k: data[k] for k in data.files}
-    groups = {}
+    bounds = {k: tuple(v) for k, v in meta["bounds"].items()}
+    maps = meta.get("input_maps", {})
+    transforms = meta.get("output_transforms", {})
+    groups, stats = {}, {}
     for name in meta["layout"]:
+        transform = OutputTransform(**transforms.get(name, {}))
+        error = None
+        if f"{name}__err_sigma" in arrays:
+            basis = TensorBasis.from_maps(maps, bounds, arrays[f"{name}__err_alpha"])
+            error = ErrorModel(arrays[f"{name}__err_sigma"].astype(np.float32), basis,
+                               arrays[f"{name}__err_coef"].astype(np.float64),
+                               float(meta["error_model"][name]["z90"]))
+        if not transform.identity:
+            stats[name] = (arrays[f"{name}__mean"], arrays[f"{name}__sd"])
         groups[name] = _Group(
             offset=arrays[f"{name}__offset"].astype(np.float64),
             # float16 on disk: float32 holds them exactly (and is what predict multiplies)
             modes=arrays[f"{name}__modes"].astype(np.float32),
             coef=arrays[f"{name}__coef"].astype(np.float64),
+            transform=transform, error=error,
         )
-    bounds = {k: tuple(v) for k, v in meta["bounds"].items()}
     return Surrogate(arrays["multi_indices"].astype(np.int64), bounds, groups, meta["layout"],
-                     meta)
+                     meta, input_maps=maps, statistics=stats)
 
 
 # --------------------------------------------------------------------------- building

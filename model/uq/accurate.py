@@ -1,0 +1,315 @@
+"""The accurate surrogates: transformed inputs and outputs, per-mode degrees, error bands.
+
+The paper's surrogate (:func:`model.uq.surrogate.build_surrogate`, used by ``study``) is one
+total-degree Legendre PCE fitted by ordinary least squares to every POD mode. Over the whole
+prior that misses the solver by 10-40 %: mean PA pressure spans 8-170 mmHg and rises steeply
+toward small ``r_min``. :func:`build_accurate` fits the same POD + PCE form with
+
+1. **input maps** (:mod:`model.uq.marginals`): ``log r_min`` (and optionally others) as the
+   basis variable, with polynomials orthonormal under the uniform prior, so coefficient
+   statistics stay exact;
+2. **output transforms** (:class:`~model.uq.surrogate.OutputTransform`): ``log(p + shift)``
+   for the pressure groups, which also keeps every prediction above ``-shift``;
+3. **a degree per POD mode**, chosen by the leave-one-out error among nested hyperbolic
+   index sets (one QR of the largest design; every smaller set is a prefix of it, so each
+   candidate costs one matrix product);
+4. **an error model per group** from the same leave-one-out residuals
+   (:func:`fit_error_model`), giving ``predict(..., error=True)`` a 90 % band.
+
+Model selection uses only the training runs (leave-one-out); the accuracy claim is made on a
+separate test ensemble (:func:`holdout_report`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+
+from ..params import bounds as prior_bounds
+from .marginals import TensorBasis, hyperbolic_indices
+from .surrogate import (
+    ErrorModel,
+    OutputTransform,
+    Surrogate,
+    _Group,
+    _pod,
+    record_output_layout,
+)
+
+__all__ = [
+    "DEFAULT_INPUT_MAPS",
+    "DEFAULT_OUTPUT_TRANSFORMS",
+    "build_accurate",
+    "fit_error_model",
+    "group_measures",
+    "holdout_report",
+]
+
+#: Basis variables of the accurate surrogates (others linear).
+DEFAULT_INPUT_MAPS: dict[str, str] = {"r_min": "log"}
+
+#: Output transforms of the accurate surrogates: pressure-like groups in log(p + 15 mmHg).
+DEFAULT_OUTPUT_TRANSFORMS: dict[str, OutputTransform] = {
+    "pressure": OutputTransform("log", 15.0),
+    "distal_pressure": OutputTransform("log", 15.0),
+}
+
+#: Largest basis allowed, as a fraction of the training runs (leave-one-out needs n >> P).
+MAX_TERMS_FRACTION = 0.5
+
+#: Total degree of the error model's log-scale fit.
+ERROR_DEGREE = 2
+
+
+def _candidate_sets(d: int, q: float, n: int, max_degree: int
+                    ) -> tuple[NDArray[np.int64], list[int], list[int]]:
+    """Largest hyperbolic set that fits, and the prefix sizes and degrees of its subsets."""
+    degrees, sizes = [], []
+    for p in range(1, max_degree + 1):
+        size = len(hyperbolic_indices(d, p, q))
+        if size > MAX_TERMS_FRACTION * n:
+            break
+        degrees.append(p)
+        sizes.append(size)
+    if not sizes:
+        raise ValueError(f"{n} runs are too few for even a degree-1 basis in {d} inputs")
+    return hyperbolic_indices(d, degrees[-1], q), sizes, degrees
+
+
+def _loo_select(q_mat: NDArray, z: NDArray, sizes: Sequence[int]
+                ) -> tuple[NDArray[np.int64], NDArray, NDArray]:
+    """Per mode, the prefix size with the least leave-one-out error.
+
+    Returns the chosen prefix index per mode (r,), the leave-one-out residuals at that
+    choice (n, r) and the LOO mean squared error of every candidate (k, r).
+    """
+    qz = q_mat.T @ z  # (P, r)
+    mse = np.empty((len(sizes), z.shape[1]))
+    loos = []
+    for j, k in enumerate(sizes):
+        qk = q_mat[:, :k]
+        h = np.einsum("ij,ij->i", qk, qk)
+        res = (z - qk @ qz[:k]) / (1.0 - h)[:, None]
+        mse[j] = np.mean(res * res, axis=0)
+        loos.append(res)
+    best = np.argmin(mse, axis=0)
+    loo = np.stack([loos[b][:, i] for i, b in enumerate(best)], axis=1)
+    return best, loo, mse
+
+
+def fit_error_model(x: NDArray[np.float64], residuals: NDArray[np.float64],
+                    basis: TensorBasis, coverage: float = 0.9) -> ErrorModel:
+    """Error model of one group from its leave-one-out residuals (transformed units).
+
+    Parameters
+    ----------
+    x : (n, d) training inputs. [parameter units]
+    residuals : (n, m) leave-one-out residuals of every output (POD truncation included).
+    basis : the (low-degree) basis of ``log w(x)``.
+    coverage : the band's nominal coverage.
+
+    Notes
+    -----
+    ``sigma_o`` is output o's RMS residual; ``s_i`` the RMS over outputs of run i's residuals
+    divided by ``sigma``; ``log s_i`` is fitted by least squares on ``basis`` (``w(x)``); and
+    ``z90`` is the ``coverage`` quantile of ``|r_io| / (sigma_o w(x_i))`` over all runs and
+    outputs. Leave-one-out residuals of a fit to n - 1 runs are slightly larger than the final
+    fit's errors, so the band errs on the wide side (its coverage is checked on the test set).
+    """
+    sigma = np.sqrt(np.mean(residuals * residuals, axis=0))
+    floor = max(float(sigma.max()) * 1e-6, 1e-30)
+    sigma = np.maximum(sigma, floor)
+    norm = residuals / sigma[None, :]
+    s = np.sqrt(np.mean(norm * norm, axis=1))
+    psi = basis.evaluate(x)
+    coef, *_ = np.linalg.lstsq(psi, np.log(np.maximum(s, 1e-6)), rcond=None)
+    w = np.exp(psi @ coef)
+    ratio = np.abs(norm) / w[:, None]
+    z90 = float(np.quantile(ratio, coverage))
+    return ErrorModel(sigma.astype(np.float32), basis, coef, z90)
+
+
+def build_accurate(
+    X: ArrayLike,
+    records: Mapping[str, ArrayLike],
+    *,
+    bounds: Mapping[str, Sequence[float]] | None = None,
+    layout: Mapping[str, Any] | None = None,
+    input_maps: Mapping[str, str] | None = None,
+    output_transforms: Mapping[str, OutputTransform] | None = None,
+    q_norms: Sequence[float] = (1.0, 0.75),
+    max_degree: int = 8,
+    pod_tol: float = 1e-2,
+    metadata: Mapping[str, Any] | None = None,
+    log: Callable[[str], None] | None = None,
+) -> Surrogate:
+    """Fit an accurate surrogate (module docstring) to training runs.
+
+    Parameters
+    ----------
+    X : (n, 8) training inputs, columns in the order of ``bounds``. [parameter units]
+    records : group -> (n, ...) stacked training records.
+    bounds : the uniform priors (default Table 2).
+    layout : output layout (default :func:`record_output_layout`).
+    input_maps : input -> map (default :data:`DEFAULT_INPUT_MAPS`).
+    output_transforms : group -> transform (default :data:`DEFAULT_OUTPUT_TRANSFORMS`).
+    q_norms : hyperbolic truncations tried; each group keeps the q with the least total
+        leave-one-out error, each mode its own degree within it.
+    max_degree : highest degree tried (sets larger than half the runs are never tried).
+    pod_tol : relative RMS POD truncation error per group (in transformed units).
+    metadata : stored with the surrogate; the selection is added under ``"selection"``.
+    log : progress messages (e.g. ``print``).
+    """
+    say = log or (lambda _msg: None)
+    bounds = {k: tuple(v) for k, v in (prior_bounds() if bounds is None else bounds).items()}
+    layout = dict(record_output_layout() if layout is None else layout)
+    maps = dict(DEFAULT_INPUT_MAPS if input_maps is None else input_maps)
+    transforms = dict(DEFAULT_OUTPUT_TRANSFORMS if output_transforms is None
+                      else output_transforms)
+    X = np.asarray(X, dtype=np.float64)
+    n, d = X.shape
+    t0 = time.perf_counter()
+
+    # one QR per truncation: every candidate basis is a prefix of the largest
+    chains = {}
+    for q in q_norms:
+        alpha, sizes, degrees = _candidate_sets(d, q, n, max_degree)
+        basis = TensorBasis.from_maps(maps, bounds, alpha)
+        q_mat, r_mat = np.linalg.qr(basis.evaluate(X))
+        chains[q] = (alpha, sizes, degrees, q_mat, r_mat)
+        say(f"basis q={q:g}: degrees {degrees[0]}-{degrees[-1]}, up to {sizes[-1]} terms "
+            f"({time.perf_counter() - t0:.1f} s)")
+    err_alpha = hyperbolic_indices(d, ERROR_DEGREE, 1.0)
+    err_basis = TensorBasis.from_maps(maps, bounds, err_alpha)
+
+    fitted: dict[str, tuple] = {}
+    selection: dict[str, Any] = {}
+    for name, arr in records.items():
+        if name not in layout:
+            raise ValueError(f"record group {name!r} is not in the output layout")
+        transform = transforms.get(name, OutputTransform())
+        y = transform.forward(np.asarray(arr, dtype=np.float64).reshape(n, -1))
+        mu, modes, pod_err = _pod(y, pod_tol, None)
+        if modes.shape[0] == 0:
+            modes = np.zeros((1, y.shape[1]))
+        z = (y - mu) @ modes.T
+        pod_res = (y - mu) - z @ modes
+        best_q, best = None, None
+        for q, (_alpha, sizes, _degrees, q_mat, _r_mat) in chains.items():
+            choice, loo, mse = _loo_select(q_mat, z, sizes)
+            total = float(np.sum(np.min(mse, axis=0)))
+            if best is None or total < best[0]:
+                best_q, best = q, (total, choice, loo, mse)
+        assert best is not None and best_q is not None
+        _, choice, loo, mse = best
+        alpha, sizes, degrees, q_mat, r_mat = chains[best_q]
+        # coefficients of each mode on its own prefix, zero beyond it
+        qz = q_mat.T @ z
+        coef = np.zeros((len(alpha), z.shape[1]))
+        for j in np.unique(choice):
+            k = sizes[j]
+            cols = np.flatnonzero(choice == j)
+            coef[:k, cols] = scipy.linalg.solve_triangular(r_mat[:k, :k], qz[:k, cols])
+        residuals = loo @ modes + pod_res  # leave-one-out, transformed units
+        error = fit_error_model(X, residuals, err_basis)
+        fitted[name] = (best_q, alpha, coef, mu, modes, transform, error)
+        var_z = np.var(z, axis=0)
+        loo_rel = float(np.sqrt(np.sum(np.min(mse, axis=0)) / max(np.sum(var_z), 1e-300)))
+        selection[name] = {
+            "q": best_q, "rank": int(modes.shape[0]), "pod_relative_rms": pod_err,
+            "degrees": {str(degrees[j]): int(np.sum(choice == j)) for j in np.unique(choice)},
+            "loo_relative_rms_modal": loo_rel, "transform": transform.as_dict(),
+            "error_z90": error.z90,
+        }
+        say(f"{name}: q={best_q:g}, {modes.shape[0]} modes, degrees "
+            f"{selection[name]['degrees']}, LOO {loo_rel:.3f} ({time.perf_counter() - t0:.1f} s)")
+
+    # one multi-index set for all groups: the union of the sets used, each group's rows placed
+    used = {}
+    for name, (_q, alpha, coef, *_rest) in fitted.items():
+        last = int(np.max(np.flatnonzero(np.any(coef != 0.0, axis=1)), initial=0)) + 1
+        used[name] = alpha[:last]
+    union = np.unique(np.concatenate(list(used.values())), axis=0)
+    order = np.lexsort((np.arange(len(union)), union.sum(axis=1)))
+    union = union[order]
+    row = {tuple(a): i for i, a in enumerate(union)}
+    groups = {}
+    for name, (_q, alpha, coef, mu, modes, transform, error) in fitted.items():
+        full = np.zeros((len(union), coef.shape[1]))
+        k = len(used[name])
+        idx = [row[tuple(a)] for a in alpha[:k]]
+        full[idx] = coef[:k]
+        groups[name] = _Group(offset=mu, modes=modes, coef=full, transform=transform,
+                              error=error)
+    meta = dict(metadata or {})
+    meta["selection"] = selection
+    meta["compression"] = {k: {"rank": v["rank"], "pod_relative_rms": v["pod_relative_rms"]}
+                           for k, v in selection.items()}
+    meta["n_train"] = int(n)
+    meta["fit_seconds"] = round(time.perf_counter() - t0, 1)
+    say(f"union basis: {len(union)} terms, degree {int(union.sum(axis=1).max())}")
+    return Surrogate(union, bounds, groups, layout, meta, input_maps=maps)
+
+
+# --------------------------------------------------------------------------- test measures
+
+
+def group_measures(pred: NDArray, err: NDArray | None, y: NDArray) -> dict[str, float]:
+    """Accuracy of one group on held-out runs.
+
+    Returns ``a`` = sqrt(1 - R^2) (squared error over squared deviation from the test mean,
+    pooled over runs and outputs), ``b`` = RMS error / RMS value, ``worst_point_b`` (b of the
+    worst run), ``max_abs`` (largest error) and, with ``err``, ``coverage90`` (share of the
+    outputs whose solver value lies inside the predicted 90 % band).
+    """
+    n = len(y)
+    p = pred.reshape(n, -1)
+    t = y.reshape(n, -1)
+    e = p - t
+    sq = float(np.sum(e * e))
+    dev = float(np.sum((t - t.mean(axis=0)) ** 2))
+    per_run = np.sqrt(np.mean(e * e, axis=1) / np.maximum(np.mean(t * t, axis=1), 1e-300))
+    out = {"a": math.sqrt(sq / dev) if dev > 0 else float("nan"),
+           "b": math.sqrt(float(np.mean(e * e)) / float(np.mean(t * t))),
+           "worst_point_b": float(per_run.max()), "max_abs": float(np.abs(e).max())}
+    if err is not None:
+        out["coverage90"] = float(np.mean(np.abs(e) <= err.reshape(n, -1)))
+    return out
+
+
+def holdout_report(surrogate: Surrogate, X: ArrayLike, records: Mapping[str, ArrayLike],
+                ids: ArrayLike | None = None) -> dict[str, Any]:
+    """Every group's :func:`group_measures` on a test ensemble, and the MPA mean pressure.
+
+    ``mpap`` gives the worst relative error of the MPA inlet's cycle-mean pressure, at which
+    test run it happens, and the share of runs within 5 %.
+    """
+    X = np.asarray(X, dtype=np.float64)
+    pred = surrogate.predict(X, check=False, groups=list(records),
+                             error=surrogate.has_error_model)
+    groups = {}
+    for name, arr in records.items():
+        err = pred.error[name] if pred.error is not None else None
+        groups[name] = group_measures(pred[name], err, np.asarray(arr, dtype=np.float64))
+    report: dict[str, Any] = {"n_test": int(len(X)), "groups": groups}
+    if "pressure" in records:
+        i = surrogate.index("vessel", "MPA")
+        true = np.asarray(records["pressure"])[:, i, 0].mean(axis=-1)
+        est = pred["pressure"][:, i, 0].mean(axis=-1)
+        rel = np.abs(est / true - 1.0)
+        worst = int(np.argmax(rel))
+        report["mpap"] = {"worst_relative": float(rel[worst]),
+                          "worst_run": int(np.asarray(ids)[worst]) if ids is not None
+                          else worst,
+                          "within_5_percent": float(np.mean(rel <= 0.05)),
+                          "range_mmhg": [float(true.min()), float(true.max())]}
+    if pred.error is not None:
+        inside = [np.abs(pred[k] - np.asarray(records[k])) <= pred.error[k] for k in records]
+        report["coverage90_all"] = float(np.mean(np.concatenate([c.ravel() for c in inside])))
+    return report
