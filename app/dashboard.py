@@ -142,6 +142,8 @@ CSS = """
                   margin-right: 6px; border-top: 3px solid; }
 .legend span.band { display:inline-block; width: 22px; height: 10px; vertical-align: middle;
                     margin-right: 6px; background: rgba(0,114,178,.18); }
+.legend span.band.err { background: rgba(0,114,178,.45); }
+.ro .pm { font-size: 0.7em; color: #5b6b7b; font-weight: 500; }
 .notice { border-radius: 6px; padding: 8px 12px; font-size: 13px; line-height: 1.4;
           overflow-wrap: anywhere; }
 .notice ul { margin: 4px 0 0 0; padding-left: 20px; }
@@ -299,6 +301,7 @@ class Dashboard(pn.viewable.Viewer):
         self._predictor = get_predictor(self.model)
         self._time = np.asarray(self._sur.layout["pressure"]["coords"]["time"], dtype=float)
         self._pred = None
+        self._err = None
         self._pinned: dict[str, np.ndarray] | None = None
         self._solver_record: dict[str, np.ndarray] | None = None
         self._verified_point: dict[str, float] | None = None
@@ -562,8 +565,12 @@ class Dashboard(pn.viewable.Viewer):
                        _html("<div class='note' style='margin-top:7px'>Location for wave "
                              "intensity, Sobol' bars, CS and WSS:</div>"),
                        self._location_widget, sizing_mode="stretch_width", margin=(0, 6))
+        self._accuracy_pane = _html("", sizing_mode="stretch_width",
+                                    css_classes=["accuracy"])
+        accuracy = pn.Card(self._accuracy_pane, title="Surrogate accuracy on held-out solver runs",
+                           collapsed=True, sizing_mode="stretch_width", margin=(6, 6))
         main = pn.Column(self._url_alert, self._readout_pane, strip, top, middle,
-                         distal, sizing_mode="stretch_width", margin=(4, 4))
+                         distal, accuracy, sizing_mode="stretch_width", margin=(4, 4))
         return pn.Column(self._header, pn.Row(sidebar, main, sizing_mode="stretch_width",
                                               margin=0),
                          sizing_mode="stretch_width", styles={"background": "#f3f5f8"},
@@ -583,7 +590,20 @@ class Dashboard(pn.viewable.Viewer):
     # ------------------------------------------------------------------ callbacks
 
     def _predict(self) -> None:
-        self._pred = self._predictor.predict(self.point())
+        self._pred, self._err = self._predictor.predict_with_error(self.point())
+
+    @property
+    def prediction_error(self):
+        """Half-widths of the surrogate's 90 % error band at the current parameters (group ->
+        ndarray), or None for a surrogate without an error model."""
+        return self._err
+
+    def readout_error(self) -> st.ReadoutError | None:
+        """90 % half-widths of the readout numbers (None without an error model)."""
+        if self._err is None:
+            return None
+        return st.compute_readout_error(self._pred, self._err, _VESSELS, _NET.la_outlets,
+                                        self.vessel, self.location)
 
     def _params_changed(self, *events) -> None:
         t0 = time.perf_counter()
@@ -768,14 +788,30 @@ class Dashboard(pn.viewable.Viewer):
                            preset: str) -> None:
         record = record_arrays(result)
         # compare with the surrogate at the point that was solved, even if sliders moved since
-        pred = self._predictor.predict(point) if point != self.point() else self._pred
+        if point != self.point():
+            pred, band = self._predictor.predict_with_error(point)
+        else:
+            pred, band = self._pred, self._err
         errors = st.rms_errors(pred, record)
+        inside = ""
+        if band is not None:
+            cover = st.band_coverage(pred, band, record)
+            r_sol = st.compute_readout(record, _VESSELS, _NET.la_outlets)
+            r_sur = st.compute_readout(pred, _VESSELS, _NET.la_outlets)
+            e_sur = st.compute_readout_error(pred, band, _VESSELS, _NET.la_outlets)
+            ok = abs(r_sol.mean - r_sur.mean) <= e_sur.mean
+            inside = (f" The solver lies inside the surrogate's 90 % band at "
+                      f"{100 * cover['all']:.0f} % of these outputs (pressure "
+                      f"{100 * cover['pressure']:.0f} %, flow {100 * cover['flow']:.0f} %, WSS "
+                      f"{100 * cover['wss']:.0f} %); mean PAP {r_sol.mean:.1f} mmHg vs "
+                      f"{r_sur.mean:.1f} ± {e_sur.mean:.1f}: "
+                      + ("**inside** the band." if ok else "**outside** the band."))
         elapsed = float(result.get("elapsed_s", time.perf_counter()))
         current = point == self.point() and preset == self.model
         self._verify_alert.param.update(
             object=(f"**Full solver vs surrogate** ({preset} preset, solved in {elapsed:.1f} s; "
                     "all 27 vessels × 3 locations × 128 times): "
-                    + st.format_errors(errors) + "."
+                    + st.format_errors(errors) + "." + inside
                     + ("" if current else " *Parameters changed during the run: curves not "
                        "overlaid.*")),
             alert_type="success" if current else "info", visible=True)
@@ -815,6 +851,7 @@ class Dashboard(pn.viewable.Viewer):
             self._schematic.show_vessel(self.vessel)
             self._schematic.show_tree(self.tree)
             self._draw_header()
+            self._draw_accuracy()
             self._draw_scenario_text()
             self._draw_proximal_all()
             self._draw_distal_all()
@@ -833,13 +870,17 @@ class Dashboard(pn.viewable.Viewer):
         return st.LOCATIONS.index(self.location)
 
     def _draw_current(self) -> None:
-        k, t, pred = self._k(), self._time, self._pred
+        k, t, pred, err = self._k(), self._time, self._pred, self._err
         for group in ("pressure", "flow", "wss"):
             self._figs[group].set_current(views.series_data(pred, group, k, t))
+            self._figs[group].set_error(views.error_band_data(pred, err, group, k, t)
+                                        if err is not None else None)
         self._figs["wave"].set_current(views.wave_data(pred, k, self._loc(), t))
         j = self._tree_index()
         for group, fig in self._distal.items():
             fig.set_current(views.profile_data(pred, group, j, self._floor(group)))
+            fig.set_error(views.profile_error_data(pred, err, group, j, self._floor(group))
+                          if err is not None else None)
 
     @staticmethod
     def _floor(group: str) -> float | None:
@@ -912,6 +953,14 @@ class Dashboard(pn.viewable.Viewer):
 
     def _draw_readout(self) -> None:
         r = self.readout()
+        e = self.readout_error()
+
+        def pm(value: float, half: float | None, fmt: str) -> str:
+            if half is None:
+                return format(value, fmt)
+            return (f"{format(value, fmt)}<span class='pm' title='surrogate 90 % error band'>"
+                    f" ± {format(half, fmt)}</span>")
+
         refs = []
         if self._pinned is not None:
             refs.append(("pinned", st.compute_readout(self._pinned, _VESSELS, _NET.la_outlets,
@@ -929,17 +978,20 @@ class Dashboard(pn.viewable.Viewer):
 
         where = f"{r.vessel}, {r.location}"
         cards = [
-            card("Systolic / diastolic PAP", f"{r.systolic:.1f} / {r.diastolic:.1f}", "mmHg",
+            card("Systolic / diastolic PAP",
+                 f"{pm(r.systolic, e and e.systolic, '.1f')} / "
+                 f"{pm(r.diastolic, e and e.diastolic, '.1f')}", "mmHg",
                  lambda x: f"{x.systolic:.1f} / {x.diastolic:.1f}", "ro-pap"),
-            card("Mean PAP", f"{r.mean:.1f}", "mmHg", lambda x: f"{x.mean:.1f}", "ro-mpap"),
+            card("Mean PAP", pm(r.mean, e and e.mean, ".1f"), "mmHg",
+                 lambda x: f"{x.mean:.1f}", "ro-mpap"),
             card("Cardiac output", f"{r.cardiac_output:.2f}", "L/min",
                  lambda x: f"{x.cardiac_output:.2f}", "ro-co"),
-            card("PVR", f"{r.pvr_wood:.2f}",
+            card("PVR", pm(r.pvr_wood, e and e.pvr_wood, ".2f"),
                  f"WU</small><small class='alt'>{_fmt(r.pvr_dyn)} dyn·s·cm⁻⁵",
                  lambda x: f"{x.pvr_wood:.2f} WU", "ro-pvr"),
-            card(f"Cyclic stretch · {where}", f"{r.cs:.2f}", "%", lambda x: f"{x.cs:.2f}",
-                 "ro-cs"),
-            card(f"Mean WSS · {where}", f"{r.mean_wss:.2f}", "dyn/cm²",
+            card(f"Cyclic stretch · {where}", pm(r.cs, e and e.cs, ".2f"), "%",
+                 lambda x: f"{x.cs:.2f}", "ro-cs"),
+            card(f"Mean WSS · {where}", pm(r.mean_wss, e and e.mean_wss, ".2f"), "dyn/cm²",
                  lambda x: f"{x.mean_wss:.2f}", "ro-wss"),
         ]
         self._readout_pane.object = f"<div class='ro-row'>{''.join(cards)}</div>"
@@ -948,6 +1000,8 @@ class Dashboard(pn.viewable.Viewer):
         items = [f"<span><span class='sw' style='border-color:{c}'></span>{k}</span>"
                  for k, c in views.LOCATION_COLORS.items()]
         items.append("<span><span class='band'></span>prior mean ± 1 sd</span>")
+        if self._err is not None:
+            items.append("<span><span class='band err'></span>surrogate 90 % error band</span>")
         if self._pinned is not None:
             items.append(f"<span><span class='sw' style='border-color:{views.PIN_COLOR}'>"
                          "</span>pinned reference</span>")
@@ -962,6 +1016,9 @@ class Dashboard(pn.viewable.Viewer):
         else:
             text = st.SCENARIOS[self.scenario].description
         self._scenario_text.object = f"<div class='note'>{text}</div>"
+
+    def _draw_accuracy(self) -> None:
+        self._accuracy_pane.object = st.accuracy_html(self._sur.metadata)
 
     def _draw_header(self) -> None:
         meta = self._sur.metadata

@@ -31,7 +31,20 @@ class FastPredictor:
         self.surrogate = surrogate
         self.names = tuple(surrogate.names)
 
+    @property
+    def has_error(self) -> bool:
+        """Whether the surrogate gives its own 90 % error band."""
+        return bool(getattr(self.surrogate, "has_error_model", False))
+
     def predict(self, point: Mapping[str, float]) -> dict[str, np.ndarray]:
         """All outputs at ``point``: group -> array of the group's shape. [group units]"""
         x = np.array([float(point[k]) for k in self.names])
         return dict(self.surrogate.predict(x, check=False))
+
+    def predict_with_error(self, point: Mapping[str, float]
+                           ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray] | None]:
+        """Outputs and the half-widths of their 90 % error band (None without an error
+        model). [group units]"""
+        x = np.array([float(point[k]) for k in self.names])
+        pred = self.surrogate.predict(x, check=False, error=self.has_error)
+        return dict(pred), (dict(pred.error) if pred.error is not None else None)

@@ -41,9 +41,12 @@ __all__ = [
     "SENSITIVITY_QUANTITIES",
     "ErrorSummary",
     "Readout",
+    "ReadoutError",
     "Scenario",
     "ViewState",
+    "band_coverage",
     "compute_readout",
+    "compute_readout_error",
     "dyn_s_cm5_per_wood",
     "format_errors",
     "match_scenario",
@@ -560,6 +563,107 @@ def compute_readout(
         cs=float(outputs["cs"][k, loc]),
         mean_wss=float(np.mean(outputs["wss"][k, loc], dtype=np.float64)),
         vessel=vessel, location=location)
+
+
+@dataclass(frozen=True)
+class ReadoutError:
+    """Half-widths of the surrogate's 90 % error band on the readout numbers.
+
+    ``systolic`` / ``diastolic`` are the bands at the times of the maximum and minimum of the
+    MPA inlet pressure; cycle means (``mean``, ``la_mean``, ``mean_wss``) take the mean
+    half-width over the cycle (the errors of neighbouring times move together, so this is the
+    conservative choice); ``pvr_wood`` is ``(mean + la_mean) / CO`` (the inflow is
+    prescribed, so cardiac output carries no surrogate error). [units of :class:`Readout`]
+    """
+
+    systolic: float
+    diastolic: float
+    mean: float
+    la_mean: float
+    pvr_wood: float
+    cs: float
+    mean_wss: float
+
+
+def compute_readout_error(
+    outputs: Mapping[str, np.ndarray],
+    errors: Mapping[str, np.ndarray],
+    vessels: Sequence[str],
+    la_outlets: Sequence[int],
+    vessel: str = "MPA",
+    location: str = "mid",
+    inflow: str = "MPA",
+) -> ReadoutError:
+    """The 90 % half-widths of :func:`compute_readout`'s numbers (see :class:`ReadoutError`).
+
+    ``errors`` holds the half-widths of each output (``Prediction.error``).
+    """
+    names = list(vessels)
+    mpa = names.index(inflow)
+    k = names.index(vessel)
+    loc = LOCATIONS.index(location)
+    p_in = np.asarray(outputs["pressure"][mpa, 0], dtype=np.float64)
+    e_in = np.asarray(errors["pressure"][mpa, 0], dtype=np.float64)
+    e_la = np.asarray(errors["pressure"][np.asarray(la_outlets), 0], dtype=np.float64)
+    co = float(np.mean(outputs["flow"][mpa, 0], dtype=np.float64)) * _L_MIN_PER_ML_S
+    mean, la = float(e_in.mean()), float(e_la.mean())
+    return ReadoutError(
+        systolic=float(e_in[int(np.argmax(p_in))]), diastolic=float(e_in[int(np.argmin(p_in))]),
+        mean=mean, la_mean=la, pvr_wood=(mean + la) / co if co > 0 else float("nan"),
+        cs=float(errors["cs"][k, loc]),
+        mean_wss=float(np.mean(errors["wss"][k, loc], dtype=np.float64)))
+
+
+def band_coverage(pred: Mapping[str, np.ndarray], errors: Mapping[str, np.ndarray],
+                  record: Mapping[str, np.ndarray],
+                  groups: Sequence[str] = ("pressure", "flow", "wss")) -> dict[str, float]:
+    """Share of each group's outputs where the solver lies inside the surrogate's 90 % band,
+    and ``'all'`` over the groups together."""
+    inside, count = {}, {}
+    for g in groups:
+        hit = np.abs(np.asarray(pred[g], dtype=np.float64)
+                     - np.asarray(record[g], dtype=np.float64)) <= np.asarray(errors[g])
+        inside[g], count[g] = float(hit.mean()), hit.size
+    total = sum(inside[g] * count[g] for g in groups) / max(sum(count.values()), 1)
+    return {**inside, "all": total}
+
+
+#: Output groups in the accuracy table, with plain names.
+GROUP_LABELS: dict[str, str] = {
+    "pressure": "pressure", "flow": "flow", "wss": "wall shear stress", "cs": "cyclic stretch",
+    "fcw": "forward compression waves", "fdw": "forward decompression waves",
+    "bcw": "backward compression waves", "bdw": "backward decompression waves",
+    "distal_pressure": "distal pressure", "distal_flow": "distal flow",
+    "distal_wss": "distal WSS", "distal_cs": "distal CS",
+}
+
+
+def accuracy_html(metadata: Mapping) -> str:
+    """The held-out accuracy of a surrogate (``metadata['test']``) as an HTML table.
+
+    Built only from numbers and the fixed labels above (no user text).
+    """
+    test = metadata.get("test")
+    if not test:
+        return ("<div class='note'>This surrogate carries no held-out test report (the "
+                "paper's OLS surrogates report their 100-run validation error instead).</div>")
+    rows = []
+    for g, m in test["groups"].items():
+        cover = m.get("coverage90")
+        rows.append(f"<tr><td>{GROUP_LABELS.get(g, g)}</td><td>{m['a']:.3f}</td>"
+                    f"<td>{100 * m['b']:.1f} %</td><td>{100 * m['worst_point_b']:.1f} %</td>"
+                    f"<td>{'' if cover is None else f'{100 * cover:.0f} %'}</td></tr>")
+    mpap = test.get("mpap", {})
+    head = (f"<div class='note'>Measured on {test['n_test']} solver runs at random prior "
+            "points used neither for fitting nor for choosing the model. (a) = sqrt(1 - R²), "
+            "(b) = RMS error / RMS value, worst run = (b) of the worst run; band = share of "
+            "outputs inside the stated 90 % error band.")
+    if mpap:
+        head += (f" Mean PA pressure: worst error {100 * mpap['worst_relative']:.1f} %, within "
+                 f"5 % at {100 * mpap['within_5_percent']:.0f} % of the runs.")
+    head += "</div>"
+    return (head + "<table class='acc'><tr><th>output</th><th>(a)</th><th>(b)</th>"
+            "<th>worst run</th><th>band</th></tr>" + "".join(rows) + "</table>")
 
 
 # --------------------------------------------------------------------------- errors

@@ -87,6 +87,34 @@ def band_data(mean: Mapping[str, np.ndarray], sd: Mapping[str, np.ndarray], grou
     return data
 
 
+def error_band_data(outputs: Mapping[str, np.ndarray], errors: Mapping[str, np.ndarray],
+                    group: str, vessel: int, time: np.ndarray) -> dict[str, np.ndarray]:
+    """Columns ``x`` and ``<location>_lo`` / ``_hi``: the surrogate's own 90 % error band
+    (prediction -/+ its half-width) around the current curves of a proximal group."""
+    y, e = outputs[group][vessel], errors[group][vessel]
+    data = {"x": time}
+    for i, loc in enumerate(LOCATIONS):
+        data[f"{loc}_lo"] = y[i] - e[i]
+        data[f"{loc}_hi"] = y[i] + e[i]
+    return data
+
+
+def profile_error_data(outputs: Mapping[str, np.ndarray], errors: Mapping[str, np.ndarray],
+                       group: str, tree: int, floor: float | None = None
+                       ) -> dict[str, np.ndarray]:
+    """Columns ``x``, ``alpha_lo``/``_hi``, ``beta_lo``/``_hi``: the 90 % error band of a
+    distal profile (the lower edge clipped at ``floor`` for logarithmic axes)."""
+    y, e = outputs[group][tree], errors[group][tree]
+    data = {"x": profile_x(y.shape[-1])}
+    for w, pathway in enumerate(("alpha", "beta")):
+        mu = np.concatenate([y[0, w], y[1, w]])
+        half = np.concatenate([e[0, w], e[1, w]])
+        lo = mu - half
+        data[f"{pathway}_lo"] = lo if floor is None else np.maximum(lo, floor)
+        data[f"{pathway}_hi"] = mu + half
+    return data
+
+
 def wave_data(outputs: Mapping[str, np.ndarray], vessel: int, location: int,
               time: np.ndarray) -> dict[str, np.ndarray]:
     """Columns ``x`` (interval mid-times [s]) and ``fcw``, ``fdw``, ``bcw``, ``bdw`` [W/m^2]."""
@@ -230,6 +258,10 @@ class CurveFigure:
             self.band = ColumnDataSource(self._empty_band(), name=f"cds-{name}-band")
             fig.patches("xs", "ys", source=self.band, fill_color="color", fill_alpha=0.09,
                         line_color=None)
+        # the surrogate's own 90 % error band around the current curves
+        self.error = ColumnDataSource(self._empty_band(), name=f"cds-{name}-error")
+        self._error_patches = fig.patches("xs", "ys", source=self.error, fill_color="color",
+                                          fill_alpha=0.28, line_color=None, visible=False)
         self.pinned = ColumnDataSource(self._empty(), name=f"cds-{name}-pinned")
         self._pinned_lines = fig.multi_line("xs", "ys", source=self.pinned, line_color=PIN_COLOR,
                                             line_width=2.2, line_alpha=0.85, visible=False)
@@ -268,7 +300,7 @@ class CurveFigure:
     def values(self, layer: str = "current") -> dict[str, np.ndarray]:
         """The columns of a layer as given to ``set_<layer>`` (``x`` and one per key)."""
         data = getattr(self, layer).data
-        if layer == "band":
+        if layer in ("band", "error"):
             out: dict[str, np.ndarray] = {}
             for k, xs, ys in zip(self.keys, data["xs"], data["ys"], strict=False):
                 n = len(xs) // 2
@@ -297,6 +329,20 @@ class CurveFigure:
         ys = [np.concatenate([data[f"{k}_lo"], np.asarray(data[f"{k}_hi"])[::-1]])
               for k in self.keys]
         self.band.data = {"xs": xs, "ys": ys, "color": self._colors}
+
+    def set_error(self, data: Mapping[str, np.ndarray] | None) -> None:
+        """The current curves' 90 % error band (``<key>_lo``/``_hi``), or None to hide it."""
+        if data is None:
+            if len(self.error.data["xs"]):
+                self.error.data = self._empty_band()
+            self._error_patches.visible = False
+            return
+        x = np.asarray(data["x"])
+        xs = [np.concatenate([x, x[::-1]])] * len(self.keys)
+        ys = [np.concatenate([data[f"{k}_lo"], np.asarray(data[f"{k}_hi"])[::-1]])
+              for k in self.keys]
+        self.error.data = {"xs": xs, "ys": ys, "color": self._colors}
+        self._error_patches.visible = True
 
     def set_pinned(self, data: Mapping[str, np.ndarray] | None) -> None:
         self._set_layer(self.pinned, self._pinned_lines, data)

@@ -313,3 +313,132 @@ def holdout_report(surrogate: Surrogate, X: ArrayLike, records: Mapping[str, Arr
         inside = [np.abs(pred[k] - np.asarray(records[k])) <= pred.error[k] for k in records]
         report["coverage90_all"] = float(np.mean(np.concatenate([c.ravel() for c in inside])))
     return report
+
+
+# --------------------------------------------------------------------------- the build command
+
+#: Default designs of the accurate surrogates: training (scrambled Sobol') and a separate test
+#: ensemble (i.i.d. uniform, its own seed), each in its own resumable store.
+TRAIN_SIZE, TRAIN_SEED = 4096, 7
+TEST_SIZE, TEST_SEED = 256, 20261214
+
+#: Prior samples checked for non-physical predictions (mean MPA pressure below zero or below
+#: the left-atrial side).
+SWEEP_SIZE, SWEEP_SEED = 4096, 99
+
+
+def prior_sweep(surrogate: Surrogate, n: int = SWEEP_SIZE, seed: int = SWEEP_SEED
+                ) -> dict[str, Any]:
+    """Mean MPA pressure against zero and against the left-atrial side at ``n`` prior points.
+
+    The left-atrial side is the mean pressure at the atrial ends of the four large veins.
+    """
+    from scipy.stats import qmc
+
+    from .. import io
+
+    net = io.load_network()
+    x = np.array([[lo for lo, _ in surrogate.bounds.values()]]) + qmc.Sobol(
+        len(surrogate.names), scramble=True, seed=seed).random(n) * np.array(
+        [[hi - lo for lo, hi in surrogate.bounds.values()]])
+    p = surrogate.predict(x, groups=["pressure"])["pressure"]
+    mpa = p[:, surrogate.index("vessel", "MPA"), 0].mean(axis=-1)
+    la = np.mean([p[:, int(v), 0].mean(axis=-1) for v in net.la_outlets], axis=0)  # atrial ends
+    return {"n": int(n), "seed": int(seed), "mpap_min_mmhg": float(mpa.min()),
+            "mpap_minus_la_min_mmhg": float((mpa - la).min()),
+            "below_zero": int(np.sum(mpa < 0)), "below_la": int(np.sum(mpa < la))}
+
+
+def run_build(
+    preset: str,
+    *,
+    n_train: int = TRAIN_SIZE,
+    n_test: int = TEST_SIZE,
+    train_store: str | None = None,
+    test_store: str | None = None,
+    output: str | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    retry_failed: bool = False,
+    ship: bool = False,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """``python -m model surrogate build``: ensembles (resumable, on Dask), fit, test, ship.
+
+    Runs or resumes the training and test ensembles, fits :func:`build_accurate` on the
+    training runs only, saves the surrogate, measures the *stored* copy on the test runs
+    (:func:`holdout_report`) and over the prior (:func:`prior_sweep`), and writes all of it
+    into the surrogate's metadata (``test``, ``prior_sweep``, ``build``).
+    """
+    import datetime as _dt
+    import shutil
+    from pathlib import Path
+
+    from .. import io
+    from ..settings import resolve
+    from .ensemble import ensemble_status, load_ensemble, run_ensemble, store_failures
+    from .study import _git_version, _package_version
+    from .surrogate import load_surrogate, surrogate_dir
+
+    root = io.ASSETS.parent
+    train_store = Path(train_store) if train_store else root / "runs" / f"acc-{preset}-train"
+    test_store = Path(test_store) if test_store else root / "runs" / f"acc-{preset}-test"
+    output = Path(output) if output else root / "out" / f"surrogate-{preset}"
+    say = print if progress else (lambda _m: None)
+    timings: dict[str, float] = {}
+    for role, store, n, design, seed in (("test", test_store, n_test, "random", TEST_SEED),
+                                         ("training", train_store, n_train, "sobol",
+                                          TRAIN_SEED)):
+        t0 = time.perf_counter()
+        run_ensemble(store, n, design=design, seed=seed, preset=preset, workers=workers,
+                     scheduler=scheduler, retry_failed=retry_failed, progress=progress,
+                     dashboard_address=":0")
+        timings[f"{role}_ensemble_s"] = round(time.perf_counter() - t0, 1)
+    t0 = time.perf_counter()
+    X, rec, _ = load_ensemble(train_store, "training")
+    Xt, rect, idt = load_ensemble(test_store, "training")
+    timings["load_s"] = round(time.perf_counter() - t0, 1)
+    failures = {"training": store_failures(train_store), "test": store_failures(test_store)}
+    meta = {
+        "preset": preset,
+        "kind": "accurate",
+        "method": ("POD + PCE per group: log(r_min) input map with polynomials orthonormal "
+                   "under the uniform prior; log(p + 15 mmHg) for the pressure groups; "
+                   "degree per POD mode by leave-one-out among nested hyperbolic sets "
+                   "(q = 1 and 0.75); leave-one-out error model with 90 % bands"),
+        "n_train": int(len(X)),
+        "n_test": int(len(Xt)),
+        "planned": {"n_train": n_train, "n_test": n_test},
+        "designs": {"training": {"store": train_store.name, "design": "sobol",
+                                 "seed": TRAIN_SEED},
+                    "test": {"store": test_store.name, "design": "random", "seed": TEST_SEED}},
+        "failed": {role: {"count": len(f), "ids": sorted(int(i) for i in f),
+                          "errors": {str(i): v.get("error", "")[:300] for i, v in f.items()}}
+                   for role, f in failures.items()},
+        "settings": resolve(preset).as_dict(),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "code_version": {"package": _package_version(), "git": _git_version()},
+    }
+    t0 = time.perf_counter()
+    sur = build_accurate(X, rec, metadata=meta, log=say)
+    timings["fit_s"] = round(time.perf_counter() - t0, 1)
+    t0 = time.perf_counter()
+    sur.save(output)  # also samples the transformed groups' prior statistics
+    timings["statistics_and_save_s"] = round(time.perf_counter() - t0, 1)
+    sur = load_surrogate(output)  # what ships is what is measured
+    report = holdout_report(sur, Xt, rect, idt)
+    sweep = prior_sweep(sur)
+    sur.metadata["test"] = report
+    sur.metadata["prior_sweep"] = sweep
+    sur.metadata["build"] = {"timings_s": timings, "status": {
+        "training": ensemble_status(train_store), "test": ensemble_status(test_store)}}
+    sur.save(output)
+    say(f"test set ({len(Xt)} runs): " + ", ".join(
+        f"{g} a={m['a']:.3f}" for g, m in report["groups"].items()))
+    if ship:
+        dest = surrogate_dir(preset)
+        if dest.exists():
+            shutil.rmtree(dest)
+        shutil.copytree(output, dest)
+    return {"preset": preset, "output": str(output), "test": report, "prior_sweep": sweep,
+            "timings": timings, "shipped": bool(ship)}

@@ -107,6 +107,26 @@ def _cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_surrogate_build(args: argparse.Namespace) -> int:
+    from .accurate import run_build
+
+    try:
+        summary = run_build(args.preset, n_train=args.n, n_test=args.n_test,
+                            train_store=args.train_store, test_store=args.test_store,
+                            output=args.output, workers=args.workers,
+                            scheduler=args.scheduler, retry_failed=args.retry_failed,
+                            ship=args.ship, progress=not args.quiet)
+    except KeyboardInterrupt:
+        print("interrupted: completed runs are kept in the stores; re-run the same command "
+              "to resume", file=sys.stderr)
+        return 130
+    mpap = summary["test"].get("mpap", {})
+    print(f"surrogate {summary['preset']} in {summary['output']}"
+          + (" (shipped)" if summary["shipped"] else "")
+          + f"; worst test mPAP error {100 * mpap.get('worst_relative', float('nan')):.1f} %")
+    return 0
+
+
 def _add_cluster_arguments(parser: argparse.ArgumentParser) -> None:
     """``--workers W | --scheduler ADDRESS``: where the ensemble runs."""
     where = parser.add_mutually_exclusive_group()
@@ -135,9 +155,40 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     st.add_argument("--retry-failed", action="store_true",
                     help="re-run the ensemble samples recorded as failed")
     st.add_argument("--ship", action="store_true",
-                    help="copy the surrogate to assets/surrogates/PRESET (full study only)")
+                    help="copy the surrogate to assets/surrogates/paper-PRESET (full study only)")
     st.add_argument("--quiet", action="store_true", help="no progress bar or messages")
     st.set_defaults(func=_cmd_study)
+
+    sg = subparsers.add_parser(
+        "surrogate", help="the accurate (shipped) surrogates: build, test, ship",
+        description="Accurate surrogates for the dashboard and calibration (not the paper's "
+                    "OLS study, see `study`).")
+    sgs = sg.add_subparsers(dest="surrogate_command", required=True)
+    b = sgs.add_parser(
+        "build", help="run/resume training and test ensembles, fit, test, optionally ship",
+        description="Run or resume a scrambled-Sobol' training ensemble and an independent "
+                    "random test ensemble on Dask, fit the accurate surrogate on the training "
+                    "runs only, and measure the stored surrogate on the test runs and over "
+                    "the prior (all written to its metadata.json).")
+    b.add_argument("--preset", choices=PRESETS, default=DEFAULT_PRESET,
+                   help="numerical settings preset (default: %(default)s)")
+    b.add_argument("--n", type=int, default=4096, metavar="N",
+                   help="training runs (default %(default)s)")
+    b.add_argument("--n-test", type=int, default=256, metavar="M",
+                   help="test runs (default %(default)s)")
+    b.add_argument("--train-store", default=None, metavar="DIR",
+                   help="training store (default runs/acc-PRESET-train)")
+    b.add_argument("--test-store", default=None, metavar="DIR",
+                   help="test store (default runs/acc-PRESET-test)")
+    b.add_argument("--output", default=None, metavar="DIR",
+                   help="surrogate directory (default out/surrogate-PRESET)")
+    _add_cluster_arguments(b)
+    b.add_argument("--retry-failed", action="store_true",
+                   help="re-run the ensemble samples recorded as failed")
+    b.add_argument("--ship", action="store_true",
+                   help="copy the surrogate to assets/surrogates/PRESET")
+    b.add_argument("--quiet", action="store_true", help="no progress bar or messages")
+    b.set_defaults(func=_cmd_surrogate_build)
 
     p = subparsers.add_parser(
         "ensemble", help="resumable ensembles of full model solves on Dask",

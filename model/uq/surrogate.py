@@ -221,9 +221,11 @@ class ErrorModel:
     coef: NDArray[np.float64]
     z90: float
 
-    def half_width(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """(k, m_g) transformed-space half-widths at k points."""
-        w = np.exp(np.clip(self.basis.evaluate(x) @ self.coef, -20.0, 20.0))
+    def half_width(self, x: NDArray[np.float64], psi: NDArray[np.float64] | None = None
+                   ) -> NDArray[np.float64]:
+        """(k, m_g) transformed-space half-widths at k points (``psi``: the basis at x)."""
+        psi = self.basis.evaluate(x) if psi is None else psi
+        w = np.exp(np.clip(psi @ self.coef, -20.0, 20.0))
         return (self.z90 * w)[:, None] * np.asarray(self.sigma, dtype=np.float64)[None, :]
 
 
@@ -272,6 +274,8 @@ class Surrogate:
         self._sampled_stats = {k: (np.asarray(m, np.float64), np.asarray(v, np.float64))
                                for k, (m, v) in (statistics or {}).items()}
         self._pick_freeze: dict[str, Any] = {}
+        #: (group, axis, vessel) -> sampled generalized indices, filled by save/load
+        self._generalized_cache: dict[tuple[str, str, str], Any] = {}
 
     # --- description ------------------------------------------------------------------
 
@@ -393,6 +397,7 @@ class Surrogate:
             z = psi @ self._coef_all
         parts = np.split(z.astype(np.float32), self._splits, axis=1)
         out, err = {}, {}
+        weights: dict[int, NDArray[np.float64]] = {}  # error-model basis values, per basis
         for (name, g), zg in zip(self._groups.items(), parts, strict=True):
             if groups is not None and name not in groups:
                 continue
@@ -406,7 +411,10 @@ class Surrogate:
             out[name] = y[0].reshape(shape) if single else y.reshape(len(x), *shape)
             if error:
                 assert g.error is not None
-                e = g.error.half_width(x) * g.transform.slope(y)
+                key = id(g.error.basis)
+                if key not in weights:
+                    weights[key] = g.error.basis.evaluate(x)
+                e = g.error.half_width(x, weights[key]) * g.transform.slope(y)
                 err[name] = e[0].reshape(shape) if single else e.reshape(len(x), *shape)
         return Prediction(out, self.layout, err if error else None)
 
@@ -597,6 +605,9 @@ class Surrogate:
         if not self._groups[group].transform.identity:
             from .sensitivity import generalized_indices
 
+            key = (group, axis, str(selection.get("vessel")))
+            if set(selection) == {"vessel"} and key in self._generalized_cache:
+                return self._generalized_cache[key]
             index, kept, coords = self._selection(group, selection)
             if axis not in kept:
                 raise ValueError(f"axis {axis!r} is not a remaining dimension of {group!r} "
@@ -605,14 +616,29 @@ class Surrogate:
             coord = coords.get(axis)
             coordinate = (np.asarray(coord, dtype=np.float64) if coord is not None and all(
                 isinstance(c, int | float) for c in coord) else None)
-            return generalized_indices(np.maximum(first, 0.0), total, var,
-                                       axis=kept.index(axis), coordinate=coordinate)
+            result = generalized_indices(np.maximum(first, 0.0), total, var,
+                                         axis=kept.index(axis), coordinate=coordinate)
+            if set(selection) == {"vessel"}:
+                self._generalized_cache[key] = result
+            return result
+
         p = self.pce(group, **selection)
         coord = p.output_layout[group]["coords"].get(axis)
         coordinate = None
         if coord is not None and all(isinstance(c, int | float) for c in coord):
             coordinate = np.asarray(coord, dtype=np.float64)
         return p.generalized(group, axis=axis, coordinate=coordinate)
+
+    def _vessel_time_indices(self, group: str) -> tuple[NDArray, NDArray] | None:
+        """Sampled generalized indices over time of every vessel of a transformed group,
+        stacked (vessels, d, ...), for shipping (the dashboard reads them instantly)."""
+        spec = self.layout[group]
+        if "vessel" not in spec["dims"] or "time" not in spec["dims"]:
+            return None
+        vessels = spec["coords"]["vessel"]
+        out = [self.generalized(group, axis="time", vessel=v) for v in vessels]
+        return (np.stack([np.asarray(g.first) for g in out]),
+                np.stack([np.asarray(g.total) for g in out]))
 
     # --- persistence ------------------------------------------------------------------
 
@@ -640,6 +666,10 @@ class Surrogate:
                 m, v = self._sampled_stats.get(name) or self._sample_statistics(name)
                 arrays[f"{name}__mean"] = m.astype(np.float32)
                 arrays[f"{name}__sd"] = v.astype(np.float32)
+                gen = self._vessel_time_indices(name)
+                if gen is not None:
+                    arrays[f"{name}__gen_time_first"] = gen[0].astype(np.float32)
+                    arrays[f"{name}__gen_time_total"] = gen[1].astype(np.float32)
             if g.error is not None:
                 arrays[f"{name}__err_sigma"] = np.asarray(g.error.sigma, dtype=np.float32)
                 arrays[f"{name}__err_coef"] = g.error.coef.astype(np.float64)
@@ -705,11 +735,14 @@ def load_surrogate(preset: str | Path = "corrected") -> Surrogate:
     maps = meta.get("input_maps", {})
     transforms = meta.get("output_transforms", {})
     groups, stats = {}, {}
+    err_bases: dict[bytes, TensorBasis] = {}  # one object per distinct basis (shared values)
     for name in meta["layout"]:
         transform = OutputTransform(**transforms.get(name, {}))
         error = None
         if f"{name}__err_sigma" in arrays:
-            basis = TensorBasis.from_maps(maps, bounds, arrays[f"{name}__err_alpha"])
+            err_alpha = arrays[f"{name}__err_alpha"].astype(np.int64)
+            basis = err_bases.setdefault(err_alpha.tobytes(), TensorBasis.from_maps(
+                maps, bounds, err_alpha))
             error = ErrorModel(arrays[f"{name}__err_sigma"].astype(np.float32), basis,
                                arrays[f"{name}__err_coef"].astype(np.float64),
                                float(meta["error_model"][name]["z90"]))
@@ -722,8 +755,18 @@ def load_surrogate(preset: str | Path = "corrected") -> Surrogate:
             coef=arrays[f"{name}__coef"].astype(np.float64),
             transform=transform, error=error,
         )
-    return Surrogate(arrays["multi_indices"].astype(np.int64), bounds, groups, meta["layout"],
-                     meta, input_maps=maps, statistics=stats)
+    sur = Surrogate(arrays["multi_indices"].astype(np.int64), bounds, groups, meta["layout"],
+                    meta, input_maps=maps, statistics=stats)
+    from .sensitivity import GeneralizedIndices
+
+    for name in transforms:
+        if f"{name}__gen_time_first" in arrays:
+            first = arrays[f"{name}__gen_time_first"].astype(np.float64)
+            total = arrays[f"{name}__gen_time_total"].astype(np.float64)
+            for i, v in enumerate(meta["layout"][name]["coords"]["vessel"]):
+                sur._generalized_cache[(name, "time", str(v))] = GeneralizedIndices(first[i],
+                                                                                  total[i])
+    return sur
 
 
 # --------------------------------------------------------------------------- building
