@@ -13,8 +13,13 @@ from . import params as _params
 from .settings import DEFAULT_PRESET, PRESETS
 
 
-def _add_param_args(p: argparse.ArgumentParser) -> None:
+def _add_param_args(p: argparse.ArgumentParser, boundary: bool = False) -> None:
     names = ", ".join(f"{s.name} [{s.lower:g}, {s.upper:g}]" for s in _params.PARAMETERS)
+    if boundary:
+        from .boundary import BOUNDARY_SPECS
+
+        names += "; boundary inputs (default: the waveforms as loaded): " + ", ".join(
+            f"{s.name} [{s.lower:g}, {s.upper:g}] {s.unit}" for s in BOUNDARY_SPECS.values())
     p.add_argument("assignments", nargs="*", metavar="NAME=VALUE",
                    help=f"parameter values (others nominal): {names}")
     p.add_argument("--preset", choices=PRESETS, default=DEFAULT_PRESET,
@@ -23,16 +28,22 @@ def _add_param_args(p: argparse.ArgumentParser) -> None:
                    help="accept parameter values outside the Table-2 prior")
 
 
-def _validated(args, network=None):
+def _validated(args, network=None, boundary: bool = False):
+    from . import boundary as _boundary
     from .io import load_network
     from .settings import preset
 
     settings = preset(args.preset)
     net = network or load_network(settings.network)
-    values = _params.parse_assignments(args.assignments)
+    extra = _boundary.BOUNDARY_NAMES if boundary else ()
+    values = _params.parse_assignments(args.assignments, extra=extra)
+    values, given = _boundary.split_boundary(values)
     point = _params.validate(values, allow_outside_prior=args.allow_outside_prior,
                              min_root_radius=net.min_tree_root_radius())
-    return point, settings, net
+    if not boundary:
+        return point, settings, net
+    inputs = _boundary.validate_boundary(given, allow_outside_prior=args.allow_outside_prior)
+    return point, settings, net, inputs
 
 
 def _cmd_tree(args) -> int:
@@ -63,7 +74,7 @@ def _cmd_tree(args) -> int:
 
 
 def _cmd_simulate(args) -> int:
-    point, settings, net = _validated(args)
+    point, settings, net, inputs = _validated(args, boundary=True)
     import warnings
 
     from . import io as _io
@@ -72,7 +83,8 @@ def _cmd_simulate(args) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", _io.WaveformResampled)
         result = simulate(point, settings=settings, inflow=args.inflow, la=args.la,
-                          allow_outside_prior=args.allow_outside_prior)
+                          allow_outside_prior=args.allow_outside_prior,
+                          **inputs.as_dict())
     for w in caught:
         print(f"note: {w.message}", file=sys.stderr)
     if args.output:
@@ -124,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_tree)
 
     p = sub.add_parser("simulate", help="run the full multiscale model")
-    _add_param_args(p)
+    _add_param_args(p, boundary=True)
     p.add_argument("--inflow", default="reconstructed",
                    help="MPA inflow: reconstructed (default), generic or a file path")
     p.add_argument("--la", default=None, help="left-atrial pressure file (default: shipped)")

@@ -184,16 +184,18 @@ def validate(
     return ModelParameters(**point)
 
 
-def parse_assignments(items: list[str]) -> dict[str, float]:
-    """Parse ``NAME=VALUE`` strings from a command line. Raises ParameterError."""
+def parse_assignments(items: list[str], extra: tuple[str, ...] = ()) -> dict[str, float]:
+    """Parse ``NAME=VALUE`` strings from a command line (``extra``: more accepted names, e.g.
+    the boundary inputs). Raises ParameterError."""
     out: dict[str, float] = {}
+    valid = ", ".join((*NAMES, *extra))
     for item in items:
         if "=" not in item:
-            raise ParameterError(f"expected NAME=VALUE, got {item!r}; names: {', '.join(NAMES)}")
+            raise ParameterError(f"expected NAME=VALUE, got {item!r}; names: {valid}")
         name, _, text = item.partition("=")
         name = name.strip()
-        if name not in SPECS:
-            raise ParameterError(f"unknown parameter {name!r}; valid names: {', '.join(NAMES)}")
+        if name not in SPECS and name not in extra:
+            raise ParameterError(f"unknown parameter {name!r}; valid names: {valid}")
         try:
             out[name] = float(text)
         except ValueError:

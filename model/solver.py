@@ -18,6 +18,7 @@ import numpy as np
 
 from . import io as _io
 from . import kernels
+from .boundary import ML_S_PER_L_MIN, apply_boundary, period_mean, split_boundary, validate_boundary
 from .linear_network import periodic_state
 from .network import Network
 from .params import ModelParameters, validate
@@ -99,6 +100,9 @@ class Solution:
     timings: dict = field(default_factory=dict)
     inflow_ml_s: np.ndarray | None = None
     la_pressure_mmhg: np.ndarray | None = None
+    #: Boundary levels used: ``cardiac_output_l_min``, ``la_mean_pressure_mmhg`` (the means
+    #: of the waveforms driving the run) and ``set`` (the inputs given, model.boundary).
+    boundary: dict = field(default_factory=dict)
 
     @property
     def vessel_names(self) -> tuple[str, ...]:
@@ -187,6 +191,7 @@ class Solution:
                 "sse_history_mmhg2": list(self.sse_history),
                 "wall_time_s": self.wall_time_s,
                 **{f"param_{k}": v for k, v in self.params.as_dict().items()},
+                **{f"boundary_{k}": v for k, v in self.boundary.items() if k != "set"},
                 **{f"setting_{k}": (int(v) if isinstance(v, bool) else v)
                    for k, v in self.settings.as_dict().items()},
             },
@@ -199,7 +204,10 @@ class Solution:
         qv = self.blood_flow_ml_s[:, 0, self.network.la_outlets].sum(axis=1)
         return (f"MPA inlet pressure {p.max():.1f}/{p.min():.1f}/{p.mean():.1f} mmHg "
                 f"(sys/dia/mean), mean MPA flow {q.mean():.2f} mL/s, mean venous return "
-                f"{qv.mean():.2f} mL/s; {self.periods} periods, {self.wall_time_s:.2f} s")
+                f"{qv.mean():.2f} mL/s; {self.periods} periods, {self.wall_time_s:.2f} s"
+                + (f"; cardiac output {self.boundary['cardiac_output_l_min']:.2f} L/min, mean "
+                   f"left-atrial pressure {self.boundary['la_mean_pressure_mmhg']:.2f} mmHg"
+                   if self.boundary else ""))
 
 
 @dataclass
@@ -324,6 +332,8 @@ def simulate(
     allow_outside_prior: bool = False,
     network: Network | None = None,
     impulse_responses: np.ndarray | None = None,
+    cardiac_output: float | None = None,
+    la_mean_pressure: float | None = None,
 ) -> Solution:
     """Run the multiscale model to a periodic state and return its last period.
 
@@ -344,6 +354,13 @@ def simulate(
     impulse_responses : ndarray (T, 4, N_t), optional
         Nondimensional terminal impulse responses (y11, y12, y21, y22) replacing the
         structured trees, e.g. a pure resistance for verification problems.
+    cardiac_output : float, optional
+        Scales the inflow waveform to this mean, its shape kept (:mod:`model.boundary`;
+        default: the waveform as loaded, 6.86 L/min for the shipped one). [L/min] Also
+        accepted as a key of ``params``.
+    la_mean_pressure : float, optional
+        Shifts the left-atrial waveform to this mean, its pulsatile part kept (default: as
+        loaded, 5.9 mmHg for the shipped one). [mmHg] Also accepted as a key of ``params``.
 
     Returns
     -------
@@ -361,12 +378,21 @@ def simulate(
         raise ValueError("give settings or preset, not both")
     settings = resolve(preset if preset is not None else settings)
     net = network if network is not None else _io.load_network(settings.network)
+    boundary_values: dict[str, float | None] = {}
+    if isinstance(params, Mapping):
+        params, boundary_values = split_boundary(params)
+    for name, value in (("cardiac_output", cardiac_output),
+                        ("la_mean_pressure", la_mean_pressure)):
+        if value is not None:
+            boundary_values[name] = value
     point = validate(params, allow_outside_prior=allow_outside_prior,
                      min_root_radius=net.min_tree_root_radius())
+    boundary = validate_boundary(boundary_values, allow_outside_prior=allow_outside_prior)
     q_in = (np.asarray(inflow, dtype=float) if isinstance(inflow, np.ndarray)
             else _io.load_inflow(inflow))
     p_la = (np.asarray(la, dtype=float) if isinstance(la, np.ndarray)
             else _io.load_la_pressure(la))
+    q_in, p_la = apply_boundary(q_in, p_la, boundary)
     nt = settings.steps_per_period
     q_in, p_la = (_io.resample_period(arr, nt + 1) for arr in (q_in, p_la))
     for name, arr in (("inflow", q_in), ("left-atrial pressure", p_la)):
@@ -510,6 +536,7 @@ def simulate(
                        inflow=q_in, la=p_la, allow_outside_prior=allow_outside_prior,
                        network=net, impulse_responses=y)
         sol.timings["initial_state"] = f"steady: the linearised periodic start failed ({exc})"
+        sol.boundary["set"] = {k: v for k, v in boundary.as_dict().items() if v is not None}
         return sol
     periods = 1
     prev = mpa_pressure()
@@ -587,5 +614,11 @@ def simulate(
     area = out[..., 2] * SCALES.length**2
     t_cycle = np.arange(1, SAMPLES_PER_PERIOD + 1) * PERIOD_S / SAMPLES_PER_PERIOD
     timings["output_s"] = time.perf_counter() - t0
+    boundary_used = {
+        "cardiac_output_l_min": period_mean(q_in) / ML_S_PER_L_MIN,
+        "la_mean_pressure_mmhg": period_mean(p_la),
+        "set": {k: v for k, v in boundary.as_dict().items() if v is not None},
+    }
     return Solution(point, settings, net, t_cycle, pressure, flow, area, m.x_cm, periods,
-                    tuple(sse), time.perf_counter() - t_start, timings, q_in, p_la)
+                    tuple(sse), time.perf_counter() - t_start, timings, q_in, p_la,
+                    boundary_used)
