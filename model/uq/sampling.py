@@ -171,7 +171,9 @@ def check_bounds(
     Returns
     -------
     dict name -> (lower, upper)
-        All eight parameters, in :data:`model.params.NAMES` order.
+        All eight parameters, in :data:`model.params.NAMES` order, then any boundary inputs
+        given (:data:`model.boundary.BOUNDARY_NAMES`: cardiac output and mean left-atrial
+        pressure become uncertain inputs of the design).
 
     Raises
     ------
@@ -184,11 +186,33 @@ def check_bounds(
     >>> check_bounds({"alpha": (0.85, 0.9)})["alpha"]
     (0.85, 0.9)
     """
+    from .. import boundary as _boundary
+
     out = _params.bounds()
+    extra: dict[str, tuple[float, float]] = {}
     for name, pair in (bounds or {}).items():
+        if name in _boundary.BOUNDARY_SPECS:
+            # a boundary input becomes one more uncertain input of the design
+            try:
+                lo, hi = (float(v) for v in pair)
+            except (TypeError, ValueError):
+                raise _params.ParameterError(
+                    f"bounds of {name} = {pair!r} must be two numbers (lower, upper)") from None
+            for end, value in (("lower", lo), ("upper", hi)):
+                try:
+                    _boundary.validate_boundary({name: value},
+                                                allow_outside_prior=allow_outside_prior)
+                except _params.ParameterError as exc:
+                    raise _params.ParameterError(f"{end} bound of {name}: {exc}") from None
+            if not lo < hi:
+                raise _params.ParameterError(
+                    f"bounds of {name} = [{lo:g}, {hi:g}]: lower must be below upper")
+            extra[name] = (lo, hi)
+            continue
         if name not in _params.SPECS:
             raise _params.ParameterError(
-                f"unknown parameter {name!r} in bounds; valid names: {', '.join(_params.NAMES)}")
+                f"unknown parameter {name!r} in bounds; valid names: "
+                f"{', '.join((*_params.NAMES, *_boundary.BOUNDARY_NAMES))}")
         try:
             lo, hi = (float(v) for v in pair)
         except (TypeError, ValueError):
@@ -210,6 +234,7 @@ def check_bounds(
                 f"[{spec.lower:g}, {spec.upper:g}] (pass allow_outside_prior=True / "
                 "--allow-outside-prior to explore outside it)")
         out[name] = (lo, hi)
+    out.update((k, extra[k]) for k in _boundary.BOUNDARY_NAMES if k in extra)
     return out
 
 
@@ -235,9 +260,12 @@ def parse_bounds(items: Sequence[str]) -> dict[str, tuple[float, float]]:
         if not eq or not colon:
             raise _params.ParameterError(
                 f"expected NAME=LO:HI, got {item!r}; names: {', '.join(_params.NAMES)}")
-        if name not in _params.SPECS:
+        from ..boundary import BOUNDARY_NAMES
+
+        if name not in _params.SPECS and name not in BOUNDARY_NAMES:
             raise _params.ParameterError(
-                f"unknown parameter {name!r} in bounds; valid names: {', '.join(_params.NAMES)}")
+                f"unknown parameter {name!r} in bounds; valid names: "
+                f"{', '.join((*_params.NAMES, *BOUNDARY_NAMES))}")
         if name in out:
             raise _params.ParameterError(f"bounds of {name} given twice")
         try:

@@ -128,3 +128,20 @@ def test_cli_takes_the_boundary_inputs(tmp_path, capsys):
     assert "cardiac output 5.00 L/min, mean left-atrial pressure 15.00 mmHg" in out
     assert main(["simulate", "cardiac_output=20"]) == 2
     assert "cardiac_output = 20 L/min is outside its prior" in capsys.readouterr().err
+
+
+def test_boundary_inputs_can_be_design_dimensions():
+    from model.uq.ensemble import model_evaluate
+    from model.uq.sampling import check_bounds, parse_bounds, training_validation_design
+    from model.settings import resolve
+
+    b = check_bounds(parse_bounds(["cardiac_output=3.5:8.5", "la_mean_pressure=4:22"]))
+    assert list(b)[-2:] == ["cardiac_output", "la_mean_pressure"] and len(b) == 10
+    d = training_validation_design(8, 0, b, seed=1)
+    assert d.training.shape == (8, 10) and d.names[-1] == "la_mean_pressure"
+    with pytest.raises(ParameterError, match="outside its prior"):
+        check_bounds({"cardiac_output": (2.0, 8.0)})
+    point = dict(zip(d.names, d.training[0], strict=True))
+    record = model_evaluate(point, settings=resolve("corrected"), include_distal=False)
+    mpa = record["flow"][0, 0].mean() * 60 / 1000
+    assert mpa == pytest.approx(point["cardiac_output"], rel=5e-3)
