@@ -20,7 +20,7 @@ Outputs in ``output``::
     surrogate/                      the surrogate (metadata.json + surrogate.npz)
     study.json                      sizes, timings, failures
 
-``ship=True`` copies the surrogate to ``assets/surrogates/<preset>/`` (refused for a quick
+``ship=True`` copies the surrogate to ``assets/surrogates/paper-<preset>/`` (refused for a quick
 study: shipped surrogates come from the full 1900 + 100 design).
 """
 
@@ -192,7 +192,8 @@ def run_study(
     retry_failed : bool
         Re-run the samples recorded as failed.
     ship : bool
-        Copy the surrogate to ``assets/surrogates/<preset>`` (full study only).
+        Copy the surrogate to ``assets/surrogates/paper-<preset>`` (full study only; the
+        dashboard's accurate surrogates are built by ``surrogate build``).
     size : StudySize, optional
         Override the sizes (tests).
 
@@ -299,8 +300,8 @@ def run_study(
 
     rows = {preset: figures.comparison_rows(sur)}
     other = "reference" if preset == "corrected" else "corrected"
-    if (surrogate_dir(other) / "metadata.json").exists():
-        rows[other] = figures.comparison_rows(load_surrogate(other))
+    if (surrogate_dir(f"paper-{other}") / "metadata.json").exists():
+        rows[other] = figures.comparison_rows(load_surrogate(f"paper-{other}"))
     ordered = {p: rows[p] for p in ("reference", "corrected") if p in rows}
     _comparison_table(ordered, output / "comparison.md", output / "comparison.csv")
 
@@ -308,7 +309,7 @@ def run_study(
         {"fig2_mse": {str(d): {str(n): v for n, v in e.items()} for d, e in errors.items()},
          "surrogate": val, "degree": degree}, indent=1) + "\n")
     if ship:
-        dest = surrogate_dir(preset)
+        dest = surrogate_dir(f"paper-{preset}")
         if dest.exists():
             shutil.rmtree(dest)
         shutil.copytree(output / "surrogate", dest)

@@ -220,3 +220,18 @@ def test_long_numbers_and_repeated_keys_in_a_link_are_reported(page, app_url):
     page.wait_for_function("() => document.location.search.includes('alpha=0.85')",
                            timeout=10_000)
     assert float(query(page)["K_A"]) == 700000.0
+
+
+def test_error_band_and_readout_error_are_shown(page, app_url, shot):
+    open_app(page, app_url)
+    band = page.evaluate(f"() => ({_FIND})('cds-pressure-error').data.xs.length")
+    assert band == 3  # one band per location around the current curves
+    ys = page.evaluate(f"() => Array.from(({_FIND})('cds-pressure-error').data.ys[0])")
+    mid = column(page, "cds-pressure-current", "proximal")
+    n = len(mid)
+    assert all(lo < y < hi for lo, y, hi in zip(ys[:n], mid, ys[n:][::-1], strict=True))
+    mpap = page.locator(".ro-mpap")
+    assert re.search(r"\d+\.\d ± \d+\.\d", text_of(mpap)), text_of(mpap)
+    page.get_by_text("Surrogate accuracy on held-out solver runs").click()
+    page.get_by_text("Measured on").first.wait_for(timeout=10_000)
+    shot(page, "error-band")

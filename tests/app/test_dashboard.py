@@ -413,3 +413,37 @@ def test_prepare_server_lets_a_long_number_reach_the_app_reader():
         assert parse_query("?K_A=" + "1" * 60000)["K_A"] > 0  # Panel's parser, as in a session
     finally:
         sys.set_int_max_str_digits(before)
+
+
+# --------------------------------------------------------------------------- error bands
+
+
+def test_error_band_surrounds_the_curves_and_readouts_carry_it():
+    d = Dashboard()
+    err = d.prediction_error
+    assert err is not None and set(err) == set(d.prediction)
+    band = d._figs["pressure"].values("error")
+    current = data(d._figs["pressure"], "current")
+    for loc in ("proximal", "mid", "distal"):
+        assert np.all(band[f"{loc}_lo"] < current[loc]) and np.all(current[loc] < band[f"{loc}_hi"])
+    assert d._figs["pressure"]._error_patches.visible
+    e = d.readout_error()
+    r = d.readout()
+    assert 0 < e.mean < 0.2 * r.mean and e.pvr_wood > 0
+    assert f"{r.mean:.1f}<span class='pm'" in d._readout_pane.object
+    assert f"± {e.mean:.1f}" in d._readout_pane.object
+    assert "surrogate 90 % error band" in d._legend_pane.object
+    assert "Measured on" in d._accuracy_pane.object and "(a)" in d._accuracy_pane.object
+
+
+def test_verify_says_whether_the_solver_fell_inside_the_band():
+    d = Dashboard(queue=thread_queue(), solver=fake_solver)  # solver = surrogate + 0.5 mmHg
+    run_async(d._verify)
+    text = d._verify_alert.object
+    m = re.search(r"inside the surrogate's 90 % band at (\d+) % of these outputs \(pressure "
+                  r"(\d+) %, flow (\d+) %, WSS (\d+) %\); mean PAP ([0-9.]+) mmHg vs ([0-9.]+) ± "
+                  r"([0-9.]+): \*\*(inside|outside)\*\* the band", text)
+    assert m, text
+    assert int(m.group(3)) == 100 and int(m.group(4)) == 100  # flow and WSS are the same
+    half = d.readout_error().mean
+    assert (m.group(8) == "inside") == (0.5 <= half)

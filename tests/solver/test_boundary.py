@@ -131,9 +131,9 @@ def test_cli_takes_the_boundary_inputs(tmp_path, capsys):
 
 
 def test_boundary_inputs_can_be_design_dimensions():
+    from model.settings import resolve
     from model.uq.ensemble import model_evaluate
     from model.uq.sampling import check_bounds, parse_bounds, training_validation_design
-    from model.settings import resolve
 
     b = check_bounds(parse_bounds(["cardiac_output=3.5:8.5", "la_mean_pressure=4:22"]))
     assert list(b)[-2:] == ["cardiac_output", "la_mean_pressure"] and len(b) == 10

@@ -16,7 +16,7 @@ VESSELS = ("MPA", "LIV", "LSV", "RIV", "RSV")
 
 @pytest.fixture(scope="module")
 def sur():
-    return load_surrogate("reference")
+    return load_surrogate("paper-reference")
 
 
 @pytest.fixture(scope="module")

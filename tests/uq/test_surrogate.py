@@ -137,27 +137,30 @@ def test_record_layout_matches_records():
     assert len(layout["distal_cs"]["coords"]["tree"]) == 8
 
 
-SHIPPED = ("corrected", "reference")
+SHIPPED = ("paper-corrected", "paper-reference")
+ALL_SHIPPED = ("corrected", "reference", *SHIPPED)
 
 
 @pytest.mark.parametrize("preset", SHIPPED)
 def test_shipped_surrogate(preset):
-    """Metadata, size and the nominal prediction of a shipped surrogate."""
+    """Metadata, size and the nominal prediction of a shipped paper-study surrogate."""
     sur = load_surrogate(preset)
     assert isinstance(sur, Surrogate)
     meta = json.loads((surrogate_dir(preset) / "metadata.json").read_text())
     for key in ("preset", "n_train", "n_validation", "degree", "validation", "settings",
                 "created", "code_version"):
         assert key in meta, key
-    assert meta["preset"] == preset and meta["settings"]["geometry"] in ("code", "paper")
+    assert f"paper-{meta['preset']}" == preset
+    assert meta["settings"]["geometry"] in ("code", "paper")
     # built from the paper's full design: 1900 + 100 runs, failures recorded, not dropped
     assert meta["planned"] == {"n_train": 1900, "n_validation": 100}
     assert meta["n_train"] + len([i for i in meta["failed"]["ids"] if i < 1900]) == 1900
     assert meta["n_validation"] == 100 and meta["degree"] == 4
     for group, v in meta["validation"].items():
         assert {"mse", "relative"} <= set(v), group
-    total = sum(f.stat().st_size for p in SHIPPED for f in surrogate_dir(p).iterdir())
-    assert total <= 50e6
+    total = sum(f.stat().st_size for p in ALL_SHIPPED if surrogate_dir(p).exists()
+                for f in surrogate_dir(p).iterdir())
+    assert total <= 60e6
     out = sur.predict(sur.nominal())
     mpa = out["pressure"][sur.index("vessel", "MPA"), 0]
     assert 5.0 < mpa.min() < mpa.max() < 60.0  # a pulmonary, not systemic, pressure [mmHg]
