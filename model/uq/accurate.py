@@ -442,3 +442,43 @@ def run_build(
         shutil.copytree(output, dest)
     return {"preset": preset, "output": str(output), "test": report, "prior_sweep": sweep,
             "timings": timings, "shipped": bool(ship)}
+
+
+#: Accuracy goals of the shipped surrogates on the held-out test set: group -> (a), (b).
+GOALS: dict[str, tuple[float, float | None]] = {
+    "pressure": (0.03, 0.02), "distal_pressure": (0.03, 0.02), "flow": (0.15, None),
+    "wss": (0.15, None), "cs": (0.05, None), "fcw": (0.25, None), "fdw": (0.25, None),
+    "bcw": (0.25, None), "bdw": (0.25, None), "distal_flow": (0.05, None),
+    "distal_wss": (0.08, None), "distal_cs": (0.10, None),
+}
+
+
+def accuracy_markdown(metadata: Mapping[str, Any]) -> str:
+    """The held-out accuracy of an accurate surrogate as a Markdown table (README, notes).
+
+    Columns: (a) = sqrt(1 - R^2), (b) = RMS error / RMS value, the worst test run's (b), the
+    share of outputs inside the 90 % band, and the goal with a verdict.
+    """
+    test = metadata["test"]
+    lines = ["| group | (a) | (b) | worst run (b) | inside 90 % band | goal (a) | met |",
+             "|---|---|---|---|---|---|---|"]
+    for g, m in test["groups"].items():
+        goal_a, goal_b = GOALS.get(g, (float("nan"), None))
+        met = m["a"] <= goal_a and (goal_b is None or m["b"] <= goal_b)
+        goal = f"<= {goal_a:g}" + (f", (b) <= {100 * goal_b:g} %" if goal_b else "")
+        lines.append(f"| {g} | {m['a']:.3f} | {100 * m['b']:.1f} % | "
+                     f"{100 * m['worst_point_b']:.1f} % | {100 * m['coverage90']:.0f} % | "
+                     f"{goal} | {'yes' if met else 'no'} |")
+    mp = test["mpap"]
+    sweep = metadata.get("prior_sweep", {})
+    lines.append("")
+    lines.append(f"{metadata['n_train']} training runs, {test['n_test']} test runs. MPA "
+                 f"cycle-mean pressure: worst error {100 * mp['worst_relative']:.1f} %, within "
+                 f"5 % at {100 * mp['within_5_percent']:.1f} % of the test runs (range "
+                 f"{mp['range_mmhg'][0]:.1f}-{mp['range_mmhg'][1]:.1f} mmHg). All outputs inside "
+                 f"the 90 % band: {100 * test['coverage90_all']:.1f} %."
+                 + (f" Prior sweep ({sweep['n']} points): {sweep['below_zero']} with mean MPA "
+                    f"pressure below zero, {sweep['below_la']} below the left-atrial side "
+                    f"(smallest margin {sweep['mpap_minus_la_min_mmhg']:.1f} mmHg)."
+                    if sweep else ""))
+    return "\n".join(lines)

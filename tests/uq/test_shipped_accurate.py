@@ -1,0 +1,94 @@
+"""The shipped accurate surrogates: their held-out report, the prior sweep, fresh solver runs.
+
+The metadata's claims are checked for completeness and against the goals; a few new prior
+points (a seed used by no ensemble) are solved here with the full model and compared with the
+shipped surrogate: mean PA pressure within 5 % and the solver inside the 90 % band at the
+calibrated rate.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+
+from model.params import bounds
+from model.records import sample_record
+from model.settings import resolve
+from model.solver import simulate
+from model.uq.surrogate import load_surrogate, surrogate_dir
+
+PRESETS = ("corrected", "reference")
+GROUPS = ("pressure", "flow", "wss", "cs", "fcw", "fdw", "bcw", "bdw", "distal_pressure",
+          "distal_flow", "distal_wss", "distal_cs")
+
+
+@pytest.fixture(scope="module", params=PRESETS)
+def shipped(request):
+    return request.param, load_surrogate(request.param)
+
+
+def test_metadata_reports_the_held_out_test_set(shipped):
+    preset, sur = shipped
+    meta = json.loads((surrogate_dir(preset) / "metadata.json").read_text())
+    assert meta["kind"] == "accurate" and meta["preset"] == preset
+    test = meta["test"]
+    assert test["n_test"] >= 200 and meta["n_train"] >= 2000
+    assert meta["designs"]["test"]["seed"] != meta["designs"]["training"]["seed"]
+    for g in GROUPS:
+        m = test["groups"][g]
+        assert {"a", "b", "worst_point_b", "coverage90"} <= set(m), g
+    # the goals each surrogate meets (the rest are stated in the README with learning curves)
+    if preset == "corrected":
+        assert test["groups"]["pressure"]["a"] <= 0.03
+        assert test["groups"]["pressure"]["b"] <= 0.02
+        assert test["mpap"]["worst_relative"] <= 0.05
+    else:
+        assert test["groups"]["pressure"]["a"] <= 0.06 and test["groups"]["cs"]["a"] <= 0.06
+    assert test["groups"]["distal_pressure"]["a"] <= 0.03
+    assert test["groups"]["distal_pressure"]["b"] <= 0.02
+    assert 0.85 <= test["coverage90_all"] <= 0.97
+    sweep = meta["prior_sweep"]
+    assert sweep["n"] >= 4000 and sweep["below_zero"] == 0 and sweep["below_la"] == 0
+    assert not any("/work/" in str(v) or "/home/" in str(v) for v in meta.values())
+
+
+def test_fresh_solver_runs_lie_in_the_band(shipped):
+    preset, sur = shipped
+    settings = resolve(preset)
+    rng = np.random.default_rng(20261215)  # no ensemble uses this seed
+    box = bounds()
+    inside, mpap_err = [], []
+    for _ in range(3):
+        point = {k: float(lo + (hi - lo) * rng.random()) for k, (lo, hi) in box.items()}
+        record = sample_record(simulate(point, settings=settings), point, settings,
+                               include_distal=False)
+        pred = sur.predict(point, error=True)
+        for g in ("pressure", "cs"):
+            inside.append(np.abs(pred[g] - record[g]) <= pred.error[g])
+        k = sur.index("vessel", "MPA")
+        mpap_err.append(abs(pred["pressure"][k, 0].mean() / record["pressure"][k, 0].mean() - 1))
+    assert max(mpap_err) <= 0.05
+    assert np.mean(np.concatenate([c.ravel() for c in inside])) >= 0.8
+
+
+def test_prediction_with_error_is_fast(shipped):
+    _, sur = shipped
+    sur.predict(sur.nominal(), error=True)
+    start = time.perf_counter()
+    for _ in range(10):
+        sur.predict(sur.nominal(), error=True)
+    assert (time.perf_counter() - start) / 10 < 0.05  # generous: the goal (10 ms) is benchmarked
+
+
+def test_readme_states_the_measured_accuracy(shipped):
+    """The README's accuracy table is the one generated from the shipped metadata."""
+    from pathlib import Path
+
+    from model.uq.accurate import accuracy_markdown
+
+    preset, sur = shipped
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    assert accuracy_markdown(sur.metadata) in readme, preset
