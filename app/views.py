@@ -91,12 +91,7 @@ def error_band_data(outputs: Mapping[str, np.ndarray], errors: Mapping[str, np.n
                     group: str, vessel: int, time: np.ndarray) -> dict[str, np.ndarray]:
     """Columns ``x`` and ``<location>_lo`` / ``_hi``: the surrogate's own 90 % error band
     (prediction -/+ its half-width) around the current curves of a proximal group."""
-    y, e = outputs[group][vessel], errors[group][vessel]
-    data = {"x": time}
-    for i, loc in enumerate(LOCATIONS):
-        data[f"{loc}_lo"] = y[i] - e[i]
-        data[f"{loc}_hi"] = y[i] + e[i]
-    return data
+    return band_data(outputs, errors, group, vessel, time)
 
 
 def profile_error_data(outputs: Mapping[str, np.ndarray], errors: Mapping[str, np.ndarray],
