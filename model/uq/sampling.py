@@ -191,25 +191,9 @@ def check_bounds(
     out = _params.bounds()
     extra: dict[str, tuple[float, float]] = {}
     for name, pair in (bounds or {}).items():
-        if name in _boundary.BOUNDARY_SPECS:
-            # a boundary input becomes one more uncertain input of the design
-            try:
-                lo, hi = (float(v) for v in pair)
-            except (TypeError, ValueError):
-                raise _params.ParameterError(
-                    f"bounds of {name} = {pair!r} must be two numbers (lower, upper)") from None
-            for end, value in (("lower", lo), ("upper", hi)):
-                try:
-                    _boundary.validate_boundary({name: value},
-                                                allow_outside_prior=allow_outside_prior)
-                except _params.ParameterError as exc:
-                    raise _params.ParameterError(f"{end} bound of {name}: {exc}") from None
-            if not lo < hi:
-                raise _params.ParameterError(
-                    f"bounds of {name} = [{lo:g}, {hi:g}]: lower must be below upper")
-            extra[name] = (lo, hi)
-            continue
-        if name not in _params.SPECS:
+        # a boundary input becomes one more uncertain input of the design
+        is_boundary = name in _boundary.BOUNDARY_SPECS
+        if not is_boundary and name not in _params.SPECS:
             raise _params.ParameterError(
                 f"unknown parameter {name!r} in bounds; valid names: "
                 f"{', '.join((*_params.NAMES, *_boundary.BOUNDARY_NAMES))}")
@@ -220,13 +204,20 @@ def check_bounds(
                 f"bounds of {name} = {pair!r} must be two numbers (lower, upper)") from None
         for end, value in (("lower", lo), ("upper", hi)):
             try:
-                _params.check_physical(name, value, min_root_radius)
+                if is_boundary:  # its prior is checked here too
+                    _boundary.validate_boundary({name: value},
+                                                allow_outside_prior=allow_outside_prior)
+                else:
+                    _params.check_physical(name, value, min_root_radius)
             except _params.ParameterError as exc:
                 raise _params.ParameterError(f"{end} bound of {name}: {exc}") from None
         if not lo < hi:
             kind = "empty" if lo == hi else "inverted"
             raise _params.ParameterError(
                 f"bounds of {name} = [{lo:g}, {hi:g}] are {kind}: lower must be below upper")
+        if is_boundary:
+            extra[name] = (lo, hi)
+            continue
         spec = _params.SPECS[name]
         if not allow_outside_prior and not (spec.lower <= lo and hi <= spec.upper):
             raise _params.ParameterError(

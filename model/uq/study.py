@@ -88,6 +88,15 @@ def _git_version() -> str:
         return "unknown"
 
 
+def _portable(path: Path, root: Path) -> str:
+    """A path for shipped metadata: relative to the project when inside it, never absolute
+    machine paths otherwise (the last component only)."""
+    try:
+        return str(Path(path).resolve().relative_to(Path(root).resolve()))
+    except ValueError:
+        return Path(path).name
+
+
 def _package_version() -> str:
     from importlib import metadata
 
@@ -271,7 +280,7 @@ def run_study(
         "settings": settings.as_dict(),
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "code_version": {"package": _package_version(), "git": _git_version()},
-        "store": str(store),
+        "store": _portable(store, root),
     }
     sur = build_surrogate(X_tr, rec_tr, degree, layout=layout, metadata=meta)
     timings["surrogate_fit_s"] = time.perf_counter() - t0

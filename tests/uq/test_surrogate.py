@@ -167,3 +167,10 @@ def test_shipped_surrogate(preset):
     start = time.perf_counter()
     sur.predict(sur.nominal())
     assert time.perf_counter() - start < 0.5  # generous: the goal (10 ms) is benchmarked
+
+
+def test_no_machine_paths_in_shipped_metadata():
+    for preset in ALL_SHIPPED:
+        text = (surrogate_dir(preset) / "metadata.json").read_text()
+        for marker in ("/work/", "/home/", "/root/", "/tmp/", "C:\\\\"):
+            assert marker not in text, (preset, marker)
