@@ -304,7 +304,7 @@ def march_pathways(
     k = micro_stiffness(params, settings)
     law = area_law(settings)
     tree = node_admittances(root_radius, params, settings, stiffness=k, n_samples=n,
-                            blood=blood)
+                            blood=blood, store="pathways")
     pa_hat = np.fft.rfft(pa * DYN_PER_MMHG) / n
     pv_hat = np.fft.rfft(pv * DYN_PER_MMHG) / n
     k43 = 4.0 / 3.0 * k
@@ -313,7 +313,7 @@ def march_pathways(
         idx = tree.nodes.pathway(name)
         p_a, p_v = pa_hat, pv_hat
         spectra = np.empty((4, idx.size, pa_hat.size), dtype=complex)
-        for step, i in enumerate(idx):
+        for step, i in enumerate(tree.position(idx)):
             y = tree.node[i]  # (F, 2, 2)
             q_a = y[:, 0, 0] * p_a + y[:, 0, 1] * p_v
             q_v = y[:, 1, 0] * p_a + y[:, 1, 1] * p_v

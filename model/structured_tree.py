@@ -838,7 +838,7 @@ TREE_BLOCK: int = 64
 
 
 @njit(cache=True, error_model="numpy")
-def _tree_dc(radius, len_a, len_v, mu, child_a, child_b, keep_all, out_node, out_seg, j):
+def _tree_dc(radius, len_a, len_v, mu, child_a, child_b, slot, out_node, out_seg, j):
     # Poiseuille at omega = 0: segments G [[1, -1], [-1, 1]], det 0.
     nn = radius.size
     y11 = np.empty(nn)
@@ -870,34 +870,32 @@ def _tree_dc(radius, len_a, len_v, mu, child_a, child_b, keep_all, out_node, out
         y11[i] = s11
         y12[i] = s12
         y22[i] = s22
-        if keep_all:
-            out_node[i, j, 0] = s11
-            out_node[i, j, 1] = s12
-            out_node[i, j, 2] = s22
-            out_seg[i, j, 0] = a
-            out_seg[i, j, 1] = -a
-            out_seg[i, j, 2] = v
-            out_seg[i, j, 3] = -v
-    if not keep_all:
-        out_node[0, j, 0] = y11[0]
-        out_node[0, j, 1] = y12[0]
-        out_node[0, j, 2] = y22[0]
+        k = slot[i]
+        if k >= 0:
+            out_node[k, j, 0] = s11
+            out_node[k, j, 1] = s12
+            out_node[k, j, 2] = s22
+            if out_seg.shape[0] > 0:
+                out_seg[k, j, 0] = a
+                out_seg[k, j, 1] = -a
+                out_seg[k, j, 2] = v
+                out_seg[k, j, 3] = -v
 
 
 @njit(cache=True, error_model="numpy", fastmath=FAST)
 def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, rho, method,
-                 tab_re, tab_im, block, keep_all, out_node, out_seg):
+                 tab_re, tab_im, block, slot, out_node, out_seg):
     """Admittances of all nodes (dimensional), children before parents.
 
-    ``out_node[i, j] = (Y11, Y12, Y22)`` of node i (only i = 0, the root, unless keep_all);
-    ``out_seg[i, j] = (YA11, YA12, YV11, YV12)`` of its two segments when keep_all. omega
-    must be ascending with omega[j] > 0 for j >= 1 (omega[0] may be 0).
+    Node i is stored where ``slot[i] = k >= 0``: ``out_node[k, j] = (Y11, Y12, Y22)`` and,
+    unless ``out_seg`` is empty, ``out_seg[k, j] = (YA11, YA12, YV11, YV12)`` of its two
+    segments. omega must be ascending with omega[j] > 0 for j >= 1 (omega[0] may be 0).
     """
     nn = radius.size
     nf = omega.size
     first = 0
     if nf > 0 and omega[0] == 0.0:
-        _tree_dc(radius, len_a, len_v, mu, child_a, child_b, keep_all, out_node, out_seg, 0)
+        _tree_dc(radius, len_a, len_v, mu, child_a, child_b, slot, out_node, out_seg, 0)
         first = 1
     # Frequency-independent factors per node: g = g0 phi, kappa = omega l/(c0 phi).
     g0 = np.empty(nn)
@@ -925,6 +923,7 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
     w = np.empty(nb)
     phr = np.empty(nb)
     phi = np.empty(nb)
+    want_seg = out_seg.shape[0] > 0
     for j0 in range(first, nf, nb):
         n = min(nb, nf - j0)
         for jj in range(n):
@@ -1016,22 +1015,19 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
                 b12i[i, jj] = s12i
                 b22r[i, jj] = s22r
                 b22i[i, jj] = s22i
-            if keep_all:
+            k = slot[i]
+            if k >= 0:
                 for jj in range(n):
-                    out_node[i, j0 + jj, 0] = complex(b11r[i, jj], b11i[i, jj])
-                    out_node[i, j0 + jj, 1] = complex(b12r[i, jj], b12i[i, jj])
-                    out_node[i, j0 + jj, 2] = complex(b22r[i, jj], b22i[i, jj])
-                _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg, i, j0)
-        if not keep_all:
-            for jj in range(n):
-                out_node[0, j0 + jj, 0] = complex(b11r[0, jj], b11i[0, jj])
-                out_node[0, j0 + jj, 1] = complex(b12r[0, jj], b12i[0, jj])
-                out_node[0, j0 + jj, 2] = complex(b22r[0, jj], b22i[0, jj])
+                    out_node[k, j0 + jj, 0] = complex(b11r[i, jj], b11i[i, jj])
+                    out_node[k, j0 + jj, 1] = complex(b12r[i, jj], b12i[i, jj])
+                    out_node[k, j0 + jj, 2] = complex(b22r[i, jj], b22i[i, jj])
+                if want_seg:
+                    _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg, k, j0)
 
 
 @njit(cache=True, error_model="numpy", fastmath=FAST)
 def _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg, i, j0):
-    # Recompute the node's segment admittances for the distal march (keep_all only).
+    # Recompute the node's segment admittances for the distal march (into slot i).
     for jj in range(n):
         g = g0i * complex(phr[jj], phi[jj])
         ir, ii = _recip(phr[jj], phi[jj])
@@ -1085,7 +1081,18 @@ def _tree_stiffness(params: ModelParameters, stiffness: float | None) -> float:
     return k
 
 
-def _evaluate(root_radius, params, settings, omega, stiffness, keep_all, blood):
+def _stored_nodes(nodes: TreeNodes, store: str) -> np.ndarray:
+    """Indices of the nodes whose admittances are kept: 'root', 'pathways' or 'all'."""
+    if store == "root":
+        return np.zeros(1, dtype=np.int64)
+    if store == "pathways":
+        return np.unique(np.concatenate([nodes.pathway("alpha"), nodes.pathway("beta")]))
+    if store == "all":
+        return np.arange(nodes.count, dtype=np.int64)
+    raise ValueError(f"store = {store!r} must be 'root', 'pathways' or 'all'")
+
+
+def _evaluate(root_radius, params, settings, omega, stiffness, store, blood):
     settings = resolve(settings)
     if not isinstance(params, ModelParameters):
         raise TypeError(f"params must be ModelParameters, not {type(params).__name__}")
@@ -1094,23 +1101,27 @@ def _evaluate(root_radius, params, settings, omega, stiffness, keep_all, blood):
     k = _tree_stiffness(params, stiffness)
     nodes = tree_nodes(float(root_radius), params.alpha, params.beta, params.r_min)
     mu = settings_viscosity(nodes.radius, settings, blood)
-    nn, nf = nodes.count, omega.size
-    if keep_all and nn * nf > MAX_STORED_VALUES:
+    nf = omega.size
+    stored = _stored_nodes(nodes, store)
+    if store != "root" and stored.size * nf > MAX_STORED_VALUES:
         raise ParameterError(
-            f"a tree of {nn} nodes at {nf} harmonics is too large to store node by node; "
-            f"check alpha = {params.alpha:g}, beta = {params.beta:g}, r_min = {params.r_min:g}")
-    out_node = np.empty((nn if keep_all else 1, nf, 3), dtype=complex)
-    out_seg = np.empty((nn if keep_all else 0, nf, 4), dtype=complex)
+            f"a tree of {nodes.count} nodes at {nf} harmonics is too large to store node by "
+            f"node; check alpha = {params.alpha:g}, beta = {params.beta:g}, "
+            f"r_min = {params.r_min:g}")
+    slot = np.full(nodes.count, -1, dtype=np.int64)
+    slot[stored] = np.arange(stored.size)
+    out_node = np.empty((stored.size, nf, 3), dtype=complex)
+    out_seg = np.empty((0 if store == "root" else stored.size, nf, 4), dtype=complex)
     tab_re, tab_im = _phi_tables(settings.womersley)
     _tree_kernel(omega, nodes.radius, params.lrr_A * nodes.radius, params.lrr_V * nodes.radius,
                  mu, k, nodes.child_alpha, nodes.child_beta, blood.rho,
-                 _method_code(settings.womersley), tab_re, tab_im, TREE_BLOCK, keep_all,
+                 _method_code(settings.womersley), tab_re, tab_im, TREE_BLOCK, slot,
                  out_node, out_seg)
     if not np.all(np.isfinite(out_node)):
         raise FloatingPointError(
             f"non-finite structured-tree admittance for root radius {root_radius:g} cm and "
             f"parameters {params.as_dict()}")
-    return nodes, out_node, out_seg
+    return nodes, stored, out_node, out_seg
 
 
 def _as_matrix(y3: np.ndarray) -> np.ndarray:
@@ -1179,30 +1190,46 @@ def grand_admittance(
     """
     settings = resolve(settings)
     omega = tree_frequencies(settings, n_samples)
-    _, out_node, _ = _evaluate(root_radius, params, settings, omega, stiffness, False, blood)
+    _, _, out_node, _ = _evaluate(root_radius, params, settings, omega, stiffness, "root",
+                                  blood)
     return omega, _as_matrix(out_node[0])
 
 
 @dataclass(frozen=True, slots=True)
 class NodeAdmittances:
-    """Admittances of every node of a tree and of its two segments (dimensional).
+    """Admittances of the stored nodes of a tree and of their two segments (dimensional).
 
     Attributes
     ----------
     nodes : TreeNodes
+        The whole tree.
     omega : ndarray, (F,)
         Angular frequencies. [rad/s]
-    node : ndarray of complex, (N, F, 2, 2)
-        Grand admittance of the subtree rooted at each node. [cm^3/s per dyn/cm^2]
-    arterial, venous : ndarray of complex, (N, F, 2, 2)
+    stored : ndarray of int, (K,)
+        Indices into ``nodes`` of the stored nodes, ascending (all N nodes, or those of the
+        alpha and beta pathways).
+    node : ndarray of complex, (K, F, 2, 2)
+        Grand admittance of the subtree rooted at each stored node. [cm^3/s per dyn/cm^2]
+    arterial, venous : ndarray of complex, (K, F, 2, 2)
         Admittance of the node's own arterial / venous segment. [cm^3/s per dyn/cm^2]
     """
 
     nodes: TreeNodes
     omega: np.ndarray
+    stored: np.ndarray
     node: np.ndarray
     arterial: np.ndarray
     venous: np.ndarray
+
+    def position(self, indices: ArrayLike) -> np.ndarray:
+        """Positions in the stored arrays of the given node indices (KeyError if absent)."""
+        idx = np.asarray(indices, dtype=np.int64)
+        pos = np.searchsorted(self.stored, idx)
+        pos = np.minimum(pos, self.stored.size - 1)
+        if not np.array_equal(self.stored[pos], idx):
+            raise KeyError(f"nodes {sorted(set(idx.tolist()) - set(self.stored.tolist()))} "
+                           "are not stored")
+        return pos
 
 
 def node_admittances(
@@ -1213,22 +1240,27 @@ def node_admittances(
     stiffness: float | None = None,
     n_samples: int | None = None,
     blood: Blood = DEFAULT_BLOOD,
+    store: str = "all",
 ) -> NodeAdmittances:
-    """Admittances of all nodes and segments of a tree (for marching down pathways).
+    """Admittances of the nodes and segments of a tree (for marching down pathways).
 
-    Same parameters as :func:`grand_admittance`; ``node[0]`` equals its ``Y``.
+    Same parameters as :func:`grand_admittance`, and ``store``: ``'all'`` nodes, or only
+    the ``'pathways'`` (the alpha and beta pathways, all a march needs; the whole tree is
+    still evaluated, only less is kept). ``node[0]`` (the root) equals ``Y``.
 
     Returns
     -------
     NodeAdmittances
     """
+    if store not in ("all", "pathways"):
+        raise ValueError(f"store = {store!r} must be 'all' or 'pathways'")
     settings = resolve(settings)
     omega = tree_frequencies(settings, n_samples)
-    nodes, out_node, out_seg = _evaluate(root_radius, params, settings, omega, stiffness,
-                                         True, blood)
+    nodes, stored, out_node, out_seg = _evaluate(root_radius, params, settings, omega,
+                                                 stiffness, store, blood)
     seg_a = np.stack([out_seg[..., 0], out_seg[..., 1], out_seg[..., 0]], axis=-1)
     seg_v = np.stack([out_seg[..., 2], out_seg[..., 3], out_seg[..., 2]], axis=-1)
-    return NodeAdmittances(nodes, omega, _as_matrix(out_node), _as_matrix(seg_a),
+    return NodeAdmittances(nodes, omega, stored, _as_matrix(out_node), _as_matrix(seg_a),
                            _as_matrix(seg_v))
 
 

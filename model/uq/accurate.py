@@ -362,6 +362,7 @@ def run_build(
     retry_failed: bool = False,
     ship: bool = False,
     progress: bool = True,
+    boundary: bool = False,
 ) -> dict[str, Any]:
     """``python -m model surrogate build``: ensembles (resumable, on Dask), fit, test, ship.
 
@@ -369,28 +370,38 @@ def run_build(
     training runs only, saves the surrogate, measures the *stored* copy on the test runs
     (:func:`holdout_report`) and over the prior (:func:`prior_sweep`), and writes all of it
     into the surrogate's metadata (``test``, ``prior_sweep``, ``build``).
+
+    ``boundary=True`` makes the cardiac output and the mean left-atrial pressure two more
+    uniform inputs over their priors (:data:`model.boundary.BOUNDARY_SPECS`): a ten-input
+    surrogate, from its own stores (``runs/acc10-PRESET-*``).
     """
     import datetime as _dt
     import shutil
     from pathlib import Path
 
     from .. import io
+    from ..boundary import BOUNDARY_SPECS
     from ..settings import resolve
     from .ensemble import ensemble_status, load_ensemble, run_ensemble, store_failures
+    from .sampling import check_bounds
     from .study import _git_version, _package_version
     from .surrogate import load_surrogate, surrogate_dir
 
     root = io.ASSETS.parent
-    train_store = Path(train_store) if train_store else root / "runs" / f"acc-{preset}-train"
-    test_store = Path(test_store) if test_store else root / "runs" / f"acc-{preset}-test"
-    output = Path(output) if output else root / "out" / f"surrogate-{preset}"
+    stem = "acc10" if boundary else "acc"
+    train_store = Path(train_store) if train_store else root / "runs" / f"{stem}-{preset}-train"
+    test_store = Path(test_store) if test_store else root / "runs" / f"{stem}-{preset}-test"
+    output = Path(output) if output else root / "out" / f"surrogate{stem[3:]}-{preset}"
+    bounds = check_bounds({k: (b.lower, b.upper) for k, b in BOUNDARY_SPECS.items()}
+                          if boundary else None)
     say = print if progress else (lambda _m: None)
     timings: dict[str, float] = {}
     for role, store, n, design, seed in (("test", test_store, n_test, "random", TEST_SEED),
                                          ("training", train_store, n_train, "sobol",
                                           TRAIN_SEED)):
         t0 = time.perf_counter()
-        run_ensemble(store, n, design=design, seed=seed, preset=preset, workers=workers,
+        run_ensemble(store, n, design=design, seed=seed, preset=preset, bounds=bounds,
+                     workers=workers,
                      scheduler=scheduler, retry_failed=retry_failed, progress=progress,
                      dashboard_address=":0")
         timings[f"{role}_ensemble_s"] = round(time.perf_counter() - t0, 1)
@@ -406,6 +417,7 @@ def run_build(
                    "under the uniform prior; log(p + 15 mmHg) for the pressure groups; "
                    "degree per POD mode by leave-one-out among nested hyperbolic sets "
                    "(q = 1 and 0.75); leave-one-out error model with 90 % bands"),
+        "inputs": list(bounds),
         "n_train": int(len(X)),
         "n_test": int(len(Xt)),
         "planned": {"n_train": n_train, "n_test": n_test},
@@ -420,7 +432,7 @@ def run_build(
         "code_version": {"package": _package_version(), "git": _git_version()},
     }
     t0 = time.perf_counter()
-    sur = build_accurate(X, rec, metadata=meta, log=say)
+    sur = build_accurate(X, rec, bounds=bounds, metadata=meta, log=say)
     timings["fit_s"] = round(time.perf_counter() - t0, 1)
     t0 = time.perf_counter()
     sur.save(output)  # also samples the transformed groups' prior statistics

@@ -115,7 +115,8 @@ def _cmd_surrogate_build(args: argparse.Namespace) -> int:
                             train_store=args.train_store, test_store=args.test_store,
                             output=args.output, workers=args.workers,
                             scheduler=args.scheduler, retry_failed=args.retry_failed,
-                            ship=args.ship, progress=not args.quiet)
+                            ship=args.ship, progress=not args.quiet,
+                            boundary=args.boundary)
     except KeyboardInterrupt:
         print("interrupted: completed runs are kept in the stores; re-run the same command "
               "to resume", file=sys.stderr)
@@ -185,6 +186,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _add_cluster_arguments(b)
     b.add_argument("--retry-failed", action="store_true",
                    help="re-run the ensemble samples recorded as failed")
+    b.add_argument("--boundary", action="store_true",
+                   help="ten inputs: the cardiac output and the mean left-atrial pressure "
+                        "vary over their priors too (stores runs/acc10-PRESET-*)")
     b.add_argument("--ship", action="store_true",
                    help="copy the surrogate to assets/surrogates/PRESET")
     b.add_argument("--quiet", action="store_true", help="no progress bar or messages")

@@ -405,6 +405,23 @@ def test_node_admittances_consistent_with_grand():
     np.testing.assert_allclose(np.moveaxis(na.arterial, 0, 1), seg, rtol=1e-13)
 
 
+@pytest.mark.parametrize("settings", [REF, COR], ids=["reference", "corrected"])
+def test_pathway_storage_equals_full_storage(settings):
+    # Keeping only the alpha and beta pathways must not change a single value stored.
+    full = node_admittances(0.514, NOMINAL, settings, n_samples=512)
+    part = node_admittances(0.514, NOMINAL, settings, n_samples=512, store="pathways")
+    want = np.union1d(full.nodes.pathway("alpha"), full.nodes.pathway("beta"))
+    np.testing.assert_array_equal(part.stored, want)
+    assert part.stored.size < full.nodes.count / 2
+    for name in ("node", "arterial", "venous"):
+        np.testing.assert_array_equal(getattr(part, name), getattr(full, name)[want])
+    np.testing.assert_array_equal(part.position(want[::-1]), np.arange(want.size)[::-1])
+    with pytest.raises(KeyError, match="not stored"):
+        part.position([int(np.setdiff1d(np.arange(full.nodes.count), want)[0])])
+    with pytest.raises(ValueError, match="store"):
+        node_admittances(0.514, NOMINAL, settings, n_samples=512, store="root")
+
+
 # ------------------------------------------------------------------------------------------
 # Validation and the command line
 # ------------------------------------------------------------------------------------------
