@@ -47,6 +47,7 @@ __all__ = [
     "BoundarySpec",
     "ML_S_PER_L_MIN",
     "apply_boundary",
+    "nominal_boundary",
     "period_mean",
     "split_boundary",
     "validate_boundary",
@@ -159,6 +160,15 @@ def period_mean(waveform: NDArray[np.float64]) -> float:
     """
     w = np.asarray(waveform, dtype=np.float64)
     return float(np.mean(w[:-1]))
+
+
+def nominal_boundary(inflow: str = "reconstructed", la: str | None = None) -> dict[str, float]:
+    """The boundary inputs of the shipped waveforms (what a run with none set uses):
+    ``{'cardiac_output': 6.86 L/min, 'la_mean_pressure': 5.9 mmHg}`` (rounded here)."""
+    from . import io
+
+    return {"cardiac_output": period_mean(io.load_inflow(inflow)) / ML_S_PER_L_MIN,
+            "la_mean_pressure": period_mean(io.load_la_pressure(la))}
 
 
 def apply_boundary(q_in: NDArray[np.float64], p_la: NDArray[np.float64],

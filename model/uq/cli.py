@@ -137,8 +137,70 @@ def _add_cluster_arguments(parser: argparse.ArgumentParser) -> None:
                        help="use a running Dask scheduler, e.g. tcp://HOST:8786")
 
 
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from .calibrate import CalibrationError, run_calibration
+
+    say = (lambda _m: None) if args.quiet else (lambda m: print(m, flush=True))
+    try:
+        result = run_calibration(args.data, args.output, preset=args.preset,
+                                 surrogate=args.surrogate, noise_sd=args.noise_sd,
+                                 samples=args.samples, seed=args.seed,
+                                 verify=not args.no_verify, verify_draws=args.verify_draws,
+                                 workers=args.workers, mcmc_seconds=args.mcmc_seconds,
+                                 progress=say)
+    except CalibrationError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for name, p in result.parameters.items():
+        verdict = p.get("verdict", "")
+        print(f"{name:>17}: MAP {p['map']:.4g}, 90 % [{p['q05']:.4g}, {p['q95']:.4g}]"
+              + (f", {verdict}" if verdict else ""))
+    for k, v in result.verify.items():
+        if k.endswith(("_mmHg", "_ml_s", "_dyn_cm2")):
+            print(f"verify: {k} = {v:.3g}")
+    diag = result.diagnostics
+    print(f"MCMC: {diag['steps']} steps x {diag['walkers']} walkers, R-hat max "
+          f"{diag['rhat_max']:.3f}, ESS min {diag['ess_min']:.0f}, converged "
+          f"{diag['converged']}; {result.timings['total_s']:.1f} s; outputs in {args.output}")
+    if not diag["converged"]:
+        print("error: the MCMC did not converge (see summary.json diagnostics); the outputs "
+              "are written but should not be trusted", file=sys.stderr)
+        return 3
+    return 0
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``ensemble`` (``run``, ``status``) and ``study`` commands."""
+    """Add the ``ensemble``, ``study``, ``surrogate`` and ``calibrate`` commands."""
+    c = subparsers.add_parser(
+        "calibrate", help="fit the model to measurements: posterior, identifiability, check",
+        description="Calibrate the model parameters (and, with a ten-input surrogate, the "
+                    "cardiac output and left-atrial pressure) to measurements on the "
+                    "surrogate: MAP, MCMC posterior, profile likelihoods, and the full solver "
+                    "at the MAP. DATA is the CSV that `simulate --output` writes (any subset "
+                    "of rows and value columns) or a JSON of catheter summaries.")
+    c.add_argument("--data", required=True, metavar="FILE", help="measurements (.csv or .json)")
+    c.add_argument("--preset", choices=PRESETS, default=DEFAULT_PRESET,
+                   help="shipped surrogate to use (default: %(default)s)")
+    c.add_argument("--surrogate", default=None, metavar="DIR",
+                   help="a surrogate directory instead of the shipped one")
+    c.add_argument("--noise-sd", nargs="+", default=None, metavar="S|GROUP=S",
+                   help="measurement noise sd (mmHg for pressure, mL/s for flow); default: "
+                        "estimated with the parameters")
+    c.add_argument("--samples", type=int, default=4000, metavar="N",
+                   help="posterior samples written (default %(default)s)")
+    c.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
+    c.add_argument("--no-verify", action="store_true", help="skip the full-solver check")
+    c.add_argument("--verify-draws", type=int, default=3, metavar="K",
+                   help="posterior draws checked by the solver besides the MAP (default 3)")
+    c.add_argument("--workers", type=int, default=2, metavar="W",
+                   help="processes: independent MCMC ensembles and solver checks (default 2)")
+    c.add_argument("--mcmc-seconds", type=float, default=30.0, metavar="T",
+                   help="wall-time bound of each MCMC ensemble; a chain stopped by it before "
+                        "it converges is reported as not converged (default %(default)s)")
+    c.add_argument("--output", required=True, metavar="DIR", help="output directory")
+    c.add_argument("--quiet", action="store_true", help="no progress messages")
+    c.set_defaults(func=_cmd_calibrate)
+
     st = subparsers.add_parser(
         "study", help="the paper's UQ study: ensembles, PCEs, figures 2-10, surrogate",
         description="Run or resume the 1900 + 100 run ensembles of a preset, fit PCEs of "

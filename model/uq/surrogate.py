@@ -311,8 +311,13 @@ class Surrogate:
                 f"outputs={m}, modes={sum(self.ranks.values())})")
 
     def nominal(self) -> dict[str, float]:
-        """The nominal parameter point (Table 2), a mapping accepted by :meth:`predict`."""
-        nom = nominal_params()
+        """The nominal parameter point (Table 2; the shipped waveforms' cardiac output and
+        left-atrial pressure for the boundary inputs), a mapping accepted by :meth:`predict`."""
+        from ..boundary import BOUNDARY_SPECS, nominal_boundary
+
+        nom = dict(nominal_params())
+        if any(k in BOUNDARY_SPECS for k in self.names):  # a ten-input surrogate
+            nom.update(nominal_boundary())
         return {k: float(nom[k]) for k in self.names}
 
     def index(self, dim: str, label: Any, group: str = "pressure") -> int:

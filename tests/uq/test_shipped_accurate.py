@@ -59,12 +59,13 @@ def test_fresh_solver_runs_lie_in_the_band(shipped):
     preset, sur = shipped
     settings = resolve(preset)
     rng = np.random.default_rng(20261215)  # no ensemble uses this seed
-    box = bounds()
+    box = sur.bounds  # the eight parameters, and the boundary inputs of a ten-input one
+    assert list(box)[:8] == list(bounds())
     inside, mpap_err = [], []
     for _ in range(3):
         point = {k: float(lo + (hi - lo) * rng.random()) for k, (lo, hi) in box.items()}
-        record = sample_record(simulate(point, settings=settings), point, settings,
-                               include_distal=False)
+        solution = simulate(point, settings=settings)
+        record = sample_record(solution, solution.params, settings, include_distal=False)
         pred = sur.predict(point, error=True)
         for g in ("pressure", "cs"):
             inside.append(np.abs(pred[g] - record[g]) <= pred.error[g])

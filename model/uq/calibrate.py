@@ -1,0 +1,1235 @@
+"""Calibration to measurements on the surrogate: posterior, identifiability, a solver check.
+
+``python -m model calibrate --data FILE --output DIR`` (:func:`run_calibration`):
+
+1. **Data** (:func:`read_measurements`), checked in full before any work:
+
+   * the long CSV that ``simulate --output`` writes (``time_in_cycle_s, vessel_name,
+     location, pressure_mmHg, flow_ml_s[, wss_dyn_cm2]``), any subset of its rows and value
+     columns. ``area_cm2`` is read and ignored (no surrogate predicts it); any other column
+     is refused by name;
+   * a JSON of catheter summaries (:data:`SUMMARY_KEYS`, :data:`TOP_KEYS`), e.g.
+     ``{"MPA": {"systolic_mmHg": 32, "diastolic_mmHg": 12, "mean_mmHg": 19},
+     "cardiac_output_l_min": 4.9, "wedge_mmHg": 9}``.
+
+2. **Forward map.** The surrogate's 128-point series are the solver's samples ``4k`` of 512
+   per cycle, at true times ``(4k + 1) T/512`` (see :mod:`model.records`); they are carried to
+   the data's times by a periodic cubic spline (a fixed linear map, so the data is never
+   resampled), and summaries (systolic, diastolic, mean) are taken over the spline at the
+   solver's own 512 samples. Only the POD-mode columns of the measured series are evaluated
+   (:class:`_Block`), in double precision.
+
+3. **Likelihood.** Gaussian. Within each measured series the covariance is
+   ``s^2 I + D/2 + u u^T/2`` with ``D = diag(e^2)`` and ``u = e``: ``s`` the measurement
+   noise (given, or estimated with the parameters under a log-uniform prior), ``e`` the
+   surrogate's own 1-sigma error (its calibrated 90 % band / 1.645) at that point, half of it
+   independent and half a common offset of the series (the dominant surrogate error is a
+   level error), so a surrogate that is unsure widens the posterior instead of biasing it.
+   Measured cardiac output and wedge pressure inform the two boundary inputs of a ten-input
+   surrogate directly (Gaussian, default sd 10 % and 2 mmHg). Priors: uniform over the
+   surrogate's training box (Table 2 and the boundary priors).
+
+4. **Inference.** MAP by L-BFGS-B from the best points of a Sobol' screen; the posterior by
+   ``emcee`` (affine-invariant ensemble), run until the chain is 50 integrated
+   autocorrelation times long, with R-hat and bulk ESS from ``arviz`` (walkers as chains);
+   profile likelihoods per input (the others re-optimised along a grid) give the
+   identifiability verdict: "identifiable" when the 95 % profile interval
+   (``2 (l_max - l_p) <= 3.84``) closes inside the prior on both sides, "practically
+   non-identifiable" when it reaches a prior bound (Raue et al. 2009).
+
+5. **A check by the solver** at the MAP and a few posterior draws, in parallel:
+   solver-vs-data beside surrogate-vs-data RMS errors.
+
+References
+----------
+D. Foreman-Mackey, D. W. Hogg, D. Lang, J. Goodman, "emcee: The MCMC Hammer", PASP 125 (2013)
+306-312. doi:10.1086/670067
+A. Raue et al., "Structural and practical identifiability analysis of partially observed
+dynamical models by exploiting the profile likelihood", Bioinformatics 25 (2009) 1923-1929.
+doi:10.1093/bioinformatics/btp358
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..units import PERIOD_S
+
+__all__ = [
+    "CalibrationError",
+    "Calibration",
+    "Measurements",
+    "Series",
+    "calibrate",
+    "read_measurements",
+    "run_calibration",
+]
+
+#: CSV value columns and the surrogate group each one is compared with.
+CSV_COLUMNS: dict[str, str] = {"pressure_mmHg": "pressure", "flow_ml_s": "flow",
+                               "wss_dyn_cm2": "wss"}
+#: Columns ``simulate --output`` writes that no surrogate predicts (read, then ignored).
+CSV_IGNORED: tuple[str, ...] = ("area_cm2",)
+CSV_KEYS: tuple[str, ...] = ("time_in_cycle_s", "vessel_name", "location")
+
+#: Per-vessel keys of the JSON summaries: key -> (group, statistic).
+SUMMARY_KEYS: dict[str, tuple[str, str]] = {
+    "systolic_mmHg": ("pressure", "max"), "diastolic_mmHg": ("pressure", "min"),
+    "mean_mmHg": ("pressure", "mean"), "mean_flow_ml_s": ("flow", "mean"),
+}
+#: Top-level keys of the JSON summaries besides vessel names.
+TOP_KEYS: tuple[str, ...] = ("cardiac_output_l_min", "wedge_mmHg", "cardiac_output_sd_l_min",
+                             "wedge_sd_mmHg")
+#: Default 1-sigma errors of the measured boundary values: thermodilution cardiac output
+#: (relative) and wedge pressure as a proxy of mean left-atrial pressure. [-], [mmHg]
+CO_REL_SD, WEDGE_SD_MMHG = 0.10, 2.0
+
+#: Unit of each group's noise, and the log-uniform prior of an estimated noise sd.
+NOISE_UNITS: dict[str, str] = {"pressure": "mmHg", "flow": "mL/s", "wss": "dyn/cm^2"}
+NOISE_PRIOR: dict[str, tuple[float, float]] = {"pressure": (0.05, 20.0), "flow": (0.1, 100.0),
+                                               "wss": (0.01, 20.0)}
+
+#: Solver samples per cycle and every how many of them a surrogate series keeps.
+SOLVER_SAMPLES, RECORD_STRIDE = 512, 4
+Z90 = 1.6448536269514722
+#: Points per surrogate evaluation (larger batches are split: the basis tables grow as
+#: points x terms x inputs).
+CHUNK = 256
+CHI2_1_95 = 3.841458820694124
+#: The kept half of each chain must be this many integrated autocorrelation times long.
+STEPS_PER_TAU = 50.0
+#: Spread of a uniform prior in z = logit(u) (the logistic distribution's sd, pi/sqrt(3)).
+PRIOR_Z_SD = math.pi / math.sqrt(3.0)
+
+
+class CalibrationError(ValueError):
+    """Bad measurements or options, raised before any work is done."""
+
+
+# --------------------------------------------------------------------------- measurements
+
+
+@dataclass(frozen=True)
+class Series:
+    """One measured series: a waveform at times, or summary statistics, of one output.
+
+    ``stats`` holds, for a summary, the statistic of each value ('max', 'min', 'mean');
+    ``times`` the time of each value in the cycle for a waveform [s].
+    """
+
+    group: str
+    vessel: str
+    location: str
+    values: NDArray[np.float64]
+    times: NDArray[np.float64] | None = None
+    stats: tuple[str, ...] = ()
+
+    @property
+    def label(self) -> str:
+        what = "waveform" if self.times is not None else "/".join(self.stats)
+        return f"{self.group} {self.vessel} {self.location} ({what})"
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """What :func:`read_measurements` found: series, boundary values, a description."""
+
+    series: tuple[Series, ...]
+    boundary: dict[str, tuple[float, float]] = field(default_factory=dict)  # name -> (value, sd)
+    source: str = ""
+    notes: tuple[str, ...] = ()
+
+    @property
+    def n_values(self) -> int:
+        return int(sum(s.values.size for s in self.series)) + len(self.boundary)
+
+    def describe(self) -> dict[str, Any]:
+        return {"source": self.source, "n_values": self.n_values,
+                "series": [{"group": s.group, "vessel": s.vessel, "location": s.location,
+                            "kind": "waveform" if s.times is not None else "summary",
+                            "n": int(s.values.size),
+                            **({"stats": list(s.stats), "values": s.values.tolist()}
+                               if s.times is None else {})} for s in self.series],
+                "boundary": {k: {"value": v, "sd": sd} for k, (v, sd) in self.boundary.items()},
+                "notes": list(self.notes)}
+
+
+def _finite(value: Any, where: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise CalibrationError(f"{where}: {value!r} is not a number") from None
+    if not math.isfinite(v):
+        raise CalibrationError(f"{where}: {value!r} is not finite")
+    return v
+
+
+def _read_csv(path: Path, vessels: Sequence[str], locations: Sequence[str],
+              period: float) -> Measurements:
+    with path.open(newline="") as fh:
+        reader = csv.reader(fh)
+        try:
+            header = [h.strip() for h in next(reader)]
+        except StopIteration:
+            raise CalibrationError(f"{path}: the file is empty") from None
+        rows = list(reader)
+    missing = [k for k in CSV_KEYS if k not in header]
+    if missing:
+        raise CalibrationError(f"{path}: missing column(s) {', '.join(missing)}; a measurement "
+                               f"CSV has {', '.join(CSV_KEYS)} and value columns "
+                               f"{', '.join(CSV_COLUMNS)}")
+    unknown = [h for h in header if h not in (*CSV_KEYS, *CSV_COLUMNS, *CSV_IGNORED)]
+    if unknown:
+        raise CalibrationError(f"{path}: unknown column(s) {', '.join(unknown)}; value columns "
+                               f"are {', '.join(CSV_COLUMNS)} ({', '.join(CSV_IGNORED)} is "
+                               "ignored)")
+    value_cols = [h for h in header if h in CSV_COLUMNS]
+    if not value_cols:
+        raise CalibrationError(f"{path}: no value column; give one of {', '.join(CSV_COLUMNS)}")
+    if not rows:
+        raise CalibrationError(f"{path}: no data rows")
+    col = {h: i for i, h in enumerate(header)}
+    by_key: dict[tuple[str, str], list[tuple[float, list[float]]]] = {}
+    for n, row in enumerate(rows, start=2):
+        if len(row) != len(header):
+            raise CalibrationError(f"{path}, line {n}: {len(row)} fields, the header has "
+                                   f"{len(header)}")
+        vessel = row[col["vessel_name"]].strip()
+        location = row[col["location"]].strip()
+        if vessel not in vessels:
+            raise CalibrationError(f"{path}, line {n}: unknown vessel {vessel!r}; the network's "
+                                   f"vessels are {', '.join(vessels)}")
+        if location not in locations:
+            raise CalibrationError(f"{path}, line {n}: unknown location {location!r}; choose "
+                                   f"{', '.join(locations)}")
+        t = _finite(row[col["time_in_cycle_s"]], f"{path}, line {n}, time_in_cycle_s")
+        vals = [_finite(row[col[h]], f"{path}, line {n}, {h}") for h in value_cols]
+        by_key.setdefault((vessel, location), []).append((t, vals))
+    series = []
+    for (vessel, location), pts in by_key.items():
+        t = np.array([p[0] for p in pts])
+        if np.any(np.diff(t) <= 0):
+            raise CalibrationError(f"{path}: the times of {vessel} {location} are not strictly "
+                                   "increasing")
+        if t[0] < -1e-9 or t[-1] > period * (1 + 1e-6):
+            raise CalibrationError(
+                f"{path}: the times of {vessel} {location} run from {t[0]:.4g} to {t[-1]:.4g} s: "
+                f"a waveform of the wrong period (the model's cycle is {period:g} s; give "
+                "time_in_cycle_s in [0, period])")
+        for j, h in enumerate(value_cols):
+            series.append(Series(CSV_COLUMNS[h], vessel, location,
+                                 np.array([p[1][j] for p in pts]), times=t))
+    notes = tuple(f"column {h} ignored (no surrogate predicts it)" for h in header
+                  if h in CSV_IGNORED)
+    return Measurements(tuple(series), {}, str(path), notes)
+
+
+def _read_json(path: Path, vessels: Sequence[str], locations: Sequence[str]) -> Measurements:
+    try:
+        raw = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise CalibrationError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(raw, dict):
+        raise CalibrationError(f"{path}: the JSON must be an object of vessel names and "
+                               f"{', '.join(TOP_KEYS)}")
+    unknown = [k for k in raw if k not in TOP_KEYS and k not in vessels]
+    if unknown:
+        raise CalibrationError(f"{path}: unknown key(s) {', '.join(map(repr, unknown))}; keys "
+                               f"are vessel names ({', '.join(vessels[:5])}, ...) and "
+                               f"{', '.join(TOP_KEYS)}")
+    series = []
+    for vessel, entry in raw.items():
+        if vessel in TOP_KEYS:
+            continue
+        if not isinstance(entry, dict):
+            raise CalibrationError(f"{path}: {vessel} must map to an object of "
+                                   f"{', '.join(SUMMARY_KEYS)}")
+        bad = [k for k in entry if k not in SUMMARY_KEYS and k != "location"]
+        if bad:
+            raise CalibrationError(f"{path}: unknown key(s) {', '.join(map(repr, bad))} for "
+                                   f"{vessel}; valid: {', '.join(SUMMARY_KEYS)}, location")
+        location = entry.get("location", "proximal")
+        if location not in locations:
+            raise CalibrationError(f"{path}: {vessel} location {location!r}; choose "
+                                   f"{', '.join(locations)}")
+        for group in ("pressure", "flow"):
+            keys = [k for k in entry if k in SUMMARY_KEYS and SUMMARY_KEYS[k][0] == group]
+            if keys:
+                vals = np.array([_finite(entry[k], f"{path}, {vessel}.{k}") for k in keys])
+                series.append(Series(group, vessel, location, vals,
+                                     stats=tuple(SUMMARY_KEYS[k][1] for k in keys)))
+        if not any(k in SUMMARY_KEYS for k in entry):
+            raise CalibrationError(f"{path}: {vessel} has no measurement; give any of "
+                                   f"{', '.join(SUMMARY_KEYS)}")
+        stats = dict(zip(
+            [k for k in entry if k in SUMMARY_KEYS],
+            [float(entry[k]) for k in entry if k in SUMMARY_KEYS], strict=True))
+        if ("systolic_mmHg" in stats and "diastolic_mmHg" in stats
+                and not stats["systolic_mmHg"] > stats["diastolic_mmHg"]):
+            raise CalibrationError(f"{path}: {vessel} systolic {stats['systolic_mmHg']:g} mmHg "
+                                   f"is not above diastolic {stats['diastolic_mmHg']:g} mmHg")
+    boundary = {}
+    if "cardiac_output_l_min" in raw:
+        co = _finite(raw["cardiac_output_l_min"], f"{path}, cardiac_output_l_min")
+        sd = _finite(raw.get("cardiac_output_sd_l_min", CO_REL_SD * co),
+                     f"{path}, cardiac_output_sd_l_min")
+        boundary["cardiac_output"] = (co, sd)
+    if "wedge_mmHg" in raw:
+        wp = _finite(raw["wedge_mmHg"], f"{path}, wedge_mmHg")
+        sd = _finite(raw.get("wedge_sd_mmHg", WEDGE_SD_MMHG), f"{path}, wedge_sd_mmHg")
+        boundary["la_mean_pressure"] = (wp, sd)
+    for k in ("cardiac_output_sd_l_min", "wedge_sd_mmHg"):
+        if k in raw and k.replace("_sd", "") not in raw:
+            raise CalibrationError(f"{path}: {k} is given without {k.replace('_sd', '')}")
+    for name, (_v, sd) in boundary.items():
+        if not sd > 0:
+            raise CalibrationError(f"{path}: the sd of {name} must be positive, not {sd:g}")
+    if not series and not boundary:
+        raise CalibrationError(f"{path}: no measurement found")
+    return Measurements(tuple(series), boundary, str(path))
+
+
+def read_measurements(path: str | Path, *, vessels: Sequence[str] | None = None,
+                      locations: Sequence[str] = ("proximal", "mid", "distal"),
+                      period: float = PERIOD_S) -> Measurements:
+    """Read and check a measurement file (CSV or JSON, module docstring).
+
+    Raises
+    ------
+    CalibrationError
+        For anything wrong in the file (unknown vessel, location, column or key; a value that
+        is not a finite number; non-increasing times; times outside one cycle), naming it.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CalibrationError(f"no measurement file {path}")
+    if vessels is None:
+        from .. import io
+
+        vessels = io.load_network().names
+    vessels = list(vessels)
+    if path.suffix.lower() == ".json":
+        return _read_json(path, vessels, locations)
+    if path.suffix.lower() == ".csv":
+        return _read_csv(path, vessels, locations, period)
+    raise CalibrationError(f"{path}: give a .csv (simulate --output format) or a .json "
+                           "(catheter summaries) file")
+
+
+# --------------------------------------------------------------------------- forward map
+
+
+def series_times(n: int = 128, period: float = PERIOD_S) -> NDArray[np.float64]:
+    """True times of a surrogate series' points: solver samples ``4k`` at ``(4k + 1) T/512``."""
+    return (RECORD_STRIDE * np.arange(n) + 1) * period / SOLVER_SAMPLES
+
+
+def spline_matrix(targets: ArrayLike, n: int = 128, period: float = PERIOD_S
+                  ) -> NDArray[np.float64]:
+    """(len(targets), n) periodic cubic-spline map from a series' n points to ``targets`` [s]."""
+    from scipy.interpolate import CubicSpline
+
+    knots = series_times(n, period)
+    t = np.append(knots, knots[0] + period)
+    eye = np.eye(n)
+    spline = CubicSpline(t, np.vstack([eye, eye[:1]]), bc_type="periodic", axis=0)
+    tt = knots[0] + np.mod(np.asarray(targets, dtype=np.float64) - knots[0], period)
+    return np.asarray(spline(tt))
+
+
+
+class _Block:
+    """The outputs of one surrogate group that the data needs, in double precision."""
+
+    def __init__(self, surrogate, group: str, columns: NDArray[np.int64]):
+        g = surrogate._groups[group]
+        self.coef = np.asarray(g.coef, dtype=np.float64)
+        self.modes = np.asarray(g.modes, dtype=np.float64)[:, columns]
+        self.offset = np.asarray(g.offset, dtype=np.float64)[columns]
+        self.transform = g.transform
+        self.error = g.error
+        self.sigma = (np.asarray(g.error.sigma, dtype=np.float64)[columns]
+                      if g.error is not None else None)
+
+    def __call__(self, psi: NDArray, psi_err: NDArray | None
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        t = (psi @ self.coef) @ self.modes + self.offset
+        y = self.transform.inverse(t)
+        if self.error is None or psi_err is None:
+            return y, np.zeros_like(y)
+        w = np.exp(np.clip(psi_err @ self.error.coef, -20.0, 20.0))
+        hw = self.error.z90 * w[:, None] * self.sigma[None, :] * self.transform.slope(y)
+        return y, hw / Z90
+
+
+class ForwardMap:
+    """The measured quantities as functions of the inputs (the surrogate, evaluated only
+    where the data needs it) and the surrogate's own 1-sigma error of each."""
+
+    def __init__(self, surrogate, data: Measurements, period: float = PERIOD_S):
+        # only what the likelihood needs (small, so a Posterior pickles cheaply)
+        self.basis = surrogate.basis
+        self.bounds = dict(surrogate.bounds)
+        self.data = data
+        layout = surrogate.layout
+        cols: dict[str, list[int]] = {}
+        self._where: list[tuple[str, int]] = []  # series -> (group, first column in block)
+        self._ops: list[NDArray[np.float64]] = []
+        for s in data.series:
+            if s.group not in layout:
+                raise CalibrationError(f"this surrogate has no {s.group} outputs")
+            spec = layout[s.group]
+            if list(spec["dims"][:2]) != ["vessel", "location"] or spec["dims"][2] != "time":
+                raise CalibrationError(f"{s.group} is not a (vessel, location, time) series")
+            nv, nl, nt = spec["shape"]
+            v = spec["coords"]["vessel"].index(s.vessel)
+            loc = spec["coords"]["location"].index(s.location)
+            first = (v * nl + loc) * nt
+            lst = cols.setdefault(s.group, [])
+            self._where.append((s.group, len(lst)))
+            lst.extend(range(first, first + nt))
+            if s.times is not None:
+                self._ops.append(spline_matrix(s.times, nt, period))
+            else:  # summaries over the solver's own 512 samples
+                self._ops.append(spline_matrix(
+                    (np.arange(SOLVER_SAMPLES) + 1) * period / SOLVER_SAMPLES, nt, period))
+        self._nt = {g: layout[g]["shape"][2] for g in cols}
+        self.blocks = {g: _Block(surrogate, g, np.asarray(c, dtype=np.int64))
+                       for g, c in cols.items()}
+        self.has_error = all(b.error is not None for b in self.blocks.values())
+        err_bases = [b.error.basis for b in self.blocks.values() if b.error is not None]
+        self._err_basis = err_bases[0] if err_bases else None
+        self.names = surrogate.names
+
+    def series_values(self, x: NDArray[np.float64]
+                      ) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
+        """Per series, the surrogate's (k, 128) series and its 1-sigma error at k points."""
+        psi = self.basis.evaluate(x)
+        psi_err = self._err_basis.evaluate(x) if self._err_basis is not None else None
+        out = {g: b(psi, psi_err) for g, b in self.blocks.items()}
+        res = []
+        for group, first in self._where:
+            nt = self._nt[group]
+            y, e = out[group]
+            res.append((y[:, first:first + nt], e[:, first:first + nt]))
+        return res
+
+    def observe(self, x: NDArray[np.float64]
+                ) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
+        """Per series, the predicted data (k, n_s) and the surrogate's 1-sigma error of it."""
+        res = []
+        for s, op, (y, e) in zip(self.data.series, self._ops, self.series_values(x),
+                                 strict=True):
+            fine = y @ op.T
+            efine = e @ np.abs(op.T)
+            if s.times is not None:
+                res.append((fine, efine))
+                continue
+            vals, errs = [], []
+            rows = np.arange(len(fine))
+            for stat in s.stats:
+                if stat == "max":
+                    j = np.argmax(fine, axis=1)
+                    vals.append(fine[rows, j])
+                    errs.append(efine[rows, j])
+                elif stat == "min":
+                    j = np.argmin(fine, axis=1)
+                    vals.append(fine[rows, j])
+                    errs.append(efine[rows, j])
+                else:
+                    vals.append(fine.mean(axis=1))
+                    errs.append(efine.mean(axis=1))
+            res.append((np.stack(vals, axis=1), np.stack(errs, axis=1)))
+        return res
+
+
+# --------------------------------------------------------------------------- posterior
+
+
+class Posterior:
+    """Log-likelihood and log-posterior on the unit cube of the inputs (+ log noise sds).
+
+    ``theta = (u_1..u_d, log s_g for each group whose noise is estimated)``, with
+    ``x = lower + u (upper - lower)``.
+    """
+
+    def __init__(self, fmap: ForwardMap, noise_sd: Mapping[str, float] | None = None):
+        self.fmap = fmap
+        self.names = list(fmap.names)
+        self.lower = np.array([fmap.bounds[k][0] for k in self.names])
+        self.upper = np.array([fmap.bounds[k][1] for k in self.names])
+        groups = sorted({s.group for s in fmap.data.series})
+        given = dict(noise_sd or {})
+        self.fixed_noise = {g: float(given[g]) for g in groups if g in given}
+        self.free_noise = [g for g in groups if g not in given]
+        self.noise_names = [f"noise_sd_{g}" for g in self.free_noise]
+        self.noise_bounds = np.log(np.array([NOISE_PRIOR[g] for g in self.free_noise])
+                                   ).reshape(-1, 2)
+        self.dim = len(self.names) + len(self.free_noise)
+        self.boundary = []
+        for name, (value, sd) in fmap.data.boundary.items():
+            if name not in self.names:
+                raise CalibrationError(
+                    f"the data gives {name} (measured {value:g}), but this surrogate has fixed "
+                    "boundary conditions (8 inputs); use a ten-input surrogate (built with "
+                    "`python -m model surrogate build --boundary`)")
+            self.boundary.append((self.names.index(name), value, sd))
+        self._obs = [s.values for s in fmap.data.series]
+
+    @property
+    def labels(self) -> list[str]:
+        return self.names + self.noise_names
+
+    def to_x(self, theta: NDArray) -> NDArray[np.float64]:
+        u = np.atleast_2d(theta)[:, :len(self.names)]
+        return self.lower + u * (self.upper - self.lower)
+
+    def noise(self, theta: NDArray) -> dict[str, NDArray[np.float64]]:
+        theta = np.atleast_2d(theta)
+        k = len(theta)
+        out = {g: np.full(k, s) for g, s in self.fixed_noise.items()}
+        for j, g in enumerate(self.free_noise):
+            out[g] = np.exp(theta[:, len(self.names) + j])
+        return out
+
+    def in_support(self, theta: NDArray) -> NDArray[np.bool_]:
+        theta = np.atleast_2d(theta)
+        d = len(self.names)
+        ok = np.all((theta[:, :d] >= 0) & (theta[:, :d] <= 1), axis=1)
+        if self.free_noise:
+            ls = theta[:, d:]
+            ok &= np.all((ls >= self.noise_bounds[:, 0]) & (ls <= self.noise_bounds[:, 1]), axis=1)
+        return ok
+
+    def log_likelihood(self, theta: NDArray, *, surrogate_error: bool = True
+                       ) -> NDArray[np.float64]:
+        """(k,) log-likelihood (Gaussian, module docstring) at k parameter vectors."""
+        theta = np.atleast_2d(np.asarray(theta, dtype=np.float64))
+        ll = np.zeros(len(theta))
+        ok = self.in_support(theta)
+        if not ok.any():
+            return np.where(ok, ll, -np.inf)
+        th = theta[ok]
+        x = self.to_x(th)
+        noise = self.noise(th)
+        pred = self.fmap.observe(x)
+        out = np.zeros(len(th))
+        for s, obs, (y, e) in zip(self.fmap.data.series, self._obs, pred, strict=True):
+            r = obs[None, :] - y
+            s2 = noise[s.group][:, None] ** 2
+            if not surrogate_error:
+                e = np.zeros_like(e)
+            dvar = s2 + 0.5 * e ** 2
+            u = e * math.sqrt(0.5)
+            ri = r / dvar
+            ui = u / dvar
+            c = 1.0 + np.sum(u * ui, axis=1)
+            quad = np.sum(r * ri, axis=1) - np.sum(u * ri, axis=1) ** 2 / c
+            logdet = np.sum(np.log(dvar), axis=1) + np.log(c)
+            out += -0.5 * (quad + logdet + r.shape[1] * math.log(2 * math.pi))
+        for j, value, sd in self.boundary:
+            z = (x[:, j] - value) / sd
+            out += -0.5 * (z * z + math.log(2 * math.pi * sd * sd))
+        ll[ok] = out
+        ll[~ok] = -np.inf
+        return ll
+
+    def log_posterior(self, theta: NDArray) -> NDArray[np.float64]:
+        """Uniform priors (on u and on log noise sd): the log-likelihood inside the support."""
+        theta = np.atleast_2d(theta)
+        if len(theta) <= CHUNK:
+            return self.log_likelihood(theta)
+        return np.concatenate([self.log_likelihood(theta[i:i + CHUNK])
+                               for i in range(0, len(theta), CHUNK)])
+
+    def draw_prior(self, n: int, seed: int) -> NDArray[np.float64]:
+        from scipy.stats import qmc
+
+        u = qmc.Sobol(self.dim, scramble=True, seed=seed).random(n)
+        d = len(self.names)
+        if self.free_noise:
+            lo, hi = self.noise_bounds[:, 0], self.noise_bounds[:, 1]
+            u[:, d:] = lo + u[:, d:] * (hi - lo)
+        return u
+
+    # The sampler works on z = logit of each coordinate scaled to [0, 1]: the prior walls
+    # become smooth tails (uniform prior -> logistic density), which ensemble moves handle.
+    def to_z(self, theta: NDArray) -> NDArray[np.float64]:
+        box = np.array(self.box())
+        u = (np.atleast_2d(theta) - box[:, 0]) / (box[:, 1] - box[:, 0])
+        u = np.clip(u, 1e-9, 1 - 1e-9)
+        return np.log(u) - np.log1p(-u)
+
+    def from_z(self, z: NDArray) -> NDArray[np.float64]:
+        box = np.array(self.box())
+        u = 0.5 * (1.0 + np.tanh(0.5 * np.atleast_2d(z)))  # the logistic function, no overflow
+        return box[:, 0] + u * (box[:, 1] - box[:, 0])
+
+    def log_posterior_z(self, z: NDArray) -> NDArray[np.float64]:
+        """The log-posterior density in z (the uniform prior's Jacobian included)."""
+        z = np.atleast_2d(z)
+        log_jac = -np.sum(np.logaddexp(0.0, z) + np.logaddexp(0.0, -z), axis=1)
+        theta = self.from_z(z)
+        lp = self.log_posterior(theta)
+        return np.where(np.isfinite(log_jac), lp + log_jac, -np.inf)
+
+    def box(self) -> list[tuple[float, float]]:
+        return [(0.0, 1.0)] * len(self.names) + [tuple(b) for b in self.noise_bounds]
+
+
+def _maximise(fun: Callable[[NDArray], NDArray], start: NDArray, bounds, fixed: dict[int, float]
+              | None = None, maxiter: int = 200) -> tuple[NDArray, float]:
+    """Maximise a batched function over a box by L-BFGS-B with batched forward differences;
+    ``fixed`` coordinates are held at their values (a profile)."""
+    from scipy.optimize import minimize
+
+    fixed = fixed or {}
+    free = [i for i in range(len(start)) if i not in fixed]
+    full = np.array(start, dtype=np.float64)
+    for i, v in fixed.items():
+        full[i] = v
+    h = 1e-6
+
+    def embed(z):
+        out = np.repeat(full[None, :], len(z), axis=0)
+        out[:, free] = z
+        return out
+
+    lo = np.array([bounds[i][0] for i in free])
+    hi = np.array([bounds[i][1] for i in free])
+
+    def f_and_g(z):
+        z = np.clip(z, lo, hi)
+        step = np.where(z + h <= hi, h, -h)
+        pts = np.vstack([z, z + np.diag(step)])
+        vals = fun(embed(pts))
+        f0 = vals[0]
+        if not np.isfinite(f0):
+            return 1e300, np.zeros_like(z)
+        g = (vals[1:] - f0) / step
+        g = np.where(np.isfinite(g), g, 0.0)
+        return -f0, -g
+
+    res = minimize(f_and_g, full[free], jac=True, method="L-BFGS-B",
+                   bounds=list(zip(lo, hi, strict=True)), options={"maxiter": maxiter})
+    best = embed(np.clip(res.x, lo, hi)[None, :])[0]
+    return best, float(fun(best[None, :])[0])
+
+
+@dataclass
+class Calibration:
+    """The result of :func:`calibrate` (see :func:`write_outputs` for the files)."""
+
+    names: list[str]
+    labels: list[str]
+    samples: NDArray[np.float64]  # (n, len(labels)) physical units (noise sd in its unit)
+    chains: NDArray[np.float64]  # (walkers, draws, len(labels)) after burn-in
+    map_theta: NDArray[np.float64]
+    map_values: dict[str, float]
+    map_log_likelihood: float
+    parameters: dict[str, dict[str, Any]]
+    diagnostics: dict[str, Any]
+    profiles: dict[str, dict[str, Any]]
+    data: Measurements
+    verify: dict[str, Any] = field(default_factory=dict)
+    predictive: list[dict[str, NDArray]] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+    surrogate: str = ""
+
+    def summary(self) -> dict[str, Any]:
+        return {"parameters": self.parameters, "diagnostics": self.diagnostics,
+                "verify": self.verify, "data": self.data.describe(),
+                "map": self.map_values, "map_log_likelihood": self.map_log_likelihood,
+                "profiles": {k: {"grid": list(map(float, v["grid"])),
+                                 "log_likelihood": list(map(float, v["log_likelihood"])),
+                                 "ci95": v["ci95"], "verdict": v["verdict"]}
+                             for k, v in self.profiles.items()},
+                "surrogate": self.surrogate, "timings_s": self.timings}
+
+
+def _physical(post: Posterior, theta: NDArray) -> NDArray[np.float64]:
+    theta = np.atleast_2d(theta)
+    d = len(post.names)
+    out = np.empty_like(theta)
+    out[:, :d] = post.to_x(theta)
+    out[:, d:] = np.exp(theta[:, d:])
+    return out
+
+
+def _profile(post: Posterior, map_theta: NDArray, ll_max: float, n_grid: int
+             ) -> dict[str, dict[str, Any]]:
+    """Profile log-likelihood of each input over its prior (others re-optimised)."""
+    out = {}
+    box = post.box()
+    for i, name in enumerate(post.names):
+        grid = np.linspace(0.0, 1.0, n_grid)
+        prof = np.full(n_grid, -np.inf)
+        start_idx = int(np.argmin(np.abs(grid - map_theta[i])))
+        for direction in (range(start_idx, n_grid), range(start_idx - 1, -1, -1)):
+            theta = map_theta.copy()
+            for j in direction:
+                theta, val = _maximise(post.log_likelihood, theta, box, {i: grid[j]}, maxiter=40)
+                prof[j] = val
+        ll_top = max(ll_max, float(np.max(prof)))
+        inside = 2.0 * (ll_top - prof) <= CHI2_1_95
+        lo_u, hi_u = _interval(grid, 2.0 * (ll_top - prof), inside)
+        closed = bool(not inside[0] and not inside[-1])
+        lo_b, hi_b = post.lower[i], post.upper[i]
+        out[name] = {"grid": lo_b + grid * (hi_b - lo_b), "log_likelihood": prof,
+                     "ci95": [float(lo_b + lo_u * (hi_b - lo_b)),
+                              float(lo_b + hi_u * (hi_b - lo_b))],
+                     "verdict": "identifiable" if closed else "practically non-identifiable",
+                     "reaches": [bool(inside[0]), bool(inside[-1])]}
+    return out
+
+
+def _interval(grid: NDArray, dev: NDArray, inside: NDArray) -> tuple[float, float]:
+    """Where the deviance crosses the chi-square threshold, by linear interpolation."""
+    idx = np.flatnonzero(inside)
+    if idx.size == 0:
+        j = int(np.argmin(dev))
+        return float(grid[j]), float(grid[j])
+    a, b = int(idx[0]), int(idx[-1])
+
+    def cross(i_in, i_out):
+        d_in, d_out = dev[i_in] - CHI2_1_95, dev[i_out] - CHI2_1_95
+        w = d_in / (d_in - d_out) if np.isfinite(d_out) and d_out != d_in else 0.0
+        return float(grid[i_in] + w * (grid[i_out] - grid[i_in]))
+
+    lo = float(grid[0]) if a == 0 else cross(a, a - 1)
+    hi = float(grid[-1]) if b == len(grid) - 1 else cross(b, b + 1)
+    return lo, hi
+
+
+def _laplace_scale(post: Posterior, z0: NDArray) -> NDArray[np.float64]:
+    """A square root of the Laplace covariance at z0 (finite-difference Hessian of the
+    log-posterior in z); flat directions (non-identifiable ones) get the prior's scale."""
+    d = post.dim
+    h = 1e-3
+    eye = np.eye(d) * h
+    pts = [z0]
+    for i in range(d):
+        pts += [z0 + eye[i], z0 - eye[i]]
+        for j in range(i):
+            pts += [z0 + eye[i] + eye[j]]
+    f = post.log_posterior_z(np.array(pts))
+    f0 = f[0]
+    fp = np.array([f[1 + 2 * i + i * (i - 1) // 2] for i in range(d)])
+    fm = np.array([f[2 + 2 * i + i * (i - 1) // 2] for i in range(d)])
+    H = np.diag((fp - 2 * f0 + fm) / h**2)
+    for i in range(d):
+        base = 3 + 2 * i + i * (i - 1) // 2
+        for j in range(i):
+            fij = f[base + j]
+            H[i, j] = H[j, i] = (fij - fp[i] - fp[j] + f0) / h**2
+    if not np.all(np.isfinite(H)):
+        return np.eye(d) * 0.05
+    evals, evecs = np.linalg.eigh(-0.5 * (H + H.T))
+    var = 1.0 / np.clip(evals, 1.0 / PRIOR_Z_SD**2, None)  # at most the prior's spread
+    return evecs * np.sqrt(var)[None, :]
+
+
+def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int, seed: int,
+              max_steps: int, chunk: int, steps_per_tau: float, seconds: float,
+              log: Callable[[str], None] | None = None, verbose: bool = False
+              ) -> tuple[NDArray, dict[str, Any]]:
+    """One emcee ensemble in z, started from the Laplace approximation at z0, run in chunks
+    until its second half is ``steps_per_tau`` integrated autocorrelation times long (or
+    ``max_steps``, or ``seconds`` of wall time: then it is reported as not converged)."""
+    import emcee
+    from threadpoolctl import threadpool_limits
+
+    rng = np.random.default_rng(seed)
+    p0 = z0[None, :] + rng.standard_normal((nwalkers, post.dim)) @ start_scale.T
+    sampler = emcee.EnsembleSampler(nwalkers, post.dim, post.log_posterior_z, vectorize=True)
+    sampler.random_state = np.random.RandomState(int(rng.integers(2**31))).get_state()
+    state, tau, converged = p0, np.full(post.dim, np.inf), False
+    t0 = time.perf_counter()
+    if log is None and verbose:
+        def log(m):
+            print(f"[ensemble {seed % 1000}] {m}", flush=True)
+    with threadpool_limits(1, user_api="blas"):
+        while sampler.iteration < max_steps and time.perf_counter() - t0 < seconds:
+            state = sampler.run_mcmc(state, chunk, progress=False)
+            half = sampler.get_chain()[sampler.iteration // 2:]
+            tau = emcee.autocorr.integrated_time(half, tol=0)
+            if log is not None:
+                log(f"MCMC {sampler.iteration} steps x {nwalkers} walkers, max "
+                    f"autocorrelation time {float(np.max(tau)):.0f} steps")
+            if half.shape[0] >= steps_per_tau * np.max(tau):
+                converged = True
+                break
+    chain = sampler.get_chain()
+    kept = chain[chain.shape[0] // 2:]
+    return np.swapaxes(kept, 0, 1), {
+        "steps": int(sampler.iteration), "burn_in": int(chain.shape[0] // 2),
+        "autocorrelation_time": [float(t) for t in tau],
+        "acceptance_fraction": float(np.mean(sampler.acceptance_fraction)),
+        "autocorrelation_converged": bool(converged),
+        "seconds": round(time.perf_counter() - t0, 2)}
+
+
+def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: int,
+          workers: int, seconds: float, progress: Callable[[str], None]
+          ) -> tuple[NDArray, dict[str, Any]]:
+    """Independent ensembles (one per worker process) from the MAP; chains in theta."""
+    n_ens = max(1, int(workers))
+    nwalkers = max(48, 6 * post.dim)
+    z0 = post.to_z(start)[0]
+    args = dict(start_scale=_laplace_scale(post, z0), nwalkers=nwalkers,
+                max_steps=max_steps, chunk=chunk, steps_per_tau=STEPS_PER_TAU, seconds=seconds)
+    seeds = [int(s) for s in np.random.SeedSequence(seed).generate_state(n_ens)]
+    if n_ens == 1:
+        runs = [_ensemble(post, z0, seed=seeds[0], log=progress, **args)]
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        progress(f"MCMC: {n_ens} independent ensembles of {nwalkers} walkers in parallel ...")
+        with ProcessPoolExecutor(n_ens, mp_context=mp.get_context("spawn")) as pool:
+            futures = [pool.submit(_ensemble, post, z0, seed=sd, verbose=progress is not None
+                                   and progress is not _quiet, **args) for sd in seeds]
+            runs = [f.result() for f in futures]
+    draws = min(r[0].shape[1] for r in runs)
+    z = np.concatenate([r[0][:, -draws:] for r in runs], axis=0)  # (walkers, draws, dim)
+    w, n, d = z.shape
+    chains = post.from_z(z.reshape(-1, d)).reshape(w, n, d)
+    taus = np.max([r[1]["autocorrelation_time"] for r in runs], axis=0)
+    info = {"ensembles": n_ens, "walkers": nwalkers * n_ens,
+            "steps": max(r[1]["steps"] for r in runs),
+            "burn_in": max(r[1]["burn_in"] for r in runs), "draws_kept": int(n),
+            "autocorrelation_time": [float(t) for t in taus],
+            "steps_per_autocorrelation_time": float(n / np.max(taus)),
+            "acceptance_fraction": float(np.mean([r[1]["acceptance_fraction"] for r in runs])),
+            "autocorrelation_converged": all(r[1]["autocorrelation_converged"] for r in runs)}
+    progress(f"MCMC: {info['steps']} steps, max autocorrelation time "
+             f"{float(np.max(taus)):.0f} steps")
+    return chains, info
+
+
+def calibrate(data: Measurements, surrogate, *, noise_sd: Mapping[str, float] | None = None,
+              samples: int = 4000, seed: int = 0, n_starts: int = 8, max_steps: int = 20000,
+              mcmc_seconds: float = 30.0, profile_points: int = 9, verify: bool = True,
+              verify_draws: int = 3, workers: int = 2, progress: Callable[[str], None] | None = None
+              ) -> Calibration:
+    """Posterior, MAP, profile likelihoods and a solver check for measurements.
+
+    Parameters
+    ----------
+    data : Measurements
+        From :func:`read_measurements`.
+    surrogate : Surrogate
+        With an error model (the accurate surrogates).
+    noise_sd : mapping group -> sd, optional
+        Measurement noise sd per group ('pressure' [mmHg], 'flow' [mL/s], 'wss'); groups not
+        given have theirs estimated with the parameters.
+    samples : int
+        Posterior samples kept (thinned from the converged chains).
+    max_steps, mcmc_seconds : int, float
+        Bounds of each MCMC ensemble (steps, wall seconds); a chain stopped by them before
+        the convergence criteria hold is reported as not converged.
+    verify : bool
+        Run the full solver at the MAP and ``verify_draws`` posterior draws.
+    """
+    from threadpoolctl import threadpool_limits
+
+    # small matrix products, many times: a threaded BLAS only stalls on a busy machine
+    with threadpool_limits(1, user_api="blas"):
+        return _calibrate(data, surrogate, noise_sd=noise_sd, samples=samples, seed=seed,
+                          n_starts=n_starts, max_steps=max_steps, mcmc_seconds=mcmc_seconds,
+                          profile_points=profile_points,
+                          verify=verify, verify_draws=verify_draws, workers=workers,
+                          progress=progress)
+
+
+def _quiet(_message: str) -> None:
+    pass
+
+
+def _calibrate(data, surrogate, *, noise_sd, samples, seed, n_starts, max_steps, mcmc_seconds,
+               profile_points, verify, verify_draws, workers, progress) -> Calibration:
+    say = progress or _quiet
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    if not surrogate.has_error_model:
+        raise CalibrationError("the surrogate has no error model; use an accurate surrogate "
+                               "(the shipped corrected/reference ones)")
+    fmap = ForwardMap(surrogate, data)
+    post = Posterior(fmap, noise_sd)
+    # MAP: the best points of a prior screen, polished by L-BFGS-B
+    screen = post.draw_prior(1024, seed)
+    lp = post.log_posterior(screen)
+    starts = screen[np.argsort(lp)[::-1][:n_starts]]
+    best_theta, best = None, -np.inf
+    box = post.box()
+    for s in starts:
+        theta, val = _maximise(post.log_posterior, s, box)
+        if val > best:
+            best_theta, best = theta, val
+    assert best_theta is not None
+    timings["map_s"] = round(time.perf_counter() - t0, 2)
+    say(f"MAP log-likelihood {best:.2f} ({timings['map_s']} s)")
+    t1 = time.perf_counter()
+    chains, mc = _mcmc(post, best_theta, seed=seed, max_steps=max_steps, chunk=250,
+                       workers=workers, seconds=mcmc_seconds, progress=say)
+    # the chains may find a better point than the optimiser
+    flat = chains.reshape(-1, post.dim)
+    lp_flat = post.log_posterior(flat[:: max(1, len(flat) // 4000)])
+    if lp_flat.max() > best:
+        j = int(np.argmax(lp_flat))
+        best_theta, best = _maximise(post.log_posterior,
+                                     flat[:: max(1, len(flat) // 4000)][j], box)
+    timings["mcmc_s"] = round(time.perf_counter() - t1, 2)
+    diag = _diagnostics(post, chains, mc)
+    rng = np.random.default_rng(seed + 1)
+    pick = rng.choice(len(flat), size=min(samples, len(flat)), replace=len(flat) < samples)
+    kept = _physical(post, flat[pick])
+    t2 = time.perf_counter()
+    profiles = _profile(post, best_theta, best, profile_points)
+    timings["profiles_s"] = round(time.perf_counter() - t2, 2)
+    map_x = _physical(post, best_theta)[0]
+    params = {}
+    for j, name in enumerate(post.labels):
+        col = kept[:, j]
+        q05, q50, q95 = np.quantile(col, [0.05, 0.5, 0.95])
+        entry = {"mean": float(col.mean()), "sd": float(col.std(ddof=1)), "q05": float(q05),
+                 "q50": float(q50), "q95": float(q95), "map": float(map_x[j])}
+        if name in profiles:
+            entry["identifiable"] = profiles[name]["verdict"] == "identifiable"
+            entry["verdict"] = profiles[name]["verdict"]
+            entry["ci95_profile"] = profiles[name]["ci95"]
+            entry["prior"] = [float(post.lower[j]), float(post.upper[j])]
+        params[name] = entry
+    result = Calibration(
+        names=post.names, labels=post.labels, samples=kept, chains=_physical_chains(post, chains),
+        map_theta=best_theta, map_values={k: float(v) for k, v in zip(post.labels, map_x,
+                                                                      strict=True)},
+        map_log_likelihood=float(best), parameters=params, diagnostics=diag, profiles=profiles,
+        data=data, timings=timings, surrogate=str(surrogate.metadata.get("preset", "")))
+    result.predictive = _predictive(post, best_theta, flat[pick[:400]])
+    if verify:
+        t3 = time.perf_counter()
+        draws = flat[pick[:verify_draws]] if verify_draws else np.empty((0, post.dim))
+        result.verify = _verify(post, best_theta, draws, surrogate, workers, say)
+        timings["verify_s"] = round(time.perf_counter() - t3, 2)
+    timings["total_s"] = round(time.perf_counter() - t0, 2)
+    return result
+
+
+def _physical_chains(post: Posterior, chains: NDArray) -> NDArray:
+    w, n, d = chains.shape
+    return _physical(post, chains.reshape(-1, d)).reshape(w, n, d)
+
+
+def _diagnostics(post: Posterior, chains: NDArray, mc: dict[str, Any]) -> dict[str, Any]:
+    import arviz as az
+
+    idata = az.from_dict({"posterior": {name: chains[:, :, j]
+                                        for j, name in enumerate(post.labels)}})
+    rhat = az.rhat(idata)
+    ess = az.ess(idata)
+    rh = _per_var(rhat, post.labels)
+    es = _per_var(ess, post.labels)
+    ok_rhat = max(rh.values()) < 1.05
+    ok_ess = min(es.values()) >= 400
+    out = dict(mc)
+    out.update({"rhat": rh, "ess_bulk": es, "rhat_max": max(rh.values()),
+                "ess_min": min(es.values()),
+                "converged": bool(mc["autocorrelation_converged"] and ok_rhat and ok_ess),
+                "criteria": "chain >= 50 autocorrelation times, R-hat < 1.05 (walkers as "
+                            "chains), bulk ESS >= 400"})
+    return out
+
+
+def _per_var(tree, labels: Sequence[str]) -> dict[str, float]:
+    """One number per variable from arviz's rhat/ess result (a DataTree)."""
+    node = tree["posterior"] if "posterior" in getattr(tree, "children", {}) else tree
+    ds = node.to_dataset() if hasattr(node, "to_dataset") else node
+    return {k: float(np.asarray(ds[k]).item()) for k in labels}
+
+
+def _predictive(post: Posterior, map_theta: NDArray, draws: NDArray) -> list[dict[str, NDArray]]:
+    """Per series: the data's predicted values at the MAP and the 5-95 % band over draws
+    (surrogate error and noise included), and the full series at the MAP."""
+    x_draws = post.to_x(draws)
+    obs = post.fmap.observe(x_draws)
+    obs_map = post.fmap.observe(post.to_x(map_theta))
+    noise = post.noise(draws)
+    rng = np.random.default_rng(0)
+    out = []
+    for s, (y, e), (ym, em) in zip(post.fmap.data.series, obs, obs_map, strict=True):
+        sd = np.sqrt(noise[s.group][:, None] ** 2 + e ** 2)
+        sim = y + sd * rng.standard_normal(y.shape)
+        out.append({"map": ym[0], "map_error": em[0], "q05": np.quantile(sim, 0.05, axis=0),
+                    "q95": np.quantile(sim, 0.95, axis=0),
+                    "mean_q05": np.quantile(y, 0.05, axis=0),
+                    "mean_q95": np.quantile(y, 0.95, axis=0)})
+    return out
+
+
+def _solve_point(values: dict[str, float], preset: str) -> dict[str, Any]:
+    from ..solver import simulate
+
+    try:
+        sol = simulate(values, preset=preset)
+    except Exception as exc:  # a failed check is reported, never hidden
+        return {"error": f"{type(exc).__name__}: {exc}"}
+    return {"pressure": sol.pressure_mmhg, "flow": sol.blood_flow_ml_s,
+            "wss": sol.wall_shear_stress(), "time": sol.time_in_cycle_s,
+            "names": list(sol.network.names)}
+
+
+def _solver_observe(series: Sequence[Series], sol: dict[str, Any], period: float = PERIOD_S
+                    ) -> list[NDArray[np.float64]]:
+    from ..solver import LOCATIONS
+
+    out = []
+    t = np.asarray(sol["time"])
+    for s in series:
+        arr = sol[s.group]
+        if arr is None:
+            raise CalibrationError(f"the solver gives no {s.group} series to check against")
+        y = np.asarray(arr)[:, LOCATIONS.index(s.location), sol["names"].index(s.vessel)]
+        if s.times is not None:
+            tt = np.append(t, t[0] + period)
+            yy = np.append(y, y[0])
+            from scipy.interpolate import CubicSpline
+
+            sp = CubicSpline(tt, yy, bc_type="periodic")
+            out.append(np.asarray(sp(t[0] + np.mod(s.times - t[0], period))))
+        else:
+            stat = {"max": y.max(), "min": y.min(), "mean": y.mean()}
+            out.append(np.array([stat[k] for k in s.stats]))
+    return out
+
+
+def _verify(post: Posterior, map_theta: NDArray, draws: NDArray, surrogate, workers: int,
+            say: Callable[[str], None]) -> dict[str, Any]:
+    """The full solver at the MAP and at posterior draws, against the data and the surrogate."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    preset = str(surrogate.metadata.get("preset", "corrected"))
+    thetas = np.vstack([map_theta[None, :], draws])
+    xs = post.to_x(thetas)
+    points = [{k: float(v) for k, v in zip(post.names, x, strict=True)} for x in xs]
+    say(f"verifying with the full solver at {len(points)} point(s) ...")
+    import multiprocessing as mp
+
+    with ProcessPoolExecutor(max_workers=max(1, min(workers, len(points))),
+                             mp_context=mp.get_context("spawn")) as pool:
+        sols = list(pool.map(_solve_point, points, [preset] * len(points)))
+    series = post.fmap.data.series
+    sur_obs = post.fmap.observe(xs)
+    runs = []
+    for i, sol in enumerate(sols):
+        entry: dict[str, Any] = {"point": points[i], "role": "map" if i == 0 else "draw"}
+        if "error" in sol:
+            entry["error"] = sol["error"]
+            runs.append(entry)
+            continue
+        solver = _solver_observe(series, sol)
+        per = {}
+        for s, obs, ys, (ysur, _e) in zip(series, [s.values for s in series], solver, sur_obs,
+                                           strict=True):
+            key = s.group
+            d = per.setdefault(key, {"solver": [], "surrogate": [], "solver_vs_surrogate": []})
+            d["solver"].append(ys - obs)
+            d["surrogate"].append(ysur[i] - obs)
+            d["solver_vs_surrogate"].append(ys - ysur[i])
+        for key, d in per.items():
+            unit = {"pressure": "mmHg", "flow": "ml_s", "wss": "dyn_cm2"}[key]
+            for what, vals in d.items():
+                v = np.concatenate(vals)
+                entry[f"{key}_rms_{unit}" if what == "solver" else
+                      f"{key}_{what}_rms_{unit}"] = float(np.sqrt(np.mean(v * v)))
+        if i == 0:
+            entry["curves"] = {s.label: ys.tolist() for s, ys in zip(series, solver,
+                                                                    strict=True)}
+        runs.append(entry)
+    out: dict[str, Any] = {"runs": runs, "preset": preset}
+    m = runs[0]
+    for k, v in m.items():
+        if k.endswith(("_mmHg", "_ml_s", "_dyn_cm2")):
+            out[k] = v
+    if "error" in m:
+        out["error"] = m["error"]
+    return out
+
+
+# --------------------------------------------------------------------------- outputs
+
+
+def write_outputs(result: Calibration, directory: str | Path) -> list[Path]:
+    """``posterior.csv``, ``summary.json``, ``posterior.nc`` and the figures into a directory."""
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    files = []
+    path = d / "posterior.csv"
+    np.savetxt(path, result.samples, delimiter=",", header=",".join(result.labels),
+               comments="", fmt="%.10g")
+    files.append(path)
+    path = d / "summary.json"
+    path.write_text(json.dumps(_jsonable(result.summary()), indent=2))
+    files.append(path)
+    files.append(_write_netcdf(result, d / "posterior.nc"))
+    files.extend(_figures(result, d))
+    return files
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def _write_netcdf(result: Calibration, path: Path) -> Path:
+    import arviz as az
+
+    idata = az.from_dict({"posterior": {name: result.chains[:, :, j]
+                                        for j, name in enumerate(result.labels)}})
+    idata.attrs["map"] = json.dumps(result.map_values)
+    idata.attrs["surrogate"] = result.surrogate
+    idata.to_netcdf(path)
+    return path
+
+
+def _figures(result: Calibration, d: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = []
+    names = result.labels
+    k = len(names)
+    fig, axes = plt.subplots(k, k, figsize=(1.6 * k + 1, 1.6 * k + 1), squeeze=False)
+    for i in range(k):
+        for j in range(k):
+            ax = axes[i, j]
+            if j > i:
+                ax.axis("off")
+                continue
+            if i == j:
+                ax.hist(result.samples[:, i], bins=30, color="0.4")
+                ax.axvline(result.map_values[names[i]], color="C3", lw=1)
+            else:
+                ax.hist2d(result.samples[:, j], result.samples[:, i], bins=25, cmap="Greys")
+            ax.tick_params(labelsize=5)
+            if i == k - 1:
+                ax.set_xlabel(names[j], fontsize=7)
+            if j == 0 and i > 0:
+                ax.set_ylabel(names[i], fontsize=7)
+    fig.suptitle("Posterior (red: MAP)", fontsize=9)
+    fig.tight_layout()
+    path = d / "corner.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    files.append(path)
+
+    series = result.data.series
+    fig, axes = plt.subplots(len(series), 1, figsize=(6.5, 2.6 * max(1, len(series))),
+                             squeeze=False)
+    curves = result.verify.get("runs", [{}])[0].get("curves", {}) if result.verify else {}
+    for ax, s, pr in zip(axes[:, 0], series, result.predictive, strict=True):
+        xs = s.times if s.times is not None else np.arange(len(s.values))
+        ax.fill_between(xs, pr["q05"], pr["q95"], color="C0", alpha=0.25,
+                        label="posterior predictive 5-95 %")
+        ax.plot(xs, pr["map"], color="C0", lw=1.2, label="surrogate at MAP")
+        if s.label in curves:
+            ax.plot(xs, curves[s.label], color="C3", lw=1, ls="--", label="solver at MAP")
+        ax.plot(xs, s.values, "k.", ms=3, label="data")
+        ax.set_title(s.label, fontsize=9)
+        if s.times is None:
+            ax.set_xticks(xs, list(s.stats))
+        else:
+            ax.set_xlabel("time in cycle [s]")
+        ax.set_ylabel(f"{s.group} [{NOISE_UNITS[s.group]}]")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = d / "predictive.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    files.append(path)
+
+    prof = result.profiles
+    cols = 4
+    rows = math.ceil(len(prof) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(10, 2.4 * rows), squeeze=False)
+    top = max(result.map_log_likelihood, *(float(np.max(v["log_likelihood"]))
+                                           for v in prof.values()))
+    for ax, (name, p) in zip(axes.ravel(), prof.items(), strict=False):
+        ax.plot(p["grid"], 2 * (top - p["log_likelihood"]), "k.-", ms=3)
+        ax.axhline(CHI2_1_95, color="C3", lw=0.8)
+        ax.set_ylim(0, max(3 * CHI2_1_95, 1))
+        ax.set_title(f"{name}: {p['verdict']}", fontsize=8)
+        ax.tick_params(labelsize=6)
+    for ax in axes.ravel()[len(prof):]:
+        ax.axis("off")
+    fig.suptitle("Profile likelihoods: 2 (l_max - l_p); red: 95 % threshold", fontsize=9)
+    fig.tight_layout()
+    path = d / "profiles.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    files.append(path)
+    return files
+
+
+def parse_noise(items: Sequence[str] | None) -> dict[str, float] | None:
+    """``--noise-sd S`` (every measured group, in its unit) or ``GROUP=S`` pairs."""
+    if not items:
+        return None
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep:
+            v = _finite(name, "--noise-sd")
+            out.update({g: v for g in NOISE_UNITS})
+            continue
+        if name not in NOISE_UNITS:
+            raise CalibrationError(f"--noise-sd {item!r}: unknown group {name!r}; choose "
+                                   f"{', '.join(NOISE_UNITS)}")
+        out[name] = _finite(value, f"--noise-sd {name}")
+    for g, v in out.items():
+        if not v > 0:
+            raise CalibrationError(f"--noise-sd {g} = {v:g} must be positive")
+    return out
+
+
+def run_calibration(data: str | Path, output: str | Path, *, preset: str = "corrected",
+                    surrogate: str | Path | None = None, noise_sd: Sequence[str] | None = None,
+                    samples: int = 4000, seed: int = 0, verify: bool = True,
+                    verify_draws: int = 3, workers: int = 2, mcmc_seconds: float = 30.0,
+                    progress: Callable[[str], None] | None = print) -> Calibration:
+    """The ``calibrate`` command: check everything, then calibrate and write ``output``."""
+    from .surrogate import load_surrogate
+
+    if samples < 100:
+        raise CalibrationError(f"--samples {samples} must be at least 100")
+    noise = parse_noise(noise_sd)
+    measured = read_measurements(data)
+    sur = load_surrogate(surrogate if surrogate is not None else preset)
+    fmap_check = ForwardMap(sur, measured)  # unknown groups etc. before any work
+    Posterior(fmap_check, noise)  # boundary data against the surrogate's inputs
+    result = calibrate(measured, sur, noise_sd=noise, samples=samples, seed=seed,
+                       verify=verify, verify_draws=verify_draws, workers=workers,
+                       mcmc_seconds=mcmc_seconds, progress=progress)
+    write_outputs(result, output)
+    return result

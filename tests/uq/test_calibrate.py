@@ -1,0 +1,256 @@
+"""Calibration: data checks, the forward map, the likelihood, and a solver-made case."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from model.units import PERIOD_S
+from model.uq.calibrate import (
+    CalibrationError,
+    ForwardMap,
+    Measurements,
+    Posterior,
+    Series,
+    parse_noise,
+    read_measurements,
+    series_times,
+    spline_matrix,
+)
+from model.uq.surrogate import load_surrogate
+
+
+@pytest.fixture(scope="module")
+def sur():
+    return load_surrogate("corrected")
+
+
+def _write_csv(path, header, rows):
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        w.writerows(rows)
+    return path
+
+
+def _mpa_rows(n=16, value=lambda t: 20 + 5 * np.sin(2 * np.pi * t / PERIOD_S)):
+    t = (np.arange(n) + 1) * PERIOD_S / n
+    return [[f"{x:.6f}", "MPA", "proximal", f"{value(x):.6f}"] for x in t]
+
+
+HEADER = ["time_in_cycle_s", "vessel_name", "location", "pressure_mmHg"]
+
+
+# ------------------------------------------------------------------ reading and checking data
+
+
+def test_csv_subset_is_read_per_vessel_and_location(tmp_path):
+    rows = _mpa_rows() + [[r[0], "LPA", "mid", r[3]] for r in _mpa_rows(8)]
+    m = read_measurements(_write_csv(tmp_path / "d.csv", HEADER, rows))
+    assert [(s.group, s.vessel, s.location, s.values.size) for s in m.series] == [
+        ("pressure", "MPA", "proximal", 16), ("pressure", "LPA", "mid", 8)]
+    assert m.n_values == 24
+
+
+def test_csv_with_area_column_ignores_it_with_a_note(tmp_path):
+    rows = [r + ["1.0", "2.0"] for r in _mpa_rows()]
+    m = read_measurements(_write_csv(tmp_path / "d.csv", HEADER + ["flow_ml_s", "area_cm2"],
+                                     rows))
+    assert {s.group for s in m.series} == {"pressure", "flow"}
+    assert any("area_cm2" in n for n in m.notes)
+
+
+@pytest.mark.parametrize("mutate, message", [
+    (lambda rows: rows.__setitem__(3, [rows[3][0], "XPA", "proximal", "1"]), "unknown vessel 'XPA'"),
+    (lambda rows: rows.__setitem__(3, [rows[3][0], "MPA", "middle", "1"]), "unknown location"),
+    (lambda rows: rows.__setitem__(3, [rows[3][0], "MPA", "proximal", "nan"]), "not finite"),
+    (lambda rows: rows.__setitem__(3, [rows[3][0], "MPA", "proximal", "abc"]), "not a number"),
+    (lambda rows: rows.__setitem__(3, [rows[1][0], "MPA", "proximal", "1"]),
+     "not strictly increasing"),
+    (lambda rows: [r.__setitem__(0, f"{2 * float(r[0]):.6f}") for r in rows], "wrong period"),
+])
+def test_bad_csv_is_refused_naming_the_problem(tmp_path, mutate, message):
+    rows = _mpa_rows()
+    mutate(rows)
+    with pytest.raises(CalibrationError, match=message):
+        read_measurements(_write_csv(tmp_path / "d.csv", HEADER, rows))
+
+
+def test_unknown_csv_column_is_refused_by_name(tmp_path):
+    rows = [r + ["3"] for r in _mpa_rows()]
+    with pytest.raises(CalibrationError, match="unknown column.*velocity"):
+        read_measurements(_write_csv(tmp_path / "d.csv", HEADER + ["velocity"], rows))
+
+
+def test_json_summaries_and_boundary_values(tmp_path):
+    p = tmp_path / "rhc.json"
+    p.write_text(json.dumps({"MPA": {"systolic_mmHg": 32, "diastolic_mmHg": 12, "mean_mmHg": 19},
+                             "cardiac_output_l_min": 4.9, "wedge_mmHg": 9}))
+    m = read_measurements(p)
+    (s,) = m.series
+    assert s.stats == ("max", "min", "mean") and s.values.tolist() == [32, 12, 19]
+    assert m.boundary["cardiac_output"] == pytest.approx((4.9, 0.49))
+    assert m.boundary["la_mean_pressure"] == (9.0, 2.0)
+
+
+@pytest.mark.parametrize("payload, message", [
+    ({"MPA": {"systolic_mmHg": 30}, "heart_rate": 70}, "unknown key.*heart_rate"),
+    ({"MPA": {"sys": 30}}, "unknown key.*'sys'"),
+    ({"Aorta": {"mean_mmHg": 90}}, "unknown key.*Aorta"),
+    ({"MPA": {"systolic_mmHg": 10, "diastolic_mmHg": 20}}, "not above diastolic"),
+    ({"MPA": {"mean_mmHg": None}}, "not a number"),
+    ({"wedge_sd_mmHg": 1}, "without wedge_mmHg"),
+])
+def test_bad_json_is_refused(tmp_path, payload, message):
+    p = tmp_path / "rhc.json"
+    p.write_text(json.dumps(payload))
+    with pytest.raises(CalibrationError, match=message):
+        read_measurements(p)
+
+
+def test_noise_option_parsing():
+    assert parse_noise(None) is None
+    assert parse_noise(["1.5"])["pressure"] == 1.5
+    assert parse_noise(["pressure=2", "flow=3"]) == {"pressure": 2.0, "flow": 3.0}
+    with pytest.raises(CalibrationError, match="unknown group 'area'"):
+        parse_noise(["area=1"])
+    with pytest.raises(CalibrationError, match="positive"):
+        parse_noise(["-1"])
+
+
+def test_bad_data_writes_nothing(tmp_path):
+    from model.cli import main
+    from model.uq.cli import register  # noqa: F401  (the command exists)
+
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"MPA": {"mean_mmHg": 20}, "pulse": 3}))
+    out = tmp_path / "out"
+    assert main(["calibrate", "--data", str(bad), "--output", str(out)]) == 2
+    assert not out.exists()
+
+
+# ------------------------------------------------------------------ the forward map
+
+
+def test_series_times_are_the_solvers_every_fourth_sample():
+    t = series_times()
+    assert t.size == 128
+    assert t[0] == pytest.approx(PERIOD_S / 512) and t[1] - t[0] == pytest.approx(PERIOD_S / 128)
+
+
+def test_periodic_spline_is_exact_on_the_knots_and_on_smooth_periodic_series():
+    knots = series_times()
+    W = spline_matrix(knots)
+    np.testing.assert_allclose(W, np.eye(128), atol=1e-12)
+    f = lambda t: np.sin(2 * np.pi * t / PERIOD_S) + 0.3 * np.cos(6 * np.pi * t / PERIOD_S)  # noqa: E731
+    t = np.linspace(0, PERIOD_S, 333)
+    np.testing.assert_allclose(spline_matrix(t) @ f(knots), f(t), atol=2e-5)
+
+
+def test_forward_map_matches_the_surrogates_prediction(sur):
+    t = series_times()
+    data = Measurements((Series("pressure", "LPA", "mid", np.zeros(128), times=t),
+                         Series("pressure", "MPA", "proximal", np.zeros(3),
+                                stats=("max", "min", "mean"))))
+    fmap = ForwardMap(sur, data)
+    x = np.array([list(sur.nominal().values())])
+    (y1, e1), (y2, _e2) = fmap.observe(x)
+    pred = sur.predict(sur.nominal(), error=True)
+    i, j = sur.index("vessel", "LPA"), 1
+    np.testing.assert_allclose(y1[0], pred["pressure"][i, j], rtol=1e-5)
+    np.testing.assert_allclose(e1[0] * 1.6448536269514722, pred.error["pressure"][i, j],
+                               rtol=1e-5)
+    mpa = pred["pressure"][sur.index("vessel", "MPA"), 0]
+    assert y2[0, 0] >= mpa.max() - 1e-6 and y2[0, 1] <= mpa.min() + 1e-6
+    assert y2[0, 2] == pytest.approx(mpa.mean(), abs=0.05)
+
+
+def test_likelihood_equals_the_dense_gaussian(sur):
+    # The Sherman-Morrison form against log N(obs; y, s^2 I + D/2 + e e^T/2) done densely.
+    rng = np.random.default_rng(1)
+    t = np.sort(rng.uniform(0, PERIOD_S, 20))
+    obs = 20 + rng.normal(size=20)
+    data = Measurements((Series("pressure", "MPA", "proximal", obs, times=t),))
+    post = Posterior(ForwardMap(sur, data), {"pressure": 0.7})
+    theta = rng.uniform(0.1, 0.9, size=(3, post.dim))
+    ll = post.log_likelihood(theta)
+    (y, e), = post.fmap.observe(post.to_x(theta))
+    for k in range(3):
+        cov = 0.49 * np.eye(20) + 0.5 * np.diag(e[k] ** 2) + 0.5 * np.outer(e[k], e[k])
+        r = obs - y[k]
+        sign, logdet = np.linalg.slogdet(cov)
+        dense = -0.5 * (r @ np.linalg.solve(cov, r) + logdet + 20 * math.log(2 * math.pi))
+        assert ll[k] == pytest.approx(dense, rel=1e-10)
+    assert np.all(post.log_likelihood(np.full((1, post.dim), 1.2)) == -np.inf)
+
+
+def test_boundary_data_needs_a_ten_input_surrogate(sur):
+    data = Measurements((), {"cardiac_output": (5.0, 0.5)})
+    if "cardiac_output" in sur.names:
+        post = Posterior(ForwardMap(sur, data))
+        assert post.boundary and post.boundary[0][1:] == (5.0, 0.5)
+    else:
+        with pytest.raises(CalibrationError, match="ten-input surrogate"):
+            Posterior(ForwardMap(sur, data))
+
+
+# ------------------------------------------------------------------ a case made by the solver
+
+
+@pytest.fixture(scope="module")
+def solver_case():
+    # Synthetic data from the full solver (not the surrogate) at a prior point, 1 mmHg noise.
+    from model.solver import simulate
+
+    truth = {"K_A": 9.0e5, "K_ST": 3.0e5, "K_V": 8.0e5, "alpha": 0.84, "beta": 0.66,
+             "lrr_A": 30.0, "lrr_V": 20.0, "r_min": 0.01}
+    sol = simulate(truth, preset="corrected")
+    rng = np.random.default_rng(7)
+    idx = np.arange(0, 512, 8)
+    t = sol.time_in_cycle_s[idx]
+    p = sol.pressure_mmhg[idx, 0, 0] + rng.normal(0.0, 1.0, idx.size)
+    return truth, Measurements((Series("pressure", "MPA", "proximal", p, times=t),))
+
+
+def test_calibration_on_solver_data_fits_within_the_noise(sur, solver_case, tmp_path):
+    from model.uq.calibrate import calibrate, write_outputs
+
+    truth, data = solver_case
+    res = calibrate(data, sur, noise_sd={"pressure": 1.0}, samples=500, seed=2,
+                    max_steps=600, mcmc_seconds=60, profile_points=5, verify_draws=1,
+                    workers=1)
+    # the MAP survives the real model: solver-vs-data RMS at the noise level
+    rms = res.verify["pressure_rms_mmHg"]
+    assert 0.7 < rms < 1.5, rms
+    assert res.verify["pressure_solver_vs_surrogate_rms_mmHg"] < 1.0
+    # every true value lies inside the posterior's range and the profile interval
+    for name, value in truth.items():
+        p = res.parameters[name]
+        lo, hi = p["ci95_profile"]
+        assert lo - 1e-9 * abs(lo) <= value <= hi + 1e-9 * abs(hi) or not p["identifiable"], name
+    # one pressure waveform cannot fix all eight: some are reported as not identifiable,
+    # with intervals that reach a prior bound rather than spuriously tight ones
+    verdicts = {k: v["verdict"] for k, v in res.parameters.items()}
+    loose = [k for k, v in verdicts.items() if v != "identifiable"]
+    assert loose, verdicts
+    for k in loose:
+        lo, hi = res.parameters[k]["ci95_profile"]
+        plo, phi = res.parameters[k]["prior"]
+        assert lo <= plo + 1e-9 * abs(plo) or hi >= phi - 1e-9 * abs(phi)
+    d = res.diagnostics
+    assert set(d) >= {"rhat", "ess_bulk", "autocorrelation_time", "converged"}
+    assert d["converged"] == (d["rhat_max"] < 1.05 and d["ess_min"] >= 400
+                              and d["autocorrelation_converged"])
+    files = write_outputs(res, tmp_path / "out")
+    names = {f.name for f in files}
+    assert {"posterior.csv", "summary.json", "posterior.nc", "corner.png", "predictive.png",
+            "profiles.png"} <= names
+    post = np.genfromtxt(tmp_path / "out" / "posterior.csv", delimiter=",", names=True)
+    assert post.shape == (500,) and set(post.dtype.names) == set(sur.names)
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert set(summary["parameters"]["alpha"]) >= {"mean", "sd", "q05", "q50", "q95", "map",
+                                                   "identifiable"}
