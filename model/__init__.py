@@ -6,6 +6,7 @@ Parameters : PARAMETERS, NAMES, nominal, bounds, validate, ModelParameters, Para
 Settings   : Settings, preset, PRESETS
 Network    : load_network, Network
 Trees      : grand_admittance, impulse_response
+Failures   : SimulationError and its subclasses (model.errors)
 
 The names are loaded on first use (PEP 562), so that ``python -m model`` can set up the
 process (thread pools) before numpy is imported.
@@ -22,6 +23,9 @@ _EXPORTS = {
     "preset": "settings", "Network": "network", "load_network": "io", "load_inflow": "io",
     "load_la_pressure": "io", "grand_admittance": "structured_tree",
     "impulse_response": "structured_tree",
+    "SimulationError": "errors", "StepError": "errors", "CFLError": "errors",
+    "JunctionNewtonError": "errors", "MatchingNewtonError": "errors",
+    "NonFiniteStateError": "errors", "NoPeriodicConvergenceError": "errors",
 }
 
 __all__ = sorted(_EXPORTS)

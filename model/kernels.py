@@ -27,13 +27,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-ERR_NONE, ERR_CFL, ERR_JUNCTION, ERR_MATCHING, ERR_NAN = 0, 1, 2, 3, 4
-ERROR_CAUSES = {
-    ERR_CFL: "CFL condition violated (time step larger than h/(|u|+c))",
-    ERR_JUNCTION: "junction Newton solve did not converge",
-    ERR_MATCHING: "structured-tree matching Newton solve did not converge",
-    ERR_NAN: "non-finite or non-positive area, or non-finite flow",
-}
+from .errors import (  # noqa: F401  (the codes written into err[0], re-exported)
+    ERR_CFL,
+    ERR_JUNCTION,
+    ERR_MATCHING,
+    ERR_NAN,
+    ERR_NONE,
+    ERROR_CAUSES,
+)
 
 #: Floating-point freedoms of all kernels (see the module docstring).
 FAST = {"contract", "arcp", "nsz"}

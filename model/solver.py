@@ -19,6 +19,16 @@ import numpy as np
 from . import io as _io
 from . import kernels
 from .boundary import ML_S_PER_L_MIN, apply_boundary, period_mean, split_boundary, validate_boundary
+from .errors import (  # noqa: F401  (re-exported: model.solver.SimulationError and kin)
+    CFLError,
+    JunctionNewtonError,
+    MatchingNewtonError,
+    NonFiniteStateError,
+    NoPeriodicConvergenceError,
+    SimulationError,
+    StepError,
+    from_kernel_code,
+)
 from .linear_network import periodic_state
 from .network import Network
 from .params import ModelParameters, validate
@@ -58,11 +68,6 @@ def single_mode_ratio(diff: np.ndarray, diff_prev: np.ndarray | None) -> float |
     if 0.0 < lam < 0.95 and float(resid @ resid) <= SINGLE_MODE_RESIDUAL**2 * norm:
         return lam
     return None
-
-
-class SimulationError(RuntimeError):
-    """The solver failed: CFL violation, Newton failure, non-finite state or no periodic
-    convergence. The message names the vessel, the time and the cause."""
 
 
 @dataclass(frozen=True)
@@ -512,10 +517,13 @@ def simulate(
         period_times.append(time.perf_counter() - tp)
         if err[0] != kernels.ERR_NONE:
             t_fail = err[2] * k * SCALES.time
-            raise SimulationError(
-                f"{kernels.ERROR_CAUSES[int(err[0])]} in vessel {net.names[int(err[1])]} at "
-                f"t = {t_fail:.5f} s (period {err[2] // nt + 1}, step {int(err[2])}); "
-                f"parameters {point.as_dict()}")
+            vessel, period, step = net.names[int(err[1])], int(err[2] // nt + 1), int(err[2])
+            raise from_kernel_code(
+                int(err[0]),
+                f"{kernels.ERROR_CAUSES[int(err[0])]} in vessel {vessel} at "
+                f"t = {t_fail:.5f} s (period {period}, step {step}); "
+                f"parameters {point.as_dict()}",
+                vessel=vessel, time_s=float(t_fail), period=period, step=step)
 
     t0 = time.perf_counter()
     sse: list[float] = []
@@ -527,7 +535,7 @@ def simulate(
 
     try:
         run_period(0)
-    except SimulationError as exc:
+    except StepError as exc:
         if not used_linear:
             raise
         # the linear start may be far off in extreme corners: start again from the steady
@@ -548,14 +556,16 @@ def simulate(
     pre_jump_pressure = prev  # MPA pressure, to return to if the jump is not viable
     while True:
         if periods >= settings.max_periods:
-            raise SimulationError(
+            raise NoPeriodicConvergenceError(
                 f"no periodic convergence of the MPA inlet pressure after {periods} periods "
                 f"(t = {periods * PERIOD_S:.2f} s): sum of squared changes per period "
                 f"{', '.join(f'{s:.3g}' for s in sse)} mmHg^2, tolerance "
-                f"{settings.convergence_tol_mmhg2} mmHg^2")
+                f"{settings.convergence_tol_mmhg2} mmHg^2",
+                vessel=net.names[net.inflow], time_s=periods * PERIOD_S, period=periods,
+                step=periods * nt, sse_history=tuple(sse))
         try:
             run_period(periods * nt)
-        except SimulationError:
+        except StepError:
             if not settling or pre_jump is None:
                 raise
             # the extrapolated state was not viable: go back and stop extrapolating

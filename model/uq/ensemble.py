@@ -99,14 +99,16 @@ _IDENTITY = {
 # --------------------------------------------------------------------------- evaluation
 
 
-#: The message start of a CFL violation (model.solver) and how often a sample retries with a
-#: halved time step. Halving dt at fixed dx keeps the scheme and grid; the refined run is a
-#: converged solution of the same model (MPA pressure changes by ~0.01 mmHg, issue 3 note).
+#: The message start of a CFL violation (model.errors.CFLError; the retry policy below
+#: dispatches on the type) and how often a sample retries with a halved time step. Halving dt
+#: at fixed dx keeps the scheme and grid; the refined run is a converged solution of the same
+#: model (MPA pressure changes by ~0.01 mmHg, issue 3 note).
 CFL_MESSAGE = "CFL condition violated"
 CFL_RETRIES = 2
-#: A run that has not converged periodically within ``settings.max_periods`` is retried once
-#: with this many periods (some prior corners converge geometrically at a rate of ~0.9 per
-#: period, too slowly for the extrapolation's safeguard); the note records it.
+#: A run that has not converged periodically within ``settings.max_periods``
+#: (model.errors.NoPeriodicConvergenceError) is retried once with this many periods (some
+#: prior corners converge geometrically at a rate of ~0.9 per period, too slowly for the
+#: extrapolation's safeguard); the note records it.
 NO_CONVERGENCE_MESSAGE = "no periodic convergence"
 SLOW_CONVERGENCE_PERIODS = 120
 
@@ -138,8 +140,9 @@ def model_evaluate(
     dict of str to ndarray
         The record (:data:`model.records.RECORD_LAYOUT`).
     """
+    from ..errors import CFLError, NoPeriodicConvergenceError, SimulationError
     from ..records import sample_record
-    from ..solver import SimulationError, simulate
+    from ..solver import simulate
 
     notes: dict[str, Any] = {}
     run_settings = settings
@@ -151,7 +154,7 @@ def model_evaluate(
             break
         except SimulationError as exc:
             text = str(exc)
-            if text.startswith(CFL_MESSAGE) and attempt < CFL_RETRIES:
+            if isinstance(exc, CFLError) and attempt < CFL_RETRIES:
                 # the time step, not the model, failed: refine dt and solve again
                 attempt += 1
                 run_settings = dataclasses.replace(
@@ -160,7 +163,7 @@ def model_evaluate(
                 notes.update(cfl_retries=attempt,
                              steps_per_period=run_settings.steps_per_period)
                 continue
-            if (text.startswith(NO_CONVERGENCE_MESSAGE)
+            if (isinstance(exc, NoPeriodicConvergenceError)
                     and run_settings.max_periods < SLOW_CONVERGENCE_PERIODS):
                 # slowly (geometrically) converging trees: allow more periods, once
                 run_settings = dataclasses.replace(run_settings,
@@ -169,7 +172,8 @@ def model_evaluate(
                 notes["max_periods"] = SLOW_CONVERGENCE_PERIODS
                 continue
             if notes:
-                raise SimulationError(f"{exc} (after retries: {notes})") from exc
+                # the same type and attributes: callers dispatch on the type
+                raise exc.with_message(f"{exc} (after retries: {notes})") from exc
             raise
     record = Record(sample_record(solution, solution.params, settings,
                                   include_distal=include_distal))

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 import model
+from model.errors import CFLError, MatchingNewtonError, NoPeriodicConvergenceError
 from model.network import from_table
-from model.solver import LOCATIONS, SimulationError, simulate
+from model.solver import LOCATIONS, simulate
 
 
 @pytest.fixture(scope="module")
@@ -144,11 +145,17 @@ def test_solution_is_labelled(corrected_run):
 
 
 def test_failure_is_loud():
-    with pytest.raises(SimulationError, match=r"no periodic convergence .* after 2 periods"):
+    with pytest.raises(NoPeriodicConvergenceError,
+                       match=r"no periodic convergence .* after 2 periods") as info:
         simulate(settings=model.preset("reference", max_periods=2))
+    assert info.value.period == 2 and len(info.value.sse_history) == 1
     # a time step far beyond the CFL limit is detected and named
-    with pytest.raises(SimulationError, match=r"CFL condition violated .* in vessel \w+ at t ="):
+    with pytest.raises(CFLError, match=r"CFL condition violated .* in vessel \w+ at t =") as info:
         simulate(settings=model.preset("reference", steps_per_period=1024))
+    exc = info.value
+    assert exc.vessel in model.load_network().names and exc.period == exc.step // 1024 + 1
+    assert f"in vessel {exc.vessel} at t = {exc.time_s:.5f} s (period {exc.period}, " \
+        f"step {exc.step})" in str(exc)
 
 
 def test_bad_parameters_refused_before_work():
@@ -202,10 +209,10 @@ STIFF_VEIN_POINT = {"K_A": 872556.3006103039, "K_ST": 196006.46561011672,
 
 
 def test_characteristic_matching_solves_where_the_ghost_system_has_no_root():
-    with pytest.raises(SimulationError, match=r"matching Newton .* vessel LSA_D2 .*\(period 1,"):
+    with pytest.raises(MatchingNewtonError, match=r"matching Newton .* vessel LSA_D2 .*\(period 1,"):
         simulate(STIFF_VEIN_POINT, settings=model.preset("corrected", matching="ghost",
                                                          initial_state="steady"))
-    with pytest.raises(SimulationError, match=r"matching Newton .* vessel LSA_D[12] .*\(period 1,"):
+    with pytest.raises(MatchingNewtonError, match=r"matching Newton .* vessel LSA_D[12] .*\(period 1,"):
         simulate(STIFF_VEIN_POINT, settings=model.preset("corrected", matching="ghost"))
     sol = simulate(STIFF_VEIN_POINT, preset="corrected")
     q = sol.blood_flow_ml_s

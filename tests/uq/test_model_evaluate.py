@@ -8,8 +8,9 @@ scheme and the grid and gives a converged solution, recorded in the sample's not
 import numpy as np
 import pytest
 
+from model.errors import CFLError, NoPeriodicConvergenceError
 from model.settings import resolve
-from model.solver import SimulationError, simulate
+from model.solver import simulate
 from model.uq.ensemble import CFL_MESSAGE, model_evaluate
 
 POINT = {"K_A": 947821.6430544853, "K_ST": 303860.5862297118, "K_V": 1087737.8393057734,
@@ -19,7 +20,7 @@ POINT = {"K_A": 947821.6430544853, "K_ST": 303860.5862297118, "K_V": 1087737.839
 
 def test_cfl_violation_is_retried_with_half_the_time_step():
     settings = resolve("reference")
-    with pytest.raises(SimulationError, match=CFL_MESSAGE):
+    with pytest.raises(CFLError, match=CFL_MESSAGE):
         simulate(POINT, settings=settings)
     record = model_evaluate(POINT, settings=settings)
     assert record.notes["cfl_retries"] == 1
@@ -35,7 +36,7 @@ def test_no_periodic_convergence_is_retried_with_more_periods():
     from model.uq.ensemble import NO_CONVERGENCE_MESSAGE, SLOW_CONVERGENCE_PERIODS
 
     settings = preset("reference", max_periods=3)  # the nominal run needs 5-6 periods
-    with pytest.raises(SimulationError, match=NO_CONVERGENCE_MESSAGE):
+    with pytest.raises(NoPeriodicConvergenceError, match=NO_CONVERGENCE_MESSAGE):
         simulate(settings=settings)
     record = model_evaluate({}, settings=settings)
     assert record.notes["max_periods"] == SLOW_CONVERGENCE_PERIODS
