@@ -30,6 +30,7 @@ import param
 from bokeh.models import CustomJSTickFormatter
 
 from model.io import load_network
+from model.labels import UNIT_DISPLAY
 from model.params import NAMES, SPECS
 from model.uq.surrogate import Surrogate, load_surrogate, surrogate_dir
 
@@ -102,7 +103,7 @@ def _parameter(name: str) -> param.Number:
                         doc=f"{spec.description} [{spec.unit}]")
 
 
-_UNIT_TEXT = {"dyn/cm^2": "dyn/cm²", "-": "", "cm": "cm"}
+_UNIT_TEXT = UNIT_DISPLAY
 # stiffnesses in scientific notation ("7.00e5"), the rest as plain decimals (numbro formats)
 _SLIDER_FORMAT = {"alpha": "0.000", "beta": "0.000", "lrr_A": "0.0", "lrr_V": "0.0",
                   "r_min": "0.0000"}

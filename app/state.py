@@ -27,6 +27,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from model.labels import DEFAULT_TREE, LOCATIONS, QUANTITIES, UNIT_DISPLAY
 from model.params import NAMES, SPECS
 from model.units import DYN_PER_MMHG
 
@@ -61,19 +62,8 @@ __all__ = [
 #: Surrogate presets the dashboard knows, in the order offered.
 MODELS: tuple[str, ...] = ("corrected", "reference")
 
-#: Locations along each proximal vessel (``model.solver.LOCATIONS``).
-LOCATIONS: tuple[str, ...] = ("proximal", "mid", "distal")
-
-#: Quantities offered for the Sobol' bars: name -> (label, unit).
-SENSITIVITY_QUANTITIES: dict[str, tuple[str, str]] = {
-    "pressure": ("pressure", "mmHg"),
-    "flow": ("flow", "mL/s"),
-    "wss": ("WSS", "dyn/cm^2"),
-    "cs": ("cyclic stretch", "%"),
-}
-
-#: Tree shown first: the paper's Fig. 8 uses the RIA_D1/RIV_D1 structured tree.
-DEFAULT_TREE = "RIA_D1"
+#: Quantities offered for the Sobol' bars: name -> (label, unit) (``model.labels``).
+SENSITIVITY_QUANTITIES: dict[str, tuple[str, str]] = dict(QUANTITIES)
 
 #: mL/s -> L/min.
 _L_MIN_PER_ML_S = 60.0 / 1000.0
@@ -217,10 +207,6 @@ def slider_step(lower: float, upper: float, nominal: float | None = None,
 
 
 # --------------------------------------------------------------------------- URL state
-
-
-#: Units as shown on the page.
-UNIT_DISPLAY = {"dyn/cm^2": "dyn/cm²", "W/m^2": "W/m²"}
 
 
 def _short(value: float) -> str:
@@ -691,11 +677,8 @@ class ErrorSummary:
 
 
 #: Quantities compared by the Verify button: name -> (label, unit).
-ERROR_QUANTITIES: dict[str, tuple[str, str]] = {
-    "pressure": ("pressure", "mmHg"),
-    "flow": ("flow", "mL/s"),
-    "wss": ("WSS", "dyn/cm^2"),
-}
+ERROR_QUANTITIES: dict[str, tuple[str, str]] = {q: QUANTITIES[q]
+                                                 for q in ("pressure", "flow", "wss")}
 
 
 def rms_errors(prediction: Mapping[str, np.ndarray], record: Mapping[str, np.ndarray],

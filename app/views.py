@@ -33,6 +33,8 @@ from bokeh.models import (
 from bokeh.plotting import figure
 from bokeh.transform import dodge
 
+from model.labels import WAVE_COLOURS, WAVE_NAMES
+
 from .state import LOCATIONS
 
 __all__ = [
@@ -54,9 +56,8 @@ __all__ = [
 # Okabe-Ito colours (distinguishable with colour-vision deficiency).
 LOCATION_COLORS = {"proximal": "#0072B2", "mid": "#E69F00", "distal": "#009E73"}
 PATHWAY_COLORS = {"alpha": "#0072B2", "beta": "#D55E00"}
-#: Compression waves dark, decompression (expansion) waves light; forward red, backward blue.
-WAVE_COLORS = {"fcw": "#B2182B", "fdw": "#F4A582", "bcw": "#2166AC", "bdw": "#92C5DE"}
-WAVE_LABELS = {"fcw": "FCW", "fdw": "FDW", "bcw": "BCW", "bdw": "BDW"}
+#: The wave-type colours and names of the figures (``model.labels``).
+WAVE_COLORS, WAVE_LABELS = WAVE_COLOURS, WAVE_NAMES
 ARTERY_COLOR, VEIN_COLOR, TREE_COLOR, PICK_COLOR = "#3b6fb6", "#c0392b", "#8e6bb5", "#f5a623"
 PIN_COLOR, SOLVER_COLOR = "#9a9a9a", "#1a1a1a"
 

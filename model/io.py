@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from .labels import LOCATIONS
 from .network import Network, from_table
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
@@ -101,25 +102,28 @@ def load_inflow(inflow: str | Path = "reconstructed") -> np.ndarray:
     ``inflow`` is 'reconstructed' (default), 'generic' or a file path; a file of another
     length or with a time column is resampled to the model's cycle with a warning.
     """
-    if isinstance(inflow, str) and inflow in INFLOW_FILES:
-        return read_waveform(asset_path("waveforms", INFLOW_FILES[inflow]))[0]
-    values, resampled = read_waveform(inflow)
-    if resampled:
-        warnings.warn(
-            f"inflow {inflow}: resampled to {WAVEFORM_SAMPLES} samples over the model's "
-            "0.85 s cycle", WaveformResampled, stacklevel=2)
-    return values
+    return _load_waveform(inflow, INFLOW_FILES, "inflow")
 
 
 def load_la_pressure(la: str | Path | None = None) -> np.ndarray:
-    """Left-atrial pressure over one period, 8193 samples. [mmHg]"""
-    if la is None or (isinstance(la, str) and la in LA_FILES):
-        return read_waveform(asset_path("waveforms", LA_FILES["default"]))[0]
-    values, resampled = read_waveform(la)
+    """Left-atrial pressure over one period, 8193 samples. [mmHg]
+
+    ``la`` is None or 'default' (the shipped waveform) or a file path, resampled as in
+    :func:`load_inflow`.
+    """
+    return _load_waveform("default" if la is None else la, LA_FILES, "left-atrial pressure")
+
+
+def _load_waveform(source: str | Path, shipped: Mapping[str, str], what: str) -> np.ndarray:
+    """A shipped waveform by name, or a file read with :func:`read_waveform` (warns when it
+    was resampled)."""
+    if isinstance(source, str) and source in shipped:
+        return read_waveform(asset_path("waveforms", shipped[source]))[0]
+    values, resampled = read_waveform(source)
     if resampled:
         warnings.warn(
-            f"left-atrial pressure {la}: resampled to {WAVEFORM_SAMPLES} samples over the "
-            "model's 0.85 s cycle", WaveformResampled, stacklevel=2)
+            f"{what} {source}: resampled to {WAVEFORM_SAMPLES} samples over the "
+            "model's 0.85 s cycle", WaveformResampled, stacklevel=3)
     return values
 
 
@@ -206,8 +210,6 @@ def read_array_bundle(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str
 
 def _location_rows(solution):
     """(time, location, vessel) index grids in the row order of the reference output."""
-    from .solver import LOCATIONS
-
     nt, nl, nv = solution.pressure_mmhg.shape
     ti, li, vi = np.meshgrid(np.arange(nt), np.arange(nl), np.arange(nv), indexing="ij")
     names = np.asarray(solution.network.names, dtype=object)
@@ -248,7 +250,6 @@ def write_output_dir(solution, directory) -> None:
     """All outputs of one run (issue 4): ``proximal.csv``, ``wave_intensity.csv``,
     ``cyclic_stretch.csv``, ``distal.csv`` and the full solution ``solution.nc``."""
     from .qoi import qoi_times
-    from .solver import LOCATIONS
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)

@@ -23,7 +23,7 @@ distal_cs           tree, side, pathway, point           (8, 2, 2, 50)          
 ==================  ===================================  =====================  ==========
 
 * ``vessel`` is the network's index order (``Network.names``), ``location`` is
-  :data:`model.solver.LOCATIONS` (proximal x = 0, mid node N//2, distal x = L): all three are
+  :data:`model.labels.LOCATIONS` (proximal x = 0, mid node N//2, distal x = L): all three are
   kept, so the surrogate can choose (SPEC 5.3).
 * ``time`` is every 4th of the 512 output samples (SPEC 7.1), labelled
   :func:`model.qoi.qoi_times`; ``interval`` is the 127 intervals between them (SPEC 7.3).
@@ -54,6 +54,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from .labels import LOCATIONS
 from .params import ModelParameters, validate
 from .qoi import (
     QOI_SUBSAMPLE_STEP,
@@ -147,7 +148,6 @@ def record_coords(network) -> dict[str, NDArray]:
         ``interval`` (left-end times [s]), ``tree`` (terminal-artery names), ``side``,
         ``pathway``, ``point`` (normalised node index xi).
     """
-    from .solver import LOCATIONS
 
     t = qoi_times()
     return {
@@ -194,7 +194,8 @@ def sample_record(
         Add the ``distal_*`` profiles (:func:`distal_profiles`). False leaves them out (e.g.
         for timing the proximal part alone).
     blood : Blood, optional
-        Density, viscosity and velocity-profile exponent (default ``Blood()``).
+        Density, viscosity and velocity-profile exponent (default the solution's,
+        ``solution.blood``).
 
     Returns
     -------
@@ -214,7 +215,8 @@ def sample_record(
     FieldLayout(dims=('vessel', 'location', 'time'), shape=(27, 3, 128), unit='dyn/cm^2')
     """
     point = _point(params, solution)
-    blood = Blood() if blood is None else blood
+    if blood is None:
+        blood = getattr(solution, "blood", None) or Blood()
     settings = resolve(solution.settings if settings is None else settings)
     net = solution.network
     expected = (QOI_SUBSAMPLE_STEP * QOI_TIME_POINTS, N_LOCATIONS, N_VESSELS)
@@ -286,7 +288,6 @@ def distal_profiles(
             "model.distal is not available: the distal profiles of the record cannot be "
             "computed (use include_distal=False / --no-distal for proximal-only records)"
         ) from None
-    from .solver import LOCATIONS
 
     net = solution.network
     distal = LOCATIONS.index("distal")

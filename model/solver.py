@@ -29,13 +29,12 @@ from .errors import (  # noqa: F401  (re-exported: model.solver.SimulationError 
     StepError,
     from_kernel_code,
 )
+from .labels import LOCATIONS  # noqa: F401  (re-exported: model.solver.LOCATIONS)
 from .linear_network import periodic_state
 from .network import Network
 from .params import ModelParameters, validate
 from .settings import Settings, resolve
-from .units import DYN_PER_MMHG, PERIOD_S, SAMPLES_PER_PERIOD, SCALES, Blood
-
-LOCATIONS = ("proximal", "mid", "distal")
+from .units import DYN_PER_MMHG, PERIOD_S, SAMPLES_PER_PERIOD, SCALES, Blood, Scales
 
 #: Block length of the partitioned history convolution (a power of two dividing 512).
 CONVOLUTION_BLOCK = 256
@@ -108,6 +107,10 @@ class Solution:
     #: Boundary levels used: ``cardiac_output_l_min``, ``la_mean_pressure_mmhg`` (the means
     #: of the waveforms driving the run) and ``set`` (the inputs given, model.boundary).
     boundary: dict = field(default_factory=dict)
+    #: Cardiac period of the run. [s]
+    period_s: float = PERIOD_S
+    #: Blood properties of the run.
+    blood: Blood = field(default_factory=Blood)
 
     @property
     def vessel_names(self) -> tuple[str, ...]:
@@ -122,14 +125,15 @@ class Solution:
     @property
     def time_s(self) -> np.ndarray:
         """Absolute simulated time of the samples. [s]"""
-        return (self.periods - 1) * PERIOD_S + self.time_in_cycle_s
+        return (self.periods - 1) * self.period_s + self.time_in_cycle_s
 
     def wall_shear_stress(self) -> np.ndarray:
         """Wall shear stress mu (gamma+2) U / r with the dynamic radius (paper eq. 31),
         (512, 3, V), positive in the direction of blood flow. [dyn/cm^2]"""
         from .qoi import wall_shear_stress
 
-        return wall_shear_stress(self.blood_flow_ml_s, self.area_cm2)
+        return wall_shear_stress(self.blood_flow_ml_s, self.area_cm2, mu=self.blood.mu,
+                                 gamma=self.blood.gamma)
 
     def cyclic_stretch_percent(self) -> np.ndarray:
         """Cyclic stretch (r_max - r_min)/r_min over the 128-point series (SPEC 7.2), in
@@ -231,15 +235,16 @@ class _Model:
     x_cm: np.ndarray
 
 
-def _compile(net: Network, point: ModelParameters, settings: Settings, k: float) -> _Model:
+def _compile(net: Network, point: ModelParameters, settings: Settings, k: float,
+             scales: Scales = SCALES) -> _Model:
     N, h_cm = net.grid_points(settings)
-    h = h_cm / SCALES.length
+    h = h_cm / scales.length
     noff = np.concatenate([[0], np.cumsum(N + 1)[:-1]]).astype(np.int64)
     hoff = np.concatenate([[0], np.cumsum(N)[:-1]]).astype(np.int64)
-    r0 = net.radius / SCALES.length
+    r0 = net.radius / scales.length
     A0v = math.pi * r0**2
     K = np.where(net.is_vein, point.K_V, point.K_A)
-    frv = 4.0 * K / (3.0 * SCALES.pressure)
+    frv = 4.0 * K / (3.0 * scales.pressure)
     thv = k / h
     V = net.n_vessels
     mid = N // 2
@@ -316,14 +321,17 @@ def initial_delay_line(H2: np.ndarray, B: int, P: int) -> np.ndarray:
     return Xc
 
 
-def tree_impulse_responses(net: Network, point: ModelParameters,
-                           settings: Settings) -> np.ndarray:
+def tree_impulse_responses(net: Network, point: ModelParameters, settings: Settings, *,
+                           blood: Blood | None = None,
+                           period_s: float = PERIOD_S) -> np.ndarray:
     """Impulse responses (T, 4, N_t) of the trees at the terminal arteries (SPEC 4.7).
 
     The venous tree's root radius is the artery's (Q20)."""
     from .structured_tree import impulse_response
 
-    return np.stack([impulse_response(float(net.radius[a]), point, settings)
+    blood = Blood() if blood is None else blood
+    return np.stack([impulse_response(float(net.radius[a]), point, settings, blood=blood,
+                                      period_s=period_s)
                      for a in net.terminal_arteries])
 
 
@@ -339,6 +347,8 @@ def simulate(
     impulse_responses: np.ndarray | None = None,
     cardiac_output: float | None = None,
     la_mean_pressure: float | None = None,
+    blood: Blood | None = None,
+    period_s: float = PERIOD_S,
 ) -> Solution:
     """Run the multiscale model to a periodic state and return its last period.
 
@@ -366,6 +376,12 @@ def simulate(
     la_mean_pressure : float, optional
         Shifts the left-atrial waveform to this mean, its pulsatile part kept (default: as
         loaded, 5.9 mmHg for the shipped one). [mmHg] Also accepted as a key of ``params``.
+    blood : Blood, optional
+        Density, viscosity and velocity-profile exponent (default :class:`Blood()
+        <model.units.Blood>`), in the trees and the 1D equations alike.
+    period_s : float
+        Cardiac period: the waveforms cover one period of this length (default 0.85 s, the
+        reference's, SPEC Q29). [s]
 
     Returns
     -------
@@ -405,10 +421,14 @@ def simulate(
             raise ValueError(f"{name} must hold {nt + 1} finite samples over one period, "
                              f"got shape {arr.shape}")
 
+    blood = Blood() if blood is None else blood
+    scales = SCALES if blood == SCALES.blood else Scales(blood=blood)
+    if not (math.isfinite(period_s) and period_s > 0.0):
+        raise ValueError(f"period_s = {period_s} must be a positive number of seconds")
     timings: dict = {}  # seconds, and the periods, extrapolations and initial state
     t0 = time.perf_counter()
     if impulse_responses is None:
-        y = tree_impulse_responses(net, point, settings)
+        y = tree_impulse_responses(net, point, settings, blood=blood, period_s=period_s)
     else:
         y = np.asarray(impulse_responses, dtype=float)
         if y.shape != (net.terminal_arteries.size, 4, nt):
@@ -416,15 +436,14 @@ def simulate(
                              f"{(net.terminal_arteries.size, 4, nt)}, got {y.shape}")
     timings["trees_s"] = time.perf_counter() - t0
 
-    period_nd = SCALES.period_nd(PERIOD_S)
+    period_nd = scales.period_nd(period_s)
     k = period_nd / nt
-    m = _compile(net, point, settings, k)
-    blood = Blood()
-    fr2 = SCALES.froude2
-    fric = -2.0 * math.pi * (blood.gamma + 2.0) / SCALES.reynolds
+    m = _compile(net, point, settings, k, scales)
+    fr2 = scales.froude2
+    fric = -2.0 * math.pi * (blood.gamma + 2.0) / scales.reynolds
     ff = (blood.gamma + 2.0) / (blood.gamma + 1.0)
     gf = settings.ghost_flux_factor
-    p_scale = SCALES.pressure / DYN_PER_MMHG
+    p_scale = scales.pressure / DYN_PER_MMHG
 
     n_nodes = int((m.N + 1).sum())
     A = np.repeat(m.A0v, m.N + 1).copy()
@@ -437,8 +456,8 @@ def simulate(
     H2 = np.zeros((T, 2, nt))
     if settings.initial_state in ("steady", "periodic"):
         ends, flows = steady_state(
-            net, m, y, k, fric, fr2, float(np.mean(q_in[1:])) / SCALES.flow,
-            float(np.mean(p_la[1:])) * DYN_PER_MMHG / SCALES.pressure)
+            net, m, y, k, fric, fr2, float(np.mean(q_in[1:])) / scales.flow,
+            float(np.mean(p_la[1:])) * DYN_PER_MMHG / scales.pressure)
         P = np.concatenate([np.linspace(ends[v, 0], ends[v, 1], m.N[v] + 1)
                             for v in range(net.n_vessels)])
         Q = np.repeat(flows, m.N + 1)
@@ -447,7 +466,7 @@ def simulate(
         if settings.initial_state == "periodic":
             lin = periodic_state(
                 net, m.noff, m.N, m.hv, m.A0v, m.frv, y, k, fric, fr2,
-                q_in[:nt] / SCALES.flow, p_la[:nt] * DYN_PER_MMHG / SCALES.pressure, ends,
+                q_in[:nt] / scales.flow, p_la[:nt] * DYN_PER_MMHG / scales.pressure, ends,
                 flows)
             fr_nodes = np.repeat(m.frv, m.N + 1)
             if np.all(1.0 + lin.pressure / fr_nodes > 0.1):
@@ -491,8 +510,8 @@ def simulate(
             jghost[j, 2 * c + 1] = A[node]
     jghost[:, 6:12] = jghost[:, 12:] = jghost[:, :6]
     la_v = net.la_outlets.astype(np.int64)
-    q_nd = q_in / SCALES.flow
-    p_la_nd = p_la * DYN_PER_MMHG / SCALES.pressure
+    q_nd = q_in / scales.flow
+    p_la_nd = p_la * DYN_PER_MMHG / scales.pressure
     la_consistent = settings.la_area_law == "consistent"
     la_average = settings.la_half_step == "average"
     char_matching = settings.matching == "characteristic"
@@ -516,7 +535,7 @@ def simulate(
             m.rec_nodes, err)
         period_times.append(time.perf_counter() - tp)
         if err[0] != kernels.ERR_NONE:
-            t_fail = err[2] * k * SCALES.time
+            t_fail = err[2] * k * scales.time
             vessel, period, step = net.names[int(err[1])], int(err[2] // nt + 1), int(err[2])
             raise from_kernel_code(
                 int(err[0]),
@@ -542,7 +561,7 @@ def simulate(
         # state (the trees are reused), and say so
         sol = simulate(point, settings=settings.replace(initial_state="steady"),
                        inflow=q_in, la=p_la, allow_outside_prior=allow_outside_prior,
-                       network=net, impulse_responses=y)
+                       network=net, impulse_responses=y, blood=blood, period_s=period_s)
         sol.timings["initial_state"] = f"steady: the linearised periodic start failed ({exc})"
         sol.boundary["set"] = {k: v for k, v in boundary.as_dict().items() if v is not None}
         return sol
@@ -558,10 +577,10 @@ def simulate(
         if periods >= settings.max_periods:
             raise NoPeriodicConvergenceError(
                 f"no periodic convergence of the MPA inlet pressure after {periods} periods "
-                f"(t = {periods * PERIOD_S:.2f} s): sum of squared changes per period "
+                f"(t = {periods * period_s:.2f} s): sum of squared changes per period "
                 f"{', '.join(f'{s:.3g}' for s in sse)} mmHg^2, tolerance "
                 f"{settings.convergence_tol_mmhg2} mmHg^2",
-                vessel=net.names[net.inflow], time_s=periods * PERIOD_S, period=periods,
+                vessel=net.names[net.inflow], time_s=periods * period_s, period=periods,
                 step=periods * nt, sse_history=tuple(sse))
         try:
             run_period(periods * nt)
@@ -620,9 +639,9 @@ def simulate(
     V = net.n_vessels
     out = rec.reshape(SAMPLES_PER_PERIOD, 3, V, 3)
     pressure = out[..., 0].copy()
-    flow = out[..., 1] * SCALES.flow
-    area = out[..., 2] * SCALES.length**2
-    t_cycle = np.arange(1, SAMPLES_PER_PERIOD + 1) * PERIOD_S / SAMPLES_PER_PERIOD
+    flow = out[..., 1] * scales.flow
+    area = out[..., 2] * scales.length**2
+    t_cycle = np.arange(1, SAMPLES_PER_PERIOD + 1) * period_s / SAMPLES_PER_PERIOD
     timings["output_s"] = time.perf_counter() - t0
     boundary_used = {
         "cardiac_output_l_min": period_mean(q_in) / ML_S_PER_L_MIN,
@@ -631,4 +650,4 @@ def simulate(
     }
     return Solution(point, settings, net, t_cycle, pressure, flow, area, m.x_cm, periods,
                     tuple(sse), time.perf_counter() - t_start, timings, q_in, p_la,
-                    boundary_used)
+                    boundary_used, period_s, blood)

@@ -58,7 +58,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .params import MAX_TREE_GENERATIONS, ModelParameters, ParameterError, check_physical
 from .settings import Settings, resolve
-from .units import PERIOD_S, SCALES, Blood
+from .units import PERIOD_S, SCALES, Blood, Scales
 
 #: Largest number of distinct (n, m) nodes a tree may have before it is refused. Within the
 #: prior a tree has 10^2 - 10^3 nodes; 10^6 nodes would take minutes per evaluation.
@@ -1046,7 +1046,8 @@ def _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg, i, j0):
 # --------------------------------------------------------------------------------------
 
 
-def tree_frequencies(settings: Settings, n_samples: int | None = None) -> NDArray[np.float64]:
+def tree_frequencies(settings: Settings, n_samples: int | None = None,
+                     period_s: float = PERIOD_S) -> NDArray[np.float64]:
     """Angular frequencies at which the structured tree is evaluated (SPEC 4.5, Q1).
 
     Parameters
@@ -1057,6 +1058,8 @@ def tree_frequencies(settings: Settings, n_samples: int | None = None) -> NDArra
     n_samples : int, optional
         Samples per period of the series the tree acts on; harmonics ``j = 0..n/2``.
         Default ``settings.steps_per_period``.
+    period_s : float
+        Cardiac period (default the model's 0.85 s). [s]
 
     Returns
     -------
@@ -1066,7 +1069,8 @@ def tree_frequencies(settings: Settings, n_samples: int | None = None) -> NDArra
     n = settings.steps_per_period if n_samples is None else int(n_samples)
     if n < 2 or n % 2:
         raise ValueError(f"n_samples = {n} must be an even number >= 2")
-    period = SCALES.period_nd() if settings.tree_omega == "nondimensional" else PERIOD_S
+    period = (SCALES.period_nd(period_s) if settings.tree_omega == "nondimensional"
+              else period_s)
     return 2.0 * np.pi * np.arange(n // 2 + 1) / period
 
 
@@ -1140,6 +1144,7 @@ def grand_admittance(
     stiffness: float | None = None,
     n_samples: int | None = None,
     blood: Blood = DEFAULT_BLOOD,
+    period_s: float = PERIOD_S,
 ) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
     """Grand admittance of the joined arterial/venous structured tree at each harmonic.
 
@@ -1159,6 +1164,8 @@ def grand_admittance(
         Samples per period (default ``settings.steps_per_period``): harmonics 0..n/2.
     blood : Blood
         Density and large-vessel viscosity.
+    period_s : float
+        Cardiac period (:func:`tree_frequencies`). [s]
 
     Returns
     -------
@@ -1189,7 +1196,7 @@ def grand_admittance(
     ((4097, 2, 2), 0.23260002)
     """
     settings = resolve(settings)
-    omega = tree_frequencies(settings, n_samples)
+    omega = tree_frequencies(settings, n_samples, period_s)
     _, _, out_node, _ = _evaluate(root_radius, params, settings, omega, stiffness, "root",
                                   blood)
     return omega, _as_matrix(out_node[0])
@@ -1271,13 +1278,14 @@ def impulse_response(
     *,
     stiffness: float | None = None,
     blood: Blood = DEFAULT_BLOOD,
+    period_s: float = PERIOD_S,
 ) -> NDArray[np.float64]:
     """Nondimensional impulse responses of the tree over one period (SPEC 4.7).
 
     Parameters
     ----------
-    root_radius, params, settings, stiffness, blood
-        As for :func:`grand_admittance`.
+    root_radius, params, settings, stiffness, blood, period_s
+        As for :func:`grand_admittance`; ``blood`` also sets the admittance scale.
 
     Returns
     -------
@@ -1293,8 +1301,10 @@ def impulse_response(
     """
     settings = resolve(settings)
     n_t = settings.steps_per_period
-    _, Y = grand_admittance(root_radius, params, settings, stiffness=stiffness, blood=blood)
-    y_nd = Y / SCALES.admittance
-    factor = n_t / SCALES.period_nd()
+    _, Y = grand_admittance(root_radius, params, settings, stiffness=stiffness, blood=blood,
+                            period_s=period_s)
+    scales = SCALES if blood == SCALES.blood else Scales(blood=blood)
+    y_nd = Y / scales.admittance
+    factor = n_t / scales.period_nd(period_s)
     comps = (y_nd[:, 0, 0], y_nd[:, 0, 1], y_nd[:, 1, 0], y_nd[:, 1, 1])
     return np.stack([factor * np.fft.irfft(c, n=n_t) for c in comps])

@@ -4,8 +4,9 @@ Every figure of the paper's Results section has a builder that takes a
 :class:`~model.uq.surrogate.Surrogate` (or, for Figs. 2 and 10, the numbers it needs) and
 returns a HoloViews :class:`~holoviews.Layout` carrying options for both the matplotlib
 backend (publication PNG) and the bokeh backend (interactive HTML). :func:`render_figures`
-writes all of them; :func:`comparison_rows` gives the numbers the paper quotes in its text,
-side by side with the surrogate's.
+writes all of them. This module renders; the numbers behind the figures are computed in
+:mod:`model.uq.analysis` and the paper's quoted values set beside ours in
+:mod:`model.uq.paper` (:func:`comparison_rows`); both are re-exported here.
 
 ==========  ============================================================================
 figure      content (builder)
@@ -52,7 +53,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -60,7 +60,33 @@ import holoviews as hv
 import holoviews.plotting.bokeh  # noqa: F401  (registers the bokeh backend's options)
 import holoviews.plotting.mpl  # noqa: F401  (registers the matplotlib backend's options)
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
+
+from ..labels import (
+    DEFAULT_TREE,
+    LOCATIONS,
+    PARAMETER_LABELS,
+    QUANTITIES,
+    WAVE_COLOURS,
+    WAVE_NAMES,
+    display_unit,
+)
+from .analysis import (  # noqa: F401  (re-exported: the numbers behind the figures)
+    DISTAL_GROUPS,
+    PROXIMAL_GROUPS,
+    WAVE_GROUPS,
+    IndexSummary,
+    _coords,
+    _ejection_end,
+    _network,
+    _vessel_sets,
+    distal_index_summary,
+    proximal_index_summary,
+    select_realisation,
+    validation_errors,
+    venous_flow_peaks,
+)
+from .paper import comparison_rows  # noqa: F401  (re-exported)
 
 __all__ = [
     "ARTERY_COLOUR",
@@ -96,12 +122,8 @@ __all__ = [
 
 # --------------------------------------------------------------------------- vocabulary
 
-#: Parameter labels for HTML (unicode; bokeh canvas text has no TeX without MathJax).
-PARAMETER_LABELS: dict[str, str] = {
-    "K_A": "K_A", "K_ST": "K_ST", "K_V": "K_V", "alpha": "α", "beta": "β",
-    "lrr_A": "ℓrr,A", "lrr_V": "ℓrr,V", "r_min": "r_min",
-}
-
+#: Parameter labels for HTML are model.labels.PARAMETER_LABELS (unicode; bokeh canvas text
+#: has no TeX without MathJax).
 #: Parameter labels for PNG (matplotlib mathtext, the paper's notation).
 PARAMETER_TEX: dict[str, str] = {
     "K_A": r"$K_A$", "K_ST": r"$K_{ST}$", "K_V": r"$K_V$", "alpha": r"$\alpha$",
@@ -119,29 +141,16 @@ PARAMETER_COLOURS: dict[str, str] = {
 ARTERY_COLOUR = "#2166AC"
 VEIN_COLOUR = "#B2182B"
 
-#: Quantity -> (axis label, unit as displayed, record unit).
-_QUANTITY = {
-    "pressure": ("Pressure", "mmHg"),
-    "flow": ("Flow", "mL/s"),
-    "wss": ("WSS", "dyn/cm²"),
-    "cs": ("CS", "%"),
-}
+#: Quantity -> (axis label, unit as displayed); units from model.labels.QUANTITIES.
+_QUANTITY = {q: (axis, display_unit(QUANTITIES[q][1]))
+             for q, axis in (("pressure", "Pressure"), ("flow", "Flow"), ("wss", "WSS"),
+                             ("cs", "CS"))}
 
-#: Groups of Figs. 6 and 7, and of Fig. 9 (with display names).
-PROXIMAL_GROUPS = ("pressure", "flow", "wss", "cs")
-WAVE_GROUPS = ("fcw", "fdw", "bcw", "bdw")
-DISTAL_GROUPS = ("distal_pressure", "distal_flow", "distal_wss", "distal_cs")
-
-#: Wave-type colours of Fig. 5 (the paper's: FCW red, FEW cyan, BCW blue, BEW magenta).
-WAVE_COLOURS: dict[str, str] = {"fcw": "#D62728", "fdw": "#17BECF", "bcw": "#1F4FD6",
-                                "bdw": "#C71EC7"}
-_WAVE_NAMES = {"fcw": "FCW", "fdw": "FDW", "bcw": "BCW", "bdw": "BDW"}
+_WAVE_NAMES = WAVE_NAMES
 
 #: Records hold W/m^2; plots show kW/m^2 so that the ticks stay readable.
 _W_PER_KW = 1e3
 
-#: The paper's representative structured tree (Fig. 8: RIA-D1 with RIV-D1).
-DEFAULT_TREE = "RIA_D1"
 
 #: Panel sizes: bokeh pixels, matplotlib inches per panel and resolution.
 _BK_W, _BK_H = 300, 230
@@ -250,29 +259,6 @@ def _layout(panels: Sequence, cols: int, title: str, title_tex: str | None = Non
     return lay
 
 
-def _coords(surrogate, group: str, dim: str) -> list:
-    return list(surrogate.layout[group]["coords"][dim])
-
-
-def _network(network):
-    if network is None:
-        from .. import io
-
-        network = io.load_network()
-    return network
-
-
-def _vessel_sets(network) -> dict[str, list[str]]:
-    """Arteries, veins and the four large veins (left-atrial outlets), by name."""
-    names = list(network.names)
-    veins = np.asarray(network.is_vein, dtype=bool)
-    return {
-        "arteries": [n for n, v in zip(names, veins) if not v],
-        "veins": [n for n, v in zip(names, veins) if v],
-        "large_veins": [names[i] for i in np.asarray(network.la_outlets)],
-    }
-
-
 def _select(surrogate, group: str, **sel: Any) -> tuple[NDArray, NDArray]:
     """Mean and sd of a group at coordinate labels (e.g. vessel='MPA', location='mid')."""
     spec = surrogate.layout[group]
@@ -315,7 +301,7 @@ _DEGREE_COLOURS = {2: "#E69F00", 3: "#56B4E9", 4: "#009E73", 5: "#CC79A7", 6: "#
 _VESSEL_MARKERS = {"MPA": "o", "LIV": "s", "LSV": "^", "RIV": "v", "RSV": "D"}
 _VESSEL_DASH = {"MPA": ("-", "solid"), "LIV": ("--", "dashed"), "LSV": (":", "dotted"),
                 "RIV": ("-.", "dashdot"), "RSV": ((0, (5, 1, 1, 1, 1, 1)), "dotdash")}
-_MSE_UNITS = {"pressure": "mmHg²", "flow": "(mL/s)²", "wss": "(dyn/cm²)²", "cs": "%²"}
+_MSE_UNITS = {q: (u + "²" if "/" not in u else f"({u})²") for q, (_, u) in _QUANTITY.items()}
 
 
 def fig2(errors: Mapping, quantities: Sequence[str] = PROXIMAL_GROUPS,
@@ -402,87 +388,6 @@ def fig2(errors: Mapping, quantities: Sequence[str] = PROXIMAL_GROUPS,
         panels.append(ov)
     return _layout(panels, 2, "Fig. 2  PCE validation error (100 held-out runs) vs "
                               "training size and degree K")
-
-
-def validation_errors(X_train: ArrayLike, train: Mapping[str, ArrayLike], X_val: ArrayLike,
-                      val: Mapping[str, ArrayLike], degrees: Sequence[int] = (2, 3, 4),
-                      sizes: Sequence[int] | None = None, vessels: Sequence[str] | None = None,
-                      location: str = "mid", network=None,
-                      bounds: Mapping[str, Sequence[float]] | None = None) -> dict:
-    """The numbers of Fig. 2: per-vessel validation MSE of PCEs of growing training size.
-
-    For every degree and training size ``n`` (the first ``n`` training runs) one
-    per-output least-squares PCE (:func:`model.uq.pce.fit_pce`, as the paper's UQLab fits)
-    is fitted to the pressure, flow, WSS and CS of the chosen vessels at one location and
-    evaluated on the held-out runs. (A shipped surrogate is the POD projection of the same
-    per-output fit, so its error differs only by the discarded POD energy.)
-
-    Parameters
-    ----------
-    X_train, X_val : array_like, (n, 8)
-        Training and held-out inputs, columns in the order of ``bounds``.
-    train, val : mapping group -> array (n, ...)
-        Their records (:func:`model.uq.ensemble.load_ensemble`): ``pressure``, ``flow``,
-        ``wss`` (n, 27, 3, 128) and ``cs`` (n, 27, 3).
-    degrees : sequence of int
-        Total degrees K; a size below the number of basis terms is skipped.
-    sizes : sequence of int, optional
-        Training sizes (default ``[len(X_train)]``).
-    vessels : sequence of str, optional
-        Default: the MPA and the four large veins.
-    location : str
-        Location along each vessel ('proximal', 'mid', 'distal').
-    network : Network, optional
-    bounds : mapping, optional
-        Uniform priors (default the paper's Table 2, :func:`model.params.bounds`).
-
-    Returns
-    -------
-    dict
-        ``errors[degree][n_train][quantity][vessel]``: mean over held-out runs (and, for
-        the time series, over the 128 time points) of the squared error, paper eq. 35
-        averaged over the output vector [unit^2].
-    """
-    from ..params import bounds as prior_bounds
-    from .basis import n_terms
-    from .pce import fit_pce
-
-    network = _network(network)
-    if vessels is None:
-        vessels = [network.names[network.inflow]] + _vessel_sets(network)["large_veins"]
-    bounds = dict(prior_bounds() if bounds is None else bounds)
-    X_train = np.asarray(X_train, dtype=float)
-    X_val = np.asarray(X_val, dtype=float)
-    sizes = [len(X_train)] if sizes is None else [int(n) for n in sizes]
-    loc = ["proximal", "mid", "distal"].index(location)
-    vidx = [list(network.names).index(v) for v in vessels]
-
-    def outputs(rec: Mapping[str, ArrayLike]) -> tuple[NDArray, list[slice]]:
-        # (n, vessels, [time]) per quantity, flattened side by side
-        parts = [np.asarray(rec[q])[:, vidx, loc] for q in PROXIMAL_GROUPS]
-        cols, offset, slices = [], 0, []
-        for part in parts:
-            flat = part.reshape(len(part), -1)
-            cols.append(flat)
-            slices.append(slice(offset, offset + flat.shape[1]))
-            offset += flat.shape[1]
-        return np.concatenate(cols, axis=1).astype(np.float64), slices
-
-    Y, slices = outputs(train)
-    Yv, _ = outputs(val)
-    out: dict = {}
-    for d in degrees:
-        for n in sizes:
-            if n > len(X_train) or n < n_terms(X_train.shape[1], d):
-                continue
-            pce = fit_pce(X_train[:n], Y[:n], bounds, d, names=list(bounds))
-            sq = (pce.predict(X_val, check=False) - Yv) ** 2
-            row: dict = {}
-            for q, sl in zip(PROXIMAL_GROUPS, slices):
-                per = sq[:, sl].reshape(len(X_val), len(vessels), -1)
-                row[q] = {v: float(per[:, i].mean()) for i, v in enumerate(vessels)}
-            out.setdefault(d, {})[n] = row
-    return out
 
 
 # --------------------------------------------------------------------------- Figs. 3, 4
@@ -636,123 +541,6 @@ def fig5(surrogate, arteries: Sequence[str] = ("MPA", "LPA", "RPA"),
 
 
 # --------------------------------------------------------------------------- Figs. 6, 7, 9
-
-
-@dataclass(frozen=True)
-class IndexSummary:
-    """Median and range of first-order and total Sobol' indices over a set of outputs.
-
-    Attributes
-    ----------
-    names : tuple of str
-        The parameters (rows of every array).
-    first, total : ndarray, (n_params, n_items)
-        The indices per parameter and item (vessel or tree) [-].
-    items : tuple of str
-        The vessels or trees, columns of ``first``/``total``; items whose output has no
-        variance (NaN indices) are left out.
-    """
-
-    names: tuple[str, ...]
-    first: NDArray[np.float64]
-    total: NDArray[np.float64]
-    items: tuple[str, ...]
-
-    @staticmethod
-    def of(names: Sequence[str], first: ArrayLike, total: ArrayLike,
-           items: Sequence[str]) -> IndexSummary:
-        """Summary of (n_params, n_items) index arrays, dropping items with NaN indices."""
-        first = np.asarray(first, dtype=float)
-        total = np.asarray(total, dtype=float)
-        keep = np.isfinite(first).all(axis=0) & np.isfinite(total).all(axis=0)
-        return IndexSummary(tuple(names), first[:, keep], total[:, keep],
-                            tuple(i for i, k in zip(items, keep) if k))
-
-    def _stat(self, a: NDArray, fn) -> NDArray:
-        if a.shape[1] == 0:
-            return np.full(a.shape[0], np.nan)
-        return fn(a, axis=1)
-
-    @property
-    def first_median(self) -> NDArray:
-        return self._stat(self.first, np.median)
-
-    @property
-    def first_min(self) -> NDArray:
-        return self._stat(self.first, np.min)
-
-    @property
-    def first_max(self) -> NDArray:
-        return self._stat(self.first, np.max)
-
-    @property
-    def total_median(self) -> NDArray:
-        return self._stat(self.total, np.median)
-
-    @property
-    def total_min(self) -> NDArray:
-        return self._stat(self.total, np.min)
-
-    @property
-    def total_max(self) -> NDArray:
-        return self._stat(self.total, np.max)
-
-    def ranking(self, by: str = "total") -> list[str]:
-        """Parameters by decreasing median index (``by`` 'total' or 'first')."""
-        med = self.total_median if by == "total" else self.first_median
-        return [self.names[i] for i in np.argsort(-np.nan_to_num(med, nan=-1.0),
-                                                  kind="stable")]
-
-
-def _indices(surrogate, group: str, location: str) -> tuple[NDArray, NDArray]:
-    """(8, vessels) first and total indices of a proximal group at one location."""
-    dims = surrogate.layout[group]["dims"]
-    series_axis = next((d for d in ("time", "interval") if d in dims), None)
-    if series_axis is None:  # scalar per vessel (CS): ordinary indices
-        return surrogate.sobol(group, location=location)
-    g = surrogate.generalized(group, axis=series_axis, location=location)
-    return np.asarray(g.first), np.asarray(g.total)
-
-
-def proximal_index_summary(surrogate, group: str, vessels: Sequence[str],
-                           location: str = "mid") -> IndexSummary:
-    """Sobol' indices of a proximal group over a set of vessels (the bars of Figs. 6, 7).
-
-    Time series (pressure, flow, WSS, the wave intensities) use the generalized indices at
-    the end of the cycle (paper eq. 30); CS (one number per vessel) ordinary indices.
-
-    Parameters
-    ----------
-    surrogate : Surrogate
-    group : str
-        'pressure', 'flow', 'wss', 'cs', 'fcw', 'fdw', 'bcw' or 'bdw'.
-    vessels : sequence of str
-    location : str
-    """
-    first, total = _indices(surrogate, group, location)
-    labels = _coords(surrogate, group, "vessel")
-    idx = [labels.index(v) for v in vessels]
-    return IndexSummary.of(surrogate.names, first[:, idx], total[:, idx], vessels)
-
-
-def distal_index_summary(surrogate, group: str, side: str, pathway: str) -> IndexSummary:
-    """Generalized Sobol' indices along a distal pathway over the eight trees (Fig. 9).
-
-    The indices of each tree's 50-point profile are the generalized ones of eq. 30 with the
-    normalised position ``xi`` in place of time (variance-weighted over the pathway).
-
-    Parameters
-    ----------
-    surrogate : Surrogate
-    group : str
-        'distal_pressure', 'distal_flow', 'distal_wss' or 'distal_cs'.
-    side : str
-        'arterial' or 'venous'.
-    pathway : str
-        'alpha' or 'beta'.
-    """
-    g = surrogate.generalized(group, axis="point", side=side, pathway=pathway)
-    return IndexSummary.of(surrogate.names, g.first, g.total, _coords(surrogate, group, "tree"))
 
 
 #: Key to the bar shades, appended to the titles of Figs. 6, 7, 9.
@@ -934,113 +722,9 @@ def fig8(surrogate, tree: str = DEFAULT_TREE, *, log_flow: bool = False) -> hv.L
 # --------------------------------------------------------------------------- Fig. 10
 
 
-def venous_flow_peaks(time: ArrayLike, flow: ArrayLike, ejection_end: float | None = None,
-                      prominence: float = 0.04) -> dict[str, tuple[float, float]]:
-    """Label the S1, S2, D and A waves of a pulmonary venous flow curve by peak picking.
-
-    Prominent maxima (``scipy.signal.find_peaks``, prominence a fraction of the peak-to-peak
-    range) in the first 8 % of the cycle are the previous beat's A-wave recovery and are
-    ignored. D is the last maximum after ventricular ejection; the maxima before it are
-    systolic: the first two are S1 and S2 (one alone is "S"). A is the minimum after D (the
-    atrial-contraction reversal).
-
-    Parameters
-    ----------
-    time : array_like, (n,)
-        One cycle [s].
-    flow : array_like, (n,)
-        Venous flow towards the heart [mL/s].
-    ejection_end : float, optional
-        End of ventricular ejection [s] (e.g. where MPA flow falls below 10 % of its peak);
-        default 45 % of the cycle.
-    prominence : float
-        Minimal prominence as a fraction of the flow's range [-].
-
-    Returns
-    -------
-    dict
-        label -> (time [s], flow [mL/s]) for the waves found, in the order S1/S, S2, D, A.
-    """
-    from scipy.signal import find_peaks
-
-    t = np.asarray(time, dtype=float)
-    q = np.asarray(flow, dtype=float)
-    span = float(np.ptp(q))
-    if span == 0.0:
-        return {}
-    t0, period = float(t[0]), float(t[-1] - t[0])
-    if ejection_end is None:
-        ejection_end = t0 + 0.45 * period
-    peaks, _ = find_peaks(q, prominence=prominence * span)
-    peaks = [int(p) for p in peaks if t[p] > t0 + 0.08 * period]
-    out: dict[str, tuple[float, float]] = {}
-    late = [p for p in peaks if t[p] > ejection_end]
-    d = late[-1] if late else None
-    systolic = [p for p in peaks if d is None or p < d]
-    if len(systolic) >= 2:
-        out["S1"] = (float(t[systolic[0]]), float(q[systolic[0]]))
-        out["S2"] = (float(t[systolic[1]]), float(q[systolic[1]]))
-    elif systolic:
-        out["S"] = (float(t[systolic[0]]), float(q[systolic[0]]))
-    if d is not None:
-        out["D"] = (float(t[d]), float(q[d]))
-        a = d + int(np.argmin(q[d:]))
-        if a > d and q[a] < q[d]:
-            out["A"] = (float(t[a]), float(q[a]))
-    return out
-
-
-def _ejection_end(t: NDArray, q_mpa: NDArray) -> float:
-    k = int(np.argmax(q_mpa))
-    below = np.flatnonzero(q_mpa[k:] < 0.1 * q_mpa[k])
-    return float(t[k + below[0]]) if below.size else float(t[0] + 0.45 * (t[-1] - t[0]))
-
-
-def select_realisation(X: ArrayLike, records: Mapping[str, ArrayLike], names: Sequence[str],
-                       time: ArrayLike, network=None, location: str = "mid") -> dict:
-    """The run whose large-vein flows show S1 and S2 in the most veins (for Fig. 10).
-
-    Parameters
-    ----------
-    X : array_like, (n, 8)
-        Inputs of the runs.
-    records : mapping
-        At least ``flow`` (n, 27, 3, 128) [mL/s]; ``pressure`` is passed on when present.
-    names : sequence of str
-        Parameter names (columns of X).
-    time : array_like, (128,)
-        Record times [s].
-    network : Network, optional
-    location : str
-
-    Returns
-    -------
-    dict
-        A realisation for :func:`fig10`: 'time', 'flow' (27, 3, 128), 'pressure' if given,
-        'params', and 'index' (row of X).
-    """
-    network = _network(network)
-    t = np.asarray(time, dtype=float)
-    flow = np.asarray(records["flow"])
-    loc = ["proximal", "mid", "distal"].index(location)
-    veins = [list(network.names).index(v) for v in _vessel_sets(network)["large_veins"]]
-    mpa = network.inflow
-    scores = []
-    for k in range(len(flow)):
-        te = _ejection_end(t, flow[k, mpa, loc])
-        found = [venous_flow_peaks(t, flow[k, v, loc], te) for v in veins]
-        scores.append(sum("S2" in f for f in found) * 10 + sum(len(f) for f in found))
-    best = int(np.argmax(scores))
-    out = {"time": t, "flow": flow[best], "index": best,
-           "params": {n: float(x) for n, x in zip(names, np.asarray(X)[best])}}
-    if "pressure" in records:
-        out["pressure"] = np.asarray(records["pressure"])[best]
-    return out
-
-
 def _format_params(params: Mapping[str, float]) -> str:
-    short = {"K_A": "K_A", "K_ST": "K_ST", "K_V": "K_V", "alpha": "α", "beta": "β",
-             "lrr_A": "ℓrr,A", "lrr_V": "ℓrr,V", "r_min": "r_min"}
+    short = PARAMETER_LABELS
+
     def num(v: float) -> str:
         if v != 0 and not 1e-2 <= abs(v) < 1e4:
             e = math.floor(math.log10(abs(v)))
@@ -1069,7 +753,7 @@ def fig10(realisation: Mapping[str, Any], network=None, location: str = "mid") -
     """
     network = _network(network)
     names = list(network.names)
-    loc = ["proximal", "mid", "distal"].index(location)
+    loc = LOCATIONS.index(location)
     t = np.asarray(realisation["time"], dtype=float)
     flow = np.asarray(realisation["flow"], dtype=float)
     mpa = network.inflow
@@ -1116,106 +800,6 @@ def fig10(realisation: Mapping[str, Any], network=None, location: str = "mid") -
 
 
 # --------------------------------------------------------------------------- comparison
-
-
-def _rng(a: ArrayLike, fmt: str = "{:.3g}") -> str:
-    a = np.asarray(a, dtype=float)
-    lo, hi = float(np.min(a)), float(np.max(a))
-    return fmt.format(lo) if math.isclose(lo, hi, rel_tol=5e-3, abs_tol=1e-12) \
-        else f"{fmt.format(lo)}–{fmt.format(hi)}"
-
-
-def comparison_rows(surrogate, network=None, location: str = "mid",
-                    tree: str | None = None) -> list[dict[str, Any]]:
-    """The surrogate's numbers next to those the paper quotes in its Results text.
-
-    Parameters
-    ----------
-    surrogate : Surrogate
-    network : Network, optional
-    location : str
-        Location of the proximal quantities.
-    tree : str, optional
-        Limit the distal rows to one tree (default: the range over all eight).
-
-    Returns
-    -------
-    list of dict
-        ``quantity``, ``ours`` and ``paper`` (display strings), ``unit`` and ``value``
-        (the numbers behind ``ours``: a (min, max) pair, or for the rankings the parameter
-        names by decreasing median total index). The rows:
-
-        * proximal arterial / venous CS mean and sd, range over the vessels [%];
-        * proximal arterial pressure sd: the sd over the cycle, its range over time and
-          arteries (min over time of the smallest to the max over time of the largest)
-          [mmHg], and the time-max sd alone;
-        * distal arterial pressure sd at the tree root (point 0) [mmHg];
-        * distal arterial WSS mean at the capillary end (point 49), alpha and beta
-          [dyn/cm^2];
-        * distal CS mean root -> capillary, arterial (points 0 -> 49) and venous
-          (points 49 -> 0), both pathways [%]; the paper's "8-2 % in the arterial beds to
-          4-1 % in the venous beds" reads along its Fig. 8 (artery root -> capillaries ->
-          vein root), so its venous root -> capillary is 1 -> 4;
-        * the rankings by median total index: proximal arterial pressure (generalized
-          over time) and proximal venous CS (ordinary).
-    """
-    sets = _vessel_sets(_network(network))
-    m, s = surrogate.mean, surrogate.sd
-    vessels = _coords(surrogate, "cs", "vessel")
-    loc = _coords(surrogate, "cs", "location").index(location)
-    art = [vessels.index(v) for v in sets["arteries"]]
-    ven = [vessels.index(v) for v in sets["veins"]]
-    trees = _coords(surrogate, "distal_cs", "tree")
-    tsel = [trees.index(tree)] if tree is not None else list(range(len(trees)))
-    cs_m, cs_s = np.asarray(m["cs"])[:, loc], np.asarray(s["cs"])[:, loc]
-    p_sd = np.asarray(s["pressure"])[art, loc]
-    dp_sd = np.asarray(s["distal_pressure"])[tsel, 0, :, 0]
-    dw = np.asarray(m["distal_wss"])[tsel]
-    dcs = np.asarray(m["distal_cs"])[tsel]
-    rows: list[dict[str, Any]] = []
-
-    def row(quantity, value, paper, unit, fmt="{:.3g}"):
-        if isinstance(value, tuple) and len(value) == 2 and not isinstance(value[0], str):
-            ours = _rng(value, fmt)
-        else:
-            ours = value if isinstance(value, str) else str(value)
-        rows.append({"quantity": quantity, "ours": ours, "paper": paper, "unit": unit,
-                     "value": value})
-
-    def mm(a):
-        return (float(np.min(a)), float(np.max(a)))
-
-    row("Proximal arterial CS, mean (range over arteries)", mm(cs_m[art]), "4.3–4.5", "%")
-    row("Proximal arterial CS, sd", mm(cs_s[art]), "0.25", "%")
-    row("Proximal venous CS, mean (range over veins)", mm(cs_m[ven]), "1.2–1.3", "%")
-    row("Proximal venous CS, sd", mm(cs_s[ven]), "0.02–0.03", "%")
-    row("Proximal arterial pressure sd over the cycle (range over time and arteries)",
-        mm(p_sd), "20–35", "mmHg", "{:.1f}")
-    row("Proximal arterial pressure sd, time-max (range over arteries)",
-        mm(p_sd.max(axis=-1)), "≈35", "mmHg", "{:.1f}")
-    row("Distal arterial pressure sd at the tree root", mm(dp_sd), "20–25", "mmHg", "{:.1f}")
-    row("Distal arterial WSS at the capillary end, α pathway", mm(dw[:, 0, 0, -1]), "≈15",
-        "dyn/cm²", "{:.1f}")
-    row("Distal arterial WSS at the capillary end, β pathway", mm(dw[:, 0, 1, -1]), "60–65",
-        "dyn/cm²", "{:.1f}")
-    art_root, art_cap = mm(dcs[:, 0, :, 0]), mm(dcs[:, 0, :, -1])
-    ven_root, ven_cap = mm(dcs[:, 1, :, -1]), mm(dcs[:, 1, :, 0])
-    rows.append({"quantity": "Distal arterial CS, root → capillary (α and β)",
-                 "ours": f"{_rng(art_root)} → {_rng(art_cap)}", "paper": "8 → 2", "unit": "%",
-                 "value": (art_root, art_cap)})
-    rows.append({"quantity": "Distal venous CS, root → capillary (α and β)",
-                 "ours": f"{_rng(ven_root)} → {_rng(ven_cap)}", "paper": "1 → 4",
-                 "unit": "%", "value": (ven_root, ven_cap)})
-    rank_p = proximal_index_summary(surrogate, "pressure", sets["arteries"], location).ranking()
-    rank_cs = proximal_index_summary(surrogate, "cs", sets["veins"], location).ranking()
-    row("Ranking by total index, proximal arterial pressure (generalized)",
-        " > ".join(PARAMETER_LABELS[n] for n in rank_p[:4]),
-        "α, β first; then r_min, ℓrr,A, ℓrr,V", "–")
-    rows[-1]["value"] = tuple(rank_p)
-    row("Ranking by total index, proximal venous CS",
-        " > ".join(PARAMETER_LABELS[n] for n in rank_cs[:3]), "K_V dominates", "–")
-    rows[-1]["value"] = tuple(rank_cs)
-    return rows
 
 
 # --------------------------------------------------------------------------- rendering

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
-import math
 import shutil
 import subprocess
 import time
@@ -42,8 +41,8 @@ import numpy as np
 from .. import io
 from ..params import bounds as prior_bounds
 from ..settings import resolve
+from .analysis import PROXIMAL_GROUPS
 from .ensemble import ensemble_status, load_ensemble, run_ensemble, store_failures
-from .pce import fit_pce
 from .surrogate import (
     build_surrogate,
     group_errors,
@@ -56,7 +55,7 @@ from .surrogate import (
 __all__ = ["FULL", "QUICK", "StudySize", "fig2_errors", "run_study"]
 
 #: The Fig. 2 quantities (record groups) and their display order.
-FIG2_QUANTITIES = ("pressure", "flow", "wss", "cs")
+FIG2_QUANTITIES = PROXIMAL_GROUPS  # the quantities of Fig. 2 (model.uq.analysis)
 
 
 @dataclass(frozen=True)
@@ -118,7 +117,8 @@ def fig2_errors(
     location: int,
 ) -> dict[int, dict[int, dict[str, dict[str, float]]]]:
     """Validation MSE (paper eq. 35, averaged over time and held-out runs) of PCEs fitted to
-    the first ``n`` training runs, per degree, size, quantity and vessel.
+    the first ``n`` training runs, per degree, size, quantity and vessel: the numbers of
+    :func:`model.uq.analysis.validation_errors` on vessel and location indices.
 
     Returns
     -------
@@ -126,35 +126,11 @@ def fig2_errors(
         ``errors[degree][n][quantity][vessel]`` [quantity unit^2]; sizes with fewer runs
         than basis terms are left out.
     """
-    bounds = prior_bounds()
-    cols = []
-    for q in FIG2_QUANTITIES:
-        a_tr = records_train[q][:, vessels, location]
-        a_va = records_val[q][:, vessels, location]
-        cols.append((q, a_tr.reshape(len(X_train), len(vessels), -1),
-                     a_va.reshape(len(X_val), len(vessels), -1)))
-    Ytr = np.concatenate([c[1].reshape(len(X_train), -1) for c in cols], axis=1).astype(float)
-    Yva = np.concatenate([c[2].reshape(len(X_val), -1) for c in cols], axis=1).astype(float)
-    out: dict[int, dict[int, dict[str, dict[str, float]]]] = {}
-    for deg in degrees:
-        out[deg] = {}
-        for n in sizes:
-            n = min(int(n), len(X_train))
-            if n < math.comb(len(bounds) + deg, deg):
-                continue
-            pce = fit_pce(X_train[:n], Ytr[:n], bounds, deg)
-            sq = (pce.predict(X_val) - Yva) ** 2
-            res: dict[str, dict[str, float]] = {}
-            start = 0
-            for q, _, va in cols:
-                width = va.shape[2]
-                res[q] = {}
-                for k, name in enumerate(vessel_names):
-                    sl = slice(start + k * width, start + (k + 1) * width)
-                    res[q][name] = float(sq[:, sl].mean())
-                start += len(vessels) * width
-            out[deg][n] = res
-    return out
+    from .analysis import _validation_errors
+
+    sizes = list(dict.fromkeys(min(int(n), len(X_train)) for n in sizes))
+    return _validation_errors(X_train, records_train, X_val, records_val, degrees, sizes,
+                              vessels, vessel_names, location, prior_bounds())
 
 
 def _comparison_table(rows_by_preset: dict[str, list[dict[str, Any]]], path_md: Path,

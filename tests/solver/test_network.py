@@ -248,3 +248,24 @@ def test_a_jump_the_scheme_cannot_take_is_undone(monkeypatch):
     assert sol.periods == plain.periods
     assert sol.sse_history == plain.sse_history
     np.testing.assert_array_equal(sol.pressure_mmhg, plain.pressure_mmhg)
+
+
+def test_blood_and_period_are_explicit():
+    """The blood properties and the period are arguments of simulate (no hidden Blood()):
+    the defaults give the default run bit for bit, a more viscous blood a higher pressure."""
+    from model.units import PERIOD_S, Blood
+
+    settings = model.preset("reference", max_periods=3, convergence_tol_mmhg2=1e6)
+    base = simulate(settings=settings)
+    same = simulate(settings=settings, blood=Blood(), period_s=PERIOD_S)
+    assert np.array_equal(base.pressure_mmhg, same.pressure_mmhg)
+    assert base.blood == Blood() and base.period_s == PERIOD_S
+    thick = simulate(settings=settings, blood=Blood(mu=0.045))
+    assert thick.blood.mu == 0.045
+    assert thick.pressure_mmhg[:, 0, 0].mean() > base.pressure_mmhg[:, 0, 0].mean() + 0.1
+    from model.qoi import wall_shear_stress
+
+    assert np.array_equal(thick.wall_shear_stress(),
+                          wall_shear_stress(thick.blood_flow_ml_s, thick.area_cm2, mu=0.045))
+    with pytest.raises(ValueError, match="period_s"):
+        simulate(settings=settings, period_s=0.0)
