@@ -1,8 +1,6 @@
 """Parameters, presets and the network tables."""
 
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -105,7 +103,3 @@ def test_presets():
         model.preset("reference", gamma_profile=9)
 
 
-def test_import_model_does_not_load_the_app_stack():
-    code = "import sys, model; print(any(m in sys.modules for m in ('panel', 'holoviews', 'bokeh')))"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"

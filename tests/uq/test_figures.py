@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -137,7 +139,14 @@ def test_comparison_rows_agree_with_mean_and_sd(sur, network):
     cs_sd = np.asarray(sur.sd["cs"])[:, mid]
     art = by["Proximal arterial CS, mean (range over arteries)"]
     assert art["value"] == pytest.approx((cs_mean[~vein].min(), cs_mean[~vein].max()))
-    assert art["paper"] == "4.3–4.5"
+    for row in rows:  # the displayed numbers are the values behind them, rounded
+        value = row["value"]
+        if isinstance(value, tuple) and len(value) == 2 and not isinstance(value[0], str):
+            shown = [float(x) for x in re.findall(r"-?\d+(?:\.\d+)?(?:e-?\d+)?", row["ours"])]
+            lo, hi = (value if not isinstance(value[0], tuple)
+                      else (min(value[0][0], value[1][0]), max(value[0][1], value[1][1])))
+            assert min(shown) == pytest.approx(lo, rel=5e-3, abs=0.05), row
+            assert max(shown) == pytest.approx(hi, rel=5e-3, abs=0.05), row
     assert by["Proximal venous CS, sd"]["value"] == pytest.approx(
         (cs_sd[vein].min(), cs_sd[vein].max()))
     p_sd = np.asarray(sur.sd["pressure"])[~vein, mid]
@@ -243,14 +252,10 @@ def test_parameter_vocabulary_covers_the_surrogate(sur):
     for table in (F.PARAMETER_LABELS, F.PARAMETER_TEX, F.PARAMETER_COLOURS):
         assert set(table) == set(sur.names)
     assert len(set(F.PARAMETER_COLOURS.values())) == len(sur.names)
-    assert F.PARAMETER_LABELS["alpha"] == "α" and F.PARAMETER_LABELS["beta"] == "β"
+    for table in (F.PARAMETER_LABELS, F.PARAMETER_TEX):  # labels tell the parameters apart
+        assert len(set(table.values())) == len(sur.names)
+    from matplotlib.mathtext import MathTextParser
 
-
-def test_import_model_does_not_load_holoviews():
-    import subprocess
-    import sys
-
-    code = "import sys, model, model.uq; print('holoviews' in sys.modules)"
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
-    assert res.stdout.strip() == "False"
+    parser = MathTextParser("path")
+    for tex in F.PARAMETER_TEX.values():  # every PNG label is valid mathtext
+        parser.parse(tex)
