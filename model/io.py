@@ -1,7 +1,9 @@
 """File input and output: the only module that reads or writes files.
 
-Assets (networks, waveforms) are located with ``importlib.resources``-style paths relative
-to the installed project, never the working directory.
+Assets (networks, waveforms, surrogates) are located relative to the package, never the
+working directory: :func:`find_assets` finds them in a checkout (the repository's top-level
+``assets/``, also what an editable install sees) and in an installed wheel (package data
+``model/assets/``, mapped from the same folder by ``pyproject.toml``).
 """
 
 from __future__ import annotations
@@ -18,7 +20,32 @@ import numpy as np
 from .labels import LOCATIONS
 from .network import Network, from_table
 
-ASSETS = Path(__file__).resolve().parent.parent / "assets"
+#: A file every asset folder holds (how :func:`find_assets` recognises one).
+_ASSET_MARKER = ("networks", "paper.csv")
+
+
+def find_assets() -> Path:
+    """The folder of the shipped data: ``model/assets`` in an installed wheel, else the
+    checkout's top-level ``assets/`` (repository or editable install).
+
+    >>> (find_assets() / "networks" / "paper.csv").is_file()
+    True
+    """
+    package = Path(__file__).resolve().parent
+    candidates = (package / "assets", package.parent / "assets")
+    for folder in candidates:
+        if folder.joinpath(*_ASSET_MARKER).is_file():
+            return folder
+    return candidates[-1]  # asset_path says what is missing
+
+
+#: The shipped data (networks, waveforms, surrogates).
+ASSETS = find_assets()
+
+#: Where generated runs (``runs/``) and outputs (``out/``) go by default: the repository in
+#: a checkout, the working directory when the package is installed (never site-packages).
+PROJECT_ROOT = (ASSETS.parent if ASSETS.parent != Path(__file__).resolve().parent
+                else Path.cwd())
 
 INFLOW_FILES = {
     "reconstructed": "mpa_inflow_reconstructed.dat",
@@ -37,7 +64,8 @@ class WaveformResampled(UserWarning):
 def asset_path(*parts: str) -> Path:
     path = ASSETS.joinpath(*parts)
     if not path.exists():
-        raise FileNotFoundError(f"asset {path} is missing; is the project installed editable?")
+        raise FileNotFoundError(f"asset {path} is missing: neither the checkout's assets/ nor "
+                                "the installed package data holds it")
     return path
 
 

@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Project set-up and entry points. Usage:
-#   scripts/dev.sh run  [ARGS...]   create/update .venv, install the project, run the main job:
-#                                   the dashboard (python -m app ARGS) on the shipped surrogates
-#   scripts/dev.sh model [ARGS...]  the same set-up, then python -m model ARGS (default: demo)
+#   scripts/dev.sh run  [ARGS...]   create/update .venv, install the project with the [app]
+#                                   extra, run the main job: the dashboard (python -m app ARGS)
+#                                   on the shipped surrogates
+#   scripts/dev.sh model [ARGS...]  install the solver and UQ (with the [figures] extra for the
+#                                   study figures), then python -m model ARGS (default: demo)
 #   scripts/dev.sh test [PYTEST ARGS...]  create/update .venv with test extras, install
 #                                   Debian's chromium when missing, lint, run the test suite
 set -euo pipefail
@@ -34,11 +36,11 @@ ensure_venv() {
 cmd="${1:-run}"; shift || true
 case "$cmd" in
     run)
-        ensure_venv ""
+        ensure_venv "[app]"
         exec .venv/bin/python -m app "$@"
         ;;
     model)
-        ensure_venv ""
+        ensure_venv "[figures]"
         exec .venv/bin/python -m model "${@:-demo}"
         ;;
     test)

@@ -387,7 +387,7 @@ def run_build(
     from .study import _git_version, _package_version
     from .surrogate import load_surrogate, surrogate_dir
 
-    root = io.ASSETS.parent
+    root = io.PROJECT_ROOT
     stem = "acc10" if boundary else "acc"
     train_store = Path(train_store) if train_store else root / "runs" / f"{stem}-{preset}-train"
     test_store = Path(test_store) if test_store else root / "runs" / f"{stem}-{preset}-test"

@@ -80,7 +80,7 @@ QUICK = StudySize(64, 16, (1, 2), (32, 48, 64), label="quick")
 
 def _git_version() -> str:
     try:
-        out = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=io.ASSETS.parent,
+        out = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=io.PROJECT_ROOT,
                              capture_output=True, text=True, timeout=10, check=False)
         return out.stdout.strip() or "unknown"
     except (OSError, subprocess.SubprocessError):
@@ -193,7 +193,7 @@ def run_study(
         raise ValueError("ship=True needs the full study (1900 + 100 runs): shipped surrogates "
                          "come from the paper's design")
     suffix = "" if size is FULL else f"-{size.label or 'custom'}"
-    root = io.ASSETS.parent
+    root = io.PROJECT_ROOT
     store = Path(store) if store is not None else root / "runs" / f"{preset}{suffix}"
     output = Path(output) if output is not None else root / "out" / f"study-{preset}{suffix}"
     output.mkdir(parents=True, exist_ok=True)
