@@ -3,7 +3,7 @@
 Prints, for each preset, the median wall and CPU time of ``grand_admittance`` at the
 nominal parameters (all 4097 harmonics, numba cache warm, after a warm-up call), the
 number of distinct (n, m) nodes and the cost per (node, harmonic). A clean-room numba port
-of the reference needed 3-4 s for the 8 trees of a run (SPEC 11.1), ~0.4 s per tree.
+of the reference needed 3-4 s for the 8 trees of a run (numerics §11.1), ~0.4 s per tree.
 
     .venv/bin/python benchmarks/bench_tree.py [ROOT_RADIUS_CM ...]
 """

@@ -10,6 +10,9 @@ Failures   : SimulationError and its subclasses (model.errors)
 
 The names are loaded on first use (PEP 562), so that ``python -m model`` can set up the
 process (thread pools) before numpy is imported.
+
+Citations in the docstrings, "numerics §x.y" and the quirk ids "Qn", refer to the
+numerical conventions in ``docs/numerics.md``.
 """
 
 from __future__ import annotations

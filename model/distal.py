@@ -1,4 +1,4 @@
-"""Pressures and flows inside the structured trees along the alpha and beta pathways (SPEC 6).
+"""Pressures and flows inside the structured trees along the alpha and beta pathways (numerics §6).
 
 Given one period of the pressure at the distal end of a terminal artery and of its paired
 vein, the pressures and flows of every node on the two extreme pathways of the tree (the
@@ -37,7 +37,7 @@ from .settings import Settings, resolve
 from .structured_tree import DEFAULT_BLOOD, node_admittances, settings_viscosity
 from .units import DYN_PER_MMHG, Blood
 
-#: Points of the normalised pathway profiles (SPEC 6.5).
+#: Points of the normalised pathway profiles (numerics §6.5).
 PROFILE_POINTS: int = 50
 
 QUANTITIES = ("pressure", "flow", "cs", "wss")
@@ -54,7 +54,7 @@ def micro_stiffness(params: ModelParameters, settings: Settings) -> float:
 
 
 def area_law(settings: Settings) -> str:
-    """Pressure-area law of the cyclic-stretch and WSS radius (SPEC 6.4).
+    """Pressure-area law of the cyclic-stretch and WSS radius (numerics §6.4).
 
     ``'legacy'`` when ``settings.la_area_law == 'legacy_inverse'`` (reference preset):
     ``A = A0/(1 - p/((4/3) K))^2``, the law the reference's post-processing script uses
@@ -153,7 +153,7 @@ class Pathway:
         return table[quantity]
 
     def profile(self, quantity: str, n_points: int = PROFILE_POINTS) -> np.ndarray:
-        """Normalised profile root -> capillaries -> venous root (SPEC 6.5).
+        """Normalised profile root -> capillaries -> venous root (numerics §6.5).
 
         Parameters
         ----------
@@ -283,7 +283,7 @@ def march_pathways(
     flows come out in mL/s. The cyclic stretch and WSS use the radius
     :math:`r(t) = r_0 \\sqrt{A(t)/A_0}` of the node's reference radius :math:`r_0`, with
     :math:`\\bar Q` the trapezoidal mean over the N samples (``trapz(Q)/(N - 1)``) and the
-    viscosity law at :math:`r_0` (SPEC 6.4).
+    viscosity law at :math:`r_0` (numerics §6.4).
 
     Examples
     --------

@@ -1,10 +1,10 @@
-"""Numba kernels of the 1D network solver (SPEC 2-3).
+"""Numba kernels of the 1D network solver (numerics §2-3).
 
 All functions take arrays and scalars only, allocate nothing inside the time loop and do no
 I/O. The state of all vessels lives in flat arrays: nodes of vessel v are
 ``A[noff[v] : noff[v] + N[v] + 1]`` and its half points ``Ah[hoff[v] : hoff[v] + N[v]]``.
 
-Everything is nondimensional (SPEC 1.2). The pressure law is linear in sqrt(A/A0),
+Everything is nondimensional (numerics §1.2). The pressure law is linear in sqrt(A/A0),
 ``P = fr (sqrt(A/A0) - 1)``; untapered vessels have one A0 and one fr each.
 
 The Newton systems of the reference formulation (18 unknowns per junction, 8 per terminal
@@ -98,7 +98,7 @@ def _junction_step(f0, f1, f2, f3, f4, f5, dpph, dpp1, s1, s2, e1, e2, gqp, gap,
 @njit(cache=True, error_model="numpy", fastmath=FAST)
 def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
                    A0v, A0sv, frv, thv, kappa, fr2, fric, gf, tol, f, dx, x, xo):
-    """Bifurcation at the parent's x = L and the daughters' x = 0 (SPEC 3.3).
+    """Bifurcation at the parent's x = L and the daughters' x = 0 (numerics §3.3).
 
     Unknowns x = (Qg, Ag) of parent, daughter 1, daughter 2 at the ghost half points,
     time n+1/2. Conservation of flow and continuity of static pressure at n+1/2 and n+1.
@@ -310,7 +310,7 @@ def _matching_step(f0, f1, f2, f3, y11, y12, y21, y22, gqa, gaa, gqv, gav, dpa1,
 @njit(cache=True, error_model="numpy", fastmath=FAST)
 def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0sv, frv, thv,
                    kappa, fr2, fric, gf, k, y0, sig_a, sig_v, tol, f, dx, x, guess, xo):
-    """Terminal artery a (x = L) and vein v (x = L) joined by the tree (SPEC 3.6).
+    """Terminal artery a (x = L) and vein v (x = L) joined by the tree (numerics §3.6).
 
     y0 = (y11[0], y12[0], y21[0], y22[0]); sig_a, sig_v the history sums. Unknowns
     x = (Aa_g, Qa_g, Av_g, Qv_g), the ghost values at n+1/2; ``guess`` holds the initial
@@ -544,7 +544,7 @@ def matching_characteristic(a, v, A, Q, An, Qn, noff, N, A0v, A0sv, frv, thv, k,
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=FAST)
 def sample_index(n, nt):
-    """Boundary-file sample used at global step n (SPEC 3.1, Q14): 0 at n = 0, then
+    """Boundary-file sample used at global step n (numerics §3.1, Q14): 0 at n = 0, then
     1 + ((n - 1) mod nt), so samples 1..nt are cycled."""
     if n == 0:
         return 0
@@ -687,7 +687,7 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
               jp, jd1, jd2, jghost, ta, tv, y, H2, ghosts, memory_from,
               B, G, Xc, Cold, bitrev, tw,
               newton_tol_j, newton_tol_m, rec_every, rec, rec_nodes, err):
-    """Advance the network ``nsteps`` steps from global step ``n0`` (SPEC 2.4, 3.0).
+    """Advance the network ``nsteps`` steps from global step ``n0`` (numerics §2.4, §3.0).
 
     History: H2[t, 0|1, :] is a circular buffer (length nt) of the nondimensional pressures
     at the distal ends of terminal artery t (0) and its vein (1). The history sums
@@ -816,13 +816,13 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
                           + kappa * (sh_[i] + sh_[i - 1]))
         s_old = sample_index(n, nt)
         s_new = sample_index(n + 1, nt)
-        # --- MPA inflow (SPEC 3.2)
+        # --- MPA inflow (numerics §3.2)
         o = noff[inflow_v]
         qin1 = q_in[s_new]
         qg = qin1 + q_in[s_old] - Qh[hoff[inflow_v]]
         Qn[o] = qin1
         An[o] = A[o] - thv[inflow_v] * (Qh[hoff[inflow_v]] - qg)
-        # --- left-atrial pressure at x = 0 of the large veins (SPEC 3.5, Q2)
+        # --- left-atrial pressure at x = 0 of the large veins (numerics §3.5, Q2)
         for j in range(la_v.shape[0]):
             v = la_v[j]
             o = noff[v]
@@ -846,7 +846,7 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
             s2g = fric * qg / ag
             An[o] = a1
             Qn[o] = Q[o] - thv[v] * (R2h[oh] - r2g) + kappa * (S2h[oh] + s2g)
-        # --- junctions (SPEC 3.3), Newton started from the previous step's ghosts: all at
+        # --- junctions (numerics §3.3), Newton started from the previous step's ghosts: all at
         # once (junction_batch), and by the damped scalar solver where that is not enough
         for j in range(nj):
             # quadratic extrapolation of the ghosts of the three previous steps
@@ -887,7 +887,7 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
                 err[1] = jp[j]
                 err[2] = n
                 return
-        # --- terminal matching through the structured trees (SPEC 3.6)
+        # --- terminal matching through the structured trees (numerics §3.6)
         s0 = (n + 1) % nt
         for t in range(T):
             a = ta[t]

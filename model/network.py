@@ -80,7 +80,7 @@ class Network:
             raise KeyError(f"unknown vessel {name!r}; vessels: {', '.join(self.names)}") from None
 
     def grid_points(self, settings: Settings) -> tuple[np.ndarray, np.ndarray]:
-        """Intervals N per vessel and grid spacing h per vessel (SPEC 2.1, Q4).
+        """Intervals N per vessel and grid spacing h per vessel (numerics §2.1, Q4).
 
         Returns
         -------

@@ -1,6 +1,6 @@
 """The eight uncertain model parameters: names, units, priors, nominal point, validation.
 
-Priors are the uniform bounds of the paper's Table 2 (SPEC 8.1). The upper bound of K_V is
+Priors are the uniform bounds of the paper's Table 2 (numerics §8.1). The upper bound of K_V is
 1.105e6 dyn/cm^2 (+30 % of 8.5e5, which the paper's table rounds to 1.11e6).
 """
 

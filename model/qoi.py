@@ -1,11 +1,11 @@
 """Proximal quantities of interest: wall shear stress, cyclic stretch, QoI time grid.
 
-Pure array functions (SPEC 7.1-7.2). Time is always the **last** axis; any leading axes
+Pure array functions (numerics §7.1-7.2). Time is always the **last** axis; any leading axes
 (draws, locations, vessels) broadcast. Inputs are in the internal CGS units: flow in mL/s
 (= cm^3/s), area in cm^2, viscosity in g/(cm s).
 
 Venous flows come out of the solver negative, because each vein's x axis runs from the left
-atrium towards its structured tree (SPEC 3.4, Q5). The post-processing negates them first;
+atrium towards its structured tree (numerics §3.4, Q5). The post-processing negates them first;
 :func:`physiological_flow` does that.
 """
 
@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .units import PERIOD_S, SAMPLES_PER_PERIOD
 
-#: Keep every 4th of the 512 output samples for the time-series QoIs (SPEC 7.1, Q25).
+#: Keep every 4th of the 512 output samples for the time-series QoIs (numerics §7.1, Q25).
 QOI_SUBSAMPLE_STEP: int = 4
 
 #: Number of QoI time points: 512 / 4. (Older reference scripts used 64, Q25.)
@@ -36,7 +36,7 @@ def physiological_flow(q_ml_s: ArrayLike, is_vein: ArrayLike) -> NDArray[np.floa
     Returns
     -------
     ndarray, (..., V, T)
-        Flow with the veins negated (SPEC Q5). [mL/s]
+        Flow with the veins negated (numerics Q5). [mL/s]
 
     Examples
     --------
@@ -56,7 +56,7 @@ def wall_shear_stress(
     Parameters
     ----------
     q_ml_s : array_like
-        Volumetric flow (venous sign already flipped, SPEC Q5). [mL/s]
+        Volumetric flow (venous sign already flipped, numerics Q5). [mL/s]
     area_cm2 : array_like
         Lumen area, broadcastable against ``q_ml_s``. [cm^2]
     mu : float
@@ -77,7 +77,7 @@ def wall_shear_stress(
 
     .. math:: \tau_w = -\mu \, \partial u/\partial r |_{r=R} = \mu (\gamma + 2) U / R,
 
-    evaluated with the *dynamic* radius ``R = sqrt(A/pi)`` at each time (SPEC 7.2). For
+    evaluated with the *dynamic* radius ``R = sqrt(A/pi)`` at each time (numerics §7.2). For
     ``gamma = 2`` it reduces to Poiseuille's ``4 mu Q / (pi R^3)``.
 
     References
@@ -115,7 +115,7 @@ def cyclic_stretch(area_cm2: ArrayLike, axis: int = -1) -> NDArray[np.float64]:
     Notes
     -----
     The reference macro post-processing reports a fraction while its micro post-processing
-    and the paper report percent (SPEC Q21); use :func:`cyclic_stretch_percent` for the latter.
+    and the paper report percent (numerics Q21); use :func:`cyclic_stretch_percent` for the latter.
 
     Examples
     --------
@@ -139,7 +139,7 @@ def subsample(
     """Every ``step``-th sample along ``axis``, starting with the first.
 
     With the 512 output samples of a period and ``step = 4`` this keeps the 0-based samples
-    0, 4, ..., 508 (MATLAB 1, 5, ..., 509), i.e. 128 points (SPEC 7.1).
+    0, 4, ..., 508 (MATLAB 1, 5, ..., 509), i.e. 128 points (numerics §7.1).
 
     Parameters
     ----------
@@ -177,7 +177,7 @@ def qoi_times(n: int = QOI_TIME_POINTS, period_s: float = PERIOD_S) -> NDArray[n
     """Time labels of the QoI series: ``linspace(0, period_s, n)``. [s]
 
     The reference post-processing ignores the solver's own time stamps (which start one output
-    interval after the period start, SPEC Q11) and labels the subsampled series with ``n``
+    interval after the period start, numerics Q11) and labels the subsampled series with ``n``
     equally spaced points from 0 to the period *inclusive*. The implied spacing
     ``period_s/(n - 1)`` (0.85/127 s for 128 points) is 0.8 % larger than the true spacing
     ``4 * 0.85/512`` of the subsampled samples. Wave intensities, which divide by ``dt^2``,

@@ -24,10 +24,10 @@ distal_cs           tree, side, pathway, point           (8, 2, 2, 50)          
 
 * ``vessel`` is the network's index order (``Network.names``), ``location`` is
   :data:`model.labels.LOCATIONS` (proximal x = 0, mid node N//2, distal x = L): all three are
-  kept, so the surrogate can choose (SPEC 5.3).
-* ``time`` is every 4th of the 512 output samples (SPEC 7.1), labelled
-  :func:`model.qoi.qoi_times`; ``interval`` is the 127 intervals between them (SPEC 7.3).
-* ``flow`` is in the direction of blood flow (veins negated, SPEC Q5); ``wss`` is
+  kept, so the surrogate can choose (numerics §5.3).
+* ``time`` is every 4th of the 512 output samples (numerics §7.1), labelled
+  :func:`model.qoi.qoi_times`; ``interval`` is the 127 intervals between them (numerics §7.3).
+* ``flow`` is in the direction of blood flow (veins negated, numerics Q5); ``wss`` is
   :func:`model.qoi.wall_shear_stress` of that flow (so venous WSS is positive towards the
   heart); ``cs`` is :func:`model.qoi.cyclic_stretch_percent` over the 128 points (the paper's
   percent, not the reference macro script's fraction, Q21).
@@ -38,7 +38,7 @@ distal_cs           tree, side, pathway, point           (8, 2, 2, 50)          
 * ``tree`` is the terminal-artery order ``Network.terminal_arteries``; ``side`` is
   (arterial, venous); ``pathway`` is (alpha, beta); ``point`` is the normalised node index
   ``xi = linspace(0, 1, 50)``. Venous profiles run from the smallest vein (point 0) to the tree
-  root (point 49), as in SPEC 6.5. Time means are per node, ``distal_cs`` is SPEC 6.4's
+  root (point 49), as in numerics §6.5. Time means are per node, ``distal_cs`` is numerics §6.4's
   percent and ``distal_wss`` the mean Poiseuille WSS.
 
 Everything is float32 (7 significant digits, far below the model's discretisation error and
@@ -98,7 +98,7 @@ RECORD_DTYPE = np.dtype(np.float32)
 #: Vessels, locations and trees of the 27-vessel networks (both presets).
 N_VESSELS, N_LOCATIONS, N_TREES = 27, 3, 8
 
-#: Points of the distal profiles (SPEC 6.5) and their side/pathway labels.
+#: Points of the distal profiles (numerics §6.5) and their side/pathway labels.
 DISTAL_POINTS = 50
 DISTAL_SIDES = ("arterial", "venous")
 DISTAL_PATHWAYS = ("alpha", "beta")
@@ -225,7 +225,7 @@ def sample_record(
                          f"records need {expected} (time, location, vessel)")
 
     def series(x: np.ndarray) -> NDArray[np.float64]:
-        # (512, location, vessel) -> (vessel, location, 128): every 4th sample (SPEC 7.1).
+        # (512, location, vessel) -> (vessel, location, 128): every 4th sample (numerics §7.1).
         return subsample(np.transpose(x, (2, 1, 0)), QOI_SUBSAMPLE_STEP, axis=-1)
 
     p = series(solution.pressure_mmhg)
@@ -254,10 +254,10 @@ def sample_record(
 def distal_profiles(
     solution, params: ModelParameters, settings: Settings
 ) -> dict[str, NDArray[np.float64]]:
-    """The 50-point distal profiles of the eight structured trees (SPEC 6, 6.5).
+    """The 50-point distal profiles of the eight structured trees (numerics §6, §6.5).
 
     Each tree is driven by one period of the distal (x = L) pressures of its terminal artery
-    and of the paired vein (SPEC 5.3, 6.1) and marched down its alpha and beta pathways by
+    and of the paired vein (numerics §5.3, §6.1) and marched down its alpha and beta pathways by
     :func:`model.distal.march_pathways`; :meth:`model.distal.Pathway.profile` gives the
     50-point profiles (venous ones reversed, point 0 = smallest vein).
 

@@ -1,4 +1,4 @@
-"""Numerical settings: one switch per quirk of the reference implementation (SPEC 10, 12).
+"""Numerical settings: one switch per quirk of the reference implementation (numerics §10, §12).
 
 Two presets bundle them:
 
@@ -6,7 +6,7 @@ Two presets bundle them:
     Reproduces the published implementation, quirks included, so that its outputs
     (``tests/data``) are matched.
 ``corrected`` (default)
-    Fixes the quirks that are errors (SPEC 0): physical tree frequencies (Q1), the
+    Fixes the quirks that are errors (numerics §0): physical tree frequencies (Q1), the
     consistent left-atrial area law (Q2), one momentum-flux factor everywhere (Q3), exact
     vessel lengths (Q4), the paper's Table-1 geometry (Q6), Pries' viscosity constant (Q7),
     true Bessel functions (Q8), convolution memory from the first period (Q9), and the right
@@ -37,7 +37,7 @@ class Settings:
     la_half_step : {'old_sample', 'average'}
         Half-step LA area: from the old-time sample (reference) or the mean of the two.
     matching : {'ghost', 'characteristic'}
-        Boundary values at a terminal artery-vein pair (SPEC 3.6): the ghost-point LW
+        Boundary values at a terminal artery-vein pair (numerics §3.6): the ghost-point LW
         corrector solved with the tree relations at n+1/2 and n+1 (reference), or the
         upwind outgoing characteristic of each vessel with the tree relations at n+1
         (corrected). The ghost-point system loses its root for stiff veins behind compliant
@@ -66,7 +66,7 @@ class Settings:
     wia_vein_K : {'K_ST', 'K_V'}
         Q22. Stiffness in the venous wave speed of wave-intensity analysis.
     qoi_location : {'mid', 'proximal', 'distal'}
-        Location whose series feed the proximal quantities of interest (SPEC 5.3).
+        Location whose series feed the proximal quantities of interest (numerics §5.3).
     initial_state : {'rest', 'steady', 'periodic'}
         State at t = 0: the reference's rest state (A = A0, Q = 10 mL/s everywhere, tree
         history P = 0), the steady (mean-flow) solution of the network with the tree

@@ -118,7 +118,7 @@ class Solution:
 
     @property
     def blood_flow_ml_s(self) -> np.ndarray:
-        """Flow positive in the direction of blood flow (veins negated, SPEC Q5). [mL/s]"""
+        """Flow positive in the direction of blood flow (veins negated, numerics Q5). [mL/s]"""
         sign = np.where(self.network.is_vein, -1.0, 1.0)
         return self.flow_ml_s * sign
 
@@ -136,7 +136,7 @@ class Solution:
                                  gamma=self.blood.gamma)
 
     def cyclic_stretch_percent(self) -> np.ndarray:
-        """Cyclic stretch (r_max - r_min)/r_min over the 128-point series (SPEC 7.2), in
+        """Cyclic stretch (r_max - r_min)/r_min over the 128-point series (numerics §7.2), in
         percent, (3, V). [%]"""
         from .qoi import cyclic_stretch_percent, subsample
 
@@ -144,7 +144,7 @@ class Solution:
 
     def wave_intensity(self):
         """Wave-intensity analysis of every vessel and location on the 128-point series
-        (SPEC 7.3). Returns a :class:`model.wave_intensity.WaveIntensity` whose series have
+        (numerics §7.3). Returns a :class:`model.wave_intensity.WaveIntensity` whose series have
         shape (3, V, 127), intensities in W/m^2 (forward >= 0, backward <= 0)."""
         from .qoi import qoi_times, subsample
         from .wave_intensity import wave_intensity, wia_stiffness
@@ -159,7 +159,7 @@ class Solution:
 
     def distal(self):
         """Pressure, flow, WSS and CS along the alpha and beta pathways of all eight
-        structured trees (SPEC 6), driven by the distal pressures of each terminal
+        structured trees (numerics §6), driven by the distal pressures of each terminal
         artery/vein pair. Returns a list of per-tree results (terminal-artery order)."""
         from .distal import march_pathways
 
@@ -324,7 +324,7 @@ def initial_delay_line(H2: np.ndarray, B: int, P: int) -> np.ndarray:
 def tree_impulse_responses(net: Network, point: ModelParameters, settings: Settings, *,
                            blood: Blood | None = None,
                            period_s: float = PERIOD_S) -> np.ndarray:
-    """Impulse responses (T, 4, N_t) of the trees at the terminal arteries (SPEC 4.7).
+    """Impulse responses (T, 4, N_t) of the trees at the terminal arteries (numerics §4.7).
 
     The venous tree's root radius is the artery's (Q20)."""
     from .structured_tree import impulse_response
@@ -381,7 +381,7 @@ def simulate(
         <model.units.Blood>`), in the trees and the 1D equations alike.
     period_s : float
         Cardiac period: the waveforms cover one period of this length (default 0.85 s, the
-        reference's, SPEC Q29). [s]
+        reference's, numerics Q29). [s]
 
     Returns
     -------
@@ -447,7 +447,7 @@ def simulate(
 
     n_nodes = int((m.N + 1).sum())
     A = np.repeat(m.A0v, m.N + 1).copy()
-    Q = np.full(n_nodes, 1.0)  # SPEC 2.1: Q = 10 mL/s everywhere at t = 0
+    Q = np.full(n_nodes, 1.0)  # numerics §2.1: Q = 10 mL/s everywhere at t = 0
     T = net.terminal_arteries.size
     timings["initial_state"] = settings.initial_state
     used_linear = False

@@ -1,4 +1,4 @@
-"""Structured-tree admittance of the joined arterial and venous beds (SPEC 4).
+"""Structured-tree admittance of the joined arterial and venous beds (numerics §4).
 
 Each terminal artery of the 1D network feeds an asymmetric binary tree of short elastic
 tubes. A node ``(n, m)`` has radius ``alpha^n beta^m r_root`` and holds one arterial and
@@ -12,7 +12,7 @@ arterial root and port 2 the venous root, both flows counted positive *into* the
 
 Public functions
 ----------------
-viscosity           radius-dependent apparent viscosity (Pries in-vivo law, SPEC 4.3)
+viscosity           radius-dependent apparent viscosity (Pries in-vivo law, numerics §4.3)
 womersley_factor    ``sqrt(1 - 2 J1(z)/(z J0(z)))`` or its blended approximation (4.5)
 segment_admittance  two-port admittance of one elastic tube (4.6)
 tree_nodes          the distinct ``(n, m)`` nodes of a tree, in topological order
@@ -81,7 +81,7 @@ DEFAULT_BLOOD = Blood()
 
 
 # --------------------------------------------------------------------------------------
-# Viscosity (SPEC 4.3)
+# Viscosity (numerics §4.3)
 # --------------------------------------------------------------------------------------
 
 
@@ -112,7 +112,7 @@ def viscosity(
         Coefficient of the first exponential: 0.085 (Pries) or 0.17 (reference, Q7). [1/um]
     constants : {'float64', 'float32'}
         Precision of the constants 3.2, 2.44, 0.06, 0.645 and 1.1; the reference stores
-        them in single precision (SPEC 4.3).
+        them in single precision (numerics §4.3).
     mu0 : float
         Viscosity of large vessels. [g/(cm s)]
 
@@ -183,7 +183,7 @@ FAST = {"contract", "arcp", "nsz"}
 
 
 # --------------------------------------------------------------------------------------
-# Womersley factor (SPEC 4.5, Q8)
+# Womersley factor (numerics §4.5, Q8)
 # --------------------------------------------------------------------------------------
 #
 # The tree kernel evaluates phi for every (node, harmonic) pair, ~10^6 times per tree, so
@@ -334,7 +334,7 @@ def _phi_region(w, method, top):
 def _phi_run(w, start, stop, method, region, tab_re, tab_im, out_re, out_im):
     """phi(w[j]) for start <= j < stop, all in one region (see _phi_region)."""
     if method == 0:
-        # Reference approximations (SPEC 4.5): phi_S = sqrt(i w^2/8 + w^4/48) and
+        # Reference approximations (numerics §4.5): phi_S = sqrt(i w^2/8 + w^4/48) and
         # phi_L = sqrt(1 - (2/(sqrt(i) w)) (1 + 1/(2 w))), blended for 2 < w <= 3.
         h = math.sqrt(0.5)
         if region == 0:
@@ -425,7 +425,7 @@ def womersley_factor(w: ArrayLike, method: str = "bessel") -> NDArray[np.complex
         ``'bessel'``: the exact function, from Chebyshev pieces fitted to its power series
         (w < 22) and Hankel's expansion (w >= 22); relative error ~1e-14. ``'approx'``: the
         reference's small/large-argument approximations, blended linearly for
-        2 < w <= 3 (SPEC 4.5, Q8).
+        2 < w <= 3 (numerics §4.5, Q8).
 
     Returns
     -------
@@ -454,7 +454,7 @@ def womersley_factor(w: ArrayLike, method: str = "bessel") -> NDArray[np.complex
 
 
 # --------------------------------------------------------------------------------------
-# Segment admittance (SPEC 4.6)
+# Segment admittance (numerics §4.6)
 # --------------------------------------------------------------------------------------
 
 
@@ -638,7 +638,7 @@ def segment_admittance(
               \\begin{pmatrix} -\\cos\\kappa & 1 \\\\ 1 & -\\cos\\kappa \\end{pmatrix},
 
     and at :math:`\\omega = 0` the Poiseuille limit
-    :math:`\\pi r^4/(8\\mu l)\\,[[1, -1], [-1, 1]]` (SPEC 4.6).
+    :math:`\\pi r^4/(8\\mu l)\\,[[1, -1], [-1, 1]]` (numerics §4.6).
     """
     settings = resolve(settings)
     om = np.ascontiguousarray(np.atleast_1d(np.asarray(omega, dtype=float)))
@@ -669,7 +669,7 @@ def segment_admittance(
 
 
 # --------------------------------------------------------------------------------------
-# Tree topology (SPEC 4.2, 4.6)
+# Tree topology (numerics §4.2, §4.6)
 # --------------------------------------------------------------------------------------
 
 
@@ -829,7 +829,7 @@ def tree_nodes(root_radius: float, alpha: float, beta: float, r_min: float) -> T
 
 
 # --------------------------------------------------------------------------------------
-# Tree assembly kernel (SPEC 4.6)
+# Tree assembly kernel (numerics §4.6)
 # --------------------------------------------------------------------------------------
 
 #: Harmonics per block of the tree kernel (node buffers of 6 x nodes x block doubles, which
@@ -1048,7 +1048,7 @@ def _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg, i, j0):
 
 def tree_frequencies(settings: Settings, n_samples: int | None = None,
                      period_s: float = PERIOD_S) -> NDArray[np.float64]:
-    """Angular frequencies at which the structured tree is evaluated (SPEC 4.5, Q1).
+    """Angular frequencies at which the structured tree is evaluated (numerics §4.5, Q1).
 
     Parameters
     ----------
@@ -1185,7 +1185,7 @@ def grand_admittance(
     For node (n, m) with segments :math:`Y_A`, :math:`Y_V` (:func:`segment_admittance`)
     and series connection :math:`S`,
     :math:`Y(n,m) = S(S(Y_A, Y(n+1,m) + Y(n,m+1)), Y_V)`, or :math:`S(Y_A, Y_V)` when its
-    radius is below ``r_min`` (SPEC 4.6). Nondimensional values (as in the reference's
+    radius is below ``r_min`` (numerics §4.6). Nondimensional values (as in the reference's
     files) are ``Y / SCALES.admittance``.
 
     Examples
@@ -1280,7 +1280,7 @@ def impulse_response(
     blood: Blood = DEFAULT_BLOOD,
     period_s: float = PERIOD_S,
 ) -> NDArray[np.float64]:
-    """Nondimensional impulse responses of the tree over one period (SPEC 4.7).
+    """Nondimensional impulse responses of the tree over one period (numerics §4.7).
 
     Parameters
     ----------

@@ -19,7 +19,7 @@ Y              admittance Q/P                               cm^3/s per dyn/cm^2
 omega          angular frequency                            rad/s
 =============  ==========================================  ==================
 
-The 1D solver works in the scaled variables of the reference implementation (SPEC 1):
+The 1D solver works in the scaled variables of the reference implementation (numerics §1):
 length scale ``Lr`` = 1 cm, flow scale ``q_c`` = 10 mL/s, time scale ``Lr^3/q_c`` = 0.1 s
 and pressure scale ``rho g Lr``.
 """
@@ -31,7 +31,7 @@ from dataclasses import dataclass
 #: dyn/cm^2 per mmHg (the reference implementation's value).
 DYN_PER_MMHG: float = 1333.220
 
-#: Cardiac period of the model. [s]  (hard-coded in the reference, SPEC Q29)
+#: Cardiac period of the model. [s]  (hard-coded in the reference, numerics Q29)
 PERIOD_S: float = 0.85
 
 #: Time steps per cardiac period of the 1D solver.
@@ -77,7 +77,7 @@ class Blood:
 
 @dataclass(frozen=True, slots=True)
 class Scales:
-    """Characteristic scales of the nondimensional 1D equations (SPEC 1.1-1.2).
+    """Characteristic scales of the nondimensional 1D equations (numerics §1.1-1.2).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-r"""Wave-intensity analysis (WIA) of the proximal pressure and flow series (SPEC 7.3).
+r"""Wave-intensity analysis (WIA) of the proximal pressure and flow series (numerics §7.3).
 
 Pure array functions. Time is always the **last** axis; leading axes (draws, locations,
 vessels) are carried through. Inputs are the subsampled QoI series of :mod:`model.qoi`:
@@ -133,7 +133,7 @@ def wave_speed(
 
     Notes
     -----
-    For the law ``p = (4/3) K (sqrt(A/A0) - 1)`` of the 1D solver (SPEC 2.2),
+    For the law ``p = (4/3) K (sqrt(A/A0) - 1)`` of the 1D solver (numerics §2.2),
     ``c^2 = (A/rho) dp/dA`` gives
 
     .. math:: c = \sqrt{\tfrac{2}{3} \frac{K}{\rho} \sqrt{A/A_0}}.
@@ -218,7 +218,7 @@ def wave_intensity(
     smooth_span: int = WIA_SMOOTH_SPAN,
     periodic_stack: bool = True,
 ) -> WaveIntensity:
-    """Forward/backward compression/decompression wave intensities (SPEC 7.3).
+    """Forward/backward compression/decompression wave intensities (numerics §7.3).
 
     Parameters
     ----------
@@ -232,7 +232,7 @@ def wave_intensity(
     area_cm2 : array_like, (..., n)
         Lumen area over one period. [cm^2]
     reference_radius_cm : array_like, (...)
-        Reference radius of each series (the network's code radii, SPEC 9); scalar or
+        Reference radius of each series (the network's code radii, numerics §9); scalar or
         broadcastable to the leading shape ``(...)`` (it has no time axis). [cm]
     K : array_like, (...)
         Wall stiffness of each series (see :func:`wia_stiffness`); scalar or broadcastable to

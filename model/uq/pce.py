@@ -1,7 +1,7 @@
 """Least-squares polynomial chaos expansions of many outputs on one design.
 
 One PCE per output component, all on the same total-degree Legendre basis and the same
-training design (SPEC 8.3). The design matrix is factorised once (thin QR) and applied to
+training design (numerics §8.3). The design matrix is factorised once (thin QR) and applied to
 every output with a single matrix product, so ten thousand outputs cost about as much as
 one product of shape ``(P, n) x (n, m)``.
 
@@ -443,7 +443,7 @@ class PCE:
         cumulative: bool = False,
         outputs: ArrayLike | None = None,
     ) -> GeneralizedIndices:
-        """Generalized Sobol' indices over an ordered output axis (paper eq. 30, SPEC 8.5).
+        """Generalized Sobol' indices over an ordered output axis (paper eq. 30, numerics §8.5).
 
         Parameters
         ----------

@@ -1,4 +1,4 @@
-"""Sampling designs over the Table-2 priors or user bounds (SPEC 8.1-8.2).
+"""Sampling designs over the Table-2 priors or user bounds (numerics §8.1-8.2).
 
 Three designs over a box of independent uniform inputs:
 
@@ -7,7 +7,7 @@ Three designs over a box of independent uniform inputs:
 ``lhs``
     Latin hypercube (one point per stratum of each input, ``scipy.stats.qmc``).
 ``random``
-    Plain i.i.d. uniform Monte Carlo, the reference's design (SPEC 8.2).
+    Plain i.i.d. uniform Monte Carlo, the reference's design (numerics §8.2).
 
 Every function that draws takes ``seed``: an int, a ``SeedSequence``, a ``Generator`` or None,
 turned into a Generator by the one helper :func:`rng_from_seed` (``seed is not None`` is
@@ -17,7 +17,7 @@ Training and validation points are drawn from two independent child streams of o
 ``SeedSequence`` (:func:`training_validation_design`): changing the number of validation
 points never moves a training point, and the validation set, plain i.i.d. uniform whatever the
 training design, gives an unbiased Monte-Carlo estimate of the surrogate's error under the
-prior (SPEC 8.6: 1900 training + 100 validation runs).
+prior (numerics §8.6: 1900 training + 100 validation runs).
 
 References
 ----------
@@ -269,7 +269,7 @@ def parse_bounds(items: Sequence[str]) -> dict[str, tuple[float, float]]:
 
 def scale_unit(u: NDArray[np.float64], bounds: Mapping[str, tuple[float, float]]
                ) -> NDArray[np.float64]:
-    """Map unit-cube points to the box: ``theta = lower + u (upper - lower)`` (SPEC 8.2).
+    """Map unit-cube points to the box: ``theta = lower + u (upper - lower)`` (numerics §8.2).
 
     Parameters
     ----------

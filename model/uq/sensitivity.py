@@ -76,7 +76,7 @@ class GeneralizedIndices:
     first, total : ndarray
         Shape ``(d, ...)`` for the value at the last index, or ``(d, ..., n - 1)`` for the
         cumulative curve, whose entry ``k`` integrates over indices ``0..k + 1`` (upper
-        limit J = k + 2 in the 1-based notation of SPEC 8.5). NaN where the integrated
+        limit J = k + 2 in the 1-based notation of numerics §8.5). NaN where the integrated
         variance is zero. [-]
     """
 
@@ -255,7 +255,7 @@ def generalized_indices(
     Notes
     -----
     ``GS_i(J) = trapz_{j<=J}(D_i,j) / trapz_{j<=J}(D_j)`` with ``D_i,j = Var_j S_i,j``
-    (SPEC 8.5); likewise ``GS_Ti`` with ``D_Ti,j``. Because partial variances are used
+    (numerics §8.5); likewise ``GS_Ti`` with ``D_Ti,j``. Because partial variances are used
     directly, points with zero variance simply contribute nothing.
 
     Examples

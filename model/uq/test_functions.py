@@ -257,7 +257,7 @@ def linear_generalized(
     -------
     ndarray, shape (d,)
         ``GS_i = int c_i^2 / sum_j int c_j^2``, the integrals by the trapezoid rule (so
-        the value is exact for the discretised definition of SPEC 8.5). [-]
+        the value is exact for the discretised definition of numerics §8.5). [-]
     """
     c2 = np.asarray(coefficients, dtype=np.float64) ** 2
     seg = c2[:, 1:] + c2[:, :-1]

@@ -200,7 +200,7 @@ def test_single_vessel_convergence_order(preset, order):
 
 
 # A prior sample (paper geometry, low K_ST behind a stiff vein) whose ghost-point matching
-# equations lose their root in the first period (SPEC 3.6 as written); the characteristic
+# equations lose their root in the first period (numerics §3.6 as written); the characteristic
 # matching of the corrected preset solves it.
 STIFF_VEIN_POINT = {"K_A": 872556.3006103039, "K_ST": 196006.46561011672,
                     "K_V": 980605.680225417, "alpha": 0.8853490839898587,

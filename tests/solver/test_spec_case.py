@@ -1,4 +1,4 @@
-"""SPEC 11.1: the reference implementation's regression case with a synthetic inflow."""
+"""numerics §11.1: the reference implementation's regression case with a synthetic inflow."""
 
 import numpy as np
 import pytest
@@ -34,7 +34,7 @@ def test_convergence_history_and_outputs(case):
 
 @pytest.mark.reference
 def test_post_processing_values(case):
-    """Midpoint, 128-point subsampling (SPEC 7), MPA and LIV (flow negated, K_ST per Q22)."""
+    """Midpoint, 128-point subsampling (numerics §7), MPA and LIV (flow negated, K_ST per Q22)."""
     cs = case.cyclic_stretch_percent() / 100.0
     assert cs[1, 0] == pytest.approx(0.0408665, rel=1e-4)
     assert cs[1, 15] == pytest.approx(0.0183277, rel=1e-4)

@@ -1,4 +1,4 @@
-"""Distal pathways (SPEC 6, 11.3): reproduction of the stored micro files and invariants."""
+"""Distal pathways (numerics §6, §11.3): reproduction of the stored micro files and invariants."""
 
 from functools import cache
 from pathlib import Path
@@ -21,7 +21,7 @@ MICRO = Path(__file__).resolve().parent.parent / "data" / "micro"
 REF = preset("reference")
 COR = preset("corrected")
 ROOT = 0.514  # pair 2, LIA D2 / LIV D2
-# SPEC 11.3: the fitted stiffness 1.0442e6 is K_V here (Q19); K_V's prior contains it.
+# numerics §11.3: the fitted stiffness 1.0442e6 is K_V here (Q19); K_V's prior contains it.
 PARAMS = validate(dict(alpha=0.84272, beta=0.65167, lrr_A=41.62, lrr_V=24.255, r_min=0.0026,
                        K_V=1.0442e6), allow_outside_prior=True, min_root_radius=None)
 
@@ -48,7 +48,7 @@ def test_stored_micro_files_reproduced(name, nodes):
         got = np.stack([pw.p_art_mmhg[j], pw.p_ven_mmhg[j], pw.q_art[j], pw.q_ven[j]], axis=1)
         assert got.shape == ref.shape == (512, 4)
         worst = np.maximum(worst, np.abs(got - ref).max(axis=0))
-    # P_A, P_V [mmHg], Q_A, Q_V [mL/s]; the port agrees to < 6e-7 (SPEC 11.3: 4e-7).
+    # P_A, P_V [mmHg], Q_A, Q_V [mL/s]; the port agrees to < 6e-7 (numerics §11.3: 4e-7).
     assert worst.max() < 1e-5, worst
 
 

@@ -179,7 +179,7 @@ def test_wia_stiffness_per_preset():
 
 
 def wia_loop(t, p, q, A, r_ref, K, span=20, rho=RHO):
-    """Scalar re-statement of SPEC 7.3 for one series (literal dp+ du+ products)."""
+    """Scalar re-statement of numerics §7.3 for one series (literal dp+ du+ products)."""
     n = len(p)
     ps = smooth_loop(list(p) * 2, span)[n:] * MMHG
     qs = smooth_loop(list(q) * 2, span)[n:]

@@ -1,4 +1,4 @@
-"""Structured-tree admittance (SPEC 4, 11.2): viscosity, Womersley factor, segments, trees."""
+"""Structured-tree admittance (numerics §4, §11.2): viscosity, Womersley factor, segments, trees."""
 
 import csv
 import math
@@ -53,7 +53,7 @@ def _exact_phi(w):
 
 
 # ------------------------------------------------------------------------------------------
-# Viscosity (SPEC 4.3)
+# Viscosity (numerics §4.3)
 # ------------------------------------------------------------------------------------------
 
 
@@ -85,7 +85,7 @@ def test_viscosity_by_hand_and_settings():
 
 
 # ------------------------------------------------------------------------------------------
-# Womersley factor (SPEC 4.5, Q8)
+# Womersley factor (numerics §4.5, Q8)
 # ------------------------------------------------------------------------------------------
 
 
@@ -146,7 +146,7 @@ def test_approx_factor_formulas():
 
 
 # ------------------------------------------------------------------------------------------
-# Segments (SPEC 4.4, 4.6)
+# Segments (numerics §4.4, §4.6)
 # ------------------------------------------------------------------------------------------
 
 
@@ -319,7 +319,7 @@ def test_tree_equals_explicit_nodal_solve(settings):
 
 
 def test_spec_11_2_values():
-    # The SPEC's Y table comes from a double-precision evaluation of section 4; its y table
+    # The Y table of numerics §11.2 comes from a double-precision evaluation of section 4; its y table
     # from the reference code (float32 viscosity constants).
     s64 = REF.replace(viscosity_constants="float64")
     _, Y = grand_admittance(0.829, NOMINAL, s64)
