@@ -8,11 +8,13 @@ the tree impulse responses, integrates cardiac periods with the two-step Lax-Wen
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -335,6 +337,596 @@ def tree_impulse_responses(net: Network, point: ModelParameters, settings: Setti
                      for a in net.terminal_arteries])
 
 
+# --------------------------------------------------------------------------- a run's inputs
+
+
+@dataclass(frozen=True)
+class RunInputs:
+    """The validated inputs of one run (what :func:`simulate` is given, resolved).
+
+    Attributes
+    ----------
+    point : ModelParameters
+    settings : Settings
+    network : Network
+    boundary : model.boundary.BoundaryInputs
+        The boundary inputs as given (unset ones None).
+    inflow_ml_s : ndarray (N_t + 1,)
+        MPA inflow over one period, levels applied and resampled to the time step. [mL/s]
+    la_pressure_mmhg : ndarray (N_t + 1,)
+        Left-atrial pressure over one period, likewise. [mmHg]
+    blood : Blood
+    period_s : float
+        Cardiac period. [s]
+    scales : Scales
+        The nondimensional scales of these blood properties.
+    """
+
+    point: ModelParameters
+    settings: Settings
+    network: Network
+    boundary: Any
+    inflow_ml_s: np.ndarray
+    la_pressure_mmhg: np.ndarray
+    blood: Blood
+    period_s: float
+    scales: Scales
+
+
+def prepare_inputs(
+    params: Mapping[str, float] | ModelParameters | None = None,
+    *,
+    settings: Settings | str | None = None,
+    preset: str | None = None,
+    inflow: str | Path | np.ndarray = "reconstructed",
+    la: str | Path | np.ndarray | None = None,
+    allow_outside_prior: bool = False,
+    network: Network | None = None,
+    cardiac_output: float | None = None,
+    la_mean_pressure: float | None = None,
+    blood: Blood | None = None,
+    period_s: float = PERIOD_S,
+) -> RunInputs:
+    """Resolve and validate the inputs of a run (arguments as for :func:`simulate`).
+
+    Raises
+    ------
+    ParameterError
+        Invalid parameters or boundary inputs.
+    ValueError
+        Inconsistent arguments or waveforms.
+    """
+    if preset is not None and settings is not None:
+        raise ValueError("give settings or preset, not both")
+    settings = resolve(preset if preset is not None else settings)
+    net = network if network is not None else _io.load_network(settings.network)
+    boundary_values: dict[str, float | None] = {}
+    if isinstance(params, Mapping):
+        params, boundary_values = split_boundary(params)
+    for name, value in (("cardiac_output", cardiac_output),
+                        ("la_mean_pressure", la_mean_pressure)):
+        if value is not None:
+            boundary_values[name] = value
+    point = validate(params, allow_outside_prior=allow_outside_prior,
+                     min_root_radius=net.min_tree_root_radius())
+    boundary = validate_boundary(boundary_values, allow_outside_prior=allow_outside_prior)
+    q_in = (np.asarray(inflow, dtype=float) if isinstance(inflow, np.ndarray)
+            else _io.load_inflow(inflow))
+    p_la = (np.asarray(la, dtype=float) if isinstance(la, np.ndarray)
+            else _io.load_la_pressure(la))
+    q_in, p_la = apply_boundary(q_in, p_la, boundary)
+    nt = settings.steps_per_period
+    q_in, p_la = (_io.resample_period(arr, nt + 1) for arr in (q_in, p_la))
+    for name, arr in (("inflow", q_in), ("left-atrial pressure", p_la)):
+        if arr.shape != (nt + 1,) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must hold {nt + 1} finite samples over one period, "
+                             f"got shape {arr.shape}")
+    blood = Blood() if blood is None else blood
+    scales = SCALES if blood == SCALES.blood else Scales(blood=blood)
+    if not (math.isfinite(period_s) and period_s > 0.0):
+        raise ValueError(f"period_s = {period_s} must be a positive number of seconds")
+    return RunInputs(point, settings, net, boundary, q_in, p_la, blood, period_s, scales)
+
+
+# --------------------------------------------------------------------------- kernel inputs
+# The arguments of kernels.run_steps, grouped by what they are. The kernel takes them
+# flat (numba arrays and scalars); advance() is the one place that spreads them out.
+
+
+@dataclass(frozen=True, slots=True)
+class Coefficients:
+    """Scalars of the scheme: step k, Fr^2, friction, momentum-flux factors, mmHg scale."""
+
+    k: float
+    fr2: float
+    fric: float
+    ff: float
+    gf: float
+    p_scale_mmhg: float
+
+    @staticmethod
+    def of(inputs: RunInputs, k: float) -> Coefficients:
+        blood, scales = inputs.blood, inputs.scales
+        return Coefficients(k, scales.froude2,
+                            -2.0 * math.pi * (blood.gamma + 2.0) / scales.reynolds,
+                            (blood.gamma + 2.0) / (blood.gamma + 1.0),
+                            inputs.settings.ghost_flux_factor,
+                            scales.pressure / DYN_PER_MMHG)
+
+
+@dataclass(frozen=True, slots=True)
+class Topology:
+    """Index arrays of the junctions (parent, daughters), terminal pairs and LA outlets."""
+
+    inflow: int
+    jp: np.ndarray
+    jd1: np.ndarray
+    jd2: np.ndarray
+    ta: np.ndarray
+    tv: np.ndarray
+    la_v: np.ndarray
+
+    @staticmethod
+    def of(net: Network) -> Topology:
+        jp = net.junction_parents.astype(np.int64)
+        ta = net.terminal_arteries.astype(np.int64)
+        return Topology(net.inflow, jp, net.daughters[jp, 0].astype(np.int64),
+                        net.daughters[jp, 1].astype(np.int64), ta,
+                        net.paired_vein[ta].astype(np.int64), net.la_outlets.astype(np.int64))
+
+
+@dataclass(frozen=True, slots=True)
+class Forcing:
+    """The boundary waveforms (nondimensional) and the switches of the boundary conditions."""
+
+    q_nd: np.ndarray
+    p_la_nd: np.ndarray
+    la_consistent: bool
+    la_average: bool
+    char_matching: bool
+
+    @staticmethod
+    def of(inputs: RunInputs) -> Forcing:
+        s, sc = inputs.settings, inputs.scales
+        return Forcing(inputs.inflow_ml_s / sc.flow,
+                       inputs.la_pressure_mmhg * DYN_PER_MMHG / sc.pressure,
+                       s.la_area_law == "consistent", s.la_half_step == "average",
+                       s.matching == "characteristic")
+
+
+@dataclass(frozen=True, slots=True)
+class Convolution:
+    """The trees' impulse responses, partitioned for the block convolution (numerics §3.6)."""
+
+    y: np.ndarray
+    memory_from: int
+    B: int
+    G: np.ndarray
+    bitrev: np.ndarray
+    tw: np.ndarray
+
+    @staticmethod
+    def of(y: np.ndarray, settings: Settings) -> Convolution:
+        y = np.ascontiguousarray(y)
+        nt = settings.steps_per_period
+        B = CONVOLUTION_BLOCK
+        bitrev, tw = kernels.fft_tables(2 * B)
+        return Convolution(y, 0 if settings.first_period_memory else nt + 1, B,
+                           kernels.partition_kernels(y, B), bitrev, tw)
+
+
+@dataclass(slots=True)
+class State:
+    """The solver's state, owned and updated in place by the kernels.
+
+    ``A, Q`` at the nodes and their next values ``An, Qn``; predictor values at the half
+    points; the distal-pressure history ``H2`` and its block spectra ``Xc``, ``Cold``; the
+    ghost states of the terminal pairs and junctions (Newton's initial guesses)."""
+
+    A: np.ndarray
+    Q: np.ndarray
+    An: np.ndarray
+    Qn: np.ndarray
+    Ah: np.ndarray
+    Qh: np.ndarray
+    R2h: np.ndarray
+    S2h: np.ndarray
+    H2: np.ndarray
+    Xc: np.ndarray
+    Cold: np.ndarray
+    ghosts: np.ndarray
+    jghost: np.ndarray
+
+    def periodic_part(self) -> tuple[np.ndarray, ...]:
+        """The arrays that carry over from period to period (extrapolated together)."""
+        return (self.A, self.Q, self.H2, self.Xc, self.ghosts, self.jghost)
+
+
+@dataclass(slots=True)
+class Recording:
+    """Where the kernels write the samples: every ``every`` steps, the nodes ``nodes``."""
+
+    every: int
+    samples: np.ndarray
+    nodes: np.ndarray
+    err: np.ndarray
+
+
+#: Newton tolerances of the junction and matching solves (numerics §3.7).
+NEWTON_TOL_JUNCTION = 1e-12
+NEWTON_TOL_MATCHING = 1e-12
+
+
+def advance(n0: int, nsteps: int, grid: _Model, coef: Coefficients, topo: Topology,
+            forcing: Forcing, conv: Convolution, state: State, out: Recording) -> None:
+    """``nsteps`` steps of :func:`model.kernels.run_steps` from global step ``n0``.
+
+    The kernel writes the samples of its steps from slot 0 of the array it is given; a run
+    that starts inside a period gets the view from that step's slot on, so that the samples
+    land at their place in the period."""
+    s = state
+    nt = out.every * out.samples.shape[0]
+    samples = out.samples[(n0 % nt) // out.every:]
+    kernels.run_steps(
+        n0, nsteps, s.A, s.Q, s.An, s.Qn, s.Ah, s.Qh, s.R2h, s.S2h, grid.noff, grid.hoff,
+        grid.N, grid.A0v, grid.A0sv, grid.frv, grid.thv, coef.k, coef.fr2, coef.fric, coef.ff,
+        coef.gf, coef.p_scale_mmhg, topo.inflow, forcing.q_nd, topo.la_v, forcing.p_la_nd,
+        forcing.la_consistent, forcing.la_average, forcing.char_matching, topo.jp, topo.jd1,
+        topo.jd2, s.jghost, topo.ta, topo.tv, conv.y, s.H2, s.ghosts, conv.memory_from,
+        conv.B, conv.G, s.Xc, s.Cold, conv.bitrev, conv.tw, NEWTON_TOL_JUNCTION,
+        NEWTON_TOL_MATCHING, out.every, samples, out.nodes, out.err)
+
+
+# --------------------------------------------------------------------------- start states
+
+
+@dataclass(frozen=True)
+class StartState:
+    """Where the first period starts: the areas and flows at the nodes, the distal-pressure
+    history over the period before, and a note for the timings (``initial_state``).
+
+    ``kind`` is 'rest' (A = A0, Q = 10 mL/s, the reference's), 'steady' (the mean-flow
+    solution, :func:`steady_state`) or 'periodic' (the network linearised about the steady
+    state, :func:`model.linear_network.periodic_state`; the steady state where the linear
+    solution has near-zero areas)."""
+
+    kind: str
+
+    def __call__(self, sim: Simulation) -> tuple[np.ndarray, np.ndarray, np.ndarray, str, bool]:
+        """(A, Q, H2, note, linear) for a simulation (nondimensional)."""
+        inp, m, net, nt = sim.inputs, sim.grid, sim.inputs.network, sim.steps_per_period
+        sc, coef = inp.scales, sim.coef
+        n_nodes = int((m.N + 1).sum())
+        A = np.repeat(m.A0v, m.N + 1).copy()
+        Q = np.full(n_nodes, 1.0)  # numerics §2.1: Q = 10 mL/s everywhere at t = 0
+        H2 = np.zeros((net.terminal_arteries.size, 2, nt))  # P(A0) = 0 at rest
+        note, linear = self.kind, False
+        if self.kind == "rest":
+            return A, Q, H2, note, linear
+        q_in, p_la = inp.inflow_ml_s, inp.la_pressure_mmhg
+        ends, flows = steady_state(
+            net, m, sim.y, coef.k, coef.fric, coef.fr2, float(np.mean(q_in[1:])) / sc.flow,
+            float(np.mean(p_la[1:])) * DYN_PER_MMHG / sc.pressure)
+        P = np.concatenate([np.linspace(ends[v, 0], ends[v, 1], m.N[v] + 1)
+                            for v in range(net.n_vessels)])
+        Q = np.repeat(flows, m.N + 1)
+        H2[:, 0, :] = ends[net.terminal_arteries, 1][:, None]
+        H2[:, 1, :] = ends[net.paired_vein[net.terminal_arteries], 1][:, None]
+        if self.kind == "periodic":
+            lin = periodic_state(
+                net, m.noff, m.N, m.hv, m.A0v, m.frv, sim.y, coef.k, coef.fric, coef.fr2,
+                q_in[:nt] / sc.flow, p_la[:nt] * DYN_PER_MMHG / sc.pressure, ends, flows)
+            fr_nodes = np.repeat(m.frv, m.N + 1)
+            if np.all(1.0 + lin.pressure / fr_nodes > 0.1):
+                P, Q, H2 = lin.pressure, lin.flow, lin.terminal_history
+                linear = True
+            else:
+                note = "steady: the linearised periodic state has near-zero areas"
+        A = np.repeat(m.A0v, m.N + 1) * (1.0 + P / np.repeat(m.frv, m.N + 1)) ** 2
+        return A, Q, H2, note, linear
+
+
+#: A callable ``recorder(period, samples)`` that :meth:`Simulation.run` calls after every
+#: period with the period's number (1 = the first) and its samples (512, 3 V, 3): pressure
+#: [mmHg], flow and area (nondimensional) at the recorded nodes (a view: copy to keep it).
+Recorder = Callable[[int, np.ndarray], None]
+
+
+class PressureHistory:
+    """A :data:`Recorder` that keeps the inlet pressure of one vessel (default the MPA, the
+    network's inflow vessel 0) in every period run. [mmHg]"""
+
+    def __init__(self, vessel: int = 0) -> None:
+        self.vessel = vessel
+        self.periods: list[int] = []
+        self.pressure_mmhg: list[np.ndarray] = []
+
+    def __call__(self, period: int, samples: np.ndarray) -> None:
+        self.periods.append(period)
+        self.pressure_mmhg.append(samples[:, self.vessel, 0].copy())
+
+
+# --------------------------------------------------------------------------- the simulation
+
+
+class Simulation:
+    """One model evaluation that the caller holds: network, trees, settings and state.
+
+    Built from the same arguments as :func:`simulate` (plus ``start``), it validates them,
+    computes the trees' impulse responses and compiles the grid; the state is then set by the
+    start-state strategy. :meth:`step` advances it, :meth:`run` iterates periods to a
+    periodic state and returns the :class:`Solution`, calling an optional recorder after
+    every period.
+
+    Parameters
+    ----------
+    params, settings, preset, inflow, la, allow_outside_prior, network, impulse_responses,
+    cardiac_output, la_mean_pressure, blood, period_s
+        As for :func:`simulate`.
+    start : StartState or str, optional
+        Start-state strategy ('rest', 'steady', 'periodic'; default
+        ``settings.initial_state``).
+
+    Examples
+    --------
+    >>> sim = Simulation(preset="reference")  # doctest: +SKIP
+    >>> sim.step(sim.steps_per_period)        # one period  # doctest: +SKIP
+    >>> solution = sim.run()                  # to the periodic state  # doctest: +SKIP
+    """
+
+    def __init__(self, params: Mapping[str, float] | ModelParameters | None = None, *,
+                 impulse_responses: np.ndarray | None = None,
+                 start: StartState | str | None = None, **kwargs) -> None:
+        self._t_start = time.perf_counter()
+        self.inputs = inp = prepare_inputs(params, **kwargs)
+        net, settings = inp.network, inp.settings
+        nt = self.steps_per_period
+        self.timings: dict = {}  # seconds, and the periods, extrapolations and initial state
+        t0 = time.perf_counter()
+        if impulse_responses is None:
+            y = tree_impulse_responses(net, inp.point, settings, blood=inp.blood,
+                                       period_s=inp.period_s)
+        else:
+            y = np.asarray(impulse_responses, dtype=float)
+            if y.shape != (net.terminal_arteries.size, 4, nt):
+                raise ValueError(f"impulse_responses must have shape "
+                                 f"{(net.terminal_arteries.size, 4, nt)}, got {y.shape}")
+        self.timings["trees_s"] = time.perf_counter() - t0
+        self.y = y
+        k = inp.scales.period_nd(inp.period_s) / nt
+        self.grid = _compile(net, inp.point, settings, k, inp.scales)
+        self.coef = Coefficients.of(inp, k)
+        self.topology = Topology.of(net)
+        self.forcing = Forcing.of(inp)
+        self.recording = Recording(nt // SAMPLES_PER_PERIOD,
+                                   np.zeros((SAMPLES_PER_PERIOD, self.grid.rec_nodes.shape[0], 3)),
+                                   self.grid.rec_nodes, np.zeros(3, dtype=np.int64))
+        self.convolution: Convolution | None = None
+        self.start = StartState(settings.initial_state) if start is None else (
+            StartState(start) if isinstance(start, str) else start)
+        self.reset()
+
+    @property
+    def steps_per_period(self) -> int:
+        return self.inputs.settings.steps_per_period
+
+    def reset(self, start: StartState | None = None) -> None:
+        """Set the state from the start-state strategy; the step counter to 0."""
+        if start is not None:
+            self.start = start
+        t0 = time.perf_counter()
+        A, Q, H2, note, self.linear_start = self.start(self)
+        self.timings["initial_state"] = note
+        self.timings["initial_state_s"] = time.perf_counter() - t0
+        m, topo, T = self.grid, self.topology, self.topology.ta.size
+        n_half = int(m.N.sum())
+        if self.convolution is None:
+            self.convolution = Convolution.of(self.y, self.inputs.settings)
+        conv = self.convolution
+        # ghost (or boundary) A, Q of artery and vein at the terminal pairs, then the step
+        # before's
+        ta, tv = topo.ta, topo.tv
+        ghosts = np.empty((T, 8))
+        ghosts[:, 0] = A[m.noff[ta] + m.N[ta]]
+        ghosts[:, 1] = Q[m.noff[ta] + m.N[ta]]
+        ghosts[:, 2] = A[m.noff[tv] + m.N[tv]]
+        ghosts[:, 3] = Q[m.noff[tv] + m.N[tv]]
+        ghosts[:, 4:] = ghosts[:, :4]
+        # junction ghosts: current, then those of the two steps before
+        jghost = np.empty((topo.jp.size, 18))
+        for j, (p_, d1_, d2_) in enumerate(zip(topo.jp, topo.jd1, topo.jd2)):
+            for c, node in enumerate((m.noff[p_] + m.N[p_], m.noff[d1_], m.noff[d2_])):
+                jghost[j, 2 * c] = Q[node]
+                jghost[j, 2 * c + 1] = A[node]
+        jghost[:, 6:12] = jghost[:, 12:] = jghost[:, :6]
+        self.state = State(A, Q, A.copy(), Q.copy(), *(np.zeros(n_half) for _ in range(4)),
+                           H2, initial_delay_line(H2, conv.B, conv.G.shape[2]),
+                           np.zeros((T, 2, conv.B + 1)), ghosts, jghost)
+        self.recording.err[:] = 0
+        self.n = 0
+        self.period_times: list[float] = []
+
+    def step(self, nsteps: int) -> None:
+        """Advance ``nsteps`` time steps (a multiple of the convolution block, 256).
+
+        Raises
+        ------
+        StepError
+            A CFL violation, a Newton failure or a non-finite state, with the vessel, time,
+            period and step (the state is then invalid: :meth:`reset` it).
+        """
+        if nsteps % CONVOLUTION_BLOCK or self.n % CONVOLUTION_BLOCK:
+            raise ValueError(f"steps must come in blocks of {CONVOLUTION_BLOCK}")
+        err, nt = self.recording.err, self.steps_per_period
+        while nsteps > 0:  # one kernel call per period (the samples are one period's)
+            chunk = min(nsteps, nt - self.n % nt)
+            advance(self.n, chunk, self.grid, self.coef, self.topology, self.forcing,
+                    self.convolution, self.state, self.recording)
+            if err[0] != kernels.ERR_NONE:
+                raise self._failure()
+            self.n += chunk
+            nsteps -= chunk
+
+    def _failure(self) -> StepError:
+        err, nt = self.recording.err, self.steps_per_period
+        t_fail = err[2] * self.coef.k * self.inputs.scales.time
+        vessel = self.inputs.network.names[int(err[1])]
+        period, step = int(err[2] // nt + 1), int(err[2])
+        return from_kernel_code(
+            int(err[0]),
+            f"{kernels.ERROR_CAUSES[int(err[0])]} in vessel {vessel} at "
+            f"t = {t_fail:.5f} s (period {period}, step {step}); "
+            f"parameters {self.inputs.point.as_dict()}",
+            vessel=vessel, time_s=float(t_fail), period=period, step=step)
+
+    def run_period(self, period: int) -> np.ndarray:
+        """Integrate period ``period`` (0 = the first) from its start; returns the MPA inlet
+        pressure samples (512,). [mmHg]"""
+        self.n = period * self.steps_per_period
+        tp = time.perf_counter()
+        try:
+            self.step(self.steps_per_period)
+        finally:
+            self.period_times.append(time.perf_counter() - tp)
+        return self.recording.samples[:, self.topology.inflow, 0].copy()
+
+    def run(self, recorder: Recorder | None = None) -> Solution:
+        """Iterate periods until the MPA inlet pressure is periodic; the last period.
+
+        If the first period fails from the linearised start, the run starts again from the
+        steady state (the trees are kept) and says so in ``timings['initial_state']``.
+
+        Raises
+        ------
+        StepError
+            A step failed.
+        NoPeriodicConvergenceError
+            ``settings.max_periods`` periods without convergence.
+        """
+        try:
+            return self._iterate(recorder)
+        except StepError as exc:
+            if not (self.linear_start and self.n < self.steps_per_period):
+                raise
+            # the linear start may be far off in extreme corners: start again from the
+            # steady state, and say so
+            self.inputs = dataclasses.replace(
+                self.inputs, settings=self.inputs.settings.replace(initial_state="steady"))
+            self.reset(StartState("steady"))
+            sol = self._iterate(recorder)
+            sol.timings["initial_state"] = f"steady: the linearised periodic start failed ({exc})"
+            return sol
+
+    def _iterate(self, recorder: Recorder | None) -> Solution:
+        settings = self.inputs.settings
+        state, err, t0 = self.state.periodic_part(), self.recording.err, time.perf_counter()
+        sse: list[float] = []
+        extrapolations = 0
+
+        def period(n: int) -> np.ndarray:
+            p = self.run_period(n)
+            if recorder is not None:
+                recorder(n + 1, self.recording.samples)
+            return p
+
+        prev = period(0)
+        periods = 1
+        snap_prev = [a.copy() for a in state] if settings.period_extrapolation else None
+        diff_prev: np.ndarray | None = None
+        # after a jump the next period is a settling period: nothing to compare it with
+        settling = False
+        pre_jump: list[np.ndarray] | None = None  # the state before a jump, and its period's
+        pre_jump_pressure = prev  # MPA pressure, to return to if the jump is not viable
+        while True:
+            if periods >= settings.max_periods:
+                raise self._no_convergence(periods, sse)
+            try:
+                cur = period(periods)
+            except StepError:
+                if not settling or pre_jump is None:
+                    raise
+                # the extrapolated state was not viable: go back and stop extrapolating
+                for arr, old in zip(state, pre_jump):
+                    arr[...] = old
+                err[:] = 0
+                prev = pre_jump_pressure
+                snap_prev = None
+                settling = False
+                pre_jump = None
+                continue
+            periods += 1
+            # after a jump, the period is compared with the extrapolated limit cycle
+            diff = cur - prev
+            sse.append(float(diff @ diff))
+            prev = cur
+            if sse[-1] < settings.convergence_tol_mmhg2:
+                break
+            if settling:  # the jump missed: start a new pair of period-to-period changes
+                settling = False
+                snap_prev = [a.copy() for a in state]
+                diff_prev = None
+                continue
+            if snap_prev is None:
+                continue
+            snap = [a.copy() for a in state]
+            lam = single_mode_ratio(diff, diff_prev)
+            if lam is not None:
+                lam = min(lam, MAX_EXTRAPOLATION_RATIO)
+                factor = lam / (1.0 - lam)
+                for arr, new, old in zip(state, snap, snap_prev):
+                    arr[...] = new + factor * (new - old)
+                if np.all(self.state.A > 0.0):
+                    extrapolations += 1
+                    pre_jump, pre_jump_pressure = snap, cur
+                    settling = True
+                    prev = cur + factor * diff  # MPA pressure of the extrapolated limit cycle
+                    continue
+                for arr, new in zip(state, snap):  # refuse a jump to negative areas
+                    arr[...] = new
+            snap_prev = snap
+            diff_prev = diff
+        if settings.output_extra_period:
+            period(periods)
+            periods += 1
+        self.timings["extrapolations"] = extrapolations
+        self.timings["period_times_s"] = self.period_times
+        self.timings["time_stepping_s"] = time.perf_counter() - t0
+        return self.solution(periods, sse)
+
+    def _no_convergence(self, periods: int, sse: list[float]) -> NoPeriodicConvergenceError:
+        settings, period_s = self.inputs.settings, self.inputs.period_s
+        return NoPeriodicConvergenceError(
+            f"no periodic convergence of the MPA inlet pressure after {periods} periods "
+            f"(t = {periods * period_s:.2f} s): sum of squared changes per period "
+            f"{', '.join(f'{s:.3g}' for s in sse)} mmHg^2, tolerance "
+            f"{settings.convergence_tol_mmhg2} mmHg^2",
+            vessel=self.inputs.network.names[self.topology.inflow],
+            time_s=periods * period_s, period=periods, step=periods * self.steps_per_period,
+            sse_history=tuple(sse))
+
+    def solution(self, periods: int, sse: Sequence[float]) -> Solution:
+        """The :class:`Solution` of the samples recorded last (the last period run)."""
+        inp = self.inputs
+        t0 = time.perf_counter()
+        V, scales = inp.network.n_vessels, inp.scales
+        out = self.recording.samples.reshape(SAMPLES_PER_PERIOD, 3, V, 3)
+        pressure = out[..., 0].copy()
+        flow = out[..., 1] * scales.flow
+        area = out[..., 2] * scales.length**2
+        t_cycle = np.arange(1, SAMPLES_PER_PERIOD + 1) * inp.period_s / SAMPLES_PER_PERIOD
+        self.timings["output_s"] = time.perf_counter() - t0
+        given = {k: v for k, v in inp.boundary.as_dict().items() if v is not None}
+        boundary_used = {
+            "cardiac_output_l_min": period_mean(inp.inflow_ml_s) / ML_S_PER_L_MIN,
+            "la_mean_pressure_mmhg": period_mean(inp.la_pressure_mmhg),
+            "set": given,
+        }
+        return Solution(inp.point, inp.settings, inp.network, t_cycle, pressure, flow, area,
+                        self.grid.x_cm, periods, tuple(sse),
+                        time.perf_counter() - self._t_start, self.timings, inp.inflow_ml_s,
+                        inp.la_pressure_mmhg, boundary_used, inp.period_s, inp.blood)
+
+
 def simulate(
     params: Mapping[str, float] | ModelParameters | None = None,
     *,
@@ -394,260 +986,8 @@ def simulate(
     SimulationError
         CFL violation, Newton failure, non-finite state or no periodic convergence.
     """
-    t_start = time.perf_counter()
-    if preset is not None and settings is not None:
-        raise ValueError("give settings or preset, not both")
-    settings = resolve(preset if preset is not None else settings)
-    net = network if network is not None else _io.load_network(settings.network)
-    boundary_values: dict[str, float | None] = {}
-    if isinstance(params, Mapping):
-        params, boundary_values = split_boundary(params)
-    for name, value in (("cardiac_output", cardiac_output),
-                        ("la_mean_pressure", la_mean_pressure)):
-        if value is not None:
-            boundary_values[name] = value
-    point = validate(params, allow_outside_prior=allow_outside_prior,
-                     min_root_radius=net.min_tree_root_radius())
-    boundary = validate_boundary(boundary_values, allow_outside_prior=allow_outside_prior)
-    q_in = (np.asarray(inflow, dtype=float) if isinstance(inflow, np.ndarray)
-            else _io.load_inflow(inflow))
-    p_la = (np.asarray(la, dtype=float) if isinstance(la, np.ndarray)
-            else _io.load_la_pressure(la))
-    q_in, p_la = apply_boundary(q_in, p_la, boundary)
-    nt = settings.steps_per_period
-    q_in, p_la = (_io.resample_period(arr, nt + 1) for arr in (q_in, p_la))
-    for name, arr in (("inflow", q_in), ("left-atrial pressure", p_la)):
-        if arr.shape != (nt + 1,) or not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name} must hold {nt + 1} finite samples over one period, "
-                             f"got shape {arr.shape}")
-
-    blood = Blood() if blood is None else blood
-    scales = SCALES if blood == SCALES.blood else Scales(blood=blood)
-    if not (math.isfinite(period_s) and period_s > 0.0):
-        raise ValueError(f"period_s = {period_s} must be a positive number of seconds")
-    timings: dict = {}  # seconds, and the periods, extrapolations and initial state
-    t0 = time.perf_counter()
-    if impulse_responses is None:
-        y = tree_impulse_responses(net, point, settings, blood=blood, period_s=period_s)
-    else:
-        y = np.asarray(impulse_responses, dtype=float)
-        if y.shape != (net.terminal_arteries.size, 4, nt):
-            raise ValueError(f"impulse_responses must have shape "
-                             f"{(net.terminal_arteries.size, 4, nt)}, got {y.shape}")
-    timings["trees_s"] = time.perf_counter() - t0
-
-    period_nd = scales.period_nd(period_s)
-    k = period_nd / nt
-    m = _compile(net, point, settings, k, scales)
-    fr2 = scales.froude2
-    fric = -2.0 * math.pi * (blood.gamma + 2.0) / scales.reynolds
-    ff = (blood.gamma + 2.0) / (blood.gamma + 1.0)
-    gf = settings.ghost_flux_factor
-    p_scale = scales.pressure / DYN_PER_MMHG
-
-    n_nodes = int((m.N + 1).sum())
-    A = np.repeat(m.A0v, m.N + 1).copy()
-    Q = np.full(n_nodes, 1.0)  # numerics §2.1: Q = 10 mL/s everywhere at t = 0
-    T = net.terminal_arteries.size
-    timings["initial_state"] = settings.initial_state
-    used_linear = False
-    t0 = time.perf_counter()
-    # history of the distal pressures over the last period: P(A0) = 0 at rest
-    H2 = np.zeros((T, 2, nt))
-    if settings.initial_state in ("steady", "periodic"):
-        ends, flows = steady_state(
-            net, m, y, k, fric, fr2, float(np.mean(q_in[1:])) / scales.flow,
-            float(np.mean(p_la[1:])) * DYN_PER_MMHG / scales.pressure)
-        P = np.concatenate([np.linspace(ends[v, 0], ends[v, 1], m.N[v] + 1)
-                            for v in range(net.n_vessels)])
-        Q = np.repeat(flows, m.N + 1)
-        H2[:, 0, :] = ends[net.terminal_arteries, 1][:, None]
-        H2[:, 1, :] = ends[net.paired_vein[net.terminal_arteries], 1][:, None]
-        if settings.initial_state == "periodic":
-            lin = periodic_state(
-                net, m.noff, m.N, m.hv, m.A0v, m.frv, y, k, fric, fr2,
-                q_in[:nt] / scales.flow, p_la[:nt] * DYN_PER_MMHG / scales.pressure, ends,
-                flows)
-            fr_nodes = np.repeat(m.frv, m.N + 1)
-            if np.all(1.0 + lin.pressure / fr_nodes > 0.1):
-                P, Q, H2 = lin.pressure, lin.flow, lin.terminal_history
-                used_linear = True
-            else:
-                timings["initial_state"] = ("steady: the linearised periodic state has "
-                                            "near-zero areas")
-        A = np.repeat(m.A0v, m.N + 1) * (1.0 + P / np.repeat(m.frv, m.N + 1)) ** 2
-    timings["initial_state_s"] = time.perf_counter() - t0
-    An, Qn = A.copy(), Q.copy()
-    n_half = int(m.N.sum())
-    Ah, Qh, R2h, S2h = (np.zeros(n_half) for _ in range(4))
-
-    ta = net.terminal_arteries.astype(np.int64)
-    tv = net.paired_vein[ta].astype(np.int64)
-    y = np.ascontiguousarray(y)
-    # ghost (or boundary) A, Q of artery and vein at the terminal pairs, then the step before's
-    ghosts = np.empty((T, 8))
-    ghosts[:, 0] = A[m.noff[ta] + m.N[ta]]
-    ghosts[:, 1] = Q[m.noff[ta] + m.N[ta]]
-    ghosts[:, 2] = A[m.noff[tv] + m.N[tv]]
-    ghosts[:, 3] = Q[m.noff[tv] + m.N[tv]]
-    ghosts[:, 4:] = ghosts[:, :4]
-    memory_from = 0 if settings.first_period_memory else nt + 1
-    # Block convolution: the history known at the start of each block of B steps is summed
-    # with FFT-partitioned kernels, the rest directly (fewer than B terms per step).
-    B = CONVOLUTION_BLOCK
-    G = kernels.partition_kernels(y, B)
-    Xc = initial_delay_line(H2, B, G.shape[2])
-    Cold = np.zeros((T, 2, B + 1))
-    bitrev, tw = kernels.fft_tables(2 * B)
-
-    jp = net.junction_parents.astype(np.int64)
-    jd1 = net.daughters[jp, 0].astype(np.int64)
-    jd2 = net.daughters[jp, 1].astype(np.int64)
-    jghost = np.empty((jp.size, 18))  # current ghosts, then those of the two steps before
-    for j, (p_, d1_, d2_) in enumerate(zip(jp, jd1, jd2)):
-        for c, node in enumerate((m.noff[p_] + m.N[p_], m.noff[d1_], m.noff[d2_])):
-            jghost[j, 2 * c] = Q[node]
-            jghost[j, 2 * c + 1] = A[node]
-    jghost[:, 6:12] = jghost[:, 12:] = jghost[:, :6]
-    la_v = net.la_outlets.astype(np.int64)
-    q_nd = q_in / scales.flow
-    p_la_nd = p_la * DYN_PER_MMHG / scales.pressure
-    la_consistent = settings.la_area_law == "consistent"
-    la_average = settings.la_half_step == "average"
-    char_matching = settings.matching == "characteristic"
-
-    rec_every = nt // SAMPLES_PER_PERIOD
-    rec = np.zeros((SAMPLES_PER_PERIOD, m.rec_nodes.shape[0], 3))
-    err = np.zeros(3, dtype=np.int64)
-    mpa_col = net.inflow  # proximal block comes first in rec_nodes
-    tol_j, tol_m = 1e-12, 1e-12
-
-    period_times: list[float] = []
-
-    def run_period(n0: int) -> None:
-        tp = time.perf_counter()
-        kernels.run_steps(
-            n0, nt, A, Q, An, Qn, Ah, Qh, R2h, S2h, m.noff, m.hoff, m.N, m.A0v, m.A0sv,
-            m.frv, m.thv, k, fr2, fric, ff, gf, p_scale, net.inflow, q_nd, la_v, p_la_nd,
-            la_consistent, la_average, char_matching, jp, jd1, jd2, jghost, ta, tv, y, H2,
-            ghosts,
-            memory_from, B, G, Xc, Cold, bitrev, tw, tol_j, tol_m, rec_every, rec,
-            m.rec_nodes, err)
-        period_times.append(time.perf_counter() - tp)
-        if err[0] != kernels.ERR_NONE:
-            t_fail = err[2] * k * scales.time
-            vessel, period, step = net.names[int(err[1])], int(err[2] // nt + 1), int(err[2])
-            raise from_kernel_code(
-                int(err[0]),
-                f"{kernels.ERROR_CAUSES[int(err[0])]} in vessel {vessel} at "
-                f"t = {t_fail:.5f} s (period {period}, step {step}); "
-                f"parameters {point.as_dict()}",
-                vessel=vessel, time_s=float(t_fail), period=period, step=step)
-
-    t0 = time.perf_counter()
-    sse: list[float] = []
-    state = (A, Q, H2, Xc, ghosts, jghost)
-    extrapolations = 0
-
-    def mpa_pressure() -> np.ndarray:
-        return rec[:, mpa_col, 0].copy()
-
-    try:
-        run_period(0)
-    except StepError as exc:
-        if not used_linear:
-            raise
-        # the linear start may be far off in extreme corners: start again from the steady
-        # state (the trees are reused), and say so
-        sol = simulate(point, settings=settings.replace(initial_state="steady"),
-                       inflow=q_in, la=p_la, allow_outside_prior=allow_outside_prior,
-                       network=net, impulse_responses=y, blood=blood, period_s=period_s)
-        sol.timings["initial_state"] = f"steady: the linearised periodic start failed ({exc})"
-        sol.boundary["set"] = {k: v for k, v in boundary.as_dict().items() if v is not None}
-        return sol
-    periods = 1
-    prev = mpa_pressure()
-    snap_prev = [a.copy() for a in state] if settings.period_extrapolation else None
-    diff_prev: np.ndarray | None = None
-    # after a jump the next period is a settling period: nothing to compare it with
-    settling = False
-    pre_jump: list[np.ndarray] | None = None  # the state before a jump, and its period's
-    pre_jump_pressure = prev  # MPA pressure, to return to if the jump is not viable
-    while True:
-        if periods >= settings.max_periods:
-            raise NoPeriodicConvergenceError(
-                f"no periodic convergence of the MPA inlet pressure after {periods} periods "
-                f"(t = {periods * period_s:.2f} s): sum of squared changes per period "
-                f"{', '.join(f'{s:.3g}' for s in sse)} mmHg^2, tolerance "
-                f"{settings.convergence_tol_mmhg2} mmHg^2",
-                vessel=net.names[net.inflow], time_s=periods * period_s, period=periods,
-                step=periods * nt, sse_history=tuple(sse))
-        try:
-            run_period(periods * nt)
-        except StepError:
-            if not settling or pre_jump is None:
-                raise
-            # the extrapolated state was not viable: go back and stop extrapolating
-            for arr, old in zip(state, pre_jump):
-                arr[...] = old
-            err[:] = 0
-            prev = pre_jump_pressure
-            snap_prev = None
-            settling = False
-            pre_jump = None
-            continue
-        periods += 1
-        cur = mpa_pressure()
-        # after a jump, the period is compared with the extrapolated limit cycle
-        diff = cur - prev
-        sse.append(float(diff @ diff))
-        prev = cur
-        if sse[-1] < settings.convergence_tol_mmhg2:
-            break
-        if settling:  # the jump missed: start a new pair of period-to-period changes
-            settling = False
-            snap_prev = [a.copy() for a in state]
-            diff_prev = None
-            continue
-        if snap_prev is None:
-            continue
-        snap = [a.copy() for a in state]
-        lam = single_mode_ratio(diff, diff_prev)
-        if lam is not None:
-            lam = min(lam, MAX_EXTRAPOLATION_RATIO)
-            factor = lam / (1.0 - lam)
-            for arr, new, old in zip(state, snap, snap_prev):
-                arr[...] = new + factor * (new - old)
-            if np.all(A > 0.0):
-                extrapolations += 1
-                pre_jump, pre_jump_pressure = snap, cur
-                settling = True
-                prev = cur + factor * diff  # MPA pressure of the extrapolated limit cycle
-                continue
-            for arr, new in zip(state, snap):  # refuse a jump to negative areas
-                arr[...] = new
-        snap_prev = snap
-        diff_prev = diff
-    if settings.output_extra_period:
-        run_period(periods * nt)
-        periods += 1
-    timings["extrapolations"] = extrapolations
-    timings["period_times_s"] = period_times
-    timings["time_stepping_s"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    V = net.n_vessels
-    out = rec.reshape(SAMPLES_PER_PERIOD, 3, V, 3)
-    pressure = out[..., 0].copy()
-    flow = out[..., 1] * scales.flow
-    area = out[..., 2] * scales.length**2
-    t_cycle = np.arange(1, SAMPLES_PER_PERIOD + 1) * period_s / SAMPLES_PER_PERIOD
-    timings["output_s"] = time.perf_counter() - t0
-    boundary_used = {
-        "cardiac_output_l_min": period_mean(q_in) / ML_S_PER_L_MIN,
-        "la_mean_pressure_mmhg": period_mean(p_la),
-        "set": {k: v for k, v in boundary.as_dict().items() if v is not None},
-    }
-    return Solution(point, settings, net, t_cycle, pressure, flow, area, m.x_cm, periods,
-                    tuple(sse), time.perf_counter() - t_start, timings, q_in, p_la,
-                    boundary_used, period_s, blood)
+    return Simulation(params, settings=settings, preset=preset, inflow=inflow, la=la,
+                      allow_outside_prior=allow_outside_prior, network=network,
+                      impulse_responses=impulse_responses, cardiac_output=cardiac_output,
+                      la_mean_pressure=la_mean_pressure, blood=blood,
+                      period_s=period_s).run()
