@@ -9,14 +9,19 @@ import re
 import subprocess
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 DOC = ROOT / "docs" / "numerics.md"
 
 
 def _sources() -> list[Path]:
-    out = subprocess.run(["git", "ls-files", "model", "app", "tests", "benchmarks", "scripts",
-                          "assets/networks", "README.md"], cwd=ROOT, capture_output=True,
-                         text=True, check=True).stdout.split()
+    try:
+        out = subprocess.run(["git", "ls-files", "model", "app", "tests", "benchmarks",
+                              "scripts", "assets/networks", "README.md"], cwd=ROOT,
+                             capture_output=True, text=True, check=True).stdout.split()
+    except (OSError, subprocess.CalledProcessError):
+        pytest.skip("not a git checkout")
     return [ROOT / f for f in out if f.endswith((".py", ".md", ".csv")) and (ROOT / f).exists()]
 
 
