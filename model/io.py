@@ -1,7 +1,9 @@
 """File input and output: the only module that reads or writes files.
 
-Assets (networks, waveforms) are located with ``importlib.resources``-style paths relative
-to the installed project, never the working directory.
+Assets (networks, waveforms, surrogates) are located relative to the package, never the
+working directory: :func:`find_assets` finds them in a checkout (the repository's top-level
+``assets/``, also what an editable install sees) and in an installed wheel (package data
+``model/assets/``, mapped from the same folder by ``pyproject.toml``).
 """
 
 from __future__ import annotations
@@ -15,9 +17,35 @@ from typing import Any
 
 import numpy as np
 
+from .labels import LOCATIONS
 from .network import Network, from_table
 
-ASSETS = Path(__file__).resolve().parent.parent / "assets"
+#: A file every asset folder holds (how :func:`find_assets` recognises one).
+_ASSET_MARKER = ("networks", "paper.csv")
+
+
+def find_assets() -> Path:
+    """The folder of the shipped data: ``model/assets`` in an installed wheel, else the
+    checkout's top-level ``assets/`` (repository or editable install).
+
+    >>> (find_assets() / "networks" / "paper.csv").is_file()
+    True
+    """
+    package = Path(__file__).resolve().parent
+    candidates = (package / "assets", package.parent / "assets")
+    for folder in candidates:
+        if folder.joinpath(*_ASSET_MARKER).is_file():
+            return folder
+    return candidates[-1]  # asset_path says what is missing
+
+
+#: The shipped data (networks, waveforms, surrogates).
+ASSETS = find_assets()
+
+#: Where generated runs (``runs/``) and outputs (``out/``) go by default: the repository in
+#: a checkout, the working directory when the package is installed (never site-packages).
+PROJECT_ROOT = (ASSETS.parent if ASSETS.parent != Path(__file__).resolve().parent
+                else Path.cwd())
 
 INFLOW_FILES = {
     "reconstructed": "mpa_inflow_reconstructed.dat",
@@ -36,7 +64,8 @@ class WaveformResampled(UserWarning):
 def asset_path(*parts: str) -> Path:
     path = ASSETS.joinpath(*parts)
     if not path.exists():
-        raise FileNotFoundError(f"asset {path} is missing; is the project installed editable?")
+        raise FileNotFoundError(f"asset {path} is missing: neither the checkout's assets/ nor "
+                                "the installed package data holds it")
     return path
 
 
@@ -101,25 +130,28 @@ def load_inflow(inflow: str | Path = "reconstructed") -> np.ndarray:
     ``inflow`` is 'reconstructed' (default), 'generic' or a file path; a file of another
     length or with a time column is resampled to the model's cycle with a warning.
     """
-    if isinstance(inflow, str) and inflow in INFLOW_FILES:
-        return read_waveform(asset_path("waveforms", INFLOW_FILES[inflow]))[0]
-    values, resampled = read_waveform(inflow)
-    if resampled:
-        warnings.warn(
-            f"inflow {inflow}: resampled to {WAVEFORM_SAMPLES} samples over the model's "
-            "0.85 s cycle", WaveformResampled, stacklevel=2)
-    return values
+    return _load_waveform(inflow, INFLOW_FILES, "inflow")
 
 
 def load_la_pressure(la: str | Path | None = None) -> np.ndarray:
-    """Left-atrial pressure over one period, 8193 samples. [mmHg]"""
-    if la is None or (isinstance(la, str) and la in LA_FILES):
-        return read_waveform(asset_path("waveforms", LA_FILES["default"]))[0]
-    values, resampled = read_waveform(la)
+    """Left-atrial pressure over one period, 8193 samples. [mmHg]
+
+    ``la`` is None or 'default' (the shipped waveform) or a file path, resampled as in
+    :func:`load_inflow`.
+    """
+    return _load_waveform("default" if la is None else la, LA_FILES, "left-atrial pressure")
+
+
+def _load_waveform(source: str | Path, shipped: Mapping[str, str], what: str) -> np.ndarray:
+    """A shipped waveform by name, or a file read with :func:`read_waveform` (warns when it
+    was resampled)."""
+    if isinstance(source, str) and source in shipped:
+        return read_waveform(asset_path("waveforms", shipped[source]))[0]
+    values, resampled = read_waveform(source)
     if resampled:
         warnings.warn(
-            f"left-atrial pressure {la}: resampled to {WAVEFORM_SAMPLES} samples over the "
-            "model's 0.85 s cycle", WaveformResampled, stacklevel=2)
+            f"{what} {source}: resampled to {WAVEFORM_SAMPLES} samples over the "
+            "model's 0.85 s cycle", WaveformResampled, stacklevel=3)
     return values
 
 
@@ -206,8 +238,6 @@ def read_array_bundle(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str
 
 def _location_rows(solution):
     """(time, location, vessel) index grids in the row order of the reference output."""
-    from .solver import LOCATIONS
-
     nt, nl, nv = solution.pressure_mmhg.shape
     ti, li, vi = np.meshgrid(np.arange(nt), np.arange(nl), np.arange(nv), indexing="ij")
     names = np.asarray(solution.network.names, dtype=object)
@@ -248,7 +278,6 @@ def write_output_dir(solution, directory) -> None:
     """All outputs of one run (issue 4): ``proximal.csv``, ``wave_intensity.csv``,
     ``cyclic_stretch.csv``, ``distal.csv`` and the full solution ``solution.nc``."""
     from .qoi import qoi_times
-    from .solver import LOCATIONS
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)

@@ -991,7 +991,7 @@ def _solve_point(values: dict[str, float], preset: str) -> dict[str, Any]:
 
 def _solver_observe(series: Sequence[Series], sol: dict[str, Any], period: float = PERIOD_S
                     ) -> list[NDArray[np.float64]]:
-    from ..solver import LOCATIONS
+    from ..labels import LOCATIONS
 
     out = []
     t = np.asarray(sol["time"])
@@ -1082,6 +1082,12 @@ def write_outputs(result: Calibration, directory: str | Path) -> list[Path]:
     path.write_text(json.dumps(_jsonable(result.summary()), indent=2))
     files.append(path)
     files.append(_write_netcdf(result, d / "posterior.nc"))
+    try:
+        import matplotlib  # noqa: F401  (the figures extra)
+    except ImportError:
+        note = d / "figures-missing.txt"
+        note.write_text("The figures need matplotlib: pip install 'pulmo-uq[figures]'.\n")
+        return [*files, note]
     files.extend(_figures(result, d))
     return files
 

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 import model
+from model.errors import CFLError, MatchingNewtonError, NoPeriodicConvergenceError
 from model.network import from_table
-from model.solver import LOCATIONS, SimulationError, simulate
+from model.solver import LOCATIONS, simulate
 
 
 @pytest.fixture(scope="module")
@@ -144,11 +145,17 @@ def test_solution_is_labelled(corrected_run):
 
 
 def test_failure_is_loud():
-    with pytest.raises(SimulationError, match=r"no periodic convergence .* after 2 periods"):
+    with pytest.raises(NoPeriodicConvergenceError,
+                       match=r"no periodic convergence .* after 2 periods") as info:
         simulate(settings=model.preset("reference", max_periods=2))
+    assert info.value.period == 2 and len(info.value.sse_history) == 1
     # a time step far beyond the CFL limit is detected and named
-    with pytest.raises(SimulationError, match=r"CFL condition violated .* in vessel \w+ at t ="):
+    with pytest.raises(CFLError, match=r"CFL condition violated .* in vessel \w+ at t =") as info:
         simulate(settings=model.preset("reference", steps_per_period=1024))
+    exc = info.value
+    assert exc.vessel in model.load_network().names and exc.period == exc.step // 1024 + 1
+    assert f"in vessel {exc.vessel} at t = {exc.time_s:.5f} s (period {exc.period}, " \
+        f"step {exc.step})" in str(exc)
 
 
 def test_bad_parameters_refused_before_work():
@@ -193,7 +200,7 @@ def test_single_vessel_convergence_order(preset, order):
 
 
 # A prior sample (paper geometry, low K_ST behind a stiff vein) whose ghost-point matching
-# equations lose their root in the first period (SPEC 3.6 as written); the characteristic
+# equations lose their root in the first period (numerics §3.6 as written); the characteristic
 # matching of the corrected preset solves it.
 STIFF_VEIN_POINT = {"K_A": 872556.3006103039, "K_ST": 196006.46561011672,
                     "K_V": 980605.680225417, "alpha": 0.8853490839898587,
@@ -202,10 +209,10 @@ STIFF_VEIN_POINT = {"K_A": 872556.3006103039, "K_ST": 196006.46561011672,
 
 
 def test_characteristic_matching_solves_where_the_ghost_system_has_no_root():
-    with pytest.raises(SimulationError, match=r"matching Newton .* vessel LSA_D2 .*\(period 1,"):
+    with pytest.raises(MatchingNewtonError, match=r"matching Newton .* vessel LSA_D2 .*\(period 1,"):
         simulate(STIFF_VEIN_POINT, settings=model.preset("corrected", matching="ghost",
                                                          initial_state="steady"))
-    with pytest.raises(SimulationError, match=r"matching Newton .* vessel LSA_D[12] .*\(period 1,"):
+    with pytest.raises(MatchingNewtonError, match=r"matching Newton .* vessel LSA_D[12] .*\(period 1,"):
         simulate(STIFF_VEIN_POINT, settings=model.preset("corrected", matching="ghost"))
     sol = simulate(STIFF_VEIN_POINT, preset="corrected")
     q = sol.blood_flow_ml_s
@@ -241,3 +248,24 @@ def test_a_jump_the_scheme_cannot_take_is_undone(monkeypatch):
     assert sol.periods == plain.periods
     assert sol.sse_history == plain.sse_history
     np.testing.assert_array_equal(sol.pressure_mmhg, plain.pressure_mmhg)
+
+
+def test_blood_and_period_are_explicit():
+    """The blood properties and the period are arguments of simulate (no hidden Blood()):
+    the defaults give the default run bit for bit, a more viscous blood a higher pressure."""
+    from model.units import PERIOD_S, Blood
+
+    settings = model.preset("reference", max_periods=3, convergence_tol_mmhg2=1e6)
+    base = simulate(settings=settings)
+    same = simulate(settings=settings, blood=Blood(), period_s=PERIOD_S)
+    assert np.array_equal(base.pressure_mmhg, same.pressure_mmhg)
+    assert base.blood == Blood() and base.period_s == PERIOD_S
+    thick = simulate(settings=settings, blood=Blood(mu=0.045))
+    assert thick.blood.mu == 0.045
+    assert thick.pressure_mmhg[:, 0, 0].mean() > base.pressure_mmhg[:, 0, 0].mean() + 0.1
+    from model.qoi import wall_shear_stress
+
+    assert np.array_equal(thick.wall_shear_stress(),
+                          wall_shear_stress(thick.blood_flow_ml_s, thick.area_cm2, mu=0.045))
+    with pytest.raises(ValueError, match="period_s"):
+        simulate(settings=settings, period_s=0.0)

@@ -254,3 +254,30 @@ def test_calibration_on_solver_data_fits_within_the_noise(sur, solver_case, tmp_
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert set(summary["parameters"]["alpha"]) >= {"mean", "sd", "q05", "q50", "q95", "map",
                                                    "identifiable"}
+
+
+@pytest.mark.slow
+def test_posterior_intervals_cover_the_truth_at_the_calibrated_rate(sur):
+    # A batch of solver-made cases at random prior points (catheter summaries with 1 mmHg
+    # noise): the 90 % intervals should hold the true values about 90 % of the time.
+    from model.solver import simulate
+    from model.uq.calibrate import calibrate
+
+    rng = np.random.default_rng(20261215)
+    hits = []
+    for _case in range(8):
+        truth = {k: float(lo + (hi - lo) * rng.random()) for k, (lo, hi) in sur.bounds.items()}
+        sol = simulate(truth, preset="corrected")
+        series = []
+        for v, name in ((0, "MPA"), (1, "LPA"), (2, "RPA")):
+            p = sol.pressure_mmhg[:, 0, v]
+            vals = np.array([p.max(), p.min(), p.mean()]) + rng.normal(0.0, 1.0, 3)
+            series.append(Series("pressure", name, "proximal", vals, stats=("max", "min", "mean")))
+        res = calibrate(Measurements(tuple(series)), sur, noise_sd={"pressure": 1.0},
+                        samples=1000, seed=1, mcmc_seconds=60, profile_points=3, verify=False,
+                        workers=2)
+        hits += [res.parameters[k]["q05"] <= v <= res.parameters[k]["q95"]
+                 for k, v in truth.items()]
+    rate = float(np.mean(hits))
+    print(f"90 % interval coverage over {len(hits)} parameter values: {rate:.2f}")
+    assert 0.75 <= rate <= 1.0
