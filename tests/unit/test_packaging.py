@@ -52,7 +52,8 @@ def _extra(name: str) -> set[str]:
 
 def test_every_imported_package_is_declared():
     core = _requirement_names(PROJECT["dependencies"])
-    figures = {"model/uq/figures.py"}
+    # the study figures, and the calibration's (written when the figures extra is there)
+    figures = {"model/uq/figures.py", "model/uq/calibrate.py"}
     for dist, files in _third_party_imports("model").items():
         allowed = core | (_extra("figures") if files <= figures else set())
         assert dist in allowed, f"{dist} (imported by {sorted(files)}) is not declared"
