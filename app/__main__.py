@@ -46,8 +46,11 @@ def main(argv: list[str] | None = None) -> int:
     prepare_server()
     pn.extension(notifications=False)
     models = available_models()
-    for preset in models:  # load once, before the first page asks
+    from .dashboard import _prior_bands
+
+    for preset in models:  # load once, and sample the prior bands, before the first page
         get_predictor(preset)
+        _prior_bands(preset)
     if not models:
         print("warning: no surrogate in assets/surrogates/; the page will say so",
               file=sys.stderr)

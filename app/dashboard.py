@@ -29,13 +29,14 @@ import panel as pn
 import param
 from bokeh.models import CustomJSTickFormatter
 
+from model.boundary import BOUNDARY_NAMES, BOUNDARY_SPECS
 from model.io import load_network
 from model.params import NAMES, SPECS
 from model.uq.surrogate import Surrogate, load_surrogate, surrogate_dir
 
 from . import state as st
 from . import views
-from .evaluator import FastPredictor
+from .evaluator import FastPredictor, prior_bands
 from .verify import QUEUE, QueueFull, SolverQueue, record_arrays, solve
 
 __all__ = ["Dashboard", "available_models", "get_predictor", "get_surrogate"]
@@ -75,6 +76,13 @@ def get_predictor(preset: str) -> FastPredictor:
     return FastPredictor(get_surrogate(preset))
 
 
+@functools.lru_cache(maxsize=4)
+def _prior_bands(preset: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The prior's 5-95 % bands of a preset's surrogate, sampled once per process (about
+    4-8 s: ``python -m app`` computes them before the first page)."""
+    return prior_bands(get_surrogate(preset))
+
+
 @functools.lru_cache(maxsize=512)
 def _sensitivity(preset: str, quantity: str, vessel: str) -> tuple[np.ndarray, np.ndarray]:
     """First and total indices (8, 3 locations) of a quantity at a vessel (cached)."""
@@ -100,6 +108,33 @@ def _parameter(name: str) -> param.Number:
     spec = SPECS[name]
     return param.Number(default=spec.nominal, bounds=(spec.lower, spec.upper),
                         doc=f"{spec.description} [{spec.unit}]")
+
+
+def _boundary(name: str) -> param.Number:
+    spec = BOUNDARY_SPECS[name]
+    return param.Number(default=st.boundary_nominal()[name], bounds=(spec.lower, spec.upper),
+                        doc=f"{spec.description} [{spec.unit}]")
+
+
+#: What the two presets are, shown next to the switch.
+PRESETS_TEXT = (
+    "Both surrogates stand in for the same 1D model, solved with two sets of numerical "
+    "settings. <b>Corrected</b> fixes the errors found in the published implementation "
+    "(physical tree frequencies, the left-atrial area law, exact vessel lengths, the paper's "
+    "Table-1 geometry, the viscosity constant, true Bessel functions, among others). "
+    "<b>Reference</b> reproduces the published code, errors included, so its curves match the "
+    "paper's figures. Mean pressures agree closely; pulse pressure and the distal profiles "
+    "differ. Use Corrected unless you compare with the paper.")
+
+#: Relative prior standard deviation below which an output counts as fixed (a boundary
+#: condition): the fixed ones sit at 1e-7 to 1e-4, the least varying free one at 2e-3.
+NO_VARIANCE = 5e-4
+
+#: Sobol' bar labels of the boundary inputs.
+SOBOL_LABELS = {"cardiac_output": "CO", "la_mean_pressure": "LAP"}
+
+#: Every input of the view: the eight parameters, then the two boundary inputs.
+INPUTS: tuple[str, ...] = (*NAMES, *BOUNDARY_NAMES)
 
 
 _UNIT_TEXT = {"dyn/cm^2": "dyn/cm²", "-": "", "cm": "cm"}
@@ -147,7 +182,14 @@ CSS = """
 .notice { border-radius: 6px; padding: 8px 12px; font-size: 13px; line-height: 1.4;
           overflow-wrap: anywhere; }
 .notice ul { margin: 4px 0 0 0; padding-left: 20px; }
+.notice-info { background: #eef4fb; border: 1px solid #b7cde6; color: #1f2d3d; }
 .notice-warning { background: #fff4e0; border: 1px solid #f5c26b; color: #5c3b00; }
+.ro .plain { font-size: 11px; color:#7d8a97; margin-top: -1px; }
+.ro .thr { font-size: 11px; color:#7d8a97; }
+.ro.ro-high { border-color: #d55e00; }
+.ro.ro-high .thr { color: #a63d00; font-weight: 600; }
+.ro .delta { color: #1f4e8c; }
+.ph-class { margin: 4px 4px 0 4px; }
 .card-title { font-size: 14px; font-weight: 650; color:#1f2d3d; margin: 0; }
 .card-sub { font-size: 12px; color:#5b6b7b; margin: 2px 0 0 0; }
 """
@@ -256,6 +298,8 @@ class Dashboard(pn.viewable.Viewer):
     lrr_A = _parameter("lrr_A")
     lrr_V = _parameter("lrr_V")
     r_min = _parameter("r_min")
+    cardiac_output = _boundary("cardiac_output")
+    la_mean_pressure = _boundary("la_mean_pressure")
 
     model = param.Selector(default="corrected", objects=list(st.MODELS),
                            doc="Surrogate preset: corrected or reference solver settings.")
@@ -269,17 +313,19 @@ class Dashboard(pn.viewable.Viewer):
     sensitivity = param.Selector(default="pressure", objects=list(st.SENSITIVITY_QUANTITIES),
                                  doc="Quantity of the Sobol' bars.")
 
-    def __init__(self, *, sync_url: bool | None = None, location=None,
+    def __init__(self, *, sync_url: bool | None = None, url=None,
                  queue: SolverQueue | None = None,
                  solver: Callable[..., Mapping[str, Any]] | None = None, **params):
+        if "location" in params and not isinstance(params["location"], str):
+            url = params.pop("location")  # the URL location (older keyword)
         self._models = available_models()
         self._queue = queue if queue is not None else QUEUE
         self._solver = solver if solver is not None else solve
         self._url_messages: list[str] = []
         self._url_timer = None
-        if location is None and (sync_url if sync_url is not None else _served()):
-            location = pn.state.location
-        self._location = location
+        if url is None and (sync_url if sync_url is not None else _served()):
+            url = pn.state.location
+        self._location = url
         if not self._models:
             super().__init__(**params)
             self._layout = self._no_surrogate_layout()
@@ -290,19 +336,27 @@ class Dashboard(pn.viewable.Viewer):
                                       f"showing the {default} surrogate.")
             params["model"] = default
         params.setdefault("model", default)
+        # keywords are read exactly as a link's query would be, so that the two give the
+        # same view (a scenario keyword sets its values, explicit values win); the link of a
+        # served page comes last and wins
+        query = {k: (",".join(v) if k == "pins" and not isinstance(v, str) else str(v))
+                 for k, v in params.items() if v is not None}
+        state, messages = self._read_state(query, params["model"])
+        if messages:
+            raise ValueError("Dashboard keywords: " + " ".join(messages))
         if self._location is not None:
-            initial, self._url_messages = self._state_from_url(self._location.search,
-                                                               params["model"])
-            params.update(initial.params, model=initial.model, scenario=initial.scenario,
-                          vessel=initial.vessel, tree=initial.tree)
-        super().__init__(**params)
+            url_query, read_messages = st.read_query(self._location.search)
+            state, messages = self._read_state({**query, **url_query}, state.model)
+            self._url_messages += read_messages + messages
+        super().__init__(**self._state_params(state))
+        self._pin_keys: list[str] = []
         self.param.model.objects = list(self._models)
         self._sur = get_surrogate(self.model)
         self._predictor = get_predictor(self.model)
         self._time = np.asarray(self._sur.layout["pressure"]["coords"]["time"], dtype=float)
         self._pred = None
         self._err = None
-        self._pinned: dict[str, np.ndarray] | None = None
+        self._pins: list[dict[str, Any]] = []
         self._solver_record: dict[str, np.ndarray] | None = None
         self._verified_point: dict[str, float] | None = None
         self._job: dict[str, Any] | None = None
@@ -313,8 +367,11 @@ class Dashboard(pn.viewable.Viewer):
         self._build_figures()
         self._layout = self._build_layout()
         self._predict()
+        for key in state.pins:
+            self._add_pin(key)
+        self._unpin_button.disabled = not self._pins
         self._refresh_all()
-        self.param.watch(self._params_changed, list(NAMES))
+        self.param.watch(self._params_changed, list(INPUTS))
         self.param.watch(self._scenario_changed, ["scenario"])
         self.param.watch(self._model_changed, ["model"])
         self.param.watch(self._vessel_changed, ["vessel"])
@@ -330,13 +387,36 @@ class Dashboard(pn.viewable.Viewer):
 
     # ------------------------------------------------------------------ state
 
+    @property
+    def boundary_live(self) -> bool:
+        """Whether the surrogate has the two boundary inputs (a ten-input surrogate): then
+        the cardiac-output and left-atrial-pressure sliders drive the prediction; with an
+        8-input one they are fixed at the shipped waveforms' values."""
+        return set(BOUNDARY_NAMES) <= set(self._sur.names)
+
     def point(self) -> dict[str, float]:
         """The current eight parameters. [units of ``model.params.PARAMETERS``]"""
         return {name: float(getattr(self, name)) for name in NAMES}
 
+    def boundary(self) -> dict[str, float]:
+        """The current boundary inputs: cardiac output [L/min] and mean left-atrial (wedge)
+        pressure [mmHg]."""
+        return {name: float(getattr(self, name)) for name in BOUNDARY_NAMES}
+
+    def inputs(self) -> dict[str, float]:
+        """The eight parameters and the two boundary inputs (:meth:`point` and
+        :meth:`boundary`)."""
+        return {**self.point(), **self.boundary()}
+
+    def _solver_inputs(self) -> dict[str, float]:
+        # an 8-input surrogate assumes the shipped waveforms exactly: give the solver no
+        # boundary inputs then (bit-identical to the runs the surrogate was trained on)
+        return self.inputs() if self.boundary_live else self.point()
+
     def view_state(self) -> st.ViewState:
-        """What the URL holds: parameters, surrogate, scenario, vessel and tree."""
-        return st.ViewState(self.point(), self.model, self.scenario, self.vessel, self.tree)
+        """What the URL holds: every choice of the view (:class:`app.state.ViewState`)."""
+        return st.ViewState(self.inputs(), self.model, self.scenario, self.vessel, self.tree,
+                            self.location, self.sensitivity, tuple(self._pin_keys))
 
     @property
     def prediction(self):
@@ -344,21 +424,48 @@ class Dashboard(pn.viewable.Viewer):
         return self._pred
 
     def readout(self) -> st.Readout:
-        """Readout numbers of the current prediction."""
+        """Readout numbers of the current prediction (cardiac output and left-atrial pressure
+        are the boundary inputs, so PVR follows them)."""
+        b = self.boundary()
         return st.compute_readout(self._pred, _VESSELS, _NET.la_outlets, self.vessel,
-                                  self.location)
+                                  self.location, cardiac_output=b["cardiac_output"],
+                                  la_mean=b["la_mean_pressure"])
 
-    def _nominal(self) -> dict[str, float]:
-        return self._sur.nominal()
+    def _nominal(self, sur: Surrogate | None = None) -> dict[str, float]:
+        """Nominal values of every input: Table 2 and the shipped waveforms."""
+        return {**{k: SPECS[k].nominal for k in NAMES}, **st.boundary_nominal()}
+
+    def _bounds(self, sur: Surrogate | None = None) -> dict[str, tuple[float, float]]:
+        sur = self._sur if sur is None else sur
+        return {**st.boundary_bounds(), **sur.bounds}
+
+    def _scenarios(self, sur: Surrogate | None = None) -> dict[str, st.Scenario]:
+        sur = self._sur if sur is None else sur
+        return st.scenarios_for(sur.names)
 
     # ------------------------------------------------------------------ URL
 
+    def _read_state(self, query: Mapping[str, str], model: str
+                    ) -> tuple[st.ViewState, list[str]]:
+        sur = get_surrogate(model if model in self._models else self._models[0])
+        chosen = query.get("model", model)
+        if chosen in self._models:
+            sur = get_surrogate(chosen)
+        fixed = [] if set(BOUNDARY_NAMES) <= set(sur.names) else list(BOUNDARY_NAMES)
+        return st.ViewState.from_query(
+            query, nominal=self._nominal(sur), bounds=self._bounds(sur), models=self._models,
+            vessels=_VESSELS, trees=_TREES, default_model=model, fixed=fixed,
+            vessel_trees=_VESSEL_TREES, scenarios=self._scenarios(sur))
+
+    @staticmethod
+    def _state_params(state: st.ViewState) -> dict[str, Any]:
+        return dict(state.params, model=state.model, scenario=state.scenario,
+                    vessel=state.vessel, tree=state.tree, location=state.location,
+                    sensitivity=state.sensitivity)
+
     def _state_from_url(self, search: str, model: str) -> tuple[st.ViewState, list[str]]:
         query, read_messages = st.read_query(search)
-        sur = get_surrogate(model if model in self._models else self._models[0])
-        state, messages = st.ViewState.from_query(
-            query, nominal=sur.nominal(), bounds=sur.bounds, models=self._models,
-            vessels=_VESSELS, trees=_TREES, default_model=model)
+        state, messages = self._read_state(query, model)
         return state, read_messages + messages
 
     def _write_url(self) -> None:
@@ -369,6 +476,10 @@ class Dashboard(pn.viewable.Viewer):
         """
         if self._location is None:
             return
+        if self._url_messages and not getattr(self, "_applying_state", False):
+            # the notice is about the link as it was opened: gone at the next change
+            self._url_messages = []
+            self._show_url_messages()
         if not _served():
             self._flush_url()
             return
@@ -385,15 +496,33 @@ class Dashboard(pn.viewable.Viewer):
             self._location.search = search
 
     def _url_changed(self, event) -> None:
-        # the browser navigated (back/forward) to another query: apply it, clamped
+        # the browser navigated (back/forward, or a typed link) to another query: apply the
+        # whole view it holds, clamped, with its notices
         if event.new == getattr(self, "_last_search", None):
             return
         state, messages = self._state_from_url(event.new, self.model)
+        self._apply_state(state)
         self._url_messages = messages
         self._show_url_messages()
-        self.param.update(**state.params, model=state.model, vessel=state.vessel,
-                          tree=state.tree)
         self._flush_url()
+
+    def _apply_state(self, state: st.ViewState) -> None:
+        """Show ``state``: every choice at once, then the pins."""
+        self._applying_state = True
+        try:
+            with pn.io.hold():
+                if state.model != self.model:
+                    self.model = state.model
+                values = self._state_params(state)
+                values.pop("model")
+                self.param.update(**values)
+                if list(state.pins) != self._pin_keys:
+                    self._clear_pins()
+                    for key in state.pins:
+                        self._add_pin(key)
+                    self._redraw_pins()
+        finally:
+            self._applying_state = False
 
     def _show_url_messages(self) -> None:
         if self._url_messages:
@@ -413,29 +542,49 @@ class Dashboard(pn.viewable.Viewer):
             margin=(2, 5))
         missing = [m for m in st.MODELS if m not in self._models]
         self._model_note = _html("", sizing_mode="stretch_width")
+        self._model_help = _html(f"<div class='note'>{PRESETS_TEXT}</div>",
+                                 sizing_mode="stretch_width", css_classes=["model-help"])
         self._model_missing = missing
-        scenario_options = {s.label: key for key, s in st.SCENARIOS.items()}
-        scenario_options["Custom (edited)"] = st.CUSTOM
         self._scenario_widget = pn.widgets.Select.from_param(
-            self.param.scenario, options=scenario_options, label="", sizing_mode="stretch_width",
-            margin=(2, 5), css_classes=["scenario-select"])
-        self._scenario_text = _html("", sizing_mode="stretch_width")
+            self.param.scenario, options=self._scenario_options(), label="",
+            sizing_mode="stretch_width", margin=(2, 5), css_classes=["scenario-select"])
+        self._scenario_text = _html("", sizing_mode="stretch_width",
+                                    css_classes=["scenario-text"])
         self._sliders: dict[str, pn.widgets.FloatSlider] = {}
         self._slider_rows = []
-        for name in NAMES:
-            spec = SPECS[name]
-            lo, hi = self._sur.bounds[name]
-            unit = _UNIT_TEXT.get(spec.unit, spec.unit)
+        bounds = self._bounds()
+        for name in INPUTS:
+            boundary = name in BOUNDARY_SPECS
+            spec = BOUNDARY_SPECS[name] if boundary else SPECS[name]
+            lo, hi = bounds[name]
+            nominal = st.boundary_nominal()[name] if boundary else spec.nominal
+            if boundary:
+                label, fmt = st.BOUNDARY_LABELS[name], "0.00"
+                # the shipped waveforms' values are not round: a step that lands on the bounds
+                step = 0.05 if name == "cardiac_output" else 0.1
+                desc = spec.description
+            else:
+                unit = _UNIT_TEXT.get(spec.unit, spec.unit)
+                label = f"{spec.symbol}" + (f" [{unit}]" if unit else "")
+                fmt, step = _slider_format(name), st.slider_step(lo, hi, spec.nominal)
+                desc = spec.description
             slider = pn.widgets.FloatSlider.from_param(
-                getattr(self.param, name), label=f"{spec.symbol}" + (f" [{unit}]" if unit else ""),
-                start=lo, end=hi, step=st.slider_step(lo, hi, spec.nominal),
-                format=_slider_format(name), sizing_mode="stretch_width",
-                css_classes=[f"slider-{name}"], margin=(2, 8), bar_color="#1f4e8c")
+                getattr(self.param, name), label=label, start=lo, end=hi, step=step,
+                format=fmt, sizing_mode="stretch_width", css_classes=[f"slider-{name}"],
+                margin=(2, 8), bar_color="#1f4e8c")
+            del nominal
             self._sliders[name] = slider
-            desc = _html(f"<div class='desc'>{spec.description}.</div>",
-                         sizing_mode="stretch_width", margin=(0, 10, 6, 10))
-            self._slider_rows.append(pn.Column(slider, desc, sizing_mode="stretch_width",
-                                               margin=0))
+            desc_pane = _html(f"<div class='desc'><b>{escape(st.PLAIN_NAMES[name])}</b>: "
+                              f"{escape(desc)}.</div>",
+                              sizing_mode="stretch_width", margin=(0, 10, 6, 10))
+            row = pn.Column(slider, desc_pane, sizing_mode="stretch_width", margin=0)
+            if not boundary:
+                self._slider_rows.append(row)
+            else:
+                self._boundary_rows = [*getattr(self, "_boundary_rows", []), row]
+        self._boundary_note = _html("", sizing_mode="stretch_width",
+                                    css_classes=["boundary-note"])
+        self._set_boundary_widgets()
         self._vessel_widget = pn.widgets.Select.from_param(
             self.param.vessel, label="Vessel", options=[],
             groups={"Arteries": [v for v in _VESSELS if not _NET.is_vein[_VESSELS.index(v)]],
@@ -452,10 +601,10 @@ class Dashboard(pn.viewable.Viewer):
             self.param.sensitivity, options={"pressure": "pressure", "flow": "flow",
                                              "WSS": "wss", "CS": "cs"},
             color="primary", variant="outline", margin=(2, 5), width=260)
-        self._pin_button = pn.widgets.Button(label="Pin as reference", color="default",
+        self._pin_button = pn.widgets.Button(label="Pin for comparison", color="default",
                                              sizing_mode="stretch_width", margin=(4, 5),
                                              css_classes=["pin-button"])
-        self._unpin_button = pn.widgets.Button(label="Clear pin", color="light",
+        self._unpin_button = pn.widgets.Button(label="Clear pins", color="light",
                                                disabled=True, width=100, margin=(4, 5))
         self._pin_button.on_click(self._pin)
         self._unpin_button.on_click(self._unpin)
@@ -515,22 +664,28 @@ class Dashboard(pn.viewable.Viewer):
         }
         self._distal_titles = {"distal_pressure": "Pressure", "distal_flow": "Flow",
                                "distal_wss": "Wall shear stress", "distal_cs": "Cyclic stretch"}
-        self._sobol = views.SobolFigure(list(self._sur.names), height=h)
+        self._sobol = views.SobolFigure([SOBOL_LABELS.get(n, n) for n in self._sur.names],
+                                        height=h)
         self._schematic = views.NetworkSchematic(_NET, on_vessel=self._tap_vessel,
                                                  on_tree=self._tap_tree, height=h_top - 75)
         self._panes = {k: _bokeh(f.figure, h_top if k in ("pressure", "flow") else h)
                        for k, f in self._figs.items()}
         self._panes.update({k: _bokeh(f.figure, hd) for k, f in self._distal.items()})
         self._panes["sobol"] = _bokeh(self._sobol.figure, h)
+        self._sobol_reason = _html("", sizing_mode="stretch_width", min_height=h - 20,
+                                   css_classes=["sobol-reason"])
+        self._sobol_slot = pn.Column(self._panes["sobol"], sizing_mode="stretch_width",
+                                     margin=0)
         self._panes["network"] = _bokeh(self._schematic.figure, h_top - 75)
 
     def _build_layout(self):
         sec = lambda text: _html(f"<div class='sec'>{text}</div>",  # noqa: E731
                                  sizing_mode="stretch_width", margin=(10, 5, 2, 5))
         sidebar = pn.Column(
-            sec("Surrogate model"), self._model_widget, self._model_note,
+            sec("Surrogate model"), self._model_widget, self._model_help, self._model_note,
             sec("Scenario"), self._scenario_widget, self._scenario_text,
             sec("Parameters (Table 2 ranges)"), *self._slider_rows,
+            sec("Boundary conditions"), *self._boundary_rows, self._boundary_note,
             sec("Compare"), pn.Row(self._pin_button, self._unpin_button, margin=0,
                                    sizing_mode="stretch_width"),
             self._download,
@@ -553,7 +708,7 @@ class Dashboard(pn.viewable.Viewer):
             _card("", "", self._panes["wss"]),
             _card("", "", self._panes["wave"]),
             _card("", "", pn.Row(self._sensitivity_widget, margin=0), self._sobol_sub,
-                  self._panes["sobol"]),
+                  self._sobol_slot),
             sizing_mode="stretch_width", margin=0)
         self._distal_card_title = _html("", sizing_mode="stretch_width")
         distal = pn.Column(
@@ -590,7 +745,7 @@ class Dashboard(pn.viewable.Viewer):
     # ------------------------------------------------------------------ callbacks
 
     def _predict(self) -> None:
-        self._pred, self._err = self._predictor.predict_with_error(self.point())
+        self._pred, self._err = self._predictor.predict_with_error(self.inputs())
 
     @property
     def prediction_error(self):
@@ -603,12 +758,14 @@ class Dashboard(pn.viewable.Viewer):
         if self._err is None:
             return None
         return st.compute_readout_error(self._pred, self._err, _VESSELS, _NET.la_outlets,
-                                        self.vessel, self.location)
+                                        self.vessel, self.location,
+                                        cardiac_output=self.cardiac_output, la_exact=True)
 
     def _params_changed(self, *events) -> None:
         t0 = time.perf_counter()
         self._predict()
-        match = st.match_scenario(self.point(), self._nominal(), self._sur.bounds)
+        match = st.match_scenario(self.inputs(), self._nominal(), self._bounds(),
+                                  scenarios=self._scenarios())
         with pn.io.hold():
             if match != self.scenario:
                 self._setting_scenario = True
@@ -630,22 +787,58 @@ class Dashboard(pn.viewable.Viewer):
         if getattr(self, "_setting_scenario", False) or event.new == st.CUSTOM:
             self._write_url()
             return
-        point = st.SCENARIOS[event.new].apply(self._nominal(), self._sur.bounds)
+        point = st.SCENARIOS[event.new].apply(self._nominal(), self._bounds())
+        if not self.boundary_live:  # an 8-input surrogate: the boundary stays fixed
+            point.update(st.boundary_nominal())
         self.param.update(**point)
         self._write_url()
 
     def _model_changed(self, event) -> None:
         self._sur = get_surrogate(event.new)
         self._predictor = get_predictor(event.new)
-        for name in NAMES:
-            lo, hi = self._sur.bounds[name]
+        bounds = self._bounds()
+        for name in INPUTS:
+            lo, hi = bounds[name]
             self._sliders[name].param.update(start=lo, end=hi)
+        self._scenario_widget.options = self._scenario_options()
+        self._set_boundary_widgets()
         self._solver_record = None
         self._verified_point = None
         self._verify_alert.visible = False
         self._predict()
+        keys, self._pins, self._pin_keys = list(self._pin_keys), [], []
+        for key in keys:  # the same points, predicted by the new surrogate
+            self._add_pin(key)
         self._refresh_all()
         self._write_url()
+
+    def _scenario_options(self) -> dict[str, str]:
+        options = {s.label: key for key, s in self._scenarios().items()}
+        options["Custom (edited)"] = st.CUSTOM
+        return options
+
+    def _set_boundary_widgets(self) -> None:
+        """Boundary sliders live with a ten-input surrogate; else disabled at the shipped
+        waveforms' values, with a plain note saying so."""
+        live = self.boundary_live
+        nominal = st.boundary_nominal()
+        if not live:
+            self.param.update(**nominal)
+        for name in BOUNDARY_NAMES:
+            self._sliders[name].disabled = not live
+        if live:
+            self._boundary_note.object = (
+                "<div class='note'>This surrogate was trained with both boundary inputs over "
+                "their priors: the sliders change the prediction. Cardiac output scales the "
+                "measured inflow waveform; the wedge pressure shifts the left-atrial "
+                "one.</div>")
+        else:
+            self._boundary_note.object = (
+                f"<div class='note'>Fixed at {nominal['cardiac_output']:.2f} L/min and "
+                f"{nominal['la_mean_pressure']:.1f} mmHg: the {escape(self.model)} surrogate "
+                "was trained with the measured inflow and left-atrial waveforms only, so it "
+                "cannot vary them (a ten-input surrogate can). Verify solves with the same "
+                "fixed waveforms.</div>")
 
     def _vessel_changed(self, event) -> None:
         trees = _VESSEL_TREES[event.new]
@@ -671,11 +864,13 @@ class Dashboard(pn.viewable.Viewer):
             self._draw_wave()
             self._draw_sobol()
             self._draw_readout()
+            self._write_url()
         self._push()
 
     def _sensitivity_changed(self, event) -> None:
         with pn.io.hold():
             self._draw_sobol()
+            self._write_url()
         self._push()
 
     def _tap_vessel(self, name: str) -> None:
@@ -685,23 +880,47 @@ class Dashboard(pn.viewable.Viewer):
         self.tree = name
 
     def _pin(self, event=None) -> None:
-        self._pinned = {k: np.array(v) for k, v in self._pred.items()}
-        self._pinned_point = self.point()
-        self._unpin_button.disabled = False
+        """Pin the current point (at most :data:`app.state.MAX_PINS`, the oldest dropped)."""
+        key = st.pin_key(self.inputs(), self._nominal(), self._bounds(), self._scenarios())
+        if key in self._pin_keys:
+            return
+        self._add_pin(key)
+        self._redraw_pins()
+        self._write_url()
+
+    def _unpin(self, event=None) -> None:
+        self._clear_pins()
+        self._redraw_pins()
+        self._write_url()
+
+    def _add_pin(self, key: str) -> None:
+        fixed = [] if self.boundary_live else list(BOUNDARY_NAMES)
+        point = st.pin_point(key, self._nominal(), self._bounds(), self._scenarios(), fixed)
+        if point is None or key in self._pin_keys:
+            return
+        pred = self._predictor.predict(point)
+        self._pins.append({"key": key, "label": st.pin_label(key, self._scenarios()),
+                           "inputs": point, "pred": pred})
+        self._pin_keys.append(key)
+        del self._pins[:-st.MAX_PINS]
+        del self._pin_keys[:-st.MAX_PINS]
+
+    def _clear_pins(self) -> None:
+        self._pins, self._pin_keys = [], []
+
+    def _redraw_pins(self) -> None:
+        self._unpin_button.disabled = not self._pins
         with pn.io.hold():
             self._draw_overlays()
             self._draw_readout()
             self._draw_legend()
         self._push()
 
-    def _unpin(self, event=None) -> None:
-        self._pinned = None
-        self._unpin_button.disabled = True
-        with pn.io.hold():
-            self._draw_overlays()
-            self._draw_readout()
-            self._draw_legend()
-        self._push()
+    @property
+    def pins(self) -> list[dict[str, Any]]:
+        """The pinned points, oldest first: ``key`` (scenario key or ``name:value;...``, as
+        in the URL), ``label``, ``inputs`` and ``pred`` (the surrogate's prediction)."""
+        return list(self._pins)
 
     def _csv_name(self) -> str:
         return f"pulmo_prediction_{self.model}.csv"
@@ -709,7 +928,8 @@ class Dashboard(pn.viewable.Viewer):
     def _csv(self) -> io.StringIO:
         header = {"source": f"pulmo-uq dashboard, {self.model} surrogate "
                             f"(degree {self._sur.degree})",
-                  **{k: f"{v:.6g} {SPECS[k].unit}" for k, v in self.point().items()}}
+                  **{k: f"{v:.6g} {(SPECS[k] if k in SPECS else BOUNDARY_SPECS[k]).unit}"
+                     for k, v in self.inputs().items()}}
         return io.StringIO(st.prediction_csv(self._pred, self._sur.layout, header))
 
     # ------------------------------------------------------------------ verify
@@ -718,9 +938,9 @@ class Dashboard(pn.viewable.Viewer):
         """Run the full solver in the background queue and overlay its curves."""
         if self._job is not None:
             return
-        point, preset = self.point(), self.model
+        point, preset = self.inputs(), self.model
         try:
-            future = self._queue.submit(self._solver, point, preset)
+            future = self._queue.submit(self._solver, self._solver_inputs(), preset)
         except QueueFull as exc:
             self._verify_alert.param.update(object=f"**Solver busy.** {markdown_plain(exc)}.",
                                             alert_type="warning", visible=True)
@@ -788,7 +1008,7 @@ class Dashboard(pn.viewable.Viewer):
                            preset: str) -> None:
         record = record_arrays(result)
         # compare with the surrogate at the point that was solved, even if sliders moved since
-        if point != self.point():
+        if point != self.inputs():
             pred, band = self._predictor.predict_with_error(point)
         else:
             pred, band = self._pred, self._err
@@ -807,7 +1027,7 @@ class Dashboard(pn.viewable.Viewer):
                       f"{r_sur.mean:.1f} ± {e_sur.mean:.1f}: "
                       + ("**inside** the band." if ok else "**outside** the band."))
         elapsed = float(result.get("elapsed_s", time.perf_counter()))
-        current = point == self.point() and preset == self.model
+        current = point == self.inputs() and preset == self.model
         self._verify_alert.param.update(
             object=(f"**Full solver vs surrogate** ({preset} preset, solved in {elapsed:.1f} s; "
                     "all 27 vessels × 3 locations × 128 times): "
@@ -888,27 +1108,28 @@ class Dashboard(pn.viewable.Viewer):
 
     def _draw_overlays(self) -> None:
         k, t, loc, j = self._k(), self._time, self._loc(), self._tree_index()
-        for name, data in (("pinned", self._pinned), ("solver", self._solver_record)):
-            for group in ("pressure", "flow", "wss"):
-                fig = self._figs[group]
-                values = views.series_data(data, group, k, t) if data is not None else None
-                (fig.set_pinned if name == "pinned" else fig.set_solver)(values)
-            fig = self._figs["wave"]
-            values = views.wave_data(data, k, loc, t) if data is not None else None
-            (fig.set_pinned if name == "pinned" else fig.set_solver)(values)
-            for group, fig in self._distal.items():
-                values = (views.profile_data(data, group, j, self._floor(group))
-                          if data is not None else None)
-                (fig.set_pinned if name == "pinned" else fig.set_solver)(values)
+        preds = [p["pred"] for p in self._pins]
+        data = self._solver_record
+        for group in ("pressure", "flow", "wss"):
+            fig = self._figs[group]
+            fig.set_pinned([views.series_data(p, group, k, t) for p in preds])
+            fig.set_solver(views.series_data(data, group, k, t) if data is not None else None)
+        fig = self._figs["wave"]
+        fig.set_pinned([views.wave_data(p, k, loc, t) for p in preds])
+        fig.set_solver(views.wave_data(data, k, loc, t) if data is not None else None)
+        for group, fig in self._distal.items():
+            fig.set_pinned([views.profile_data(p, group, j, self._floor(group)) for p in preds])
+            fig.set_solver(views.profile_data(data, group, j, self._floor(group))
+                           if data is not None else None)
 
     def _draw_proximal_all(self) -> None:
         k, t = self._k(), self._time
-        mean, sd = self._sur.mean, self._sur.sd
+        bands = _prior_bands(self.model)
         v, loc = self.vessel, self.location
         titles = {"pressure": f"Pressure at {v}", "flow": f"Flow at {v}",
                   "wss": f"Wall shear stress at {v}", "wave": f"Wave intensity at {v} ({loc})"}
         for group in ("pressure", "flow", "wss"):
-            self._figs[group].set_band(views.band_data(mean, sd, group, k, t))
+            self._figs[group].set_band(views.prior_band_data(bands, group, k, t))
         for group, fig in self._figs.items():
             fig.set_title(titles[group])
         self._draw_current()
@@ -919,41 +1140,87 @@ class Dashboard(pn.viewable.Viewer):
         fig = self._figs["wave"]
         fig.set_title(f"Wave intensity at {self.vessel} ({self.location})")
         fig.set_current(views.wave_data(self._pred, k, loc, t))
-        for name, data in (("pinned", self._pinned), ("solver", self._solver_record)):
-            values = views.wave_data(data, k, loc, t) if data is not None else None
-            (fig.set_pinned if name == "pinned" else fig.set_solver)(values)
+        fig.set_pinned([views.wave_data(p["pred"], k, loc, t) for p in self._pins])
+        data = self._solver_record
+        fig.set_solver(views.wave_data(data, k, loc, t) if data is not None else None)
 
     def _draw_distal_all(self) -> None:
         j = self._tree_index()
-        mean, sd = self._sur.mean, self._sur.sd
+        bands = _prior_bands(self.model)
         vein = _NET.names[_NET.paired_vein[_NET.index(self.tree)]]
         for group, fig in self._distal.items():
-            fig.set_band(views.profile_band_data(mean, sd, group, j,
-                                                 log=group == "distal_flow"))
+            fig.set_band(views.profile_prior_band_data(bands, group, j, self._floor(group)))
             fig.set_title(self._distal_titles[group])
         self._distal_card_title.object = (
             f"<div class='card-title'>Structured tree {self.tree} → {vein}: alpha and beta "
             "pathways</div><div class='card-sub'>Time-mean values from the tree root through "
-            "the capillary bed to the venous root (as in the paper's Fig. 8); the shaded bands "
-            "are the prior mean ± 1 sd.</div>")
+            "the capillary bed to the venous root (as in the paper's Fig. 8); the faint bands "
+            "with dotted edges are the prior's 5–95 % range, the darker ones the surrogate's "
+            "90 % error band.</div>")
         self._draw_current()
         self._draw_overlays()
+
+    def sobol_reason(self) -> str | None:
+        """Why the Sobol' chart of the picked quantity, vessel and location is empty, or
+        None when it is not: an output that no input changes has no variance to share."""
+        q, k, loc = self.sensitivity, self._k(), self._loc()
+        sd = np.asarray(self._sur.sd[q][k, loc], dtype=float)
+        mean = np.asarray(self._sur.mean[q][k, loc], dtype=float)
+        if np.max(sd) > NO_VARIANCE * max(float(np.max(np.abs(mean))), 1e-12):
+            return None
+        if q == "flow" and self.vessel == "MPA" and self.location == "proximal":
+            return ("Prescribed inflow: no variance. The flow into the MPA is the model's "
+                    "inflow boundary condition, the same for every parameter value of this "
+                    "surrogate, so there is nothing for the Sobol' indices to share out. Pick "
+                    "another vessel or location" + ("." if self.boundary_live else
+                                                     ", or use a surrogate with cardiac output "
+                                                     "as an input."))
+        if q == "pressure" and k in _NET.la_outlets and self.location == "proximal":
+            return ("Prescribed left-atrial pressure: no variance. The pressure at the atrial "
+                    "end of the large veins is the model's outlet boundary condition, the same "
+                    "for every parameter value of this surrogate. Pick another location.")
+        return (f"No variance: {st.SENSITIVITY_QUANTITIES[q][0]} at {self.vessel} "
+                f"({self.location}) is the same for every input value of the prior, so there "
+                "are no Sobol' indices to show.")
 
     def _draw_sobol(self) -> None:
         q = self.sensitivity
         first, total = _sensitivity(self.model, q, self.vessel)
         loc = self._loc()
-        self._sobol.set_indices(first[:, loc], total[:, loc])
+        self._sobol.set_indices(first[:, loc], total[:, loc],
+                                [SOBOL_LABELS.get(n, n) for n in self._sur.names])
         label = st.SENSITIVITY_QUANTITIES[q][0]
         self._sobol.set_title(f"Sobol' indices: {label} at {self.vessel} ({self.location})")
         how = ("generalized indices of the whole waveform over the cycle" if q != "cs"
                else "indices of the cyclic stretch")
-        self._sobol_sub.object = (f"<div class='card-sub'>Prior sensitivity over the Table-2 "
-                                  f"ranges: {how}.</div>")
+        reason = self.sobol_reason()
+        # the chart, or in its place the reason why it would be empty (a swap of the slot's
+        # contents: toggling ``visible`` inside ``pn.io.hold`` was not reliable)
+        self._sobol_reason.object = (f"<div class='notice notice-info sobol-reason'>"
+                                     f"{escape(reason or '')}</div>")
+        shown = self._panes["sobol"] if reason is None else self._sobol_reason
+        if self._sobol_slot.objects != [shown]:
+            self._sobol_slot.objects = [shown]
+        ranges = "Table-2 ranges" + (" and boundary priors" if self.boundary_live else "")
+        self._sobol_sub.object = (f"<div class='card-sub'>How much of the output's variation "
+                                  f"over the {ranges} each input explains ({how}): dark bar "
+                                  "= that input alone (first order S_i), light bar = with its "
+                                  "interactions (total S_Ti).</div>")
+
+    def pin_readouts(self) -> list[tuple[str, st.Readout]]:
+        """``(label, readout)`` of each pin at the picked vessel and location."""
+        out = []
+        for pin in self._pins:
+            b = pin["inputs"]
+            out.append((pin["label"], st.compute_readout(
+                pin["pred"], _VESSELS, _NET.la_outlets, self.vessel, self.location,
+                cardiac_output=b["cardiac_output"], la_mean=b["la_mean_pressure"])))
+        return out
 
     def _draw_readout(self) -> None:
         r = self.readout()
         e = self.readout_error()
+        t = st.PH_THRESHOLDS
 
         def pm(value: float, half: float | None, fmt: str) -> str:
             if half is None:
@@ -961,50 +1228,69 @@ class Dashboard(pn.viewable.Viewer):
             return (f"{format(value, fmt)}<span class='pm' title='surrogate 90 % error band'>"
                     f" ± {format(half, fmt)}</span>")
 
-        refs = []
-        if self._pinned is not None:
-            refs.append(("pinned", st.compute_readout(self._pinned, _VESSELS, _NET.la_outlets,
-                                                      self.vessel, self.location)))
+        refs = [(f"pin {i + 1} ({escape(label)})", x, True)
+                for i, (label, x) in enumerate(self.pin_readouts())]
         if self._solver_record is not None:
             refs.append(("solver", st.compute_readout(self._solver_record, _VESSELS,
                                                       _NET.la_outlets, self.vessel,
-                                                      self.location)))
+                                                      self.location), False))
 
-        def card(label: str, value: str, unit: str, ref: Callable[[st.Readout], str],
-                 cls: str) -> str:
-            extra = "".join(f"<div class='ref'>{name}: {ref(x)}</div>" for name, x in refs)
-            return (f"<div class='ro {cls}'><div class='lbl'>{label}</div><div class='val'>"
-                    f"{value} <small>{unit}</small></div>{extra}</div>")
+        def card(label: str, plain: str, value: str, unit: str, get: Callable[[st.Readout], float],
+                 fmt: str, cls: str, threshold: str = "", high: bool = False) -> str:
+            extra = ""
+            for name, x, diff in refs:
+                d = get(r) - get(x)
+                delta = f" <span class='delta'>(now {d:+{fmt}})</span>" if diff else ""
+                extra += f"<div class='ref'>{name}: {format(get(x), fmt)}{delta}</div>"
+            flag = " ro-high" if high else ""
+            thr = f"<div class='thr'>{threshold}</div>" if threshold else ""
+            return (f"<div class='ro {cls}{flag}'><div class='lbl'>{label}</div>"
+                    f"<div class='plain'>{plain}</div><div class='val'>{value} "
+                    f"<small>{unit}</small></div>{thr}{extra}</div>")
 
         where = f"{r.vessel}, {r.location}"
         cards = [
-            card("Systolic / diastolic PAP",
+            card("Systolic / diastolic PAP", "pulmonary artery pressure, peak / low",
                  f"{pm(r.systolic, e and e.systolic, '.1f')} / "
                  f"{pm(r.diastolic, e and e.diastolic, '.1f')}", "mmHg",
-                 lambda x: f"{x.systolic:.1f} / {x.diastolic:.1f}", "ro-pap"),
-            card("Mean PAP", pm(r.mean, e and e.mean, ".1f"), "mmHg",
-                 lambda x: f"{x.mean:.1f}", "ro-mpap"),
-            card("Cardiac output", f"{r.cardiac_output:.2f}", "L/min",
-                 lambda x: f"{x.cardiac_output:.2f}", "ro-co"),
-            card("PVR", pm(r.pvr_wood, e and e.pvr_wood, ".2f"),
+                 lambda x: x.systolic, ".1f", "ro-pap"),
+            card("Mean PAP", "average lung artery pressure", pm(r.mean, e and e.mean, ".1f"),
+                 "mmHg", lambda x: x.mean, ".1f", "ro-mpap",
+                 f"PH if &gt; {t['mpap']:.0f} mmHg", r.mean > t["mpap"]),
+            card("Cardiac output", "blood pumped per minute", f"{r.cardiac_output:.2f}",
+                 "L/min", lambda x: x.cardiac_output, ".2f", "ro-co",
+                 "set by the inflow (boundary input)"),
+            card("Wedge pressure", "left-atrial pressure", f"{r.la_mean:.1f}", "mmHg",
+                 lambda x: x.la_mean, ".1f", "ro-lap",
+                 f"post-capillary if &gt; {t['pawp']:.0f} mmHg", r.la_mean > t["pawp"]),
+            card("PVR", "resistance of the lung vessels",
+                 pm(r.pvr_wood, e and e.pvr_wood, ".2f"),
                  f"WU</small><small class='alt'>{_fmt(r.pvr_dyn)} dyn·s·cm⁻⁵",
-                 lambda x: f"{x.pvr_wood:.2f} WU", "ro-pvr"),
-            card(f"Cyclic stretch · {where}", pm(r.cs, e and e.cs, ".2f"), "%",
-                 lambda x: f"{x.cs:.2f}", "ro-cs"),
-            card(f"Mean WSS · {where}", pm(r.mean_wss, e and e.mean_wss, ".2f"), "dyn/cm²",
-                 lambda x: f"{x.mean_wss:.2f}", "ro-wss"),
+                 lambda x: x.pvr_wood, ".2f", "ro-pvr",
+                 f"(mPAP − wedge) / CO; &gt; {t['pvr']:.0f} WU: pre-capillary",
+                 r.pvr_wood > t["pvr"]),
+            card(f"Cyclic stretch · {where}", "how much the wall stretches per beat",
+                 pm(r.cs, e and e.cs, ".2f"), "%", lambda x: x.cs, ".2f", "ro-cs"),
+            card(f"Mean WSS · {where}", "friction of blood on the wall",
+                 pm(r.mean_wss, e and e.mean_wss, ".2f"), "dyn/cm²", lambda x: x.mean_wss,
+                 ".2f", "ro-wss"),
         ]
-        self._readout_pane.object = f"<div class='ro-row'>{''.join(cards)}</div>"
+        verdict = st.classify_ph(r.mean, r.la_mean, r.pvr_wood)
+        self._readout_pane.object = (
+            f"<div class='ro-row'>{''.join(cards)}</div><div class='note ph-class'>"
+            f"<b>Haemodynamic class: {verdict}</b> (thresholds of the {st.PH_SOURCE})</div>")
 
     def _draw_legend(self) -> None:
         items = [f"<span><span class='sw' style='border-color:{c}'></span>{k}</span>"
                  for k, c in views.LOCATION_COLORS.items()]
-        items.append("<span><span class='band'></span>prior mean ± 1 sd</span>")
+        items.append("<span><span class='band'></span>prior 5–95 % range</span>")
         if self._err is not None:
             items.append("<span><span class='band err'></span>surrogate 90 % error band</span>")
-        if self._pinned is not None:
-            items.append(f"<span><span class='sw' style='border-color:{views.PIN_COLOR}'>"
-                         "</span>pinned reference</span>")
+        for i, pin in enumerate(self._pins):
+            color, dash = views.PIN_COLORS[i], views.PIN_DASHES[i]
+            style = "dashed" if dash != "solid" else "solid"
+            items.append(f"<span><span class='sw' style='border-top:3px {style} {color}'>"
+                         f"</span>pin {i + 1}: {escape(pin['label'])}</span>")
         if self._solver_record is not None:
             items.append("<span><span class='sw' style='border-top:2px dashed #1a1a1a'></span>"
                          "full solver</span>")
@@ -1014,7 +1300,7 @@ class Dashboard(pn.viewable.Viewer):
         if self.scenario == st.CUSTOM:
             text = "Parameters edited by hand; pick a scenario to reset them."
         else:
-            text = st.SCENARIOS[self.scenario].description
+            text = escape(st.SCENARIOS[self.scenario].description)
         self._scenario_text.object = f"<div class='note'>{text}</div>"
 
     def _draw_accuracy(self) -> None:

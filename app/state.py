@@ -19,6 +19,7 @@ Contents
 
 from __future__ import annotations
 
+import functools
 import io
 import math
 import re
@@ -27,11 +28,15 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from model.params import NAMES, SPECS
+from model.boundary import BOUNDARY_NAMES, BOUNDARY_SPECS
+from model.params import SPECS
 from model.units import DYN_PER_MMHG
 
 __all__ = [
+    "BOUNDARY_LABELS",
     "CUSTOM",
+    "PH_THRESHOLDS",
+    "PLAIN_NAMES",
     "DEFAULT_TREE",
     "ERROR_QUANTITIES",
     "UNIT_DISPLAY",
@@ -45,6 +50,9 @@ __all__ = [
     "Scenario",
     "ViewState",
     "band_coverage",
+    "boundary_nominal",
+    "classify_ph",
+    "check_claims",
     "compute_readout",
     "compute_readout_error",
     "dyn_s_cm5_per_wood",
@@ -72,6 +80,23 @@ SENSITIVITY_QUANTITIES: dict[str, tuple[str, str]] = {
     "cs": ("cyclic stretch", "%"),
 }
 
+#: Plain-language names of the inputs, shown beside their symbols.
+PLAIN_NAMES: dict[str, str] = {
+    "K_A": "Large-artery stiffness",
+    "K_ST": "Small-vessel (tree) stiffness",
+    "K_V": "Large-vein stiffness",
+    "alpha": "Radius ratio, larger daughter",
+    "beta": "Radius ratio, smaller daughter",
+    "lrr_A": "Length/radius of small arteries",
+    "lrr_V": "Length/radius of small veins",
+    "r_min": "Smallest vessel radius",
+    "cardiac_output": "Blood pumped per minute",
+    "la_mean_pressure": "Pressure the lungs drain into",
+}
+
+#: Most scenarios pinned at once for comparison.
+MAX_PINS = 3
+
 #: Tree shown first: the paper's Fig. 8 uses the RIA_D1/RIV_D1 structured tree.
 DEFAULT_TREE = "RIA_D1"
 
@@ -84,12 +109,125 @@ def dyn_s_cm5_per_wood() -> float:
     return DYN_PER_MMHG / (1000.0 / 60.0)
 
 
+# --------------------------------------------------------------------------- boundary inputs
+
+
+#: Slider labels of the two boundary inputs (issue 14): plain names and units.
+BOUNDARY_LABELS: dict[str, str] = {
+    "cardiac_output": "Cardiac output [L/min]",
+    "la_mean_pressure": "Left-atrial (wedge) pressure [mmHg]",
+}
+
+
+@functools.lru_cache(maxsize=1)
+def boundary_nominal() -> dict[str, float]:
+    """The boundary inputs of the shipped waveforms: the values every 8-input surrogate and
+    every solver run without boundary inputs assume (about 6.86 L/min and 5.89 mmHg).
+
+    Returns
+    -------
+    dict
+        ``cardiac_output`` (the period mean of the MPA inflow) [L/min] and
+        ``la_mean_pressure`` (the period mean of the left-atrial waveform) [mmHg].
+    """
+    from model import io as model_io
+    from model.boundary import ML_S_PER_L_MIN, period_mean
+
+    return {"cardiac_output": period_mean(model_io.load_inflow()) / ML_S_PER_L_MIN,
+            "la_mean_pressure": period_mean(model_io.load_la_pressure())}
+
+
+def boundary_bounds() -> dict[str, tuple[float, float]]:
+    """Priors of the boundary inputs (:data:`model.boundary.BOUNDARY_SPECS`). [L/min, mmHg]"""
+    return {k: (s.lower, s.upper) for k, s in BOUNDARY_SPECS.items()}
+
+
+# --------------------------------------------------------------------------- PH definitions
+
+
+#: Haemodynamic thresholds of pulmonary hypertension at rest and on exercise (Humbert et al.,
+#: "2022 ESC/ERS Guidelines for the diagnosis and treatment of pulmonary hypertension", Eur
+#: Heart J 43 (2022) 3618-3731, doi:10.1093/eurheartj/ehac237, Table 5).
+PH_THRESHOLDS: dict[str, float] = {
+    "mpap": 20.0,        # PH: mean PA pressure > 20 mmHg [mmHg]
+    "pawp": 15.0,        # post-capillary: wedge pressure > 15 mmHg [mmHg]
+    "pvr": 2.0,          # pre-capillary component: PVR > 2 WU [WU]
+    "exercise_slope": 3.0,  # exercise PH: mPAP/CO slope > 3 mmHg min/L [mmHg min/L]
+}
+
+#: Where :data:`PH_THRESHOLDS` come from, as shown on the page.
+PH_SOURCE = ("2022 ESC/ERS guidelines (Humbert et al., Eur Heart J 2022): PH if mean PAP "
+             "> 20 mmHg; pre-capillary if wedge ≤ 15 mmHg and PVR > 2 WU; post-capillary if "
+             "wedge > 15 mmHg (combined if PVR > 2 WU as well).")
+
+
+def classify_ph(mpap: float, pawp: float, pvr: float) -> str:
+    """The haemodynamic class of the 2022 ESC/ERS guidelines (:data:`PH_THRESHOLDS`).
+
+    Parameters
+    ----------
+    mpap : float
+        Mean pulmonary arterial pressure. [mmHg]
+    pawp : float
+        Pulmonary arterial wedge (mean left-atrial) pressure. [mmHg]
+    pvr : float
+        Pulmonary vascular resistance. [WU]
+
+    Returns
+    -------
+    str
+        ``'no PH'``, ``'pre-capillary PH'``, ``'isolated post-capillary PH'``, ``'combined
+        post- and pre-capillary PH'`` or ``'unclassified PH'`` (mPAP > 20 with a normal
+        wedge pressure and PVR).
+
+    Examples
+    --------
+    >>> classify_ph(17.0, 5.9, 1.6), classify_ph(41.0, 5.9, 5.1)
+    ('no PH', 'pre-capillary PH')
+    >>> classify_ph(31.0, 20.0, 1.6), classify_ph(55.0, 20.0, 5.1)
+    ('isolated post-capillary PH', 'combined post- and pre-capillary PH')
+    """
+    t = PH_THRESHOLDS
+    if not mpap > t["mpap"]:
+        return "no PH"
+    if pawp > t["pawp"]:
+        return ("combined post- and pre-capillary PH" if pvr > t["pvr"]
+                else "isolated post-capillary PH")
+    return "pre-capillary PH" if pvr > t["pvr"] else "unclassified PH"
+
+
 # --------------------------------------------------------------------------- scenarios
 
 
 @dataclass(frozen=True)
+class Claim:
+    """One checkable statement of a scenario's text about the values shown.
+
+    ``quantity`` is a key of :func:`scenario_values` (``mpap``, ``pvr``, ``co``, ``lap``,
+    ``pulse``, ``class``, ``d_mpap``, ``d_pvr``, ``d_pulse``, ``slope``, ...: ``d_`` is the
+    change from the nominal scenario); ``op`` one of ``'<', '<=', '>', '>=', '=='`` and
+    ``'abs<'`` (absolute value below); ``value`` the number or class it is compared with.
+    """
+
+    quantity: str
+    op: str
+    value: float | str
+
+    def holds(self, values: Mapping[str, float | str]) -> bool:
+        x = values[self.quantity]
+        if self.op == "==":
+            return x == self.value
+        x, v = float(x), float(self.value)  # type: ignore[arg-type]
+        return {"<": x < v, "<=": x <= v, ">": x > v, ">=": x >= v,
+                "abs<": abs(x) < v}[self.op]
+
+    def __str__(self) -> str:
+        return f"{self.quantity} {self.op} {self.value}"
+
+
+@dataclass(frozen=True)
 class Scenario:
-    """A named parameter point for teaching.
+    """A named point of the parameters and boundary inputs for teaching.
 
     Parameters
     ----------
@@ -98,73 +236,166 @@ class Scenario:
     description : str
         One or two sentences: what is changed and what to look for.
     values : mapping name -> float
-        Parameters that differ from the nominal point. [units of ``model.params``]
+        Inputs that differ from the nominal point. [units of ``model.params`` and
+        ``model.boundary``]
+    claims : tuple of Claim
+        What the description says about the values shown, checked by a test against the
+        shipped surrogates (``tests/app/test_dashboard.py``).
     """
 
     label: str
     description: str
     values: Mapping[str, float] = field(default_factory=dict)
+    claims: tuple[Claim, ...] = ()
+
+    @property
+    def needs_boundary(self) -> bool:
+        """Whether the scenario moves a boundary input (needs a ten-input surrogate)."""
+        return any(k in BOUNDARY_SPECS for k in self.values)
 
     def apply(self, nominal: Mapping[str, float],
               bounds: Mapping[str, tuple[float, float]]) -> dict[str, float]:
-        """The full parameter point: nominal values overridden, clipped to ``bounds``."""
+        """The full point: nominal values overridden (those in ``nominal``), clipped to
+        ``bounds``."""
         point = {k: float(v) for k, v in nominal.items()}
         for name, value in self.values.items():
+            if name not in point:
+                continue
             lo, hi = bounds[name]
             point[name] = min(max(float(value), lo), hi)
         return point
 
 
-#: Teaching scenarios. Values stay inside the Table-2 priors (the surrogates' range), near
-#: the bounds so that the effect is visible.
+def _c(quantity: str, op: str, value: float | str) -> Claim:
+    return Claim(quantity, op, value)
+
+
+#: Teaching scenarios. Values stay inside the priors (the surrogates' range), near the bounds
+#: so that the effect is visible. The texts state only what :attr:`Scenario.claims` check.
 SCENARIOS: dict[str, Scenario] = {
     "nominal": Scenario(
         "Nominal",
-        "The paper's nominal parameters (Table 2): a normotensive adult lung with mean PA "
-        "pressure near 10-15 mmHg."),
+        "The paper's nominal parameters (Table 2) with the measured inflow and left-atrial "
+        "pressure: a normotensive adult lung. Mean PA pressure stays below the 20 mmHg "
+        "threshold of pulmonary hypertension and PVR below 2 WU.",
+        {}, (_c("class", "==", "no PH"), _c("mpap", "<=", 20.0), _c("pvr", "<=", 2.0))),
     "rarefaction": Scenario(
         "Microvascular rarefaction",
         "Lower radius scaling factors alpha and beta narrow every daughter vessel of the "
-        "structured trees, so fewer, smaller microvessels carry the flow: distal resistance "
-        "and mean PA pressure rise, as in pre-capillary pulmonary hypertension.",
-        {"alpha": 0.81, "beta": 0.61}),
+        "structured trees, so fewer, smaller microvessels carry the flow: PVR and mean PA "
+        "pressure rise well above their thresholds while the wedge pressure stays normal, "
+        "as in pre-capillary pulmonary hypertension.",
+        {"alpha": 0.81, "beta": 0.61},
+        (_c("class", "==", "pre-capillary PH"), _c("d_mpap", ">", 10.0),
+         _c("d_pvr", ">", 1.0))),
     "distal_remodelling": Scenario(
         "Distal remodelling",
         "A larger minimum radius r_min ends the structured trees at bigger vessels, as if the "
-        "smallest arterioles and venules were lost to remodelling: watch the distal profiles "
-        "and the capillary pressure.",
-        {"r_min": 0.0098}),
+        "smallest arterioles and venules were lost: watch the distal profiles. The mean PA "
+        "pressure moves by less than 2 mmHg: the smallest vessels of the trees carry little "
+        "of the resistance in this model.",
+        {"r_min": 0.0098}, (_c("d_mpap", "abs<", 2.0),)),
     "stiff_arteries": Scenario(
         "Stiffened proximal arteries",
-        "A high K_A stiffens the 15 large arteries: pulse pressure and wave speed rise and "
-        "reflected waves return earlier (larger backward waves), as in proximal arterial "
-        "stiffening in pulmonary hypertension.",
-        {"K_A": 1.0e6}),
+        "A high K_A stiffens the 15 large arteries. Within the prior's range the MPA pressure "
+        "hardly changes (mean by less than 1 mmHg, pulse pressure by less than 2 mmHg): in "
+        "this model the large arteries' stiffness does not set the pressure, the "
+        "microvasculature does (compare microvascular rarefaction).",
+        {"K_A": 1.0e6}, (_c("d_mpap", "abs<", 1.0), _c("d_pulse", "abs<", 2.0))),
     "stiff_veins": Scenario(
         "Stiffened proximal veins",
-        "A high K_V stiffens the 12 large veins, as in venous injury after left heart failure "
-        "(post-capillary disease): venous pulsatility and wave reflection change while mean "
-        "pressures barely move.",
-        {"K_V": 1.08e6}),
+        "A high K_V stiffens the 12 large veins, as in venous injury after left heart failure: "
+        "venous pulsatility changes (pick a vein) while the mean PA pressure moves by less "
+        "than 1 mmHg.",
+        {"K_V": 1.08e6}, (_c("d_mpap", "abs<", 1.0),)),
     "stiff_microvessels": Scenario(
         "Stiffened microvessels",
-        "A high K_ST stiffens every structured-tree vessel, arterial and venous: the distal "
-        "vessels stretch less (lower distal CS) and the impedance seen by the large vessels "
-        "changes.",
-        {"K_ST": 3.2e5}),
+        "A high K_ST stiffens every structured-tree vessel, arterial and venous: the trees "
+        "store less blood with each beat, so the pulse pressure in the MPA rises (compare the "
+        "systolic and diastolic pressures with the nominal scenario's) while the mean PA "
+        "pressure moves by less than 1 mmHg.",
+        {"K_ST": 3.2e5}, (_c("d_pulse", ">", 0.0), _c("d_mpap", "abs<", 1.0))),
+    "exercise": Scenario(
+        "Exercise (raised cardiac output)",
+        "Cardiac output raised to 8.5 L/min, the top of the prior (mild exercise). Mean PA "
+        "pressure rises, but less than in proportion to the flow: the vessels distend, so PVR "
+        "falls, and the rise of mean PA pressure per L/min stays below the 3 mmHg·min/L of "
+        "exercise pulmonary hypertension.",
+        {"cardiac_output": 8.5},
+        (_c("d_co", ">", 1.0), _c("d_mpap", ">", 0.0), _c("d_pvr", "<", 0.0),
+         _c("slope", "<", 3.0))),
+    "post_capillary": Scenario(
+        "Post-capillary PH (left-heart disease)",
+        "Left-atrial (wedge) pressure raised to 20 mmHg, as in left-heart disease; the lung "
+        "vessels themselves are nominal. The raised wedge pressure backs up into the lung: "
+        "mean PA pressure rises above 20 mmHg while PVR stays at or below 2 WU: isolated "
+        "post-capillary pulmonary hypertension.",
+        {"la_mean_pressure": 20.0},
+        (_c("class", "==", "isolated post-capillary PH"), _c("d_mpap", ">", 5.0))),
+    "combined": Scenario(
+        "Combined pre- and post-capillary PH",
+        "Raised wedge pressure (20 mmHg) together with microvascular rarefaction (lower alpha "
+        "and beta): mean PA pressure above 20 mmHg, wedge pressure above 15 mmHg and PVR above "
+        "2 WU: combined post- and pre-capillary pulmonary hypertension.",
+        {"alpha": 0.81, "beta": 0.61, "la_mean_pressure": 20.0},
+        (_c("class", "==", "combined post- and pre-capillary PH"), _c("d_mpap", ">", 10.0))),
 }
 
 #: Selector value meaning "edited by hand".
 CUSTOM = "custom"
 
 
+def scenarios_for(inputs: Sequence[str]) -> dict[str, Scenario]:
+    """The scenarios a surrogate with these inputs can show (the boundary scenarios need
+    the two boundary inputs)."""
+    names = set(inputs)
+    return {k: s for k, s in SCENARIOS.items() if set(s.values) <= names}
+
+
+def scenario_values(readout: Readout, nominal: Readout,
+                    distal_cs: float | None = None, nominal_distal_cs: float | None = None
+                    ) -> dict[str, float | str]:
+    """The numbers a scenario's claims are about, from the readouts shown.
+
+    ``readout`` is the scenario's, ``nominal`` the nominal scenario's (same surrogate,
+    vessel and location); ``distal_cs`` the mean cyclic stretch of the distal profiles.
+    """
+    out: dict[str, float | str] = {
+        "mpap": readout.mean, "pvr": readout.pvr_wood, "co": readout.cardiac_output,
+        "lap": readout.la_mean, "pulse": readout.systolic - readout.diastolic,
+        "class": classify_ph(readout.mean, readout.la_mean, readout.pvr_wood),
+        "d_mpap": readout.mean - nominal.mean, "d_pvr": readout.pvr_wood - nominal.pvr_wood,
+        "d_co": readout.cardiac_output - nominal.cardiac_output,
+        "d_pulse": (readout.systolic - readout.diastolic)
+        - (nominal.systolic - nominal.diastolic),
+    }
+    dco = readout.cardiac_output - nominal.cardiac_output
+    out["slope"] = (readout.mean - nominal.mean) / dco if abs(dco) > 1e-9 else float("nan")
+    if distal_cs is not None and nominal_distal_cs is not None:
+        out["d_distal_cs"] = distal_cs - nominal_distal_cs
+    return out
+
+
+def check_claims(scenario: Scenario, values: Mapping[str, float | str]) -> list[str]:
+    """The claims of ``scenario`` that ``values`` (:func:`scenario_values`) break."""
+    return [f"{c} (shown: {values.get(c.quantity)})" for c in scenario.claims
+            if c.quantity in values and not c.holds(values)]
+
+
 def match_scenario(point: Mapping[str, float], nominal: Mapping[str, float],
-                   bounds: Mapping[str, tuple[float, float]], rtol: float = 1e-9) -> str:
-    """Key of the scenario that ``point`` equals, or ``'custom'``."""
-    for key, scenario in SCENARIOS.items():
+                   bounds: Mapping[str, tuple[float, float]], rtol: float = 1e-9,
+                   scenarios: Mapping[str, Scenario] | None = None) -> str:
+    """Key of the scenario that ``point`` equals, or ``'custom'``.
+
+    Only the names in ``nominal`` are compared (a scenario moving an input the surrogate
+    does not have never matches, unless ``scenarios`` leaves it out).
+    """
+    for key, scenario in (SCENARIOS if scenarios is None else scenarios).items():
+        if any(k not in nominal for k in scenario.values):
+            continue
         target = scenario.apply(nominal, bounds)
         if all(math.isclose(float(point[k]), target[k], rel_tol=rtol, abs_tol=0.0)
-               for k in target):
+               for k in target if k in point):
             return key
     return CUSTOM
 
@@ -230,7 +461,7 @@ def _short(value: float) -> str:
 
 
 def _unit(name: str) -> str:
-    unit = SPECS[name].unit
+    unit = SPECS[name].unit if name in SPECS else BOUNDARY_SPECS[name].unit
     return "" if unit == "-" else " " + UNIT_DISPLAY.get(unit, unit)
 
 
@@ -239,6 +470,8 @@ def _unit(name: str) -> str:
 MAX_QUERY_CHARS = 16384
 #: Longest value of one key that is read; longer values are ignored with a notice.
 MAX_VALUE_CHARS = 64
+#: Longer limits of keys that hold lists (three pins of ten inputs each).
+_VALUE_CHARS = {"pins": 720}
 #: Most key=value fields read from one query string.
 MAX_FIELDS = 40
 #: Characters of user text quoted in a notice.
@@ -309,9 +542,9 @@ def read_query(search: str) -> tuple[dict[str, str], list[str]]:
         key = urllib.parse.unquote_plus(key, errors="replace")
         value = urllib.parse.unquote_plus(value, errors="replace")
         counts[key] = counts.get(key, 0) + 1
-        if len(value) > MAX_VALUE_CHARS:
+        if len(value) > _VALUE_CHARS.get(key, MAX_VALUE_CHARS):
             messages.append(f"The value of {quote(key)} is too long ({len(value)} characters, "
-                            f"at most {MAX_VALUE_CHARS}); ignored.")
+                            f"at most {_VALUE_CHARS.get(key, MAX_VALUE_CHARS)}); ignored.")
             continue
         query.setdefault(key, value)
     for key, n in counts.items():
@@ -343,18 +576,21 @@ def _number(text: str) -> float | None:
 
 
 def _canonical(value: float) -> str:
-    """Shortest text that reads back to the same float, without noise digits."""
-    return repr(float(f"{value:.10g}"))
+    """Shortest text that reads back to the same float, without noise digits (a value
+    that is not round, such as the shipped waveforms' cardiac output, is written in full)."""
+    short = float(f"{value:.10g}")
+    return repr(short if abs(short - value) <= 1e-12 * abs(value) else float(value))
 
 
 @dataclass(frozen=True)
 class ViewState:
-    """What a link reproduces: parameters, surrogate, scenario, picked vessel and tree.
+    """What a link reproduces: every choice of the view.
 
     Parameters
     ----------
     params : mapping name -> float
-        The eight parameters. [units of ``model.params.PARAMETERS``]
+        The eight parameters and the two boundary inputs. [units of
+        ``model.params.PARAMETERS`` and ``model.boundary.BOUNDARY_SPECS``]
     model : str
         Surrogate preset (``'corrected'`` or ``'reference'``).
     scenario : str
@@ -363,6 +599,12 @@ class ViewState:
         Picked proximal vessel.
     tree : str
         Picked structured tree (named by its terminal artery).
+    location : str
+        Location along the vessel (:data:`LOCATIONS`).
+    sensitivity : str
+        Quantity of the Sobol' bars (:data:`SENSITIVITY_QUANTITIES`).
+    pins : tuple of str
+        Scenario keys pinned for comparison, in pin order (at most :data:`MAX_PINS`).
     """
 
     params: Mapping[str, float]
@@ -370,15 +612,20 @@ class ViewState:
     scenario: str = "nominal"
     vessel: str = "MPA"
     tree: str = DEFAULT_TREE
+    location: str = "proximal"
+    sensitivity: str = "pressure"
+    pins: tuple[str, ...] = ()
 
-    #: Query keys besides the parameter names.
-    KEYS = ("model", "scenario", "vessel", "tree")
+    #: Query keys besides the parameter and boundary-input names.
+    KEYS = ("model", "scenario", "vessel", "tree", "location", "sensitivity", "pins")
 
     def to_query(self) -> dict[str, str]:
         """Query-string values (strings) of every parameter and selection."""
-        out = {name: _canonical(float(self.params[name])) for name in NAMES}
+        out = {name: _canonical(float(value)) for name, value in self.params.items()}
         out.update(model=self.model, scenario=self.scenario, vessel=self.vessel,
-                   tree=self.tree)
+                   tree=self.tree, location=self.location, sensitivity=self.sensitivity)
+        if self.pins:
+            out["pins"] = ",".join(self.pins)
         return out
 
     def replace(self, **changes) -> ViewState:
@@ -395,20 +642,33 @@ class ViewState:
         vessels: Sequence[str],
         trees: Sequence[str],
         default_model: str | None = None,
+        fixed: Sequence[str] = (),
+        vessel_trees: Mapping[str, Sequence[str]] | None = None,
+        scenarios: Mapping[str, Scenario] | None = None,
     ) -> tuple[ViewState, list[str]]:
         """Read a view from query-string values; bad values are clamped or ignored.
 
         Parameters
         ----------
         query : mapping str -> str
-            Raw query values (e.g. ``dict(urllib.parse.parse_qsl(search[1:]))``); keys other
-            than the parameter names and :attr:`KEYS` are ignored with a message.
+            Raw query values (:func:`read_query`); keys other than the names in ``nominal``,
+            the boundary inputs and :attr:`KEYS` are ignored with a message.
         nominal, bounds : mapping
-            Defaults and allowed ranges of the parameters. [parameter units]
+            Defaults and allowed ranges of the inputs (the eight parameters, and the
+            boundary inputs). [input units]
         models, vessels, trees : sequence of str
             Allowed surrogate presets (those shipped), vessel names and tree names.
         default_model : str, optional
             Used when the query names none or an unavailable one (default ``models[0]``).
+        fixed : sequence of str
+            Inputs of ``nominal`` that this surrogate cannot vary (the boundary inputs of an
+            8-input surrogate): a value in the link other than the nominal one is reported
+            and ignored.
+        vessel_trees : mapping vessel -> trees, optional
+            The trees each vessel feeds or drains (:func:`vessel_trees`): a link's tree
+            that the vessel does not reach is replaced by the vessel's first tree.
+        scenarios : mapping, optional
+            The scenarios offered (default all of :data:`SCENARIOS`).
 
         Returns
         -------
@@ -418,6 +678,7 @@ class ViewState:
         """
         if not models:
             raise ValueError("no surrogate models are available")
+        scenarios = SCENARIOS if scenarios is None else scenarios
         messages: list[str] = []
         model = default_model if default_model in models else models[0]
         raw_model = query.get("model")
@@ -434,12 +695,15 @@ class ViewState:
         params = {k: float(v) for k, v in nominal.items()}
         raw_scenario = query.get("scenario")
         if raw_scenario is not None:
-            if raw_scenario in SCENARIOS:
-                params = SCENARIOS[raw_scenario].apply(nominal, bounds)
+            if raw_scenario in scenarios:
+                params = scenarios[raw_scenario].apply(nominal, bounds)
+            elif raw_scenario in SCENARIOS:
+                messages.append(f"The scenario {SCENARIOS[raw_scenario].label!r} needs a "
+                                "surrogate with the boundary inputs; ignored.")
             elif raw_scenario != CUSTOM:
                 messages.append(f"Unknown scenario {quote(raw_scenario)} ignored.")
 
-        for name in NAMES:
+        for name in nominal:
             if name not in query:
                 continue
             text = query[name]
@@ -448,6 +712,12 @@ class ViewState:
             if value is None:
                 messages.append(f"{name} = {quote(text)} is not a number; ignored (kept "
                                 f"{_short(params[name])}{unit}).")
+                continue
+            if name in fixed:
+                if not math.isclose(value, params[name], rel_tol=1e-6):
+                    messages.append(f"{name} = {_short(value)}{unit} cannot be varied with this "
+                                    f"surrogate (built with fixed boundary conditions); kept "
+                                    f"{_short(params[name])}{unit}.")
                 continue
             lo, hi = bounds[name]
             if value < lo or value > hi:
@@ -460,15 +730,33 @@ class ViewState:
 
         vessel = _choice(query, "vessel", vessels, "MPA", messages)
         tree = _choice(query, "tree", trees, DEFAULT_TREE, messages)
+        reach = list((vessel_trees or {}).get(vessel, ()))
+        if reach and tree not in reach:
+            if "tree" in query and query["tree"] in trees:
+                messages.append(f"The tree {tree} is not fed or drained by {vessel}; showing "
+                                f"{reach[0]}.")
+            tree = reach[0]
+        location = _choice(query, "location", LOCATIONS, "proximal", messages)
+        sensitivity = _choice(query, "sensitivity", tuple(SENSITIVITY_QUANTITIES), "pressure",
+                              messages)
+        pins: list[str] = []
+        for key in (query.get("pins") or "").split(","):
+            if not key:
+                continue
+            if pin_point(key, nominal, bounds, scenarios, fixed) is None:
+                messages.append(f"Pin {quote(key)} could not be read; ignored.")
+            elif key not in pins and len(pins) < MAX_PINS:
+                pins.append(key)
 
-        unknown = sorted(set(query) - set(NAMES) - set(cls.KEYS))
+        unknown = sorted(set(query) - set(nominal) - set(BOUNDARY_NAMES) - set(cls.KEYS))
         if unknown:
             shown = ", ".join(quote(k) for k in unknown[:5])
             more = f" and {len(unknown) - 5} more" if len(unknown) > 5 else ""
             messages.append(f"Unknown URL parameter(s) ignored: {shown}{more}.")
         # the scenario shown is the one the parameters equal (explicit values win)
-        scenario = match_scenario(params, nominal, bounds)
-        return cls(params, model, scenario, vessel, tree), messages
+        scenario = match_scenario(params, nominal, bounds, scenarios=scenarios)
+        return (cls(params, model, scenario, vessel, tree, location, sensitivity,
+                    tuple(pins)), messages)
 
 
 # --------------------------------------------------------------------------- readouts
@@ -518,6 +806,8 @@ def compute_readout(
     vessel: str = "MPA",
     location: str = "mid",
     inflow: str = "MPA",
+    cardiac_output: float | None = None,
+    la_mean: float | None = None,
 ) -> Readout:
     """Systolic, diastolic and mean PA pressure, CO, PVR, CS and mean WSS.
 
@@ -534,6 +824,11 @@ def compute_readout(
         Where CS and WSS are read.
     inflow : str
         The main pulmonary artery.
+    cardiac_output, la_mean : float, optional
+        The prescribed cardiac output [L/min] and mean left-atrial pressure [mmHg] (the
+        boundary inputs) used instead of the outputs' mean MPA flow and atrial-end pressure:
+        for a surrogate prediction they are known exactly, where the outputs carry the
+        surrogate's error.
 
     Returns
     -------
@@ -554,8 +849,9 @@ def compute_readout(
     q_in = np.asarray(outputs["flow"][mpa, 0], dtype=np.float64)
     p_la = np.asarray(outputs["pressure"][np.asarray(la_outlets), 0], dtype=np.float64)
     mean = float(p_in.mean())
-    la_mean = float(p_la.mean())
-    co = float(q_in.mean()) * _L_MIN_PER_ML_S
+    la_mean = float(p_la.mean()) if la_mean is None else float(la_mean)
+    co = (float(q_in.mean()) * _L_MIN_PER_ML_S if cardiac_output is None
+          else float(cardiac_output))
     pvr = (mean - la_mean) / co if co > 0 else float("nan")
     return Readout(
         systolic=float(p_in.max()), diastolic=float(p_in.min()), mean=mean, la_mean=la_mean,
@@ -573,7 +869,8 @@ class ReadoutError:
     MPA inlet pressure; cycle means (``mean``, ``la_mean``, ``mean_wss``) take the mean
     half-width over the cycle (the errors of neighbouring times move together, so this is the
     conservative choice); ``pvr_wood`` is ``(mean + la_mean) / CO`` (the inflow is
-    prescribed, so cardiac output carries no surrogate error). [units of :class:`Readout`]
+    prescribed, so cardiac output carries no surrogate error; ``la_mean`` is 0 when the
+    left-atrial pressure is the prescribed input). [units of :class:`Readout`]
     """
 
     systolic: float
@@ -593,10 +890,14 @@ def compute_readout_error(
     vessel: str = "MPA",
     location: str = "mid",
     inflow: str = "MPA",
+    cardiac_output: float | None = None,
+    la_exact: bool = False,
 ) -> ReadoutError:
     """The 90 % half-widths of :func:`compute_readout`'s numbers (see :class:`ReadoutError`).
 
-    ``errors`` holds the half-widths of each output (``Prediction.error``).
+    ``errors`` holds the half-widths of each output (``Prediction.error``);
+    ``cardiac_output`` [L/min] the prescribed one (default the outputs' mean MPA flow);
+    ``la_exact``: the left-atrial pressure is the prescribed input (no error).
     """
     names = list(vessels)
     mpa = names.index(inflow)
@@ -605,8 +906,9 @@ def compute_readout_error(
     p_in = np.asarray(outputs["pressure"][mpa, 0], dtype=np.float64)
     e_in = np.asarray(errors["pressure"][mpa, 0], dtype=np.float64)
     e_la = np.asarray(errors["pressure"][np.asarray(la_outlets), 0], dtype=np.float64)
-    co = float(np.mean(outputs["flow"][mpa, 0], dtype=np.float64)) * _L_MIN_PER_ML_S
-    mean, la = float(e_in.mean()), float(e_la.mean())
+    co = (float(np.mean(outputs["flow"][mpa, 0], dtype=np.float64)) * _L_MIN_PER_ML_S
+          if cardiac_output is None else float(cardiac_output))
+    mean, la = float(e_in.mean()), (0.0 if la_exact else float(e_la.mean()))
     return ReadoutError(
         systolic=float(e_in[int(np.argmax(p_in))]), diastolic=float(e_in[int(np.argmin(p_in))]),
         mean=mean, la_mean=la, pvr_wood=(mean + la) / co if co > 0 else float("nan"),
@@ -829,3 +1131,60 @@ def prediction_csv(outputs: Mapping[str, np.ndarray], layout: Mapping[str, Mappi
         text.write(f"# {key}: {value}\n")
     table.to_csv(text, index=False, float_format="%.7g")
     return text.getvalue()
+
+
+# --------------------------------------------------------------------------- pins
+
+
+def pin_key(point: Mapping[str, float], nominal: Mapping[str, float],
+            bounds: Mapping[str, tuple[float, float]],
+            scenarios: Mapping[str, Scenario] | None = None) -> str:
+    """The URL text of a pinned point: its scenario's key, or its inputs that differ from
+    the nominal ones as ``name:value;name:value`` (``'nominal'`` when none do).
+
+    Examples
+    --------
+    >>> from model.params import bounds, nominal
+    >>> pin_key(dict(nominal(), alpha=0.81, beta=0.61), nominal(), bounds())
+    'rarefaction'
+    >>> pin_key(dict(nominal(), K_A=9e5), nominal(), bounds())
+    'K_A:900000.0'
+    """
+    match = match_scenario(point, nominal, bounds, scenarios=scenarios)
+    if match != CUSTOM:
+        return match
+    return ";".join(f"{k}:{_canonical(float(point[k]))}" for k in nominal
+                    if k in point and not math.isclose(float(point[k]), float(nominal[k]),
+                                                       rel_tol=1e-9))
+
+
+def pin_point(key: str, nominal: Mapping[str, float],
+              bounds: Mapping[str, tuple[float, float]],
+              scenarios: Mapping[str, Scenario] | None = None,
+              fixed: Sequence[str] = ()) -> dict[str, float] | None:
+    """The point of a pin's URL text (:func:`pin_key`), or None if it cannot be read (an
+    unknown scenario or name, a value that is not a number or lies outside ``bounds``)."""
+    scenarios = SCENARIOS if scenarios is None else scenarios
+    if key in scenarios:
+        return scenarios[key].apply(nominal, bounds)
+    point = {k: float(v) for k, v in nominal.items()}
+    for item in key.split(";"):
+        name, sep, text = item.partition(":")
+        value = _number(text)
+        if not sep or name not in point or value is None:
+            return None
+        lo, hi = bounds[name]
+        if not lo <= value <= hi:
+            return None
+        if name not in fixed:
+            point[name] = value
+    return point
+
+
+def pin_label(key: str, scenarios: Mapping[str, Scenario] | None = None) -> str:
+    """A short plain-text name of a pin: its scenario's label, else its changed inputs."""
+    scenarios = SCENARIOS if scenarios is None else scenarios
+    if key in scenarios:
+        return scenarios[key].label
+    return ", ".join(f"{k} = {_short(_number(v) or 0.0)}" for k, _, v in
+                     (item.partition(":") for item in key.split(";")))

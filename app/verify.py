@@ -39,7 +39,10 @@ def solve(params: Mapping[str, float], preset: str) -> dict[str, Any]:
     Parameters
     ----------
     params : mapping name -> float
-        The eight parameters. [units of ``model.params.PARAMETERS``]
+        The eight parameters [units of ``model.params.PARAMETERS``], and optionally the
+        boundary inputs ``cardiac_output`` [L/min] and ``la_mean_pressure`` [mmHg], passed to
+        :func:`model.solver.simulate` as its keywords (left out: the shipped waveforms as
+        loaded, which is what an 8-input surrogate assumes).
     preset : str
         Numerical preset of the solver (``'corrected'`` or ``'reference'``), the same as the
         surrogate's.
@@ -57,11 +60,14 @@ def solve(params: Mapping[str, float], preset: str) -> dict[str, Any]:
     model.solver.SimulationError
         The solver failed (CFL, Newton, no periodic convergence, ...).
     """
+    from model.boundary import split_boundary
     from model.records import sample_record
     from model.solver import simulate
 
     t0 = time.perf_counter()
-    solution = simulate(dict(params), preset=preset)
+    rest, boundary = split_boundary(params)
+    solution = simulate(rest, preset=preset, cardiac_output=boundary.get("cardiac_output"),
+                        la_mean_pressure=boundary.get("la_mean_pressure"))
     record = sample_record(solution)
     return {"record": record, "elapsed_s": time.perf_counter() - t0, "pid": os.getpid()}
 

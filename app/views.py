@@ -21,6 +21,7 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 from bokeh.models import (
     ColumnDataSource,
+    DataRange1d,
     FactorRange,
     FixedTicker,
     HoverTool,
@@ -59,6 +60,9 @@ WAVE_COLORS = {"fcw": "#B2182B", "fdw": "#F4A582", "bcw": "#2166AC", "bdw": "#92
 WAVE_LABELS = {"fcw": "FCW", "fdw": "FDW", "bcw": "BCW", "bdw": "BDW"}
 ARTERY_COLOR, VEIN_COLOR, TREE_COLOR, PICK_COLOR = "#3b6fb6", "#c0392b", "#8e6bb5", "#f5a623"
 PIN_COLOR, SOLVER_COLOR = "#9a9a9a", "#1a1a1a"
+#: Pins 1, 2, 3: grey shades and dashes (the current curves keep the colours).
+PIN_COLORS = ("#8c8c8c", "#6b4f9e", "#a0522d")
+PIN_DASHES = ("solid", "dashdot", "dotted")
 
 _FONT = "Inter, 'Segoe UI', Helvetica, Arial, sans-serif"
 
@@ -84,6 +88,31 @@ def band_data(mean: Mapping[str, np.ndarray], sd: Mapping[str, np.ndarray], grou
     for i, loc in enumerate(LOCATIONS):
         data[f"{loc}_lo"] = m[i] - s[i]
         data[f"{loc}_hi"] = m[i] + s[i]
+    return data
+
+
+def prior_band_data(bands: Mapping[str, tuple[np.ndarray, np.ndarray]], group: str,
+                    vessel: int, time: np.ndarray) -> dict[str, np.ndarray]:
+    """Columns ``x`` and ``<location>_lo`` / ``_hi``: the prior's 5-95 % quantiles
+    (:func:`app.evaluator.prior_bands`) of a (vessel, location, time) group."""
+    lo, hi = bands[group]
+    data = {"x": time}
+    for i, loc in enumerate(LOCATIONS):
+        data[f"{loc}_lo"], data[f"{loc}_hi"] = lo[vessel, i], hi[vessel, i]
+    return data
+
+
+def profile_prior_band_data(bands: Mapping[str, tuple[np.ndarray, np.ndarray]], group: str,
+                            tree: int, floor: float | None = None) -> dict[str, np.ndarray]:
+    """Columns ``x``, ``alpha_lo``/``_hi`` and ``beta_lo``/``_hi``: the prior's 5-95 %
+    quantiles of a distal profile (the lower edge at least ``floor``, for log axes)."""
+    lo, hi = bands[group]
+    data = {"x": profile_x(lo.shape[-1])}
+    for w, pathway in enumerate(("alpha", "beta")):
+        a = np.concatenate([lo[tree, 0, w], lo[tree, 1, w]])
+        b = np.concatenate([hi[tree, 0, w], hi[tree, 1, w]])
+        data[f"{pathway}_lo"] = a if floor is None else np.maximum(a, floor)
+        data[f"{pathway}_hi"] = b if floor is None else np.maximum(b, floor)
     return data
 
 
@@ -249,17 +278,22 @@ class CurveFigure:
                      y_axis_type=y_axis_type, title="")
         _style(fig, x_label, y_label)
         self.band = None
+        band_renderers = []
         if band:
+            # the prior's 5-95 % range: a faint fill with dotted edges, behind everything, and
+            # left out of the automatic y range so that it never squashes the curves
             self.band = ColumnDataSource(self._empty_band(), name=f"cds-{name}-band")
-            fig.patches("xs", "ys", source=self.band, fill_color="color", fill_alpha=0.09,
-                        line_color=None)
+            band_renderers.append(fig.patches(
+                "xs", "ys", source=self.band, fill_color="color", fill_alpha=0.06,
+                line_color="color", line_alpha=0.35, line_dash="dotted", line_width=1))
         # the surrogate's own 90 % error band around the current curves
         self.error = ColumnDataSource(self._empty_band(), name=f"cds-{name}-error")
         self._error_patches = fig.patches("xs", "ys", source=self.error, fill_color="color",
                                           fill_alpha=0.28, line_color=None, visible=False)
         self.pinned = ColumnDataSource(self._empty(), name=f"cds-{name}-pinned")
-        self._pinned_lines = fig.multi_line("xs", "ys", source=self.pinned, line_color=PIN_COLOR,
-                                            line_width=2.2, line_alpha=0.85, visible=False)
+        self._pinned_lines = fig.multi_line("xs", "ys", source=self.pinned, line_color="color",
+                                            line_dash={"field": "dash"}, line_width=2.2,
+                                            line_alpha=0.85, visible=False)
         self.current = ColumnDataSource(self._empty(), name=f"cds-{name}-current")
         lines = fig.multi_line("xs", "ys", source=self.current, line_color="color",
                                line_width=2.4, line_dash={"field": "dash"})
@@ -267,6 +301,10 @@ class CurveFigure:
         self._solver_lines = fig.multi_line("xs", "ys", source=self.solver,
                                             line_color=SOLVER_COLOR, line_width=1.6,
                                             line_dash="dashed", visible=False)
+        if band_renderers:
+            fig.y_range = DataRange1d(renderers=[lines, self._error_patches,
+                                                 self._pinned_lines, self._solver_lines],
+                                      range_padding=0.08)
         fig.add_tools(HoverTool(renderers=[lines], tooltips=[
             ("", "@label"), ("x", "$x{0.000}"), ("y", "$y{0.000}")]))
         if legend:
@@ -339,8 +377,24 @@ class CurveFigure:
         self.error.data = {"xs": xs, "ys": ys, "color": self._colors}
         self._error_patches.visible = True
 
-    def set_pinned(self, data: Mapping[str, np.ndarray] | None) -> None:
-        self._set_layer(self.pinned, self._pinned_lines, data)
+    def set_pinned(self, data: Mapping[str, np.ndarray] | Sequence[Mapping[str, np.ndarray]]
+                   | None) -> None:
+        """Curves of one pin, or of several (a list, oldest first; each pin its own dash)."""
+        pins = [] if data is None else ([data] if isinstance(data, Mapping) else list(data))
+        if not pins:
+            self._set_layer(self.pinned, self._pinned_lines, None)
+            return
+        out = self._empty()
+        for i, pin in enumerate(pins):
+            lines = self._lines(pin)
+            n = len(lines["xs"])
+            out["xs"] += lines["xs"]
+            out["ys"] += lines["ys"]
+            out["color"] += [PIN_COLORS[i % len(PIN_COLORS)]] * n
+            out["label"] += [f"pin {i + 1}: {lab}" for lab in lines["label"]]
+            out["dash"] += [PIN_DASHES[i % len(PIN_DASHES)]] * n
+        self.pinned.data = out
+        self._pinned_lines.visible = True
 
     def set_solver(self, data: Mapping[str, np.ndarray] | None) -> None:
         self._set_layer(self.solver, self._solver_lines, data)
@@ -405,7 +459,13 @@ class SobolFigure:
     def set_title(self, text: str) -> None:
         self.figure.title.text = text
 
-    def set_indices(self, first: np.ndarray, total: np.ndarray) -> None:
+    def set_indices(self, first: np.ndarray, total: np.ndarray,
+                    names: Sequence[str] | None = None) -> None:
+        """Bars of the inputs ``names`` (default as built; a surrogate with other inputs
+        changes them)."""
+        if names is not None and list(names) != self.names:
+            self.names = list(names)
+            self.figure.x_range.factors = self.names
         self.source.data = {"name": self.names, "first": np.clip(first, 0.0, 1.0),
                             "total": np.clip(total, 0.0, 1.0)}
 

@@ -78,3 +78,63 @@ def shot():
         return path
 
     return take
+
+
+def toy_ten_input_surrogate(n: int = 32, seed: int = 0):
+    """A small, inaccurate ten-input surrogate (the eight parameters, cardiac output and mean
+    left-atrial pressure, in that order) for tests that need the boundary inputs whatever is
+    shipped: records from the shipped 8-input surrogate, with the flows scaled by the cardiac
+    output and the pressures shifted by the left-atrial pressure (and 1.5 mmHg per L/min),
+    fitted at degree 1 (no error model)."""
+    import numpy as np
+
+    from app.dashboard import available_models, get_surrogate
+    from model.boundary import BOUNDARY_SPECS
+    from model.uq.surrogate import build_surrogate
+
+    base = get_surrogate(available_models()[0])
+    names8 = [k for k in base.names if k not in BOUNDARY_SPECS]
+    bounds = {**{k: base.bounds[k] for k in names8},
+              **{k: (s.lower, s.upper) for k, s in BOUNDARY_SPECS.items()}}
+    lo = np.array([b[0] for b in bounds.values()])
+    hi = np.array([b[1] for b in bounds.values()])
+    x = lo + np.random.default_rng(seed).random((n, len(bounds))) * (hi - lo)
+    co, la = x[:, -2], x[:, -1]
+    x8 = x[:, :8] if len(base.names) == 8 else np.column_stack(
+        [x[:, :8], np.full(n, 6.861), np.full(n, 5.895)])
+    pred = base.predict(x8, check=False)
+    records = {}
+    for group, arr in pred.items():
+        a = np.array(arr, dtype=np.float64)
+        expand = (...,) + (None,) * (a.ndim - 1)
+        if group in ("flow", "distal_flow"):
+            a = a * (co / 6.861)[expand]
+        if group in ("pressure", "distal_pressure"):
+            a = a + (la - 5.895 + 1.5 * (co - 6.861))[expand]
+        records[group] = a
+    return build_surrogate(x, records, 1, bounds=bounds, layout=base.layout,
+                           metadata={"preset": "corrected", "n_train": n, "toy": True})
+
+
+@pytest.fixture(scope="session")
+def ten_input_surrogate():
+    """:func:`toy_ten_input_surrogate`, built once per test session (a few seconds)."""
+    return toy_ten_input_surrogate()
+
+
+@pytest.fixture
+def ten_input_dashboard(monkeypatch, ten_input_surrogate):
+    """The dashboard module with the toy ten-input surrogate standing in for every preset."""
+    import functools
+
+    from app import dashboard as dash_module
+    from app.evaluator import FastPredictor
+
+    predictor = FastPredictor(ten_input_surrogate)
+    monkeypatch.setattr(dash_module, "get_surrogate", lambda preset: ten_input_surrogate)
+    monkeypatch.setattr(dash_module, "get_predictor", lambda preset: predictor)
+    monkeypatch.setattr(dash_module, "_sensitivity", functools.lru_cache(maxsize=64)(
+        dash_module._sensitivity.__wrapped__))
+    monkeypatch.setattr(dash_module, "_prior_bands", functools.lru_cache(maxsize=8)(
+        dash_module._prior_bands.__wrapped__))
+    return dash_module

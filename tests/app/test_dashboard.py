@@ -15,11 +15,12 @@ import pytest
 from panel.io.location import Location
 
 from app import dashboard as dash_module
+from app import state as st
 from app.__main__ import build_parser, main
 from app.dashboard import Dashboard, get_predictor, get_surrogate
 from app.evaluator import FastPredictor
 from app.verify import QueueFull, SolverQueue, solve
-from model.params import NAMES, ParameterError
+from model.params import NAMES, SPECS, ParameterError
 from model.solver import SimulationError
 
 MODEL = dash_module.available_models()[0]
@@ -91,10 +92,11 @@ def test_fast_predictor_matches_the_surrogate():
 
 def test_sliders_cover_the_table2_ranges_with_units(dash):
     sur = get_surrogate(MODEL)
-    assert list(dash._sliders) == list(NAMES)
-    for name, slider in dash._sliders.items():
+    assert list(dash._sliders) == [*NAMES, "cardiac_output", "la_mean_pressure"]
+    for name in NAMES:
+        slider = dash._sliders[name]
         assert (slider.start, slider.end) == sur.bounds[name]
-        assert slider.value == sur.nominal()[name]
+        assert slider.value == SPECS[name].nominal
     assert dash._sliders["K_A"].label == "K_A [dyn/cm²]"
     assert dash._sliders["r_min"].label == "r_min [cm]"
     assert dash._sliders["alpha"].label == "alpha"
@@ -126,7 +128,10 @@ def test_readout_matches_the_prediction(dash):
     r = dash.readout()
     p = dash.prediction
     assert r.mean == pytest.approx(p["pressure"][0, 0].mean())
-    assert r.cardiac_output == pytest.approx(p["flow"][0, 0].mean() * 0.06)
+    # cardiac output is the boundary input; the surrogate's mean MPA flow agrees with it
+    assert r.cardiac_output == dash.cardiac_output
+    assert r.cardiac_output == pytest.approx(p["flow"][0, 0].mean() * 0.06, rel=2e-3)
+    assert r.pvr_wood == pytest.approx((r.mean - dash.la_mean_pressure) / dash.cardiac_output)
     assert f"{r.mean:.1f}" in dash._readout_pane.object
     assert "dyn·s·cm⁻⁵" in dash._readout_pane.object
 
@@ -180,10 +185,27 @@ def test_sensitivity_bars(dash):
         dash.param.update(sensitivity="pressure", location="proximal")
 
 
-def test_prior_band_is_mean_plus_minus_sd(dash):
-    sur = get_surrogate(MODEL)
+def test_prior_band_is_the_5_95_quantile_range_never_below_zero(dash):
+    bands = dash_module._prior_bands(MODEL)
     band = data(dash._figs["flow"], "band")
-    np.testing.assert_allclose(band["distal_hi"], sur.mean["flow"][0, 2] + sur.sd["flow"][0, 2])
+    np.testing.assert_allclose(band["distal_hi"], bands["flow"][1][0, 2])
+    pred = dash.prediction
+    for group in ("pressure", "distal_pressure", "distal_wss", "distal_cs", "distal_flow"):
+        lo, hi = bands[group]
+        assert np.all(lo >= 0.0) and np.all(hi >= lo), group
+    # the nominal curve lies inside its prior band nearly everywhere
+    lo, hi = bands["pressure"]
+    inside = (lo <= pred["pressure"]) & (pred["pressure"] <= hi)
+    assert inside.mean() > 0.9
+    for fig in (*dash._figs.values(), *dash._distal.values()):
+        values = data(fig, "band") if fig.band is not None else {}
+        for key, arr in values.items():
+            if key.endswith("_lo") and fig is not dash._figs["flow"] and \
+                    fig is not dash._figs["wss"]:
+                assert np.all(arr >= 0.0), key
+    # the band is left out of the y range: it cannot squash the curves
+    y_range = dash._figs["pressure"].figure.y_range
+    assert all(r.data_source.name != "cds-pressure-band" for r in y_range.renderers)
 
 
 def test_pin_keeps_curves_and_follows_the_vessel(dash):
@@ -193,10 +215,10 @@ def test_pin_keeps_curves_and_follows_the_vessel(dash):
     dash.K_A = 8.0e5
     try:
         np.testing.assert_allclose(data(dash._figs["pressure"], "pinned")["mid"], pinned["mid"])
-        assert "pinned" in dash._readout_pane.object and "pinned reference" in \
+        assert "pin 1 (Nominal)" in dash._readout_pane.object and "pin 1: Nominal" in \
             dash._legend_pane.object
         dash.vessel = "LPA"
-        expected = dash._pinned["pressure"][1, 1]
+        expected = dash.pins[0]["pred"]["pressure"][1, 1]
         np.testing.assert_allclose(data(dash._figs["pressure"], "pinned")["mid"], expected)
         dash._unpin_button.clicks += 1
         assert len(dash._figs["pressure"].pinned.data["xs"]) == 0
@@ -208,7 +230,7 @@ def test_csv_download(dash):
     text = dash._csv().getvalue()
     assert text.startswith("# source: pulmo-uq dashboard")
     assert "# K_A: 700000 dyn/cm^2" in text
-    assert text.count("\n") == 78_733 + 1 + 1 + len(NAMES)  # values, column names, header
+    assert text.count("\n") == 78_733 + 1 + 1 + len(NAMES) + 2  # values, names, header
     assert dash._download.filename == f"pulmo_prediction_{MODEL}.csv"
 
 
@@ -447,3 +469,127 @@ def test_verify_says_whether_the_solver_fell_inside_the_band():
     assert int(m.group(3)) == 100 and int(m.group(4)) == 100  # flow and WSS are the same
     half = d.readout_error().mean
     assert (m.group(8) == "inside") == (0.5 <= half)
+
+
+# --------------------------------------------------------------------------- boundary inputs
+
+
+def test_boundary_sliders_follow_the_shipped_surrogate(dash):
+    sur = get_surrogate(MODEL)
+    ten = {"cardiac_output", "la_mean_pressure"} <= set(sur.names)
+    co, la = dash._sliders["cardiac_output"], dash._sliders["la_mean_pressure"]
+    assert co.label == "Cardiac output [L/min]"
+    assert la.label == "Left-atrial (wedge) pressure [mmHg]"
+    assert (co.start, co.end, la.start, la.end) == (3.5, 8.5, 4.0, 22.0)
+    assert dash.boundary_live is ten
+    assert co.disabled is not ten and la.disabled is not ten
+    offered = set(dash._scenario_widget.options.values())
+    boundary_scenarios = {"exercise", "post_capillary", "combined"}
+    if ten:
+        assert boundary_scenarios <= offered
+    else:  # fixed, with a plain note of the values, and no scenario that needs them
+        assert (dash.cardiac_output, dash.la_mean_pressure) == pytest.approx((6.861, 5.895),
+                                                                             abs=1e-3)
+        assert "Fixed at 6.86 L/min and 5.9 mmHg" in dash._boundary_note.object
+        assert not boundary_scenarios & offered
+
+
+def test_ten_input_surrogate_drives_the_boundary_sliders(ten_input_dashboard):
+    calls = []
+
+    def solver(params, preset):
+        calls.append(dict(params))
+        return fake_solver(params, preset)
+
+    d = ten_input_dashboard.Dashboard(queue=thread_queue(), solver=solver)
+    assert d.boundary_live and not d._sliders["cardiac_output"].disabled
+    assert "sliders change the prediction" in d._boundary_note.object
+    flow0 = d.prediction["flow"][0, 0].mean()
+    d._sliders["cardiac_output"].value = 5.0  # as the browser would
+    assert d.cardiac_output == 5.0 and d.scenario == "custom"
+    assert d.prediction["flow"][0, 0].mean() == pytest.approx(flow0 * 5.0 / 6.861, rel=0.02)
+    r = d.readout()
+    assert r.cardiac_output == 5.0
+    assert r.pvr_wood == pytest.approx((r.mean - d.la_mean_pressure) / 5.0)
+    assert "5.00 <small>L/min" in d._readout_pane.object
+    d.la_mean_pressure = 18.0
+    assert d.readout().la_mean == 18.0 and "post-capillary" in d._readout_pane.object
+    # the Verify button hands both boundary inputs to the solver
+    run_async(d._verify)
+    assert calls[-1]["cardiac_output"] == 5.0 and calls[-1]["la_mean_pressure"] == 18.0
+    assert set(calls[-1]) == set(NAMES) | {"cardiac_output", "la_mean_pressure"}
+    # the teaching scenarios of the boundary inputs are offered and set the sliders
+    d.scenario = "exercise"
+    assert d.cardiac_output == 8.5 and d.la_mean_pressure == pytest.approx(5.895, abs=1e-3)
+    d.scenario = "combined"
+    assert (d.alpha, d.beta, d.la_mean_pressure) == (0.81, 0.61, 20.0)
+    # the Sobol' bars include the boundary inputs, and the MPA inflow now varies
+    d.param.update(sensitivity="flow", vessel="MPA", location="proximal")
+    assert list(d._sobol.source.data["name"])[-2:] == ["CO", "LAP"]
+    assert d.sobol_reason() is None and d._sobol_slot.objects == [d._panes["sobol"]]
+
+
+def test_solve_hands_the_boundary_inputs_to_simulate(monkeypatch):
+    import model.solver
+
+    seen = {}
+
+    def fake_simulate(params, **kwargs):
+        seen.update(params=dict(params), **kwargs)
+        raise SimulationError("stop here")
+
+    monkeypatch.setattr(model.solver, "simulate", fake_simulate)
+    with pytest.raises(SimulationError):
+        solve({"alpha": 0.85, "cardiac_output": 5.0, "la_mean_pressure": 12.0}, "corrected")
+    assert seen["params"] == {"alpha": 0.85}
+    assert (seen["cardiac_output"], seen["la_mean_pressure"]) == (5.0, 12.0)
+    with pytest.raises(SimulationError):
+        solve({"alpha": 0.85}, "corrected")  # an 8-input surrogate: the waveforms as loaded
+    assert seen["cardiac_output"] is None and seen["la_mean_pressure"] is None
+
+
+def test_scenario_texts_hold_for_the_values_shown():
+    """Every claim of every offered scenario's text, against the readout the page shows."""
+    for model in dash_module.available_models():
+        d = Dashboard(model=model)
+        nominal = d.readout()
+        cs0 = float(np.mean(d.prediction["distal_cs"][d._tree_index()]))
+        offered = d._scenarios()
+        if not d.boundary_live:
+            assert not {"exercise", "post_capillary", "combined"} & set(offered)
+        for key, scenario in offered.items():
+            d.scenario = key
+            shown = d.readout()
+            assert f"{shown.mean:.1f}" in d._readout_pane.object
+            values = st.scenario_values(shown, nominal,
+                                        float(np.mean(d.prediction["distal_cs"][
+                                            d._tree_index()])), cs0)
+            assert st.check_claims(scenario, values) == [], (model, key)
+            assert dash_module.escape(scenario.description) in d._scenario_text.object
+
+
+# --------------------------------------------------------------------------- honest displays
+
+
+def test_empty_sobol_charts_say_why(dash):
+    try:
+        dash.param.update(sensitivity="flow", vessel="MPA", location="proximal")
+        if dash.boundary_live:
+            assert dash.sobol_reason() is None
+        else:
+            assert dash.sobol_reason().startswith("Prescribed inflow: no variance")
+            assert dash._sobol_slot.objects == [dash._sobol_reason]
+            assert "Prescribed inflow" in dash._sobol_reason.object
+        dash.param.update(sensitivity="pressure", vessel="LSV")
+        if not dash.boundary_live:
+            assert dash.sobol_reason().startswith("Prescribed left-atrial pressure")
+        dash.location = "mid"
+        assert dash.sobol_reason() is None
+        assert dash._sobol_slot.objects == [dash._panes["sobol"]]
+    finally:
+        dash.param.update(sensitivity="pressure", vessel="MPA", location="proximal")
+
+
+def test_the_presets_are_explained_next_to_the_switch(dash):
+    text = dash._model_help.object
+    assert "Corrected" in text and "Reference" in text and "published" in text

@@ -12,8 +12,9 @@ from app.views import network_schematic, profile_band_data, profile_data, profil
 from model.io import load_network
 from model.params import NAMES, PARAMETERS, bounds, nominal
 
-BOUNDS = bounds()
-NOMINAL = nominal()
+#: The view's inputs: the eight parameters and the two boundary inputs.
+BOUNDS = {**bounds(), **st.boundary_bounds()}
+NOMINAL = {**nominal(), **st.boundary_nominal()}
 NET = load_network("paper")
 VESSELS = list(NET.names)
 TREES = [NET.names[i] for i in NET.terminal_arteries]
@@ -53,7 +54,7 @@ def test_slider_step_values():
 def test_scenarios_stay_inside_the_priors_and_are_recognised(key):
     scenario = st.SCENARIOS[key]
     point = scenario.apply(NOMINAL, BOUNDS)
-    assert set(point) == set(NAMES)
+    assert set(point) == set(NAMES) | set(st.BOUNDARY_LABELS)
     for name, value in point.items():
         lo, hi = BOUNDS[name]
         assert lo <= value <= hi
@@ -324,3 +325,108 @@ def test_query_notices_quote_user_text_shortened():
     assert all(len(m) < 200 for m in messages)
     assert any("Unknown vessel '<img src=x onerror=alert(1)><img…' (84 characters)" in m
                for m in messages)
+
+
+# --------------------------------------------------------------------------- boundary inputs
+
+
+def test_boundary_nominal_is_the_shipped_waveforms():
+    b = st.boundary_nominal()
+    assert b["cardiac_output"] == pytest.approx(6.861, abs=1e-3)
+    assert b["la_mean_pressure"] == pytest.approx(5.895, abs=1e-3)
+    assert st.boundary_bounds() == {"cardiac_output": (3.5, 8.5),
+                                    "la_mean_pressure": (4.0, 22.0)}
+
+
+def test_boundary_inputs_in_a_link_are_read_clamped_or_fixed():
+    state, messages = from_query({"cardiac_output": "5", "la_mean_pressure": "30"})
+    assert state.params["cardiac_output"] == 5.0 and state.params["la_mean_pressure"] == 22.0
+    assert messages == ["la_mean_pressure = 30 mmHg is outside the surrogate's range [4, 22]; "
+                        "clamped to 22."]
+    # an 8-input surrogate cannot vary them: reported, the fixed value kept
+    state, messages = from_query({"cardiac_output": "5"}, fixed=("cardiac_output",
+                                                                  "la_mean_pressure"))
+    assert state.params["cardiac_output"] == NOMINAL["cardiac_output"]
+    assert messages == ["cardiac_output = 5 L/min cannot be varied with this surrogate (built "
+                        "with fixed boundary conditions); kept 6.861 L/min."]
+    # its own fixed value round-trips silently
+    state, messages = from_query(state.to_query(), fixed=("cardiac_output",))
+    assert messages == []
+
+
+def test_pvr_follows_the_boundary_inputs():
+    out = synthetic_outputs()  # mPAP 15, LAP 5, CO 6 in the outputs
+    r = st.compute_readout(out, VESSELS, NET.la_outlets, cardiac_output=5.0, la_mean=10.0)
+    assert (r.cardiac_output, r.la_mean) == (5.0, 10.0)
+    assert r.pvr_wood == pytest.approx((15.0 - 10.0) / 5.0)
+    errors = {k: np.ones_like(v) for k, v in out.items()}
+    e = st.compute_readout_error(out, errors, VESSELS, NET.la_outlets, cardiac_output=5.0,
+                                 la_exact=True)
+    assert e.la_mean == 0.0 and e.pvr_wood == pytest.approx(1.0 / 5.0)
+
+
+@pytest.mark.parametrize(("mpap", "pawp", "pvr", "expected"), [
+    (20.0, 5.0, 3.0, "no PH"), (20.1, 15.0, 2.1, "pre-capillary PH"),
+    (25.0, 15.1, 2.0, "isolated post-capillary PH"),
+    (25.0, 16.0, 2.5, "combined post- and pre-capillary PH"),
+    (22.0, 10.0, 1.5, "unclassified PH")])
+def test_ph_classes_of_the_2022_guidelines(mpap, pawp, pvr, expected):
+    assert st.classify_ph(mpap, pawp, pvr) == expected
+
+
+def test_boundary_scenarios_need_the_boundary_inputs():
+    assert {k for k, s in st.SCENARIOS.items() if s.needs_boundary} == {
+        "exercise", "post_capillary", "combined"}
+    assert set(st.scenarios_for(NAMES)) == set(st.SCENARIOS) - {"exercise", "post_capillary",
+                                                                  "combined"}
+    assert set(st.scenarios_for(list(NOMINAL))) == set(st.SCENARIOS)
+    _, messages = from_query({"scenario": "exercise"}, scenarios=st.scenarios_for(NAMES))
+    assert messages == ["The scenario 'Exercise (raised cardiac output)' needs a surrogate with "
+                        "the boundary inputs; ignored."]
+
+
+def test_claims_are_checked():
+    s = st.SCENARIOS["post_capillary"]
+    good = {"class": "isolated post-capillary PH", "d_mpap": 12.0}
+    assert st.check_claims(s, good) == []
+    bad = st.check_claims(s, {"class": "no PH", "d_mpap": 1.0})
+    assert len(bad) == 2 and "shown: no PH" in bad[0]
+
+
+# --------------------------------------------------------------------------- view state
+
+
+def test_every_view_choice_round_trips_through_the_query():
+    state = st.ViewState(dict(NOMINAL, cardiac_output=5.25, alpha=0.85), "reference", "custom",
+                         "LSV", "LSA_D2", "distal", "cs", ("rarefaction", "K_A:900000.0"))
+    query = state.to_query()
+    assert query["location"] == "distal" and query["sensitivity"] == "cs"
+    assert query["pins"] == "rarefaction,K_A:900000.0"
+    back, messages = from_query(query, vessel_trees=st.vessel_trees(NET.names, NET.parent,
+                                                                     NET.paired_vein))
+    assert messages == [] and back == state
+
+
+def test_a_vessel_in_a_link_picks_its_own_tree():
+    trees = st.vessel_trees(NET.names, NET.parent, NET.paired_vein)
+    state, messages = from_query({"vessel": "LPA"}, vessel_trees=trees)
+    assert state.tree == trees["LPA"][0] and state.tree.startswith("L") and messages == []
+    state, messages = from_query({"vessel": "LSV", "tree": "RIA_D1"}, vessel_trees=trees)
+    assert state.tree in trees["LSV"] and state.tree == "LSA_D1"
+    assert messages == ["The tree RIA_D1 is not fed or drained by LSV; showing LSA_D1."]
+    state, _ = from_query({"vessel": "MPA", "tree": "LIA_D2"}, vessel_trees=trees)
+    assert state.tree == "LIA_D2"  # the MPA feeds every tree
+
+
+def test_pins_in_a_link():
+    key = st.pin_key(dict(NOMINAL, K_A=9e5, cardiac_output=5.0), NOMINAL, BOUNDS)
+    assert key == "K_A:900000.0;cardiac_output:5.0"
+    assert st.pin_point(key, NOMINAL, BOUNDS) == dict(NOMINAL, K_A=9e5, cardiac_output=5.0)
+    assert st.pin_key(NOMINAL, NOMINAL, BOUNDS) == "nominal"
+    assert st.pin_label(key) == "K_A = 9e5, cardiac_output = 5"
+    for bad in ("K_A:abc", "K_A:1e9", "colour:1", "nonsense", "K_A"):
+        assert st.pin_point(bad, NOMINAL, BOUNDS) is None
+    state, messages = from_query({"pins": "nominal,<b>x</b>,nominal,stiff_veins,"
+                                          "rarefaction,distal_remodelling"})
+    assert state.pins == ("nominal", "stiff_veins", "rarefaction")  # at most three, no repeats
+    assert messages == ["Pin '<b>x</b>' could not be read; ignored."]
