@@ -22,6 +22,7 @@ import io
 import time
 import urllib.parse
 from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -37,6 +38,7 @@ from model.uq.surrogate import Surrogate, load_surrogate, surrogate_dir
 from . import state as st
 from . import views
 from .evaluator import FastPredictor, prior_bands
+from .history import BrowserHistory
 from .verify import QUEUE, QueueFull, SolverQueue, record_arrays, solve
 
 __all__ = ["Dashboard", "available_models", "get_predictor", "get_surrogate"]
@@ -116,6 +118,28 @@ def _boundary(name: str) -> param.Number:
                         doc=f"{spec.description} [{spec.unit}]")
 
 
+#: "What am I looking at?" beside each plot (plain language, for a class).
+HELP = {
+    "network": "The 27 large vessels: arteries (blue) from the right ventricle (RV) to the "
+               "structured trees (hatched boxes: the small vessels, modelled as branching "
+               "trees), and veins (red) from the trees to the left atrium (LA).",
+    "pressure": "Blood pressure over one heartbeat at three points along the picked vessel. "
+                "Lines: the surrogate's prediction; darker shading: its 90 % error band; "
+                "faint band with dotted edges: the range (5–95 %) over every parameter value "
+                "the surrogate covers.",
+    "flow": "Volume of blood per second through the picked vessel over one heartbeat. The flow "
+            "into the main pulmonary artery (MPA) is the model's prescribed inflow: only the "
+            "cardiac output changes it.",
+    "wss": "Wall shear stress: the drag of the flowing blood on the vessel wall, which the "
+           "cells lining the wall sense; low or reversing values go with vessel remodelling.",
+    "wave": "Wave intensity splits each change of pressure and flow into waves running "
+            "forward from the heart (red) and backward as reflections (blue); compression "
+            "waves raise the pressure, decompression waves lower it.",
+    "distal": "Time-mean values inside one structured tree, from its root artery through the "
+              "capillaries to its root vein, along the two extreme pathways (alpha: always "
+              "the larger daughter, beta: always the smaller).",
+}
+
 #: What the two presets are, shown next to the switch.
 PRESETS_TEXT = (
     "Both surrogates stand in for the same 1D model, solved with two sets of numerical "
@@ -151,13 +175,14 @@ def _slider_format(name: str):
 
 CSS = """
 :host { font-family: Inter, 'Segoe UI', Helvetica, Arial, sans-serif; }
-.hdr { display:flex; align-items:center; justify-content:space-between; gap:24px;
+.hdr { display:flex; flex-wrap: wrap; align-items:center; justify-content:space-between;
+       gap: 8px 24px;
        background: linear-gradient(90deg, #14325c, #1f4e8c); color:#fff;
        padding: 12px 22px; border-radius: 0; }
 .hdr h1 { font-size: 21px; margin: 0; font-weight: 650; letter-spacing: .2px; }
 .hdr .sub { font-size: 12.5px; opacity: .85; margin-top: 3px; }
 .badge { font-size: 12px; background: rgba(255,255,255,.14); border-radius: 12px;
-         padding: 4px 11px; white-space: nowrap; }
+         padding: 4px 11px; display: inline-block; }
 .badge.warn { background: #f5a623; color: #1f2d3d; font-weight: 600; }
 .sec { font-size: 12px; font-weight: 700; color: #14325c; text-transform: uppercase;
        letter-spacing: .6px; margin: 4px 0 0 0; }
@@ -190,6 +215,8 @@ CSS = """
 .ro.ro-high .thr { color: #a63d00; font-weight: 600; }
 .ro .delta { color: #1f4e8c; }
 .ph-class { margin: 4px 4px 0 4px; }
+.help { font-size: 11.5px; color:#5b6b7b; line-height: 1.35; margin-top: 2px; }
+.tour-step { font-size: 13px; line-height: 1.4; }
 .card-title { font-size: 14px; font-weight: 650; color:#1f2d3d; margin: 0; }
 .card-sub { font-size: 12px; color:#5b6b7b; margin: 2px 0 0 0; }
 """
@@ -242,14 +269,22 @@ def notice_html(title: str, lines: list[str], kind: str = "warning") -> str:
             f"<ul>{items}</ul></div>")
 
 
-def _card(title: str, subtitle: str, *objects, **kwargs) -> pn.Column:
+def _flex(*cards) -> pn.FlexBox:
+    """Cards side by side that wrap onto new lines when the page is narrow."""
+    return pn.FlexBox(*cards, flex_wrap="wrap", sizing_mode="stretch_width", margin=0)
+
+
+def _card(title: str, subtitle: str, *objects, basis: int = 320, **kwargs) -> pn.Column:
     head = []
     if title or subtitle:
         head = [_html(f"<div class='card-title'>{title}</div>"
                       + (f"<div class='card-sub'>{subtitle}</div>" if subtitle else ""),
                       sizing_mode="stretch_width")]
     kwargs.setdefault("sizing_mode", "stretch_width")
-    return pn.Column(*head, *objects, styles=_CARD, margin=(6, 6), **kwargs)
+    # flex basis: the width a card asks for before the row wraps; it may shrink below it on
+    # a phone, but never below min-width 0 of its plots' own minimum
+    styles = {**_CARD, "flex": f"1 1 {basis}px", "min-width": "0"}
+    return pn.Column(*head, *objects, styles=styles, margin=(6, 6), **kwargs)
 
 
 def _bokeh(fig, height: int) -> pn.pane.Bokeh:
@@ -323,8 +358,12 @@ class Dashboard(pn.viewable.Viewer):
         self._solver = solver if solver is not None else solve
         self._url_messages: list[str] = []
         self._url_timer = None
+        #: the page's own history (Back/Forward) when served: see app.history
+        self._history: BrowserHistory | None = None
         if url is None and (sync_url if sync_url is not None else _served()):
             url = pn.state.location
+            if _served():
+                self._history = BrowserHistory(width=0, height=0, margin=0)
         self._location = url
         if not self._models:
             super().__init__(**params)
@@ -381,9 +420,87 @@ class Dashboard(pn.viewable.Viewer):
         if self._location is not None:
             self._flush_url()
             self._location.param.watch(self._url_changed, ["search"])
+        if self._history is not None:
+            self._history.param.watch(self._history_popped, ["pops"])
 
     def __panel__(self):
         return self._layout
+
+    # ------------------------------------------------------------------ notebooks, handouts
+
+    #: Names of :attr:`plots`, in page order.
+    PLOT_NAMES = ("network", "pressure", "flow", "wss", "wave", "sobol", "distal_pressure",
+                  "distal_flow", "distal_wss", "distal_cs")
+
+    @property
+    def plots(self) -> dict[str, pn.pane.Bokeh]:
+        """The dashboard's plots by name (:attr:`PLOT_NAMES`), as Panel panes that follow
+        its state: show one in a notebook cell (``d.plots["pressure"]``) and it redraws when
+        a parameter changes; ``d.plots["pressure"].object`` is the Bokeh figure."""
+        return {name: self._panes[name] for name in self.PLOT_NAMES}
+
+    def save(self, path: str | Path, *, plot: str | None = None,
+             resources: str | None = None) -> Path:
+        """Save a static snapshot of the current view, for a handout.
+
+        Parameters
+        ----------
+        path : str or Path
+            ``*.html``: the whole dashboard (or one plot), a page that opens without a
+            server (plots keep their zoom and hover; sliders do not recompute). ``*.csv``:
+            :meth:`csv_text` (readouts and every output).
+        plot : str, optional
+            One of :attr:`PLOT_NAMES`: save only that plot (HTML only).
+        resources : {'inline', 'cdn'}, optional
+            Where the page gets Bokeh's and Panel's JavaScript: ``'inline'`` (in the file,
+            about 3 MB; opens offline) or ``'cdn'`` (from the internet when opened; 0.5 MB).
+            Default inline for one plot, cdn for the whole dashboard (inlining the whole
+            page takes about a minute on two cores: Panel re-resolves every stylesheet).
+
+        Returns
+        -------
+        Path
+            The file written.
+
+        Raises
+        ------
+        ValueError
+            For another suffix, an unknown plot, or a plot with a CSV.
+
+        Examples
+        --------
+        >>> d = Dashboard(scenario="rarefaction")               # doctest: +SKIP
+        >>> d.save("rarefaction.html")                          # doctest: +SKIP
+        >>> d.save("pressure.html", plot="pressure")            # doctest: +SKIP
+        >>> d.save(d.csv_filename())                            # doctest: +SKIP
+        """
+        path = Path(path)
+        suffix = path.suffix.lower()
+        if plot is not None and plot not in self.PLOT_NAMES:
+            raise ValueError(f"unknown plot {plot!r}; choose from {', '.join(self.PLOT_NAMES)}")
+        if suffix == ".csv":
+            if plot is not None:
+                raise ValueError("a CSV holds the whole prediction; leave out plot=")
+            path.write_text(self.csv_text())
+            return path
+        if suffix not in (".html", ".htm"):
+            raise ValueError(f"cannot save {path.name!r}: use a .html or .csv file name")
+        if resources not in (None, "inline", "cdn"):
+            raise ValueError(f"resources must be 'inline' or 'cdn', not {resources!r}")
+        if plot is not None:
+            obj = pn.pane.Bokeh(self._panes[plot].object, sizing_mode="stretch_width",
+                                height=self._panes[plot].height)
+        else:
+            obj = self._layout
+        label = (st.SCENARIOS[self.scenario].label if self.scenario in st.SCENARIOS
+                 else "custom parameters")
+        obj.save(str(path), resources=resources or ("inline" if plot else "cdn"),
+                 title=f"{TITLE}: {label}", embed=False)
+        return path
+
+    def csv_filename(self) -> str:
+        """The download's file name: surrogate, scenario and the changed inputs."""
+        return self._csv_name()
 
     # ------------------------------------------------------------------ state
 
@@ -491,9 +608,29 @@ class Dashboard(pn.viewable.Viewer):
     def _flush_url(self) -> None:
         self._url_timer = None
         search = "?" + urllib.parse.urlencode(self.view_state().to_query())
+        if self._history is not None:
+            # served: the page's history component pushes the entry (Panel's location would
+            # push one too, and does not hear Back/Forward)
+            self._last_search = search
+            self._history.push = search
+            return
         if self._location.search != search:
             self._last_search = search
             self._location.search = search
+
+    def _history_popped(self, event) -> None:
+        """Back or Forward in the browser: show the view of that entry, push nothing."""
+        search = self._history.popped
+        state, messages = self._state_from_url(search, self.model)
+        self._apply_state(state)
+        self._url_messages = messages
+        self._show_url_messages()
+        if self._url_timer is not None:
+            self._url_timer.stop()
+            self._url_timer = None
+        self._last_search = search
+        with param.parameterized.discard_events(self._history):
+            self._history.push = search  # already in the address bar
 
     def _url_changed(self, event) -> None:
         # the browser navigated (back/forward, or a typed link) to another query: apply the
@@ -636,6 +773,58 @@ class Dashboard(pn.viewable.Viewer):
         self._readout_pane = _html("", sizing_mode="stretch_width", margin=(4, 6))
         self._legend_pane = _html("", sizing_mode="stretch_width", margin=(8, 10, 2, 10))
         self._header = _html("", sizing_mode="stretch_width", margin=0)
+        self._help_panes = {k: _html(f"<div class='help'><b>What am I looking at?</b> "
+                                     f"{text}</div>", sizing_mode="stretch_width",
+                                     css_classes=[f"help-{k}"])
+                            for k, text in HELP.items()}
+        self._build_tour()
+
+    # ------------------------------------------------------------------ tour
+
+    def _build_tour(self) -> None:
+        self._tour_step = -1
+        self._tour_text = _html("<div class='note'>Seven short steps through the scenarios "
+                                "(five with a surrogate without the boundary inputs), about "
+                                "15 minutes with a class. Each step sets the view; read the "
+                                "cards and plots it points to.</div>",
+                                sizing_mode="stretch_width", css_classes=["tour-text"])
+        self._tour_prev = pn.widgets.Button(label="◀ Back", disabled=True, width=90,
+                                            margin=(4, 5), css_classes=["tour-prev"])
+        self._tour_next = pn.widgets.Button(label="Start the tour ▶", color="primary",
+                                            width=150, margin=(4, 5), css_classes=["tour-next"])
+        self._tour_prev.on_click(lambda e: self.tour(self._tour_step - 1))
+        self._tour_next.on_click(lambda e: self.tour(self._tour_step + 1))
+        self._tour_card = pn.Card(
+            self._tour_text, pn.Row(self._tour_prev, self._tour_next, margin=0),
+            title="Guided tour for a class", collapsed=False, sizing_mode="stretch_width",
+            margin=(6, 6), css_classes=["tour"], header_background="#eef2f7")
+
+    def tour_steps(self) -> list[st.TourStep]:
+        """The steps of the guided tour for the current surrogate."""
+        return st.tour_steps(self.boundary_live)
+
+    def tour(self, step: int) -> st.TourStep | None:
+        """Open step ``step`` (0-based) of the guided tour: set its view (pinning the
+        nominal scenario where the step compares with it) and show its text."""
+        steps = self.tour_steps()
+        if not 0 <= step < len(steps):
+            return None
+        s = steps[step]
+        with pn.io.hold():
+            if s.pin and self._pin_keys != ["nominal"]:  # compare with the healthy lung
+                self._clear_pins()
+                self._add_pin("nominal")
+                self._redraw_pins()
+            self.param.update(**s.view)
+        self._tour_step = step
+        self._tour_text.object = (f"<div class='tour-step'><b>{escape(s.title)}</b> "
+                                  f"<span class='note'>(step {step + 1} of {len(steps)})</span>"
+                                  f"<div class='note'>{escape(s.text)}</div></div>")
+        self._tour_prev.disabled = step == 0
+        self._tour_next.disabled = step == len(steps) - 1
+        self._tour_next.label = "Next ▶"
+        self._write_url()
+        return s
 
     def _build_figures(self) -> None:
         h, h_top = 265, 350
@@ -681,7 +870,7 @@ class Dashboard(pn.viewable.Viewer):
     def _build_layout(self):
         sec = lambda text: _html(f"<div class='sec'>{text}</div>",  # noqa: E731
                                  sizing_mode="stretch_width", margin=(10, 5, 2, 5))
-        sidebar = pn.Column(
+        controls = pn.Column(
             sec("Surrogate model"), self._model_widget, self._model_help, self._model_note,
             sec("Scenario"), self._scenario_widget, self._scenario_text,
             sec("Parameters (Table 2 ranges)"), *self._slider_rows,
@@ -693,43 +882,58 @@ class Dashboard(pn.viewable.Viewer):
             pn.Row(self._verify_button, self._cancel_button, margin=0,
                    sizing_mode="stretch_width"),
             self._progress, self._verify_text, self._verify_alert,
-            width=340, styles={**_CARD, "border-radius": "0 10px 10px 0", "padding": "4px 6px"},
-            margin=(6, 6, 6, 0), css_classes=["sidebar"])
-        pickers = pn.Row(self._vessel_widget, self._tree_widget, margin=(0, 0),
-                         sizing_mode="stretch_width")
-        top = pn.Row(
+            sizing_mode="stretch_width", margin=0)
+        # a collapsible sidebar: beside the plots on a wide screen, above them (and folded
+        # away with its header) on a narrow one
+        sidebar = pn.Card(controls, title="Controls", collapsible=True,
+                          sizing_mode="stretch_width",
+                          styles={**_CARD, "flex": "1 1 300px", "max-width": "100%",
+                                  "padding": "2px 4px"},
+                          margin=(6, 6, 6, 6), css_classes=["sidebar"],
+                          header_background="#eef2f7")
+        self._sidebar = sidebar
+        pickers = pn.FlexBox(self._vessel_widget, self._tree_widget, margin=(0, 0),
+                             sizing_mode="stretch_width")
+        help_ = self._help_panes
+        top = _flex(
             _card("Network", "Tap a vessel, or a tree bed, to pick it.", pickers,
-                  self._panes["network"], min_width=430),
-            _card("", "", self._panes["pressure"]),
-            _card("", "", self._panes["flow"]),
-            sizing_mode="stretch_width", margin=0)
+                  self._panes["network"], help_["network"], basis=380),
+            _card("", "", self._panes["pressure"], help_["pressure"]),
+            _card("", "", self._panes["flow"], help_["flow"]))
         self._sobol_sub = _html("", sizing_mode="stretch_width")
-        middle = pn.Row(
-            _card("", "", self._panes["wss"]),
-            _card("", "", self._panes["wave"]),
+        middle = _flex(
+            _card("", "", self._panes["wss"], help_["wss"]),
+            _card("", "", self._panes["wave"], help_["wave"]),
             _card("", "", pn.Row(self._sensitivity_widget, margin=0), self._sobol_sub,
-                  self._sobol_slot),
-            sizing_mode="stretch_width", margin=0)
+                  self._sobol_slot))
         self._distal_card_title = _html("", sizing_mode="stretch_width")
         distal = pn.Column(
             self._distal_card_title,
-            pn.Row(*(self._panes[k] for k in self._distal), sizing_mode="stretch_width",
-                   margin=0),
-            styles=_CARD, margin=(6, 6), sizing_mode="stretch_width")
-        strip = pn.Row(self._legend_pane,
-                       _html("<div class='note' style='margin-top:7px'>Location for wave "
-                             "intensity, Sobol' bars, CS and WSS:</div>"),
-                       self._location_widget, sizing_mode="stretch_width", margin=(0, 6))
+            _flex(*(pn.Column(self._panes[k], sizing_mode="stretch_width", margin=0,
+                              styles={"flex": "1 1 260px", "min-width": "0"})
+                    for k in self._distal)),
+            help_["distal"], styles=_CARD, margin=(6, 6), sizing_mode="stretch_width")
+        strip = pn.FlexBox(self._legend_pane,
+                           _html("<div class='note' style='margin-top:7px'>Location for wave "
+                                 "intensity, Sobol' bars, CS and WSS:</div>"),
+                           self._location_widget, sizing_mode="stretch_width", margin=(0, 6))
         self._accuracy_pane = _html("", sizing_mode="stretch_width",
                                     css_classes=["accuracy"])
         accuracy = pn.Card(self._accuracy_pane, title="Surrogate accuracy on held-out solver runs",
                            collapsed=True, sizing_mode="stretch_width", margin=(6, 6))
-        main = pn.Column(self._url_alert, self._readout_pane, strip, top, middle,
-                         distal, accuracy, sizing_mode="stretch_width", margin=(4, 4))
-        return pn.Column(self._header, pn.Row(sidebar, main, sizing_mode="stretch_width",
-                                              margin=0),
-                         sizing_mode="stretch_width", styles={"background": "#f3f5f8"},
+        main = pn.Column(self._url_alert, self._tour_card, self._readout_pane, strip, top,
+                         middle, distal, accuracy, sizing_mode="stretch_width", margin=(4, 4),
+                         styles={"flex": "1000 1 560px", "min-width": "0"},
+                         css_classes=["main"])
+        body = pn.FlexBox(sidebar, main, flex_wrap="wrap", align_items="flex-start",
+                          sizing_mode="stretch_width", margin=0)
+        return pn.Column(*self._page(self._header, body),
+                         sizing_mode="stretch_width",
+                         styles={"background": "#f3f5f8"},
                          margin=0, css_classes=["pulmo-dashboard"])
+
+    def _page(self, *objects):
+        return [*objects, *([self._history] if self._history is not None else [])]
 
     def _no_surrogate_layout(self):
         where = "assets/surrogates/<preset>/"
@@ -777,6 +981,7 @@ class Dashboard(pn.viewable.Viewer):
                 self._stale_verification()
             self._draw_current()
             self._draw_readout()
+            self._download.filename = self._csv_name()
             self._write_url()
         self._push()
         self.last_update_s = time.perf_counter() - t0
@@ -923,14 +1128,23 @@ class Dashboard(pn.viewable.Viewer):
         return list(self._pins)
 
     def _csv_name(self) -> str:
-        return f"pulmo_prediction_{self.model}.csv"
+        return st.csv_filename(self.model, self.scenario, self.inputs(), self._nominal())
 
-    def _csv(self) -> io.StringIO:
+    def csv_text(self) -> str:
+        """The current prediction as CSV text: a header with the surrogate, scenario and
+        inputs, then the readout rows (``axis`` = ``readout``), then every output value
+        (:func:`app.state.prediction_csv`)."""
+        r = self.readout()
         header = {"source": f"pulmo-uq dashboard, {self.model} surrogate "
                             f"(degree {self._sur.degree})",
+                  "scenario": self.scenario,
                   **{k: f"{v:.6g} {(SPECS[k] if k in SPECS else BOUNDARY_SPECS[k]).unit}"
-                     for k, v in self.inputs().items()}}
-        return io.StringIO(st.prediction_csv(self._pred, self._sur.layout, header))
+                     for k, v in self.inputs().items()},
+                  "haemodynamic class": st.classify_ph(r.mean, r.la_mean, r.pvr_wood)}
+        return st.prediction_csv(self._pred, self._sur.layout, header, st.readout_rows(r))
+
+    def _csv(self) -> io.StringIO:
+        return io.StringIO(self.csv_text())
 
     # ------------------------------------------------------------------ verify
 
@@ -1318,7 +1532,7 @@ class Dashboard(pn.viewable.Viewer):
             f"<div class='hdr'><div><h1>{TITLE}</h1><div class='sub'>Multiscale 1D model of "
             "the pulmonary arteries and veins joined by structured trees (Colebank &amp; "
             "Chesler) · instant answers from a polynomial-chaos surrogate</div></div>"
-            f"<div style='display:flex;gap:8px'>{''.join(badges)}</div></div>")
+            f"<div style='display:flex;flex-wrap:wrap;gap:8px'>{''.join(badges)}</div></div>")
         if self._model_missing:
             names = " and ".join(self._model_missing)
             self._model_note.object = (f"<div class='note'>The {names} surrogate is not "

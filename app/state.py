@@ -53,6 +53,8 @@ __all__ = [
     "boundary_nominal",
     "classify_ph",
     "check_claims",
+    "csv_filename",
+    "readout_rows",
     "compute_readout",
     "compute_readout_error",
     "dyn_s_cm5_per_wood",
@@ -1079,7 +1081,8 @@ def vessel_trees(names: Sequence[str], parent: Sequence[int], paired_vein: Seque
 
 
 def prediction_csv(outputs: Mapping[str, np.ndarray], layout: Mapping[str, Mapping],
-                   header: Mapping[str, object] | None = None) -> str:
+                   header: Mapping[str, object] | None = None,
+                   rows: Sequence[Mapping[str, object]] = ()) -> str:
     """Every output of a prediction as a tidy CSV text (one value per row).
 
     Parameters
@@ -1090,6 +1093,8 @@ def prediction_csv(outputs: Mapping[str, np.ndarray], layout: Mapping[str, Mappi
         ``Surrogate.layout``: per group ``dims``, ``coords`` and ``unit``.
     header : mapping, optional
         Written first as ``# key: value`` lines (read back with ``comment='#'``).
+    rows : sequence of mapping, optional
+        Extra rows written first (e.g. :func:`readout_rows`); missing columns are empty.
 
     Returns
     -------
@@ -1125,6 +1130,11 @@ def prediction_csv(outputs: Mapping[str, np.ndarray], layout: Mapping[str, Mappi
             cols["coordinate"] = np.nan
         cols["value"] = arr.ravel().astype(np.float64)
         frames.append(pd.DataFrame(cols))
+    if rows:
+        frames.insert(0, pd.DataFrame([{"quantity": "", "unit": "", "vessel": "",
+                                        "location": "", "tree": "", "side": "",
+                                        "pathway": "", "axis": "", "coordinate": np.nan,
+                                        **r} for r in rows]))
     table = pd.concat(frames, ignore_index=True)
     text = io.StringIO()
     for key, value in (header or {}).items():
@@ -1188,3 +1198,117 @@ def pin_label(key: str, scenarios: Mapping[str, Scenario] | None = None) -> str:
         return scenarios[key].label
     return ", ".join(f"{k} = {_short(_number(v) or 0.0)}" for k, _, v in
                      (item.partition(":") for item in key.split(";")))
+
+
+# --------------------------------------------------------------------------- guided tour
+
+
+@dataclass(frozen=True)
+class TourStep:
+    """One step of the guided tour: a title, what to look at, and the view it sets.
+
+    ``view`` holds :class:`Dashboard` keywords (``scenario``, ``vessel``, ``sensitivity``,
+    ...) applied when the step opens; ``pin`` pins the nominal scenario (the healthy lung)
+    to compare with; ``needs_boundary`` steps are left out with an 8-input surrogate.
+    """
+
+    title: str
+    text: str
+    view: Mapping[str, str] = field(default_factory=dict)
+    pin: bool = False
+    needs_boundary: bool = False
+
+
+#: The teacher's 15 minutes: 7 steps with a ten-input surrogate, 5 with an 8-input one.
+TOUR: tuple[TourStep, ...] = (
+    TourStep("1. A healthy lung",
+             "The nominal scenario. Find the mean PA pressure card: it is below the 20 mmHg "
+             "threshold of pulmonary hypertension, and PVR is below 2 WU. The pressure plot "
+             "shows one heartbeat at three points along the main pulmonary artery; the faint "
+             "band is the range over all parameter values, the darker one the surrogate's "
+             "own error.",
+             {"scenario": "nominal", "vessel": "MPA", "location": "proximal",
+              "sensitivity": "pressure"}),
+    TourStep("2. Narrowed small vessels",
+             "Microvascular rarefaction: the small vessels of the trees are narrower. The "
+             "healthy lung is pinned (grey) for comparison. Mean PA pressure and PVR rise "
+             "well above their thresholds while the wedge pressure stays normal: "
+             "pre-capillary pulmonary hypertension.",
+             {"scenario": "rarefaction"}, pin=True),
+    TourStep("3. Stiff large arteries",
+             "Stiffening the large arteries changes the pressure very little (compare with "
+             "the pinned healthy lung): in this model the resistance sits in the small "
+             "vessels, not the large ones.",
+             {"scenario": "stiff_arteries"}, pin=True),
+    TourStep("4. Which input matters?",
+             "The Sobol' bars share out the variation of the MPA pressure over the whole "
+             "prior between the inputs: the inputs that shape the small vessels of the trees "
+             "(the radius ratios alpha and beta, the smallest radius r_min) carry much of it, "
+             "the three stiffnesses almost none.",
+             {"scenario": "nominal", "vessel": "MPA", "location": "proximal",
+              "sensitivity": "pressure"}),
+    TourStep("5. Exercise",
+             "Cardiac output raised to 8.5 L/min. Mean PA pressure rises, but PVR falls: the "
+             "vessels distend and carry the extra flow with less resistance.",
+             {"scenario": "exercise"}, pin=True, needs_boundary=True),
+    TourStep("6. Left-heart disease",
+             "The wedge (left-atrial) pressure is raised to 20 mmHg with healthy lung "
+             "vessels: the pressure backs up, mean PA pressure exceeds 20 mmHg but PVR stays "
+             "normal: isolated post-capillary pulmonary hypertension.",
+             {"scenario": "post_capillary"}, pin=True, needs_boundary=True),
+    TourStep("7. Both at once",
+             "Raised wedge pressure and narrowed small vessels: combined post- and "
+             "pre-capillary pulmonary hypertension. Now check one prediction: press 'Verify "
+             "with the full solver' to run the real model (about a second).",
+             {"scenario": "combined"}, pin=True, needs_boundary=True),
+    TourStep("5. Check with the full solver",
+             "The surrogate is a fast stand-in for the 1D model. Press 'Verify with the full "
+             "solver': the real model runs for the current parameters and its curves appear "
+             "black and dashed, with the error of the surrogate.",
+             {"scenario": "rarefaction"}),
+)
+
+
+def tour_steps(boundary: bool) -> list[TourStep]:
+    """The tour for a surrogate with (``boundary``) or without the boundary inputs."""
+    if boundary:
+        return [s for s in TOUR if not s.title.startswith("5. Check")]
+    return [s for s in TOUR if not s.needs_boundary]
+
+
+# --------------------------------------------------------------------------- export names
+
+
+def readout_rows(readout: Readout) -> list[dict[str, object]]:
+    """The readout numbers as rows of :func:`prediction_csv` (``axis`` = ``'readout'``)."""
+    where = {"vessel": readout.vessel, "location": readout.location}
+    rows = [("systolic_pa_pressure", "mmHg", readout.systolic, {}),
+            ("diastolic_pa_pressure", "mmHg", readout.diastolic, {}),
+            ("mean_pa_pressure", "mmHg", readout.mean, {}),
+            ("wedge_pressure", "mmHg", readout.la_mean, {}),
+            ("cardiac_output", "L/min", readout.cardiac_output, {}),
+            ("pvr", "WU", readout.pvr_wood, {}),
+            ("pvr_dyn", "dyn s cm^-5", readout.pvr_dyn, {}),
+            ("cyclic_stretch", "%", readout.cs, where),
+            ("mean_wss", "dyn/cm^2", readout.mean_wss, where)]
+    return [{"quantity": q, "unit": u, "axis": "readout", "value": float(v), **w}
+            for q, u, v, w in rows]
+
+
+def csv_filename(model: str, scenario: str, point: Mapping[str, float],
+                 nominal: Mapping[str, float]) -> str:
+    """A file name naming the surrogate, the scenario and the inputs that differ from the
+    nominal ones (only fixed names and numbers: safe on every file system).
+
+    Examples
+    --------
+    >>> csv_filename("corrected", "rarefaction", {"alpha": 0.81}, {"alpha": 0.83})
+    'pulmo_corrected_rarefaction_alpha-0.81.csv'
+    >>> csv_filename("reference", "nominal", {"alpha": 0.83}, {"alpha": 0.83})
+    'pulmo_reference_nominal.csv'
+    """
+    changed = [f"{k}-{_short(float(point[k]))}" for k in nominal
+               if k in point and not math.isclose(float(point[k]), float(nominal[k]),
+                                                  rel_tol=1e-9)]
+    name = "_".join(["pulmo", model, scenario, *changed])
+    return re.sub(r"[^A-Za-z0-9_.+-]", "", name) + ".csv"

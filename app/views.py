@@ -330,8 +330,9 @@ class CurveFigure:
         return {"xs": [x] * len(self.keys), "ys": [np.asarray(data[k]) for k in self.keys],
                 "color": self._colors, "label": self._labels, "dash": self._dashes}
 
-    def values(self, layer: str = "current") -> dict[str, np.ndarray]:
-        """The columns of a layer as given to ``set_<layer>`` (``x`` and one per key)."""
+    def values(self, layer: str = "current", index: int = 0) -> dict[str, np.ndarray]:
+        """The columns of a layer as given to ``set_<layer>`` (``x`` and one per key);
+        ``index`` picks the pin of the pinned layer."""
         data = getattr(self, layer).data
         if layer in ("band", "error"):
             out: dict[str, np.ndarray] = {}
@@ -340,10 +341,12 @@ class CurveFigure:
                 out["x"] = np.asarray(xs[:n])
                 out[f"{k}_lo"], out[f"{k}_hi"] = np.asarray(ys[:n]), np.asarray(ys[n:][::-1])
             return out
-        if not len(data["xs"]):
+        n = len(self.keys)
+        if len(data["xs"]) < n * (index + 1):
             return {"x": np.zeros(0)}
-        return {"x": np.asarray(data["xs"][0]),
-                **{k: np.asarray(y) for k, y in zip(self.keys, data["ys"], strict=True)}}
+        ys = data["ys"][n * index:n * (index + 1)]
+        return {"x": np.asarray(data["xs"][n * index]),
+                **{k: np.asarray(y) for k, y in zip(self.keys, ys, strict=True)}}
 
     def set_title(self, text: str) -> None:
         self.figure.title.text = text

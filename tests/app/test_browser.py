@@ -78,6 +78,10 @@ def test_slider_moves_redraw_plots_and_readout(page, app_url, shot):
 
 def test_vessel_pick_on_schematic_and_dropdown(page, app_url, shot):
     open_app(page, app_url)
+    network = "Bokeh.index.find_one((" + _FIND + ")('fig-network'))"
+    page.wait_for_function(f"() => !!{network}", timeout=10_000)
+    page.evaluate(f"() => {network}.el.scrollIntoView({{block: 'center'}})")
+    page.wait_for_timeout(300)
     # click the LPA segment: data coordinates -> page pixels through the plot's scales
     xy = page.evaluate(f"""() => {{
         const src = ({_FIND})('cds-network-segments'); const i = src.data.name.indexOf('LPA');
@@ -235,3 +239,100 @@ def test_error_band_and_readout_error_are_shown(page, app_url, shot):
     page.get_by_text("Surrogate accuracy on held-out solver runs").click()
     page.get_by_text("Measured on").first.wait_for(timeout=10_000)
     shot(page, "error-band")
+
+
+# --------------------------------------------------------------------------- any screen
+
+#: Page widths checked (desktop, laptop, tablet landscape, tablet portrait, phone). [px]
+WIDTHS = (1920, 1280, 1024, 800, 390)
+#: Narrowest plot allowed at any width (a phone's screen less the card margins). [px]
+MIN_PLOT_WIDTH = 280
+PLOTS = ("fig-network", "fig-pressure", "fig-flow", "fig-wss", "fig-wave", "fig-sobol",
+         "fig-distal_pressure", "fig-distal_flow", "fig-distal_wss", "fig-distal_cs")
+
+_GEOMETRY = f"""(names) => {{
+  const out = {{page: document.documentElement.scrollWidth, view: window.innerWidth,
+               plots: {{}}}};
+  for (const n of names) {{
+    const m = ({_FIND})(n); const v = m && Bokeh.index.find_one(m);
+    if (!v) continue;
+    const r = v.el.getBoundingClientRect();
+    out.plots[n] = [r.left, r.right, r.width]; }}
+  return out; }}"""
+
+
+@pytest.mark.parametrize("width", WIDTHS)
+def test_layout_fits_the_screen(page, app_url, shot, width):
+    page.set_viewport_size({"width": width, "height": 900})
+    page.goto(app_url)
+    page.wait_for_function(READY, timeout=90_000)
+    page.wait_for_timeout(800)  # let the flex layout settle
+    geo = page.evaluate(_GEOMETRY, list(PLOTS))
+    shot(page, f"layout-{width}")
+    assert geo["page"] <= geo["view"] + 1, f"sideways scroll at {width} px: {geo['page']}"
+    assert set(geo["plots"]) == set(PLOTS)
+    for name, (left, right, w) in geo["plots"].items():
+        assert w >= MIN_PLOT_WIDTH, (width, name, w)
+        assert left >= -1 and right <= geo["view"] + 1, (width, name, left, right)
+
+
+# --------------------------------------------------------------------------- state you can trust
+
+
+def test_back_and_forward_restore_the_view(page, app_url):
+    open_app(page, app_url)
+    select = page.locator(".vessel-select select")
+    select.select_option("LPA")
+    page.wait_for_function("() => document.location.search.includes('vessel=LPA')",
+                           timeout=10_000)
+    page.get_by_role("button", name="CS", exact=True).click()
+    page.wait_for_function("() => document.location.search.includes('sensitivity=cs')",
+                           timeout=10_000)
+    select.select_option("RSV")
+    page.wait_for_function("() => document.location.search.includes('vessel=RSV')",
+                           timeout=10_000)
+    page.go_back()
+    page.wait_for_function(f"() => ({_FIND})('fig-pressure').title.text === 'Pressure at LPA'",
+                           timeout=10_000)
+    assert page.locator(".vessel-select select").input_value() == "LPA"
+    assert "sensitivity=cs" in page.url
+    page.go_back()
+    page.wait_for_function(f"() => ({_FIND})('fig-sobol').title.text.includes('pressure')",
+                           timeout=10_000)
+    page.go_forward()
+    page.go_forward()
+    page.wait_for_function(f"() => ({_FIND})('fig-pressure').title.text === 'Pressure at RSV'",
+                           timeout=10_000)
+    assert "vessel=RSV" in page.url and "tree=RSA_D1" in page.url
+
+
+def test_bad_link_notice_goes_away_on_the_next_change(page, app_url):
+    open_app(page, app_url + "?vessel=AORTA")
+    alert = page.locator(".url-alert")
+    alert.get_by_text("could not be used").wait_for()
+    page.locator(".vessel-select select").select_option("RPA")
+    alert.wait_for(state="hidden", timeout=10_000)
+
+
+# --------------------------------------------------------------------------- boundary inputs
+
+
+def test_boundary_sliders_in_the_browser(page, app_url):
+    open_app(page, app_url)
+    co = page.locator(".slider-cardiac_output")
+    co.get_by_text("Cardiac output [L/min]").wait_for()
+    page.locator(".slider-la_mean_pressure").get_by_text("Left-atrial (wedge) pressure").wait_for()
+    live = page.evaluate("() => !!document.querySelector('.slider-cardiac_output')") and \
+        "Fixed at" not in text_of(page.locator(".boundary-note"))
+    before = page.locator(".ro-co .val").inner_text()
+    if live:  # a ten-input surrogate: the slider moves the prediction and the readout
+        handle = co.locator(".noUi-handle")
+        handle.focus()
+        for _ in range(4):
+            handle.press("ArrowLeft")
+        page.wait_for_function("(v) => document.location.search.includes('cardiac_output=6.6')",
+                               arg=None, timeout=10_000)
+        assert page.locator(".ro-co .val").inner_text() != before
+    else:  # an 8-input surrogate: fixed, said in plain words
+        assert "Fixed at 6.86 L/min and 5.9 mmHg" in text_of(page.locator(".boundary-note"))
+        assert before.startswith("6.86")

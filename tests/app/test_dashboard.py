@@ -7,6 +7,7 @@ callbacks, and assert on the state of the Bokeh sources and panes.
 import asyncio
 import re
 import threading
+import urllib.parse
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -226,12 +227,55 @@ def test_pin_keeps_curves_and_follows_the_vessel(dash):
         dash.param.update(K_A=7.0e5, vessel="MPA")
 
 
-def test_csv_download(dash):
+def test_csv_download_holds_the_readouts_and_names_the_view(dash):
+    import io
+
+    import pandas as pd
+
     text = dash._csv().getvalue()
     assert text.startswith("# source: pulmo-uq dashboard")
-    assert "# K_A: 700000 dyn/cm^2" in text
-    assert text.count("\n") == 78_733 + 1 + 1 + len(NAMES) + 2  # values, names, header
-    assert dash._download.filename == f"pulmo_prediction_{MODEL}.csv"
+    assert "# K_A: 700000 dyn/cm^2" in text and "# scenario: nominal" in text
+    assert "# cardiac_output: 6.86105 L/min" in text
+    header = len(NAMES) + 2 + 3  # inputs, source, scenario, class
+    assert text.count("\n") == 78_733 + 9 + 1 + header  # values, readouts, names, header
+    table = pd.read_csv(io.StringIO(text), comment="#", low_memory=False)
+    readouts = table[table["axis"] == "readout"].set_index("quantity")["value"]
+    r = dash.readout()
+    assert readouts["mean_pa_pressure"] == pytest.approx(r.mean, rel=1e-6)
+    assert readouts["pvr"] == pytest.approx(r.pvr_wood, rel=1e-6)
+    assert readouts["cardiac_output"] == pytest.approx(r.cardiac_output, rel=1e-6)
+    assert dash._download.filename == f"pulmo_{MODEL}_nominal.csv"
+    try:
+        dash.scenario = "rarefaction"
+        assert dash._download.filename == f"pulmo_{MODEL}_rarefaction_alpha-0.81_beta-0.61.csv"
+        dash.K_A = 9.0e5
+        assert dash._download.filename == (f"pulmo_{MODEL}_custom_K_A-9e5_alpha-0.81_"
+                                           "beta-0.61.csv")
+    finally:
+        dash.scenario = "nominal"
+
+
+def test_public_plots_and_save(dash, tmp_path):
+    plots = dash.plots
+    assert list(plots) == list(Dashboard.PLOT_NAMES)
+    assert all(isinstance(p, pn.pane.Bokeh) for p in plots.values())
+    assert plots["pressure"].object is dash._figs["pressure"].figure
+    path = dash.save(tmp_path / "pressure.html", plot="pressure")
+    page = path.read_text()
+    assert "<html" in page.lower() and "fig-pressure" in page
+    assert len(page) > 1_000_000  # one plot: Bokeh inline, opens offline
+    csv = dash.save(tmp_path / dash.csv_filename())
+    assert csv.read_text() == dash.csv_text()
+    with pytest.raises(ValueError, match="unknown plot"):
+        dash.save(tmp_path / "x.html", plot="nope")
+    with pytest.raises(ValueError, match=".html or .csv"):
+        dash.save(tmp_path / "x.png")
+
+
+def test_save_the_whole_dashboard(tmp_path):
+    d = Dashboard(scenario="rarefaction")
+    page = d.save(tmp_path / "handout.html").read_text()
+    assert "Microvascular rarefaction" in page and "fig-distal_cs" in page
 
 
 # --------------------------------------------------------------------------- verify
@@ -593,3 +637,154 @@ def test_empty_sobol_charts_say_why(dash):
 def test_the_presets_are_explained_next_to_the_switch(dash):
     text = dash._model_help.object
     assert "Corrected" in text and "Reference" in text and "published" in text
+
+
+# --------------------------------------------------------------------------- state you can trust
+
+
+def test_keywords_give_the_same_view_as_the_url():
+    d = Dashboard(scenario="rarefaction")
+    assert (d.alpha, d.beta, d.scenario) == (0.81, 0.61, "rarefaction")
+    assert Dashboard(alpha=0.81, beta=0.61).scenario == "rarefaction"
+    assert Dashboard(alpha=0.81).scenario == "custom"
+    keywords = {"K_A": 9.0e5, "vessel": "LSV", "location": "distal", "sensitivity": "cs",
+                "pins": ["rarefaction", "nominal"]}
+    by_keywords = Dashboard(**keywords)
+    search = "?K_A=900000&vessel=LSV&location=distal&sensitivity=cs&pins=rarefaction,nominal"
+    by_url = Dashboard(url=Location(search=search))
+    assert by_keywords.view_state() == by_url.view_state()
+    state = by_url.view_state()
+    assert (state.tree, state.location, state.sensitivity) == ("LSA_D1", "distal", "cs")
+    assert state.pins == ("rarefaction", "nominal") and len(by_url.pins) == 2
+    with pytest.raises(ValueError, match="Unknown vessel 'AORTA'"):
+        Dashboard(vessel="AORTA")
+
+
+def test_every_choice_is_in_the_url_and_a_link_restores_it():
+    loc = Location(search="")
+    d = Dashboard(url=loc)
+    d.param.update(vessel="RIV", location="mid", sensitivity="wss", scenario="stiff_veins")
+    d._pin_button.clicks += 1
+    d.K_A = 8.0e5
+    d._pin_button.clicks += 1
+    query = dict(urllib.parse.parse_qsl(loc.search[1:]))
+    assert query["location"] == "mid" and query["sensitivity"] == "wss"
+    assert query["vessel"] == "RIV" and query["tree"] in dash_module._VESSEL_TREES["RIV"]
+    assert query["pins"] == "stiff_veins,K_A:800000.0;K_V:1080000.0"
+    again = Dashboard(url=Location(search=loc.search))
+    assert again.view_state() == d.view_state()
+    assert [p["label"] for p in again.pins] == ["Stiffened proximal veins",
+                                                "K_A = 8e5, K_V = 1.08e6"]
+    np.testing.assert_allclose(data(again._figs["pressure"], "pinned")["mid"],
+                               data(d._figs["pressure"], "pinned")["mid"])
+
+
+def test_bad_url_notice_clears_on_the_next_change():
+    loc = Location(search="?K_A=abc&vessel=AORTA")
+    d = Dashboard(url=loc)
+    assert d._url_alert.visible and "AORTA" in d._url_alert.object
+    d.alpha = 0.85
+    assert not d._url_alert.visible
+    loc.search = "?vessel=nonsense"  # a new bad link: reported again
+    assert d._url_alert.visible and "nonsense" in d._url_alert.object
+    d.location = "mid"
+    assert not d._url_alert.visible
+
+
+def test_back_and_forward_restore_the_view():
+    from app.history import BrowserHistory
+
+    loc = Location(search="")
+    d = Dashboard(url=loc)
+    d._history = history = BrowserHistory()
+    history.param.watch(d._history_popped, ["pops"])
+    d.param.update(vessel="LPA", scenario="rarefaction", sensitivity="cs")
+    d._flush_url()
+    assert "vessel=LPA" in history.push
+    # the browser goes back to an entry of the nominal view at the RSV
+    entry = "?" + urllib.parse.urlencode(dash_module.st.ViewState(
+        d._nominal(), d.model, "nominal", "RSV", "RSA_D1", "distal", "flow").to_query())
+    history.param.update(popped=entry, pops=history.pops + 1)
+    assert (d.vessel, d.tree, d.scenario, d.alpha) == ("RSV", "RSA_D1", "nominal", 0.83)
+    assert (d.location, d.sensitivity) == ("distal", "flow")
+    assert history.push == entry  # nothing new pushed: Forward still works
+    assert not d._url_alert.visible
+
+
+def test_vessel_in_a_link_picks_its_tree_side():
+    d = Dashboard(url=Location(search="?vessel=LPA"))
+    assert d.tree in dash_module._VESSEL_TREES["LPA"] and d.tree.startswith("L")
+    d = Dashboard(url=Location(search="?vessel=LPA&tree=RIA_D1"))
+    assert d.tree.startswith("L") and "not fed or drained by LPA" in d._url_alert.object
+
+
+# --------------------------------------------------------------------------- ready for a class
+
+
+def test_several_pins_with_differences_on_the_cards(dash):
+    try:
+        dash.scenario = "nominal"
+        dash._pin_button.clicks += 1
+        dash.scenario = "rarefaction"
+        dash._pin_button.clicks += 1
+        dash.scenario = "stiff_arteries"
+        dash._pin_button.clicks += 1
+        dash.scenario = "distal_remodelling"
+        dash._pin_button.clicks += 1  # a fourth: the oldest goes
+        assert [p["key"] for p in dash.pins] == ["rarefaction", "stiff_arteries",
+                                                 "distal_remodelling"]
+        assert len(dash._figs["pressure"].pinned.data["xs"]) == 9  # 3 pins x 3 locations
+        assert len(set(dash._figs["pressure"].pinned.data["dash"])) == 3
+        now = dash.readout().mean
+        (_, rare), *_ = dash.pin_readouts()
+        text = dash._readout_pane.object
+        assert f"pin 1 (Microvascular rarefaction): {rare.mean:.1f}" in text
+        assert f"(now {now - rare.mean:+.1f})" in text
+        assert "pin 3: Distal remodelling" in dash._legend_pane.object
+    finally:
+        dash._unpin_button.clicks += 1
+        dash.scenario = "nominal"
+    assert dash.pins == [] and len(dash._figs["pressure"].pinned.data["xs"]) == 0
+
+
+def test_ph_thresholds_and_plain_names_on_the_page(dash):
+    text = dash._readout_pane.object
+    assert "PH if &gt; 20 mmHg" in text and "&gt; 2 WU" in text
+    assert "2022 ESC/ERS guidelines" in text and "Haemodynamic class: no PH" in text
+    try:
+        dash.scenario = "rarefaction"
+        assert "Haemodynamic class: pre-capillary PH" in dash._readout_pane.object
+        assert "ro-mpap ro-high" in dash._readout_pane.object
+    finally:
+        dash.scenario = "nominal"
+    for name in (*NAMES, "cardiac_output", "la_mean_pressure"):
+        assert st.PLAIN_NAMES[name] in dash.__panel__().select(pn.pane.HTML)[0].object or any(
+            st.PLAIN_NAMES[name] in p.object for p in dash.__panel__().select(pn.pane.HTML)
+            if isinstance(p.object, str)), name
+    for key in ("network", "pressure", "flow", "wss", "wave", "distal"):
+        assert "What am I looking at?" in dash._help_panes[key].object
+
+
+def test_guided_tour_sets_each_view(dash):
+    steps = dash.tour_steps()
+    assert 5 <= len(steps) <= 7
+    assert len(steps) == (7 if dash.boundary_live else 5)
+    try:
+        for i, step in enumerate(steps):
+            shown = dash.tour(i)
+            assert shown is step and dash.scenario == step.view["scenario"]
+            assert dash_module.escape(step.title) in dash._tour_text.object
+            if step.pin:
+                assert [p["key"] for p in dash.pins] == ["nominal"]
+        assert dash._tour_next.disabled and dash.tour(len(steps)) is None
+        # step 4's claim: the tree inputs carry much of the MPA pressure's variance, the
+        # stiffnesses almost none
+        dash.tour(3)
+        total = dict(zip(dash._sobol.source.data["name"], dash._sobol.source.data["total"],
+                         strict=True))
+        assert total["alpha"] + total["beta"] + total["r_min"] > 0.5
+        assert max(total["K_A"], total["K_ST"], total["K_V"]) < 0.05
+    finally:
+        dash._unpin_button.clicks += 1
+        dash.param.update(scenario="nominal", vessel="MPA", location="proximal",
+                          sensitivity="pressure")
