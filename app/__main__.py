@@ -61,12 +61,23 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(0)
 
     signal.signal(signal.SIGTERM, stop)
+    # the app's own notices (closed sessions, cancelled solves) on stderr
+    import logging
+
+    log = logging.getLogger("app")
+    log.setLevel(logging.INFO)
+    handler = logging.StreamHandler()
+    handler.setFormatter(logging.Formatter("%(asctime)s %(name)s: %(message)s"))
+    log.addHandler(handler)
     origins = [f"{args.address}:{args.port}", f"localhost:{args.port}",
                f"127.0.0.1:{args.port}"]
     try:
         pn.serve({"/": Dashboard}, port=args.port, address=args.address,
                  show=not args.no_show, title=TITLE, websocket_origin=origins,
-                 liveness=True, threaded=False)
+                 liveness=True, threaded=False,
+                 # free a closed tab's session (and cancel its queued solve) within about
+                 # 2 s, not Bokeh's default of 15-30 s
+                 check_unused_sessions=1000, unused_session_lifetime=1000)
     except KeyboardInterrupt:
         pass
     finally:

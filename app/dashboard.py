@@ -19,6 +19,7 @@ import collections
 import functools
 import html
 import io
+import logging
 import time
 import urllib.parse
 from collections.abc import Callable, Mapping
@@ -42,6 +43,8 @@ from .history import BrowserHistory
 from .verify import QUEUE, QueueFull, SolverQueue, record_arrays, solve
 
 __all__ = ["Dashboard", "available_models", "get_predictor", "get_surrogate"]
+
+LOG = logging.getLogger(__name__)
 
 TITLE = "Pulmonary hemodynamics explorer"
 
@@ -422,6 +425,21 @@ class Dashboard(pn.viewable.Viewer):
             self._location.param.watch(self._url_changed, ["search"])
         if self._history is not None:
             self._history.param.watch(self._history_popped, ["pops"])
+        if _served():
+            pn.state.on_session_destroyed(self._session_destroyed)
+
+    def _session_destroyed(self, session_context) -> None:
+        """The browser page closed: cancel this session's solve if it is still waiting
+        (a running one finishes in its worker and is discarded), so a room of closed tabs
+        does not keep the shared solver busy."""
+        job = self._job
+        if job is None:
+            return
+        job["cancelled"] = True
+        cancelled = self._queue.cancel(job["future"])
+        self._job = None
+        LOG.info("session closed: %s", "queued solve cancelled" if cancelled
+                 else "running solve released (its result is discarded)")
 
     def __panel__(self):
         return self._layout

@@ -22,11 +22,12 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
-def start_server(port: int, timeout: float = 120.0) -> subprocess.Popen:
+def start_server(port: int, timeout: float = 120.0,
+                 log_name: str = "app-server.log") -> subprocess.Popen:
     """Start ``python -m app`` on ``port`` and wait for its liveness endpoint."""
     env = {**os.environ, "PULMO_VERIFY_WORKERS": "1", "PYTHONWARNINGS": "ignore"}
     SHOTS.mkdir(exist_ok=True)
-    log = SHOTS / "app-server.log"
+    log = SHOTS / log_name
     with log.open("w") as out:  # a file, not a pipe: a full pipe would block the server
         proc = subprocess.Popen([sys.executable, "-m", "app", "--port", str(port),
                                  "--no-show"], cwd=ROOT, env=env, stdout=out,
@@ -138,3 +139,20 @@ def ten_input_dashboard(monkeypatch, ten_input_surrogate):
     monkeypatch.setattr(dash_module, "_prior_bands", functools.lru_cache(maxsize=8)(
         dash_module._prior_bands.__wrapped__))
     return dash_module
+
+
+@pytest.fixture
+def served_app():
+    """``served_app(log_name) -> (url, process)``: a fresh ``python -m app`` of the test's
+    own (stopped at the end), for tests that read its log or memory."""
+    procs = []
+
+    def serve(log_name: str = "app-server-own.log"):
+        port = free_port()
+        proc = start_server(port, log_name=log_name)
+        procs.append(proc)
+        return f"http://127.0.0.1:{port}/", proc
+
+    yield serve
+    for proc in procs:
+        stop_server(proc)

@@ -419,7 +419,7 @@ def test_model_selector_switches_surrogates(monkeypatch):
     assert d.model == "reference" and "reference surrogate" in d._header.object
     assert d._solver_record is None and not d._verify_alert.visible
     assert len(d._figs["pressure"].solver.data["xs"]) == 0
-    assert d._download.filename == "pulmo_prediction_reference.csv"
+    assert d._download.filename == "pulmo_reference_nominal.csv"
 
 
 def test_no_surrogate_at_all(monkeypatch):
@@ -788,3 +788,26 @@ def test_guided_tour_sets_each_view(dash):
         dash._unpin_button.clicks += 1
         dash.param.update(scenario="nominal", vessel="MPA", location="proximal",
                           sensitivity="pressure")
+
+
+def test_a_closed_session_cancels_its_queued_solve():
+    gate = threading.Event()
+    queue = thread_queue(workers=1, pending=3)
+    blocker = queue.submit(gate.wait, 30)
+    d = Dashboard(queue=queue, solver=fake_solver)
+
+    async def run():
+        task = asyncio.create_task(d._verify())
+        await asyncio.sleep(0.6)
+        future = d._job["future"]
+        assert queue.pending == 2
+        d._session_destroyed(None)  # the browser tab closed
+        await asyncio.wait_for(task, 5)
+        return future
+
+    try:
+        future = run_async(run)
+    finally:
+        gate.set()
+    blocker.result(timeout=5)
+    assert future.cancelled() and queue.pending == 0 and d._job is None
