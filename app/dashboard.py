@@ -19,9 +19,11 @@ import collections
 import functools
 import html
 import io
+import logging
 import time
 import urllib.parse
 from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -29,6 +31,7 @@ import panel as pn
 import param
 from bokeh.models import CustomJSTickFormatter
 
+from model.boundary import BOUNDARY_NAMES, BOUNDARY_SPECS
 from model.io import load_network
 from model.labels import UNIT_DISPLAY
 from model.params import NAMES, SPECS
@@ -36,10 +39,13 @@ from model.uq.surrogate import Surrogate, load_surrogate, surrogate_dir
 
 from . import state as st
 from . import views
-from .evaluator import FastPredictor
+from .evaluator import FastPredictor, prior_bands
+from .history import BrowserHistory
 from .verify import QUEUE, QueueFull, SolverQueue, record_arrays, solve
 
 __all__ = ["Dashboard", "available_models", "get_predictor", "get_surrogate"]
+
+LOG = logging.getLogger(__name__)
 
 TITLE = "Pulmonary hemodynamics explorer"
 
@@ -76,6 +82,13 @@ def get_predictor(preset: str) -> FastPredictor:
     return FastPredictor(get_surrogate(preset))
 
 
+@functools.lru_cache(maxsize=4)
+def _prior_bands(preset: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The prior's 5-95 % bands of a preset's surrogate, sampled once per process (about
+    4-8 s: ``python -m app`` computes them before the first page)."""
+    return prior_bands(get_surrogate(preset))
+
+
 @functools.lru_cache(maxsize=512)
 def _sensitivity(preset: str, quantity: str, vessel: str) -> tuple[np.ndarray, np.ndarray]:
     """First and total indices (8, 3 locations) of a quantity at a vessel (cached)."""
@@ -103,6 +116,55 @@ def _parameter(name: str) -> param.Number:
                         doc=f"{spec.description} [{spec.unit}]")
 
 
+def _boundary(name: str) -> param.Number:
+    spec = BOUNDARY_SPECS[name]
+    return param.Number(default=st.boundary_nominal()[name], bounds=(spec.lower, spec.upper),
+                        doc=f"{spec.description} [{spec.unit}]")
+
+
+#: "What am I looking at?" beside each plot (plain language, for a class).
+HELP = {
+    "network": "The 27 large vessels: arteries (blue) from the right ventricle (RV) to the "
+               "structured trees (hatched boxes: the small vessels, modelled as branching "
+               "trees), and veins (red) from the trees to the left atrium (LA).",
+    "pressure": "Blood pressure over one heartbeat at three points along the picked vessel. "
+                "Lines: the surrogate's prediction; darker shading: its 90 % error band; "
+                "faint band with dotted edges: the range (5–95 %) over every parameter value "
+                "the surrogate covers.",
+    "flow": "Volume of blood per second through the picked vessel over one heartbeat. The flow "
+            "into the main pulmonary artery (MPA) is the model's prescribed inflow: only the "
+            "cardiac output changes it.",
+    "wss": "Wall shear stress: the drag of the flowing blood on the vessel wall, which the "
+           "cells lining the wall sense; low or reversing values go with vessel remodelling.",
+    "wave": "Wave intensity splits each change of pressure and flow into waves running "
+            "forward from the heart (red) and backward as reflections (blue); compression "
+            "waves raise the pressure, decompression waves lower it.",
+    "distal": "Time-mean values inside one structured tree, from its root artery through the "
+              "capillaries to its root vein, along the two extreme pathways (alpha: always "
+              "the larger daughter, beta: always the smaller).",
+}
+
+#: What the two presets are, shown next to the switch.
+PRESETS_TEXT = (
+    "Both surrogates stand in for the same 1D model, solved with two sets of numerical "
+    "settings. <b>Corrected</b> fixes the errors found in the published implementation "
+    "(physical tree frequencies, the left-atrial area law, exact vessel lengths, the paper's "
+    "Table-1 geometry, the viscosity constant, true Bessel functions, among others). "
+    "<b>Reference</b> reproduces the published code, errors included, so its curves match the "
+    "paper's figures. Mean pressures agree closely; pulse pressure and the distal profiles "
+    "differ. Use Corrected unless you compare with the paper.")
+
+#: Relative prior standard deviation below which an output counts as fixed (a boundary
+#: condition): the fixed ones sit at 1e-7 to 1e-4, the least varying free one at 2e-3.
+NO_VARIANCE = 5e-4
+
+#: Sobol' bar labels of the boundary inputs.
+SOBOL_LABELS = {"cardiac_output": "CO", "la_mean_pressure": "LAP"}
+
+#: Every input of the view: the eight parameters, then the two boundary inputs.
+INPUTS: tuple[str, ...] = (*NAMES, *BOUNDARY_NAMES)
+
+
 _UNIT_TEXT = UNIT_DISPLAY
 # stiffnesses in scientific notation ("7.00e5"), the rest as plain decimals (numbro formats)
 _SLIDER_FORMAT = {"alpha": "0.000", "beta": "0.000", "lrr_A": "0.0", "lrr_V": "0.0",
@@ -117,13 +179,14 @@ def _slider_format(name: str):
 
 CSS = """
 :host { font-family: Inter, 'Segoe UI', Helvetica, Arial, sans-serif; }
-.hdr { display:flex; align-items:center; justify-content:space-between; gap:24px;
+.hdr { display:flex; flex-wrap: wrap; align-items:center; justify-content:space-between;
+       gap: 8px 24px;
        background: linear-gradient(90deg, #14325c, #1f4e8c); color:#fff;
        padding: 12px 22px; border-radius: 0; }
 .hdr h1 { font-size: 21px; margin: 0; font-weight: 650; letter-spacing: .2px; }
 .hdr .sub { font-size: 12.5px; opacity: .85; margin-top: 3px; }
 .badge { font-size: 12px; background: rgba(255,255,255,.14); border-radius: 12px;
-         padding: 4px 11px; white-space: nowrap; }
+         padding: 4px 11px; display: inline-block; }
 .badge.warn { background: #f5a623; color: #1f2d3d; font-weight: 600; }
 .sec { font-size: 12px; font-weight: 700; color: #14325c; text-transform: uppercase;
        letter-spacing: .6px; margin: 4px 0 0 0; }
@@ -148,7 +211,16 @@ CSS = """
 .notice { border-radius: 6px; padding: 8px 12px; font-size: 13px; line-height: 1.4;
           overflow-wrap: anywhere; }
 .notice ul { margin: 4px 0 0 0; padding-left: 20px; }
+.notice-info { background: #eef4fb; border: 1px solid #b7cde6; color: #1f2d3d; }
 .notice-warning { background: #fff4e0; border: 1px solid #f5c26b; color: #5c3b00; }
+.ro .plain { font-size: 11px; color:#7d8a97; margin-top: -1px; }
+.ro .thr { font-size: 11px; color:#7d8a97; }
+.ro.ro-high { border-color: #d55e00; }
+.ro.ro-high .thr { color: #a63d00; font-weight: 600; }
+.ro .delta { color: #1f4e8c; }
+.ph-class { margin: 4px 4px 0 4px; }
+.help { font-size: 11.5px; color:#5b6b7b; line-height: 1.35; margin-top: 2px; }
+.tour-step { font-size: 13px; line-height: 1.4; }
 .card-title { font-size: 14px; font-weight: 650; color:#1f2d3d; margin: 0; }
 .card-sub { font-size: 12px; color:#5b6b7b; margin: 2px 0 0 0; }
 """
@@ -201,14 +273,22 @@ def notice_html(title: str, lines: list[str], kind: str = "warning") -> str:
             f"<ul>{items}</ul></div>")
 
 
-def _card(title: str, subtitle: str, *objects, **kwargs) -> pn.Column:
+def _flex(*cards) -> pn.FlexBox:
+    """Cards side by side that wrap onto new lines when the page is narrow."""
+    return pn.FlexBox(*cards, flex_wrap="wrap", sizing_mode="stretch_width", margin=0)
+
+
+def _card(title: str, subtitle: str, *objects, basis: int = 320, **kwargs) -> pn.Column:
     head = []
     if title or subtitle:
         head = [_html(f"<div class='card-title'>{title}</div>"
                       + (f"<div class='card-sub'>{subtitle}</div>" if subtitle else ""),
                       sizing_mode="stretch_width")]
     kwargs.setdefault("sizing_mode", "stretch_width")
-    return pn.Column(*head, *objects, styles=_CARD, margin=(6, 6), **kwargs)
+    # flex basis: the width a card asks for before the row wraps; it may shrink below it on
+    # a phone, but never below min-width 0 of its plots' own minimum
+    styles = {**_CARD, "flex": f"1 1 {basis}px", "min-width": "0"}
+    return pn.Column(*head, *objects, styles=styles, margin=(6, 6), **kwargs)
 
 
 def _bokeh(fig, height: int) -> pn.pane.Bokeh:
@@ -257,6 +337,8 @@ class Dashboard(pn.viewable.Viewer):
     lrr_A = _parameter("lrr_A")
     lrr_V = _parameter("lrr_V")
     r_min = _parameter("r_min")
+    cardiac_output = _boundary("cardiac_output")
+    la_mean_pressure = _boundary("la_mean_pressure")
 
     model = param.Selector(default="corrected", objects=list(st.MODELS),
                            doc="Surrogate preset: corrected or reference solver settings.")
@@ -270,17 +352,23 @@ class Dashboard(pn.viewable.Viewer):
     sensitivity = param.Selector(default="pressure", objects=list(st.SENSITIVITY_QUANTITIES),
                                  doc="Quantity of the Sobol' bars.")
 
-    def __init__(self, *, sync_url: bool | None = None, location=None,
+    def __init__(self, *, sync_url: bool | None = None, url=None,
                  queue: SolverQueue | None = None,
                  solver: Callable[..., Mapping[str, Any]] | None = None, **params):
+        if "location" in params and not isinstance(params["location"], str):
+            url = params.pop("location")  # the URL location (older keyword)
         self._models = available_models()
         self._queue = queue if queue is not None else QUEUE
         self._solver = solver if solver is not None else solve
         self._url_messages: list[str] = []
         self._url_timer = None
-        if location is None and (sync_url if sync_url is not None else _served()):
-            location = pn.state.location
-        self._location = location
+        #: the page's own history (Back/Forward) when served: see app.history
+        self._history: BrowserHistory | None = None
+        if url is None and (sync_url if sync_url is not None else _served()):
+            url = pn.state.location
+            if _served():
+                self._history = BrowserHistory(width=0, height=0, margin=0)
+        self._location = url
         if not self._models:
             super().__init__(**params)
             self._layout = self._no_surrogate_layout()
@@ -291,19 +379,27 @@ class Dashboard(pn.viewable.Viewer):
                                       f"showing the {default} surrogate.")
             params["model"] = default
         params.setdefault("model", default)
+        # keywords are read exactly as a link's query would be, so that the two give the
+        # same view (a scenario keyword sets its values, explicit values win); the link of a
+        # served page comes last and wins
+        query = {k: (",".join(v) if k == "pins" and not isinstance(v, str) else str(v))
+                 for k, v in params.items() if v is not None}
+        state, messages = self._read_state(query, params["model"])
+        if messages:
+            raise ValueError("Dashboard keywords: " + " ".join(messages))
         if self._location is not None:
-            initial, self._url_messages = self._state_from_url(self._location.search,
-                                                               params["model"])
-            params.update(initial.params, model=initial.model, scenario=initial.scenario,
-                          vessel=initial.vessel, tree=initial.tree)
-        super().__init__(**params)
+            url_query, read_messages = st.read_query(self._location.search)
+            state, messages = self._read_state({**query, **url_query}, state.model)
+            self._url_messages += read_messages + messages
+        super().__init__(**self._state_params(state))
+        self._pin_keys: list[str] = []
         self.param.model.objects = list(self._models)
         self._sur = get_surrogate(self.model)
         self._predictor = get_predictor(self.model)
         self._time = np.asarray(self._sur.layout["pressure"]["coords"]["time"], dtype=float)
         self._pred = None
         self._err = None
-        self._pinned: dict[str, np.ndarray] | None = None
+        self._pins: list[dict[str, Any]] = []
         self._solver_record: dict[str, np.ndarray] | None = None
         self._verified_point: dict[str, float] | None = None
         self._job: dict[str, Any] | None = None
@@ -314,8 +410,11 @@ class Dashboard(pn.viewable.Viewer):
         self._build_figures()
         self._layout = self._build_layout()
         self._predict()
+        for key in state.pins:
+            self._add_pin(key)
+        self._unpin_button.disabled = not self._pins
         self._refresh_all()
-        self.param.watch(self._params_changed, list(NAMES))
+        self.param.watch(self._params_changed, list(INPUTS))
         self.param.watch(self._scenario_changed, ["scenario"])
         self.param.watch(self._model_changed, ["model"])
         self.param.watch(self._vessel_changed, ["vessel"])
@@ -325,19 +424,135 @@ class Dashboard(pn.viewable.Viewer):
         if self._location is not None:
             self._flush_url()
             self._location.param.watch(self._url_changed, ["search"])
+        if self._history is not None:
+            self._history.param.watch(self._history_popped, ["pops"])
+        if _served():
+            pn.state.on_session_destroyed(self._session_destroyed)
+
+    def _session_destroyed(self, session_context) -> None:
+        """The browser page closed: cancel this session's solve if it is still waiting
+        (a running one finishes in its worker and is discarded), so a room of closed tabs
+        does not keep the shared solver busy."""
+        job = self._job
+        if job is None:
+            return
+        job["cancelled"] = True
+        cancelled = self._queue.cancel(job["future"])
+        self._job = None
+        LOG.info("session closed: %s", "queued solve cancelled" if cancelled
+                 else "running solve released (its result is discarded)")
 
     def __panel__(self):
         return self._layout
 
+    # ------------------------------------------------------------------ notebooks, handouts
+
+    #: Names of :attr:`plots`, in page order.
+    PLOT_NAMES = ("network", "pressure", "flow", "wss", "wave", "sobol", "distal_pressure",
+                  "distal_flow", "distal_wss", "distal_cs")
+
+    @property
+    def plots(self) -> dict[str, pn.pane.Bokeh]:
+        """The dashboard's plots by name (:attr:`PLOT_NAMES`), as Panel panes that follow
+        its state: show one in a notebook cell (``d.plots["pressure"]``) and it redraws when
+        a parameter changes; ``d.plots["pressure"].object`` is the Bokeh figure."""
+        return {name: self._panes[name] for name in self.PLOT_NAMES}
+
+    def save(self, path: str | Path, *, plot: str | None = None,
+             resources: str | None = None) -> Path:
+        """Save a static snapshot of the current view, for a handout.
+
+        Parameters
+        ----------
+        path : str or Path
+            ``*.html``: the whole dashboard (or one plot), a page that opens without a
+            server (plots keep their zoom and hover; sliders do not recompute). ``*.csv``:
+            :meth:`csv_text` (readouts and every output).
+        plot : str, optional
+            One of :attr:`PLOT_NAMES`: save only that plot (HTML only).
+        resources : {'inline', 'cdn'}, optional
+            Where the page gets Bokeh's and Panel's JavaScript: ``'inline'`` (in the file,
+            about 3 MB; opens offline) or ``'cdn'`` (from the internet when opened; 0.5 MB).
+            Default inline for one plot, cdn for the whole dashboard (inlining the whole
+            page takes about a minute on two cores: Panel re-resolves every stylesheet).
+
+        Returns
+        -------
+        Path
+            The file written.
+
+        Raises
+        ------
+        ValueError
+            For another suffix, an unknown plot, or a plot with a CSV.
+
+        Examples
+        --------
+        >>> d = Dashboard(scenario="rarefaction")               # doctest: +SKIP
+        >>> d.save("rarefaction.html")                          # doctest: +SKIP
+        >>> d.save("pressure.html", plot="pressure")            # doctest: +SKIP
+        >>> d.save(d.csv_filename())                            # doctest: +SKIP
+        """
+        path = Path(path)
+        suffix = path.suffix.lower()
+        if plot is not None and plot not in self.PLOT_NAMES:
+            raise ValueError(f"unknown plot {plot!r}; choose from {', '.join(self.PLOT_NAMES)}")
+        if suffix == ".csv":
+            if plot is not None:
+                raise ValueError("a CSV holds the whole prediction; leave out plot=")
+            path.write_text(self.csv_text())
+            return path
+        if suffix not in (".html", ".htm"):
+            raise ValueError(f"cannot save {path.name!r}: use a .html or .csv file name")
+        if resources not in (None, "inline", "cdn"):
+            raise ValueError(f"resources must be 'inline' or 'cdn', not {resources!r}")
+        if plot is not None:
+            obj = pn.pane.Bokeh(self._panes[plot].object, sizing_mode="stretch_width",
+                                height=self._panes[plot].height)
+        else:
+            obj = self._layout
+        label = (st.SCENARIOS[self.scenario].label if self.scenario in st.SCENARIOS
+                 else "custom parameters")
+        obj.save(str(path), resources=resources or ("inline" if plot else "cdn"),
+                 title=f"{TITLE}: {label}", embed=False)
+        return path
+
+    def csv_filename(self) -> str:
+        """The download's file name: surrogate, scenario and the changed inputs."""
+        return self._csv_name()
+
     # ------------------------------------------------------------------ state
+
+    @property
+    def boundary_live(self) -> bool:
+        """Whether the surrogate has the two boundary inputs (a ten-input surrogate): then
+        the cardiac-output and left-atrial-pressure sliders drive the prediction; with an
+        8-input one they are fixed at the shipped waveforms' values."""
+        return set(BOUNDARY_NAMES) <= set(self._sur.names)
 
     def point(self) -> dict[str, float]:
         """The current eight parameters. [units of ``model.params.PARAMETERS``]"""
         return {name: float(getattr(self, name)) for name in NAMES}
 
+    def boundary(self) -> dict[str, float]:
+        """The current boundary inputs: cardiac output [L/min] and mean left-atrial (wedge)
+        pressure [mmHg]."""
+        return {name: float(getattr(self, name)) for name in BOUNDARY_NAMES}
+
+    def inputs(self) -> dict[str, float]:
+        """The eight parameters and the two boundary inputs (:meth:`point` and
+        :meth:`boundary`)."""
+        return {**self.point(), **self.boundary()}
+
+    def _solver_inputs(self) -> dict[str, float]:
+        # an 8-input surrogate assumes the shipped waveforms exactly: give the solver no
+        # boundary inputs then (bit-identical to the runs the surrogate was trained on)
+        return self.inputs() if self.boundary_live else self.point()
+
     def view_state(self) -> st.ViewState:
-        """What the URL holds: parameters, surrogate, scenario, vessel and tree."""
-        return st.ViewState(self.point(), self.model, self.scenario, self.vessel, self.tree)
+        """What the URL holds: every choice of the view (:class:`app.state.ViewState`)."""
+        return st.ViewState(self.inputs(), self.model, self.scenario, self.vessel, self.tree,
+                            self.location, self.sensitivity, tuple(self._pin_keys))
 
     @property
     def prediction(self):
@@ -345,21 +560,48 @@ class Dashboard(pn.viewable.Viewer):
         return self._pred
 
     def readout(self) -> st.Readout:
-        """Readout numbers of the current prediction."""
+        """Readout numbers of the current prediction (cardiac output and left-atrial pressure
+        are the boundary inputs, so PVR follows them)."""
+        b = self.boundary()
         return st.compute_readout(self._pred, _VESSELS, _NET.la_outlets, self.vessel,
-                                  self.location)
+                                  self.location, cardiac_output=b["cardiac_output"],
+                                  la_mean=b["la_mean_pressure"])
 
-    def _nominal(self) -> dict[str, float]:
-        return self._sur.nominal()
+    def _nominal(self, sur: Surrogate | None = None) -> dict[str, float]:
+        """Nominal values of every input: Table 2 and the shipped waveforms."""
+        return {**{k: SPECS[k].nominal for k in NAMES}, **st.boundary_nominal()}
+
+    def _bounds(self, sur: Surrogate | None = None) -> dict[str, tuple[float, float]]:
+        sur = self._sur if sur is None else sur
+        return {**st.boundary_bounds(), **sur.bounds}
+
+    def _scenarios(self, sur: Surrogate | None = None) -> dict[str, st.Scenario]:
+        sur = self._sur if sur is None else sur
+        return st.scenarios_for(sur.names)
 
     # ------------------------------------------------------------------ URL
 
+    def _read_state(self, query: Mapping[str, str], model: str
+                    ) -> tuple[st.ViewState, list[str]]:
+        sur = get_surrogate(model if model in self._models else self._models[0])
+        chosen = query.get("model", model)
+        if chosen in self._models:
+            sur = get_surrogate(chosen)
+        fixed = [] if set(BOUNDARY_NAMES) <= set(sur.names) else list(BOUNDARY_NAMES)
+        return st.ViewState.from_query(
+            query, nominal=self._nominal(sur), bounds=self._bounds(sur), models=self._models,
+            vessels=_VESSELS, trees=_TREES, default_model=model, fixed=fixed,
+            vessel_trees=_VESSEL_TREES, scenarios=self._scenarios(sur))
+
+    @staticmethod
+    def _state_params(state: st.ViewState) -> dict[str, Any]:
+        return dict(state.params, model=state.model, scenario=state.scenario,
+                    vessel=state.vessel, tree=state.tree, location=state.location,
+                    sensitivity=state.sensitivity)
+
     def _state_from_url(self, search: str, model: str) -> tuple[st.ViewState, list[str]]:
         query, read_messages = st.read_query(search)
-        sur = get_surrogate(model if model in self._models else self._models[0])
-        state, messages = st.ViewState.from_query(
-            query, nominal=sur.nominal(), bounds=sur.bounds, models=self._models,
-            vessels=_VESSELS, trees=_TREES, default_model=model)
+        state, messages = self._read_state(query, model)
         return state, read_messages + messages
 
     def _write_url(self) -> None:
@@ -370,6 +612,10 @@ class Dashboard(pn.viewable.Viewer):
         """
         if self._location is None:
             return
+        if self._url_messages and not getattr(self, "_applying_state", False):
+            # the notice is about the link as it was opened: gone at the next change
+            self._url_messages = []
+            self._show_url_messages()
         if not _served():
             self._flush_url()
             return
@@ -381,20 +627,58 @@ class Dashboard(pn.viewable.Viewer):
     def _flush_url(self) -> None:
         self._url_timer = None
         search = "?" + urllib.parse.urlencode(self.view_state().to_query())
+        if self._history is not None:
+            # served: the page's history component pushes the entry (Panel's location would
+            # push one too, and does not hear Back/Forward)
+            self._last_search = search
+            self._history.push = search
+            return
         if self._location.search != search:
             self._last_search = search
             self._location.search = search
 
+    def _history_popped(self, event) -> None:
+        """Back or Forward in the browser: show the view of that entry, push nothing."""
+        search = self._history.popped
+        state, messages = self._state_from_url(search, self.model)
+        self._apply_state(state)
+        self._url_messages = messages
+        self._show_url_messages()
+        if self._url_timer is not None:
+            self._url_timer.stop()
+            self._url_timer = None
+        self._last_search = search
+        with param.parameterized.discard_events(self._history):
+            self._history.push = search  # already in the address bar
+
     def _url_changed(self, event) -> None:
-        # the browser navigated (back/forward) to another query: apply it, clamped
+        # the browser navigated (back/forward, or a typed link) to another query: apply the
+        # whole view it holds, clamped, with its notices
         if event.new == getattr(self, "_last_search", None):
             return
         state, messages = self._state_from_url(event.new, self.model)
+        self._apply_state(state)
         self._url_messages = messages
         self._show_url_messages()
-        self.param.update(**state.params, model=state.model, vessel=state.vessel,
-                          tree=state.tree)
         self._flush_url()
+
+    def _apply_state(self, state: st.ViewState) -> None:
+        """Show ``state``: every choice at once, then the pins."""
+        self._applying_state = True
+        try:
+            with pn.io.hold():
+                if state.model != self.model:
+                    self.model = state.model
+                values = self._state_params(state)
+                values.pop("model")
+                self.param.update(**values)
+                if list(state.pins) != self._pin_keys:
+                    self._clear_pins()
+                    for key in state.pins:
+                        self._add_pin(key)
+                    self._redraw_pins()
+        finally:
+            self._applying_state = False
 
     def _show_url_messages(self) -> None:
         if self._url_messages:
@@ -414,29 +698,49 @@ class Dashboard(pn.viewable.Viewer):
             margin=(2, 5))
         missing = [m for m in st.MODELS if m not in self._models]
         self._model_note = _html("", sizing_mode="stretch_width")
+        self._model_help = _html(f"<div class='note'>{PRESETS_TEXT}</div>",
+                                 sizing_mode="stretch_width", css_classes=["model-help"])
         self._model_missing = missing
-        scenario_options = {s.label: key for key, s in st.SCENARIOS.items()}
-        scenario_options["Custom (edited)"] = st.CUSTOM
         self._scenario_widget = pn.widgets.Select.from_param(
-            self.param.scenario, options=scenario_options, label="", sizing_mode="stretch_width",
-            margin=(2, 5), css_classes=["scenario-select"])
-        self._scenario_text = _html("", sizing_mode="stretch_width")
+            self.param.scenario, options=self._scenario_options(), label="",
+            sizing_mode="stretch_width", margin=(2, 5), css_classes=["scenario-select"])
+        self._scenario_text = _html("", sizing_mode="stretch_width",
+                                    css_classes=["scenario-text"])
         self._sliders: dict[str, pn.widgets.FloatSlider] = {}
         self._slider_rows = []
-        for name in NAMES:
-            spec = SPECS[name]
-            lo, hi = self._sur.bounds[name]
-            unit = _UNIT_TEXT.get(spec.unit, spec.unit)
+        bounds = self._bounds()
+        for name in INPUTS:
+            boundary = name in BOUNDARY_SPECS
+            spec = BOUNDARY_SPECS[name] if boundary else SPECS[name]
+            lo, hi = bounds[name]
+            nominal = st.boundary_nominal()[name] if boundary else spec.nominal
+            if boundary:
+                label, fmt = st.BOUNDARY_LABELS[name], "0.00"
+                # the shipped waveforms' values are not round: a step that lands on the bounds
+                step = 0.05 if name == "cardiac_output" else 0.1
+                desc = spec.description
+            else:
+                unit = _UNIT_TEXT.get(spec.unit, spec.unit)
+                label = f"{spec.symbol}" + (f" [{unit}]" if unit else "")
+                fmt, step = _slider_format(name), st.slider_step(lo, hi, spec.nominal)
+                desc = spec.description
             slider = pn.widgets.FloatSlider.from_param(
-                getattr(self.param, name), label=f"{spec.symbol}" + (f" [{unit}]" if unit else ""),
-                start=lo, end=hi, step=st.slider_step(lo, hi, spec.nominal),
-                format=_slider_format(name), sizing_mode="stretch_width",
-                css_classes=[f"slider-{name}"], margin=(2, 8), bar_color="#1f4e8c")
+                getattr(self.param, name), label=label, start=lo, end=hi, step=step,
+                format=fmt, sizing_mode="stretch_width", css_classes=[f"slider-{name}"],
+                margin=(2, 8), bar_color="#1f4e8c")
+            del nominal
             self._sliders[name] = slider
-            desc = _html(f"<div class='desc'>{spec.description}.</div>",
-                         sizing_mode="stretch_width", margin=(0, 10, 6, 10))
-            self._slider_rows.append(pn.Column(slider, desc, sizing_mode="stretch_width",
-                                               margin=0))
+            desc_pane = _html(f"<div class='desc'><b>{escape(st.PLAIN_NAMES[name])}</b>: "
+                              f"{escape(desc)}.</div>",
+                              sizing_mode="stretch_width", margin=(0, 10, 6, 10))
+            row = pn.Column(slider, desc_pane, sizing_mode="stretch_width", margin=0)
+            if not boundary:
+                self._slider_rows.append(row)
+            else:
+                self._boundary_rows = [*getattr(self, "_boundary_rows", []), row]
+        self._boundary_note = _html("", sizing_mode="stretch_width",
+                                    css_classes=["boundary-note"])
+        self._set_boundary_widgets()
         self._vessel_widget = pn.widgets.Select.from_param(
             self.param.vessel, label="Vessel", options=[],
             groups={"Arteries": [v for v in _VESSELS if not _NET.is_vein[_VESSELS.index(v)]],
@@ -453,10 +757,10 @@ class Dashboard(pn.viewable.Viewer):
             self.param.sensitivity, options={"pressure": "pressure", "flow": "flow",
                                              "WSS": "wss", "CS": "cs"},
             color="primary", variant="outline", margin=(2, 5), width=260)
-        self._pin_button = pn.widgets.Button(label="Pin as reference", color="default",
+        self._pin_button = pn.widgets.Button(label="Pin for comparison", color="default",
                                              sizing_mode="stretch_width", margin=(4, 5),
                                              css_classes=["pin-button"])
-        self._unpin_button = pn.widgets.Button(label="Clear pin", color="light",
+        self._unpin_button = pn.widgets.Button(label="Clear pins", color="light",
                                                disabled=True, width=100, margin=(4, 5))
         self._pin_button.on_click(self._pin)
         self._unpin_button.on_click(self._unpin)
@@ -488,6 +792,58 @@ class Dashboard(pn.viewable.Viewer):
         self._readout_pane = _html("", sizing_mode="stretch_width", margin=(4, 6))
         self._legend_pane = _html("", sizing_mode="stretch_width", margin=(8, 10, 2, 10))
         self._header = _html("", sizing_mode="stretch_width", margin=0)
+        self._help_panes = {k: _html(f"<div class='help'><b>What am I looking at?</b> "
+                                     f"{text}</div>", sizing_mode="stretch_width",
+                                     css_classes=[f"help-{k}"])
+                            for k, text in HELP.items()}
+        self._build_tour()
+
+    # ------------------------------------------------------------------ tour
+
+    def _build_tour(self) -> None:
+        self._tour_step = -1
+        self._tour_text = _html("<div class='note'>Seven short steps through the scenarios "
+                                "(five with a surrogate without the boundary inputs), about "
+                                "15 minutes with a class. Each step sets the view; read the "
+                                "cards and plots it points to.</div>",
+                                sizing_mode="stretch_width", css_classes=["tour-text"])
+        self._tour_prev = pn.widgets.Button(label="◀ Back", disabled=True, width=90,
+                                            margin=(4, 5), css_classes=["tour-prev"])
+        self._tour_next = pn.widgets.Button(label="Start the tour ▶", color="primary",
+                                            width=150, margin=(4, 5), css_classes=["tour-next"])
+        self._tour_prev.on_click(lambda e: self.tour(self._tour_step - 1))
+        self._tour_next.on_click(lambda e: self.tour(self._tour_step + 1))
+        self._tour_card = pn.Card(
+            self._tour_text, pn.Row(self._tour_prev, self._tour_next, margin=0),
+            title="Guided tour for a class", collapsed=False, sizing_mode="stretch_width",
+            margin=(6, 6), css_classes=["tour"], header_background="#eef2f7")
+
+    def tour_steps(self) -> list[st.TourStep]:
+        """The steps of the guided tour for the current surrogate."""
+        return st.tour_steps(self.boundary_live)
+
+    def tour(self, step: int) -> st.TourStep | None:
+        """Open step ``step`` (0-based) of the guided tour: set its view (pinning the
+        nominal scenario where the step compares with it) and show its text."""
+        steps = self.tour_steps()
+        if not 0 <= step < len(steps):
+            return None
+        s = steps[step]
+        with pn.io.hold():
+            if s.pin and self._pin_keys != ["nominal"]:  # compare with the healthy lung
+                self._clear_pins()
+                self._add_pin("nominal")
+                self._redraw_pins()
+            self.param.update(**s.view)
+        self._tour_step = step
+        self._tour_text.object = (f"<div class='tour-step'><b>{escape(s.title)}</b> "
+                                  f"<span class='note'>(step {step + 1} of {len(steps)})</span>"
+                                  f"<div class='note'>{escape(s.text)}</div></div>")
+        self._tour_prev.disabled = step == 0
+        self._tour_next.disabled = step == len(steps) - 1
+        self._tour_next.label = "Next ▶"
+        self._write_url()
+        return s
 
     def _build_figures(self) -> None:
         h, h_top = 265, 350
@@ -516,22 +872,28 @@ class Dashboard(pn.viewable.Viewer):
         }
         self._distal_titles = {"distal_pressure": "Pressure", "distal_flow": "Flow",
                                "distal_wss": "Wall shear stress", "distal_cs": "Cyclic stretch"}
-        self._sobol = views.SobolFigure(list(self._sur.names), height=h)
+        self._sobol = views.SobolFigure([SOBOL_LABELS.get(n, n) for n in self._sur.names],
+                                        height=h)
         self._schematic = views.NetworkSchematic(_NET, on_vessel=self._tap_vessel,
                                                  on_tree=self._tap_tree, height=h_top - 75)
         self._panes = {k: _bokeh(f.figure, h_top if k in ("pressure", "flow") else h)
                        for k, f in self._figs.items()}
         self._panes.update({k: _bokeh(f.figure, hd) for k, f in self._distal.items()})
         self._panes["sobol"] = _bokeh(self._sobol.figure, h)
+        self._sobol_reason = _html("", sizing_mode="stretch_width", min_height=h - 20,
+                                   css_classes=["sobol-reason"])
+        self._sobol_slot = pn.Column(self._panes["sobol"], sizing_mode="stretch_width",
+                                     margin=0)
         self._panes["network"] = _bokeh(self._schematic.figure, h_top - 75)
 
     def _build_layout(self):
         sec = lambda text: _html(f"<div class='sec'>{text}</div>",  # noqa: E731
                                  sizing_mode="stretch_width", margin=(10, 5, 2, 5))
-        sidebar = pn.Column(
-            sec("Surrogate model"), self._model_widget, self._model_note,
+        controls = pn.Column(
+            sec("Surrogate model"), self._model_widget, self._model_help, self._model_note,
             sec("Scenario"), self._scenario_widget, self._scenario_text,
             sec("Parameters (Table 2 ranges)"), *self._slider_rows,
+            sec("Boundary conditions"), *self._boundary_rows, self._boundary_note,
             sec("Compare"), pn.Row(self._pin_button, self._unpin_button, margin=0,
                                    sizing_mode="stretch_width"),
             self._download,
@@ -539,43 +901,58 @@ class Dashboard(pn.viewable.Viewer):
             pn.Row(self._verify_button, self._cancel_button, margin=0,
                    sizing_mode="stretch_width"),
             self._progress, self._verify_text, self._verify_alert,
-            width=340, styles={**_CARD, "border-radius": "0 10px 10px 0", "padding": "4px 6px"},
-            margin=(6, 6, 6, 0), css_classes=["sidebar"])
-        pickers = pn.Row(self._vessel_widget, self._tree_widget, margin=(0, 0),
-                         sizing_mode="stretch_width")
-        top = pn.Row(
+            sizing_mode="stretch_width", margin=0)
+        # a collapsible sidebar: beside the plots on a wide screen, above them (and folded
+        # away with its header) on a narrow one
+        sidebar = pn.Card(controls, title="Controls", collapsible=True,
+                          sizing_mode="stretch_width",
+                          styles={**_CARD, "flex": "1 1 300px", "max-width": "100%",
+                                  "padding": "2px 4px"},
+                          margin=(6, 6, 6, 6), css_classes=["sidebar"],
+                          header_background="#eef2f7")
+        self._sidebar = sidebar
+        pickers = pn.FlexBox(self._vessel_widget, self._tree_widget, margin=(0, 0),
+                             sizing_mode="stretch_width")
+        help_ = self._help_panes
+        top = _flex(
             _card("Network", "Tap a vessel, or a tree bed, to pick it.", pickers,
-                  self._panes["network"], min_width=430),
-            _card("", "", self._panes["pressure"]),
-            _card("", "", self._panes["flow"]),
-            sizing_mode="stretch_width", margin=0)
+                  self._panes["network"], help_["network"], basis=380),
+            _card("", "", self._panes["pressure"], help_["pressure"]),
+            _card("", "", self._panes["flow"], help_["flow"]))
         self._sobol_sub = _html("", sizing_mode="stretch_width")
-        middle = pn.Row(
-            _card("", "", self._panes["wss"]),
-            _card("", "", self._panes["wave"]),
+        middle = _flex(
+            _card("", "", self._panes["wss"], help_["wss"]),
+            _card("", "", self._panes["wave"], help_["wave"]),
             _card("", "", pn.Row(self._sensitivity_widget, margin=0), self._sobol_sub,
-                  self._panes["sobol"]),
-            sizing_mode="stretch_width", margin=0)
+                  self._sobol_slot))
         self._distal_card_title = _html("", sizing_mode="stretch_width")
         distal = pn.Column(
             self._distal_card_title,
-            pn.Row(*(self._panes[k] for k in self._distal), sizing_mode="stretch_width",
-                   margin=0),
-            styles=_CARD, margin=(6, 6), sizing_mode="stretch_width")
-        strip = pn.Row(self._legend_pane,
-                       _html("<div class='note' style='margin-top:7px'>Location for wave "
-                             "intensity, Sobol' bars, CS and WSS:</div>"),
-                       self._location_widget, sizing_mode="stretch_width", margin=(0, 6))
+            _flex(*(pn.Column(self._panes[k], sizing_mode="stretch_width", margin=0,
+                              styles={"flex": "1 1 260px", "min-width": "0"})
+                    for k in self._distal)),
+            help_["distal"], styles=_CARD, margin=(6, 6), sizing_mode="stretch_width")
+        strip = pn.FlexBox(self._legend_pane,
+                           _html("<div class='note' style='margin-top:7px'>Location for wave "
+                                 "intensity, Sobol' bars, CS and WSS:</div>"),
+                           self._location_widget, sizing_mode="stretch_width", margin=(0, 6))
         self._accuracy_pane = _html("", sizing_mode="stretch_width",
                                     css_classes=["accuracy"])
         accuracy = pn.Card(self._accuracy_pane, title="Surrogate accuracy on held-out solver runs",
                            collapsed=True, sizing_mode="stretch_width", margin=(6, 6))
-        main = pn.Column(self._url_alert, self._readout_pane, strip, top, middle,
-                         distal, accuracy, sizing_mode="stretch_width", margin=(4, 4))
-        return pn.Column(self._header, pn.Row(sidebar, main, sizing_mode="stretch_width",
-                                              margin=0),
-                         sizing_mode="stretch_width", styles={"background": "#f3f5f8"},
+        main = pn.Column(self._url_alert, self._tour_card, self._readout_pane, strip, top,
+                         middle, distal, accuracy, sizing_mode="stretch_width", margin=(4, 4),
+                         styles={"flex": "1000 1 560px", "min-width": "0"},
+                         css_classes=["main"])
+        body = pn.FlexBox(sidebar, main, flex_wrap="wrap", align_items="flex-start",
+                          sizing_mode="stretch_width", margin=0)
+        return pn.Column(*self._page(self._header, body),
+                         sizing_mode="stretch_width",
+                         styles={"background": "#f3f5f8"},
                          margin=0, css_classes=["pulmo-dashboard"])
+
+    def _page(self, *objects):
+        return [*objects, *([self._history] if self._history is not None else [])]
 
     def _no_surrogate_layout(self):
         where = "assets/surrogates/<preset>/"
@@ -591,7 +968,7 @@ class Dashboard(pn.viewable.Viewer):
     # ------------------------------------------------------------------ callbacks
 
     def _predict(self) -> None:
-        self._pred, self._err = self._predictor.predict_with_error(self.point())
+        self._pred, self._err = self._predictor.predict_with_error(self.inputs())
 
     @property
     def prediction_error(self):
@@ -604,12 +981,14 @@ class Dashboard(pn.viewable.Viewer):
         if self._err is None:
             return None
         return st.compute_readout_error(self._pred, self._err, _VESSELS, _NET.la_outlets,
-                                        self.vessel, self.location)
+                                        self.vessel, self.location,
+                                        cardiac_output=self.cardiac_output, la_exact=True)
 
     def _params_changed(self, *events) -> None:
         t0 = time.perf_counter()
         self._predict()
-        match = st.match_scenario(self.point(), self._nominal(), self._sur.bounds)
+        match = st.match_scenario(self.inputs(), self._nominal(), self._bounds(),
+                                  scenarios=self._scenarios())
         with pn.io.hold():
             if match != self.scenario:
                 self._setting_scenario = True
@@ -621,6 +1000,7 @@ class Dashboard(pn.viewable.Viewer):
                 self._stale_verification()
             self._draw_current()
             self._draw_readout()
+            self._download.filename = self._csv_name()
             self._write_url()
         self._push()
         self.last_update_s = time.perf_counter() - t0
@@ -631,22 +1011,58 @@ class Dashboard(pn.viewable.Viewer):
         if getattr(self, "_setting_scenario", False) or event.new == st.CUSTOM:
             self._write_url()
             return
-        point = st.SCENARIOS[event.new].apply(self._nominal(), self._sur.bounds)
+        point = st.SCENARIOS[event.new].apply(self._nominal(), self._bounds())
+        if not self.boundary_live:  # an 8-input surrogate: the boundary stays fixed
+            point.update(st.boundary_nominal())
         self.param.update(**point)
         self._write_url()
 
     def _model_changed(self, event) -> None:
         self._sur = get_surrogate(event.new)
         self._predictor = get_predictor(event.new)
-        for name in NAMES:
-            lo, hi = self._sur.bounds[name]
+        bounds = self._bounds()
+        for name in INPUTS:
+            lo, hi = bounds[name]
             self._sliders[name].param.update(start=lo, end=hi)
+        self._scenario_widget.options = self._scenario_options()
+        self._set_boundary_widgets()
         self._solver_record = None
         self._verified_point = None
         self._verify_alert.visible = False
         self._predict()
+        keys, self._pins, self._pin_keys = list(self._pin_keys), [], []
+        for key in keys:  # the same points, predicted by the new surrogate
+            self._add_pin(key)
         self._refresh_all()
         self._write_url()
+
+    def _scenario_options(self) -> dict[str, str]:
+        options = {s.label: key for key, s in self._scenarios().items()}
+        options["Custom (edited)"] = st.CUSTOM
+        return options
+
+    def _set_boundary_widgets(self) -> None:
+        """Boundary sliders live with a ten-input surrogate; else disabled at the shipped
+        waveforms' values, with a plain note saying so."""
+        live = self.boundary_live
+        nominal = st.boundary_nominal()
+        if not live:
+            self.param.update(**nominal)
+        for name in BOUNDARY_NAMES:
+            self._sliders[name].disabled = not live
+        if live:
+            self._boundary_note.object = (
+                "<div class='note'>This surrogate was trained with both boundary inputs over "
+                "their priors: the sliders change the prediction. Cardiac output scales the "
+                "measured inflow waveform; the wedge pressure shifts the left-atrial "
+                "one.</div>")
+        else:
+            self._boundary_note.object = (
+                f"<div class='note'>Fixed at {nominal['cardiac_output']:.2f} L/min and "
+                f"{nominal['la_mean_pressure']:.1f} mmHg: the {escape(self.model)} surrogate "
+                "was trained with the measured inflow and left-atrial waveforms only, so it "
+                "cannot vary them (a ten-input surrogate can). Verify solves with the same "
+                "fixed waveforms.</div>")
 
     def _vessel_changed(self, event) -> None:
         trees = _VESSEL_TREES[event.new]
@@ -672,11 +1088,13 @@ class Dashboard(pn.viewable.Viewer):
             self._draw_wave()
             self._draw_sobol()
             self._draw_readout()
+            self._write_url()
         self._push()
 
     def _sensitivity_changed(self, event) -> None:
         with pn.io.hold():
             self._draw_sobol()
+            self._write_url()
         self._push()
 
     def _tap_vessel(self, name: str) -> None:
@@ -686,32 +1104,66 @@ class Dashboard(pn.viewable.Viewer):
         self.tree = name
 
     def _pin(self, event=None) -> None:
-        self._pinned = {k: np.array(v) for k, v in self._pred.items()}
-        self._pinned_point = self.point()
-        self._unpin_button.disabled = False
-        with pn.io.hold():
-            self._draw_overlays()
-            self._draw_readout()
-            self._draw_legend()
-        self._push()
+        """Pin the current point (at most :data:`app.state.MAX_PINS`, the oldest dropped)."""
+        key = st.pin_key(self.inputs(), self._nominal(), self._bounds(), self._scenarios())
+        if key in self._pin_keys:
+            return
+        self._add_pin(key)
+        self._redraw_pins()
+        self._write_url()
 
     def _unpin(self, event=None) -> None:
-        self._pinned = None
-        self._unpin_button.disabled = True
+        self._clear_pins()
+        self._redraw_pins()
+        self._write_url()
+
+    def _add_pin(self, key: str) -> None:
+        fixed = [] if self.boundary_live else list(BOUNDARY_NAMES)
+        point = st.pin_point(key, self._nominal(), self._bounds(), self._scenarios(), fixed)
+        if point is None or key in self._pin_keys:
+            return
+        pred = self._predictor.predict(point)
+        self._pins.append({"key": key, "label": st.pin_label(key, self._scenarios()),
+                           "inputs": point, "pred": pred})
+        self._pin_keys.append(key)
+        del self._pins[:-st.MAX_PINS]
+        del self._pin_keys[:-st.MAX_PINS]
+
+    def _clear_pins(self) -> None:
+        self._pins, self._pin_keys = [], []
+
+    def _redraw_pins(self) -> None:
+        self._unpin_button.disabled = not self._pins
         with pn.io.hold():
             self._draw_overlays()
             self._draw_readout()
             self._draw_legend()
         self._push()
 
-    def _csv_name(self) -> str:
-        return f"pulmo_prediction_{self.model}.csv"
+    @property
+    def pins(self) -> list[dict[str, Any]]:
+        """The pinned points, oldest first: ``key`` (scenario key or ``name:value;...``, as
+        in the URL), ``label``, ``inputs`` and ``pred`` (the surrogate's prediction)."""
+        return list(self._pins)
 
-    def _csv(self) -> io.StringIO:
+    def _csv_name(self) -> str:
+        return st.csv_filename(self.model, self.scenario, self.inputs(), self._nominal())
+
+    def csv_text(self) -> str:
+        """The current prediction as CSV text: a header with the surrogate, scenario and
+        inputs, then the readout rows (``axis`` = ``readout``), then every output value
+        (:func:`app.state.prediction_csv`)."""
+        r = self.readout()
         header = {"source": f"pulmo-uq dashboard, {self.model} surrogate "
                             f"(degree {self._sur.degree})",
-                  **{k: f"{v:.6g} {SPECS[k].unit}" for k, v in self.point().items()}}
-        return io.StringIO(st.prediction_csv(self._pred, self._sur.layout, header))
+                  "scenario": self.scenario,
+                  **{k: f"{v:.6g} {(SPECS[k] if k in SPECS else BOUNDARY_SPECS[k]).unit}"
+                     for k, v in self.inputs().items()},
+                  "haemodynamic class": st.classify_ph(r.mean, r.la_mean, r.pvr_wood)}
+        return st.prediction_csv(self._pred, self._sur.layout, header, st.readout_rows(r))
+
+    def _csv(self) -> io.StringIO:
+        return io.StringIO(self.csv_text())
 
     # ------------------------------------------------------------------ verify
 
@@ -719,9 +1171,9 @@ class Dashboard(pn.viewable.Viewer):
         """Run the full solver in the background queue and overlay its curves."""
         if self._job is not None:
             return
-        point, preset = self.point(), self.model
+        point, preset = self.inputs(), self.model
         try:
-            future = self._queue.submit(self._solver, point, preset)
+            future = self._queue.submit(self._solver, self._solver_inputs(), preset)
         except QueueFull as exc:
             self._verify_alert.param.update(object=f"**Solver busy.** {markdown_plain(exc)}.",
                                             alert_type="warning", visible=True)
@@ -789,7 +1241,7 @@ class Dashboard(pn.viewable.Viewer):
                            preset: str) -> None:
         record = record_arrays(result)
         # compare with the surrogate at the point that was solved, even if sliders moved since
-        if point != self.point():
+        if point != self.inputs():
             pred, band = self._predictor.predict_with_error(point)
         else:
             pred, band = self._pred, self._err
@@ -808,7 +1260,7 @@ class Dashboard(pn.viewable.Viewer):
                       f"{r_sur.mean:.1f} ± {e_sur.mean:.1f}: "
                       + ("**inside** the band." if ok else "**outside** the band."))
         elapsed = float(result.get("elapsed_s", time.perf_counter()))
-        current = point == self.point() and preset == self.model
+        current = point == self.inputs() and preset == self.model
         self._verify_alert.param.update(
             object=(f"**Full solver vs surrogate** ({preset} preset, solved in {elapsed:.1f} s; "
                     "all 27 vessels × 3 locations × 128 times): "
@@ -889,27 +1341,28 @@ class Dashboard(pn.viewable.Viewer):
 
     def _draw_overlays(self) -> None:
         k, t, loc, j = self._k(), self._time, self._loc(), self._tree_index()
-        for name, data in (("pinned", self._pinned), ("solver", self._solver_record)):
-            for group in ("pressure", "flow", "wss"):
-                fig = self._figs[group]
-                values = views.series_data(data, group, k, t) if data is not None else None
-                (fig.set_pinned if name == "pinned" else fig.set_solver)(values)
-            fig = self._figs["wave"]
-            values = views.wave_data(data, k, loc, t) if data is not None else None
-            (fig.set_pinned if name == "pinned" else fig.set_solver)(values)
-            for group, fig in self._distal.items():
-                values = (views.profile_data(data, group, j, self._floor(group))
-                          if data is not None else None)
-                (fig.set_pinned if name == "pinned" else fig.set_solver)(values)
+        preds = [p["pred"] for p in self._pins]
+        data = self._solver_record
+        for group in ("pressure", "flow", "wss"):
+            fig = self._figs[group]
+            fig.set_pinned([views.series_data(p, group, k, t) for p in preds])
+            fig.set_solver(views.series_data(data, group, k, t) if data is not None else None)
+        fig = self._figs["wave"]
+        fig.set_pinned([views.wave_data(p, k, loc, t) for p in preds])
+        fig.set_solver(views.wave_data(data, k, loc, t) if data is not None else None)
+        for group, fig in self._distal.items():
+            fig.set_pinned([views.profile_data(p, group, j, self._floor(group)) for p in preds])
+            fig.set_solver(views.profile_data(data, group, j, self._floor(group))
+                           if data is not None else None)
 
     def _draw_proximal_all(self) -> None:
         k, t = self._k(), self._time
-        mean, sd = self._sur.mean, self._sur.sd
+        bands = _prior_bands(self.model)
         v, loc = self.vessel, self.location
         titles = {"pressure": f"Pressure at {v}", "flow": f"Flow at {v}",
                   "wss": f"Wall shear stress at {v}", "wave": f"Wave intensity at {v} ({loc})"}
         for group in ("pressure", "flow", "wss"):
-            self._figs[group].set_band(views.band_data(mean, sd, group, k, t))
+            self._figs[group].set_band(views.prior_band_data(bands, group, k, t))
         for group, fig in self._figs.items():
             fig.set_title(titles[group])
         self._draw_current()
@@ -920,41 +1373,87 @@ class Dashboard(pn.viewable.Viewer):
         fig = self._figs["wave"]
         fig.set_title(f"Wave intensity at {self.vessel} ({self.location})")
         fig.set_current(views.wave_data(self._pred, k, loc, t))
-        for name, data in (("pinned", self._pinned), ("solver", self._solver_record)):
-            values = views.wave_data(data, k, loc, t) if data is not None else None
-            (fig.set_pinned if name == "pinned" else fig.set_solver)(values)
+        fig.set_pinned([views.wave_data(p["pred"], k, loc, t) for p in self._pins])
+        data = self._solver_record
+        fig.set_solver(views.wave_data(data, k, loc, t) if data is not None else None)
 
     def _draw_distal_all(self) -> None:
         j = self._tree_index()
-        mean, sd = self._sur.mean, self._sur.sd
+        bands = _prior_bands(self.model)
         vein = _NET.names[_NET.paired_vein[_NET.index(self.tree)]]
         for group, fig in self._distal.items():
-            fig.set_band(views.profile_band_data(mean, sd, group, j,
-                                                 log=group == "distal_flow"))
+            fig.set_band(views.profile_prior_band_data(bands, group, j, self._floor(group)))
             fig.set_title(self._distal_titles[group])
         self._distal_card_title.object = (
             f"<div class='card-title'>Structured tree {self.tree} → {vein}: alpha and beta "
             "pathways</div><div class='card-sub'>Time-mean values from the tree root through "
-            "the capillary bed to the venous root (as in the paper's Fig. 8); the shaded bands "
-            "are the prior mean ± 1 sd.</div>")
+            "the capillary bed to the venous root (as in the paper's Fig. 8); the faint bands "
+            "with dotted edges are the prior's 5–95 % range, the darker ones the surrogate's "
+            "90 % error band.</div>")
         self._draw_current()
         self._draw_overlays()
+
+    def sobol_reason(self) -> str | None:
+        """Why the Sobol' chart of the picked quantity, vessel and location is empty, or
+        None when it is not: an output that no input changes has no variance to share."""
+        q, k, loc = self.sensitivity, self._k(), self._loc()
+        sd = np.asarray(self._sur.sd[q][k, loc], dtype=float)
+        mean = np.asarray(self._sur.mean[q][k, loc], dtype=float)
+        if np.max(sd) > NO_VARIANCE * max(float(np.max(np.abs(mean))), 1e-12):
+            return None
+        if q == "flow" and self.vessel == "MPA" and self.location == "proximal":
+            return ("Prescribed inflow: no variance. The flow into the MPA is the model's "
+                    "inflow boundary condition, the same for every parameter value of this "
+                    "surrogate, so there is nothing for the Sobol' indices to share out. Pick "
+                    "another vessel or location" + ("." if self.boundary_live else
+                                                     ", or use a surrogate with cardiac output "
+                                                     "as an input."))
+        if q == "pressure" and k in _NET.la_outlets and self.location == "proximal":
+            return ("Prescribed left-atrial pressure: no variance. The pressure at the atrial "
+                    "end of the large veins is the model's outlet boundary condition, the same "
+                    "for every parameter value of this surrogate. Pick another location.")
+        return (f"No variance: {st.SENSITIVITY_QUANTITIES[q][0]} at {self.vessel} "
+                f"({self.location}) is the same for every input value of the prior, so there "
+                "are no Sobol' indices to show.")
 
     def _draw_sobol(self) -> None:
         q = self.sensitivity
         first, total = _sensitivity(self.model, q, self.vessel)
         loc = self._loc()
-        self._sobol.set_indices(first[:, loc], total[:, loc])
+        self._sobol.set_indices(first[:, loc], total[:, loc],
+                                [SOBOL_LABELS.get(n, n) for n in self._sur.names])
         label = st.SENSITIVITY_QUANTITIES[q][0]
         self._sobol.set_title(f"Sobol' indices: {label} at {self.vessel} ({self.location})")
         how = ("generalized indices of the whole waveform over the cycle" if q != "cs"
                else "indices of the cyclic stretch")
-        self._sobol_sub.object = (f"<div class='card-sub'>Prior sensitivity over the Table-2 "
-                                  f"ranges: {how}.</div>")
+        reason = self.sobol_reason()
+        # the chart, or in its place the reason why it would be empty (a swap of the slot's
+        # contents: toggling ``visible`` inside ``pn.io.hold`` was not reliable)
+        self._sobol_reason.object = (f"<div class='notice notice-info sobol-reason'>"
+                                     f"{escape(reason or '')}</div>")
+        shown = self._panes["sobol"] if reason is None else self._sobol_reason
+        if self._sobol_slot.objects != [shown]:
+            self._sobol_slot.objects = [shown]
+        ranges = "Table-2 ranges" + (" and boundary priors" if self.boundary_live else "")
+        self._sobol_sub.object = (f"<div class='card-sub'>How much of the output's variation "
+                                  f"over the {ranges} each input explains ({how}): dark bar "
+                                  "= that input alone (first order S_i), light bar = with its "
+                                  "interactions (total S_Ti).</div>")
+
+    def pin_readouts(self) -> list[tuple[str, st.Readout]]:
+        """``(label, readout)`` of each pin at the picked vessel and location."""
+        out = []
+        for pin in self._pins:
+            b = pin["inputs"]
+            out.append((pin["label"], st.compute_readout(
+                pin["pred"], _VESSELS, _NET.la_outlets, self.vessel, self.location,
+                cardiac_output=b["cardiac_output"], la_mean=b["la_mean_pressure"])))
+        return out
 
     def _draw_readout(self) -> None:
         r = self.readout()
         e = self.readout_error()
+        t = st.PH_THRESHOLDS
 
         def pm(value: float, half: float | None, fmt: str) -> str:
             if half is None:
@@ -962,50 +1461,69 @@ class Dashboard(pn.viewable.Viewer):
             return (f"{format(value, fmt)}<span class='pm' title='surrogate 90 % error band'>"
                     f" ± {format(half, fmt)}</span>")
 
-        refs = []
-        if self._pinned is not None:
-            refs.append(("pinned", st.compute_readout(self._pinned, _VESSELS, _NET.la_outlets,
-                                                      self.vessel, self.location)))
+        refs = [(f"pin {i + 1} ({escape(label)})", x, True)
+                for i, (label, x) in enumerate(self.pin_readouts())]
         if self._solver_record is not None:
             refs.append(("solver", st.compute_readout(self._solver_record, _VESSELS,
                                                       _NET.la_outlets, self.vessel,
-                                                      self.location)))
+                                                      self.location), False))
 
-        def card(label: str, value: str, unit: str, ref: Callable[[st.Readout], str],
-                 cls: str) -> str:
-            extra = "".join(f"<div class='ref'>{name}: {ref(x)}</div>" for name, x in refs)
-            return (f"<div class='ro {cls}'><div class='lbl'>{label}</div><div class='val'>"
-                    f"{value} <small>{unit}</small></div>{extra}</div>")
+        def card(label: str, plain: str, value: str, unit: str, get: Callable[[st.Readout], float],
+                 fmt: str, cls: str, threshold: str = "", high: bool = False) -> str:
+            extra = ""
+            for name, x, diff in refs:
+                d = get(r) - get(x)
+                delta = f" <span class='delta'>(now {d:+{fmt}})</span>" if diff else ""
+                extra += f"<div class='ref'>{name}: {format(get(x), fmt)}{delta}</div>"
+            flag = " ro-high" if high else ""
+            thr = f"<div class='thr'>{threshold}</div>" if threshold else ""
+            return (f"<div class='ro {cls}{flag}'><div class='lbl'>{label}</div>"
+                    f"<div class='plain'>{plain}</div><div class='val'>{value} "
+                    f"<small>{unit}</small></div>{thr}{extra}</div>")
 
         where = f"{r.vessel}, {r.location}"
         cards = [
-            card("Systolic / diastolic PAP",
+            card("Systolic / diastolic PAP", "pulmonary artery pressure, peak / low",
                  f"{pm(r.systolic, e and e.systolic, '.1f')} / "
                  f"{pm(r.diastolic, e and e.diastolic, '.1f')}", "mmHg",
-                 lambda x: f"{x.systolic:.1f} / {x.diastolic:.1f}", "ro-pap"),
-            card("Mean PAP", pm(r.mean, e and e.mean, ".1f"), "mmHg",
-                 lambda x: f"{x.mean:.1f}", "ro-mpap"),
-            card("Cardiac output", f"{r.cardiac_output:.2f}", "L/min",
-                 lambda x: f"{x.cardiac_output:.2f}", "ro-co"),
-            card("PVR", pm(r.pvr_wood, e and e.pvr_wood, ".2f"),
+                 lambda x: x.systolic, ".1f", "ro-pap"),
+            card("Mean PAP", "average lung artery pressure", pm(r.mean, e and e.mean, ".1f"),
+                 "mmHg", lambda x: x.mean, ".1f", "ro-mpap",
+                 f"PH if &gt; {t['mpap']:.0f} mmHg", r.mean > t["mpap"]),
+            card("Cardiac output", "blood pumped per minute", f"{r.cardiac_output:.2f}",
+                 "L/min", lambda x: x.cardiac_output, ".2f", "ro-co",
+                 "set by the inflow (boundary input)"),
+            card("Wedge pressure", "left-atrial pressure", f"{r.la_mean:.1f}", "mmHg",
+                 lambda x: x.la_mean, ".1f", "ro-lap",
+                 f"post-capillary if &gt; {t['pawp']:.0f} mmHg", r.la_mean > t["pawp"]),
+            card("PVR", "resistance of the lung vessels",
+                 pm(r.pvr_wood, e and e.pvr_wood, ".2f"),
                  f"WU</small><small class='alt'>{_fmt(r.pvr_dyn)} dyn·s·cm⁻⁵",
-                 lambda x: f"{x.pvr_wood:.2f} WU", "ro-pvr"),
-            card(f"Cyclic stretch · {where}", pm(r.cs, e and e.cs, ".2f"), "%",
-                 lambda x: f"{x.cs:.2f}", "ro-cs"),
-            card(f"Mean WSS · {where}", pm(r.mean_wss, e and e.mean_wss, ".2f"), "dyn/cm²",
-                 lambda x: f"{x.mean_wss:.2f}", "ro-wss"),
+                 lambda x: x.pvr_wood, ".2f", "ro-pvr",
+                 f"(mPAP − wedge) / CO; &gt; {t['pvr']:.0f} WU: pre-capillary",
+                 r.pvr_wood > t["pvr"]),
+            card(f"Cyclic stretch · {where}", "how much the wall stretches per beat",
+                 pm(r.cs, e and e.cs, ".2f"), "%", lambda x: x.cs, ".2f", "ro-cs"),
+            card(f"Mean WSS · {where}", "friction of blood on the wall",
+                 pm(r.mean_wss, e and e.mean_wss, ".2f"), "dyn/cm²", lambda x: x.mean_wss,
+                 ".2f", "ro-wss"),
         ]
-        self._readout_pane.object = f"<div class='ro-row'>{''.join(cards)}</div>"
+        verdict = st.classify_ph(r.mean, r.la_mean, r.pvr_wood)
+        self._readout_pane.object = (
+            f"<div class='ro-row'>{''.join(cards)}</div><div class='note ph-class'>"
+            f"<b>Haemodynamic class: {verdict}</b> (thresholds of the {st.PH_SOURCE})</div>")
 
     def _draw_legend(self) -> None:
         items = [f"<span><span class='sw' style='border-color:{c}'></span>{k}</span>"
                  for k, c in views.LOCATION_COLORS.items()]
-        items.append("<span><span class='band'></span>prior mean ± 1 sd</span>")
+        items.append("<span><span class='band'></span>prior 5–95 % range</span>")
         if self._err is not None:
             items.append("<span><span class='band err'></span>surrogate 90 % error band</span>")
-        if self._pinned is not None:
-            items.append(f"<span><span class='sw' style='border-color:{views.PIN_COLOR}'>"
-                         "</span>pinned reference</span>")
+        for i, pin in enumerate(self._pins):
+            color, dash = views.PIN_COLORS[i], views.PIN_DASHES[i]
+            style = "dashed" if dash != "solid" else "solid"
+            items.append(f"<span><span class='sw' style='border-top:3px {style} {color}'>"
+                         f"</span>pin {i + 1}: {escape(pin['label'])}</span>")
         if self._solver_record is not None:
             items.append("<span><span class='sw' style='border-top:2px dashed #1a1a1a'></span>"
                          "full solver</span>")
@@ -1015,7 +1533,7 @@ class Dashboard(pn.viewable.Viewer):
         if self.scenario == st.CUSTOM:
             text = "Parameters edited by hand; pick a scenario to reset them."
         else:
-            text = st.SCENARIOS[self.scenario].description
+            text = escape(st.SCENARIOS[self.scenario].description)
         self._scenario_text.object = f"<div class='note'>{text}</div>"
 
     def _draw_accuracy(self) -> None:
@@ -1033,7 +1551,7 @@ class Dashboard(pn.viewable.Viewer):
             f"<div class='hdr'><div><h1>{TITLE}</h1><div class='sub'>Multiscale 1D model of "
             "the pulmonary arteries and veins joined by structured trees (Colebank &amp; "
             "Chesler) · instant answers from a polynomial-chaos surrogate</div></div>"
-            f"<div style='display:flex;gap:8px'>{''.join(badges)}</div></div>")
+            f"<div style='display:flex;flex-wrap:wrap;gap:8px'>{''.join(badges)}</div></div>")
         if self._model_missing:
             names = " and ".join(self._model_missing)
             self._model_note.object = (f"<div class='note'>The {names} surrogate is not "

@@ -7,6 +7,7 @@ callbacks, and assert on the state of the Bokeh sources and panes.
 import asyncio
 import re
 import threading
+import urllib.parse
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -15,11 +16,12 @@ import pytest
 from panel.io.location import Location
 
 from app import dashboard as dash_module
+from app import state as st
 from app.__main__ import build_parser, main
 from app.dashboard import Dashboard, get_predictor, get_surrogate
 from app.evaluator import FastPredictor
 from app.verify import QueueFull, SolverQueue, solve
-from model.params import NAMES, ParameterError
+from model.params import NAMES, SPECS, ParameterError
 from model.solver import SimulationError
 
 MODEL = dash_module.available_models()[0]
@@ -91,10 +93,11 @@ def test_fast_predictor_matches_the_surrogate():
 
 def test_sliders_cover_the_table2_ranges_with_units(dash):
     sur = get_surrogate(MODEL)
-    assert list(dash._sliders) == list(NAMES)
-    for name, slider in dash._sliders.items():
+    assert list(dash._sliders) == [*NAMES, "cardiac_output", "la_mean_pressure"]
+    for name in NAMES:
+        slider = dash._sliders[name]
         assert (slider.start, slider.end) == sur.bounds[name]
-        assert slider.value == sur.nominal()[name]
+        assert slider.value == SPECS[name].nominal
     assert dash._sliders["K_A"].label == "K_A [dyn/cm²]"
     assert dash._sliders["r_min"].label == "r_min [cm]"
     assert dash._sliders["alpha"].label == "alpha"
@@ -126,7 +129,10 @@ def test_readout_matches_the_prediction(dash):
     r = dash.readout()
     p = dash.prediction
     assert r.mean == pytest.approx(p["pressure"][0, 0].mean())
-    assert r.cardiac_output == pytest.approx(p["flow"][0, 0].mean() * 0.06)
+    # cardiac output is the boundary input; the surrogate's mean MPA flow agrees with it
+    assert r.cardiac_output == dash.cardiac_output
+    assert r.cardiac_output == pytest.approx(p["flow"][0, 0].mean() * 0.06, rel=2e-3)
+    assert r.pvr_wood == pytest.approx((r.mean - dash.la_mean_pressure) / dash.cardiac_output)
     assert f"{r.mean:.1f}" in dash._readout_pane.object
     assert "dyn·s·cm⁻⁵" in dash._readout_pane.object
 
@@ -180,10 +186,27 @@ def test_sensitivity_bars(dash):
         dash.param.update(sensitivity="pressure", location="proximal")
 
 
-def test_prior_band_is_mean_plus_minus_sd(dash):
-    sur = get_surrogate(MODEL)
+def test_prior_band_is_the_5_95_quantile_range_never_below_zero(dash):
+    bands = dash_module._prior_bands(MODEL)
     band = data(dash._figs["flow"], "band")
-    np.testing.assert_allclose(band["distal_hi"], sur.mean["flow"][0, 2] + sur.sd["flow"][0, 2])
+    np.testing.assert_allclose(band["distal_hi"], bands["flow"][1][0, 2])
+    pred = dash.prediction
+    for group in ("pressure", "distal_pressure", "distal_wss", "distal_cs", "distal_flow"):
+        lo, hi = bands[group]
+        assert np.all(lo >= 0.0) and np.all(hi >= lo), group
+    # the nominal curve lies inside its prior band nearly everywhere
+    lo, hi = bands["pressure"]
+    inside = (lo <= pred["pressure"]) & (pred["pressure"] <= hi)
+    assert inside.mean() > 0.9
+    for fig in (*dash._figs.values(), *dash._distal.values()):
+        values = data(fig, "band") if fig.band is not None else {}
+        for key, arr in values.items():
+            if key.endswith("_lo") and fig is not dash._figs["flow"] and \
+                    fig is not dash._figs["wss"]:
+                assert np.all(arr >= 0.0), key
+    # the band is left out of the y range: it cannot squash the curves
+    y_range = dash._figs["pressure"].figure.y_range
+    assert all(r.data_source.name != "cds-pressure-band" for r in y_range.renderers)
 
 
 def test_pin_keeps_curves_and_follows_the_vessel(dash):
@@ -193,10 +216,10 @@ def test_pin_keeps_curves_and_follows_the_vessel(dash):
     dash.K_A = 8.0e5
     try:
         np.testing.assert_allclose(data(dash._figs["pressure"], "pinned")["mid"], pinned["mid"])
-        assert "pinned" in dash._readout_pane.object and "pinned reference" in \
+        assert "pin 1 (Nominal)" in dash._readout_pane.object and "pin 1: Nominal" in \
             dash._legend_pane.object
         dash.vessel = "LPA"
-        expected = dash._pinned["pressure"][1, 1]
+        expected = dash.pins[0]["pred"]["pressure"][1, 1]
         np.testing.assert_allclose(data(dash._figs["pressure"], "pinned")["mid"], expected)
         dash._unpin_button.clicks += 1
         assert len(dash._figs["pressure"].pinned.data["xs"]) == 0
@@ -204,12 +227,55 @@ def test_pin_keeps_curves_and_follows_the_vessel(dash):
         dash.param.update(K_A=7.0e5, vessel="MPA")
 
 
-def test_csv_download(dash):
+def test_csv_download_holds_the_readouts_and_names_the_view(dash):
+    import io
+
+    import pandas as pd
+
     text = dash._csv().getvalue()
     assert text.startswith("# source: pulmo-uq dashboard")
-    assert "# K_A: 700000 dyn/cm^2" in text
-    assert text.count("\n") == 78_733 + 1 + 1 + len(NAMES)  # values, column names, header
-    assert dash._download.filename == f"pulmo_prediction_{MODEL}.csv"
+    assert "# K_A: 700000 dyn/cm^2" in text and "# scenario: nominal" in text
+    assert "# cardiac_output: 6.86105 L/min" in text
+    header = len(NAMES) + 2 + 3  # inputs, source, scenario, class
+    assert text.count("\n") == 78_733 + 9 + 1 + header  # values, readouts, names, header
+    table = pd.read_csv(io.StringIO(text), comment="#", low_memory=False)
+    readouts = table[table["axis"] == "readout"].set_index("quantity")["value"]
+    r = dash.readout()
+    assert readouts["mean_pa_pressure"] == pytest.approx(r.mean, rel=1e-6)
+    assert readouts["pvr"] == pytest.approx(r.pvr_wood, rel=1e-6)
+    assert readouts["cardiac_output"] == pytest.approx(r.cardiac_output, rel=1e-6)
+    assert dash._download.filename == f"pulmo_{MODEL}_nominal.csv"
+    try:
+        dash.scenario = "rarefaction"
+        assert dash._download.filename == f"pulmo_{MODEL}_rarefaction_alpha-0.81_beta-0.61.csv"
+        dash.K_A = 9.0e5
+        assert dash._download.filename == (f"pulmo_{MODEL}_custom_K_A-9e5_alpha-0.81_"
+                                           "beta-0.61.csv")
+    finally:
+        dash.scenario = "nominal"
+
+
+def test_public_plots_and_save(dash, tmp_path):
+    plots = dash.plots
+    assert list(plots) == list(Dashboard.PLOT_NAMES)
+    assert all(isinstance(p, pn.pane.Bokeh) for p in plots.values())
+    assert plots["pressure"].object is dash._figs["pressure"].figure
+    path = dash.save(tmp_path / "pressure.html", plot="pressure")
+    page = path.read_text()
+    assert "<html" in page.lower() and "fig-pressure" in page
+    assert len(page) > 1_000_000  # one plot: Bokeh inline, opens offline
+    csv = dash.save(tmp_path / dash.csv_filename())
+    assert csv.read_text() == dash.csv_text()
+    with pytest.raises(ValueError, match="unknown plot"):
+        dash.save(tmp_path / "x.html", plot="nope")
+    with pytest.raises(ValueError, match=".html or .csv"):
+        dash.save(tmp_path / "x.png")
+
+
+def test_save_the_whole_dashboard(tmp_path):
+    d = Dashboard(scenario="rarefaction")
+    page = d.save(tmp_path / "handout.html").read_text()
+    assert "Microvascular rarefaction" in page and "fig-distal_cs" in page
 
 
 # --------------------------------------------------------------------------- verify
@@ -353,7 +419,7 @@ def test_model_selector_switches_surrogates(monkeypatch):
     assert d.model == "reference" and "reference surrogate" in d._header.object
     assert d._solver_record is None and not d._verify_alert.visible
     assert len(d._figs["pressure"].solver.data["xs"]) == 0
-    assert d._download.filename == "pulmo_prediction_reference.csv"
+    assert d._download.filename == "pulmo_reference_nominal.csv"
 
 
 def test_no_surrogate_at_all(monkeypatch):
@@ -447,3 +513,301 @@ def test_verify_says_whether_the_solver_fell_inside_the_band():
     assert int(m.group(3)) == 100 and int(m.group(4)) == 100  # flow and WSS are the same
     half = d.readout_error().mean
     assert (m.group(8) == "inside") == (0.5 <= half)
+
+
+# --------------------------------------------------------------------------- boundary inputs
+
+
+def test_boundary_sliders_follow_the_shipped_surrogate(dash):
+    sur = get_surrogate(MODEL)
+    ten = {"cardiac_output", "la_mean_pressure"} <= set(sur.names)
+    co, la = dash._sliders["cardiac_output"], dash._sliders["la_mean_pressure"]
+    assert co.label == "Cardiac output [L/min]"
+    assert la.label == "Left-atrial (wedge) pressure [mmHg]"
+    assert (co.start, co.end, la.start, la.end) == (3.5, 8.5, 4.0, 22.0)
+    assert dash.boundary_live is ten
+    assert co.disabled is not ten and la.disabled is not ten
+    offered = set(dash._scenario_widget.options.values())
+    boundary_scenarios = {"exercise", "post_capillary", "combined"}
+    if ten:
+        assert boundary_scenarios <= offered
+    else:  # fixed, with a plain note of the values, and no scenario that needs them
+        assert (dash.cardiac_output, dash.la_mean_pressure) == pytest.approx((6.861, 5.895),
+                                                                             abs=1e-3)
+        assert "Fixed at 6.86 L/min and 5.9 mmHg" in dash._boundary_note.object
+        assert not boundary_scenarios & offered
+
+
+def test_ten_input_surrogate_drives_the_boundary_sliders(ten_input_dashboard):
+    calls = []
+
+    def solver(params, preset):
+        calls.append(dict(params))
+        return fake_solver(params, preset)
+
+    d = ten_input_dashboard.Dashboard(queue=thread_queue(), solver=solver)
+    assert d.boundary_live and not d._sliders["cardiac_output"].disabled
+    assert "sliders change the prediction" in d._boundary_note.object
+    flow0 = d.prediction["flow"][0, 0].mean()
+    d._sliders["cardiac_output"].value = 5.0  # as the browser would
+    assert d.cardiac_output == 5.0 and d.scenario == "custom"
+    assert d.prediction["flow"][0, 0].mean() == pytest.approx(flow0 * 5.0 / 6.861, rel=0.02)
+    r = d.readout()
+    assert r.cardiac_output == 5.0
+    assert r.pvr_wood == pytest.approx((r.mean - d.la_mean_pressure) / 5.0)
+    assert "5.00 <small>L/min" in d._readout_pane.object
+    d.la_mean_pressure = 18.0
+    assert d.readout().la_mean == 18.0 and "post-capillary" in d._readout_pane.object
+    # the Verify button hands both boundary inputs to the solver
+    run_async(d._verify)
+    assert calls[-1]["cardiac_output"] == 5.0 and calls[-1]["la_mean_pressure"] == 18.0
+    assert set(calls[-1]) == set(NAMES) | {"cardiac_output", "la_mean_pressure"}
+    # the teaching scenarios of the boundary inputs are offered and set the sliders
+    d.scenario = "exercise"
+    assert d.cardiac_output == 8.5 and d.la_mean_pressure == pytest.approx(5.895, abs=1e-3)
+    d.scenario = "combined"
+    assert (d.alpha, d.beta, d.la_mean_pressure) == (0.81, 0.61, 20.0)
+    # the Sobol' bars include the boundary inputs, and the MPA inflow now varies
+    d.param.update(sensitivity="flow", vessel="MPA", location="proximal")
+    assert list(d._sobol.source.data["name"])[-2:] == ["CO", "LAP"]
+    assert d.sobol_reason() is None and d._sobol_slot.objects == [d._panes["sobol"]]
+
+
+def test_solve_hands_the_boundary_inputs_to_simulate(monkeypatch):
+    import model.solver
+
+    seen = {}
+
+    def fake_simulate(params, **kwargs):
+        seen.update(params=dict(params), **kwargs)
+        raise SimulationError("stop here")
+
+    monkeypatch.setattr(model.solver, "simulate", fake_simulate)
+    with pytest.raises(SimulationError):
+        solve({"alpha": 0.85, "cardiac_output": 5.0, "la_mean_pressure": 12.0}, "corrected")
+    assert seen["params"] == {"alpha": 0.85}
+    assert (seen["cardiac_output"], seen["la_mean_pressure"]) == (5.0, 12.0)
+    with pytest.raises(SimulationError):
+        solve({"alpha": 0.85}, "corrected")  # an 8-input surrogate: the waveforms as loaded
+    assert seen["cardiac_output"] is None and seen["la_mean_pressure"] is None
+
+
+def test_scenario_texts_hold_for_the_values_shown():
+    """Every claim of every offered scenario's text, against the readout the page shows."""
+    for model in dash_module.available_models():
+        d = Dashboard(model=model)
+        nominal = d.readout()
+        cs0 = float(np.mean(d.prediction["distal_cs"][d._tree_index()]))
+        offered = d._scenarios()
+        if not d.boundary_live:
+            assert not {"exercise", "post_capillary", "combined"} & set(offered)
+        for key, scenario in offered.items():
+            d.scenario = key
+            shown = d.readout()
+            assert f"{shown.mean:.1f}" in d._readout_pane.object
+            values = st.scenario_values(shown, nominal,
+                                        float(np.mean(d.prediction["distal_cs"][
+                                            d._tree_index()])), cs0)
+            assert st.check_claims(scenario, values) == [], (model, key)
+            assert dash_module.escape(scenario.description) in d._scenario_text.object
+
+
+# --------------------------------------------------------------------------- honest displays
+
+
+def test_empty_sobol_charts_say_why(dash):
+    try:
+        dash.param.update(sensitivity="flow", vessel="MPA", location="proximal")
+        if dash.boundary_live:
+            assert dash.sobol_reason() is None
+        else:
+            assert dash.sobol_reason().startswith("Prescribed inflow: no variance")
+            assert dash._sobol_slot.objects == [dash._sobol_reason]
+            assert "Prescribed inflow" in dash._sobol_reason.object
+        dash.param.update(sensitivity="pressure", vessel="LSV")
+        if not dash.boundary_live:
+            assert dash.sobol_reason().startswith("Prescribed left-atrial pressure")
+        dash.location = "mid"
+        assert dash.sobol_reason() is None
+        assert dash._sobol_slot.objects == [dash._panes["sobol"]]
+    finally:
+        dash.param.update(sensitivity="pressure", vessel="MPA", location="proximal")
+
+
+def test_the_presets_are_explained_next_to_the_switch(dash):
+    text = dash._model_help.object
+    assert "Corrected" in text and "Reference" in text and "published" in text
+
+
+# --------------------------------------------------------------------------- state you can trust
+
+
+def test_keywords_give_the_same_view_as_the_url():
+    d = Dashboard(scenario="rarefaction")
+    assert (d.alpha, d.beta, d.scenario) == (0.81, 0.61, "rarefaction")
+    assert Dashboard(alpha=0.81, beta=0.61).scenario == "rarefaction"
+    assert Dashboard(alpha=0.81).scenario == "custom"
+    keywords = {"K_A": 9.0e5, "vessel": "LSV", "location": "distal", "sensitivity": "cs",
+                "pins": ["rarefaction", "nominal"]}
+    by_keywords = Dashboard(**keywords)
+    search = "?K_A=900000&vessel=LSV&location=distal&sensitivity=cs&pins=rarefaction,nominal"
+    by_url = Dashboard(url=Location(search=search))
+    assert by_keywords.view_state() == by_url.view_state()
+    state = by_url.view_state()
+    assert (state.tree, state.location, state.sensitivity) == ("LSA_D1", "distal", "cs")
+    assert state.pins == ("rarefaction", "nominal") and len(by_url.pins) == 2
+    with pytest.raises(ValueError, match="Unknown vessel 'AORTA'"):
+        Dashboard(vessel="AORTA")
+
+
+def test_every_choice_is_in_the_url_and_a_link_restores_it():
+    loc = Location(search="")
+    d = Dashboard(url=loc)
+    d.param.update(vessel="RIV", location="mid", sensitivity="wss", scenario="stiff_veins")
+    d._pin_button.clicks += 1
+    d.K_A = 8.0e5
+    d._pin_button.clicks += 1
+    query = dict(urllib.parse.parse_qsl(loc.search[1:]))
+    assert query["location"] == "mid" and query["sensitivity"] == "wss"
+    assert query["vessel"] == "RIV" and query["tree"] in dash_module._VESSEL_TREES["RIV"]
+    assert query["pins"] == "stiff_veins,K_A:800000.0;K_V:1080000.0"
+    again = Dashboard(url=Location(search=loc.search))
+    assert again.view_state() == d.view_state()
+    assert [p["label"] for p in again.pins] == ["Stiffened proximal veins",
+                                                "K_A = 8e5, K_V = 1.08e6"]
+    np.testing.assert_allclose(data(again._figs["pressure"], "pinned")["mid"],
+                               data(d._figs["pressure"], "pinned")["mid"])
+
+
+def test_bad_url_notice_clears_on_the_next_change():
+    loc = Location(search="?K_A=abc&vessel=AORTA")
+    d = Dashboard(url=loc)
+    assert d._url_alert.visible and "AORTA" in d._url_alert.object
+    d.alpha = 0.85
+    assert not d._url_alert.visible
+    loc.search = "?vessel=nonsense"  # a new bad link: reported again
+    assert d._url_alert.visible and "nonsense" in d._url_alert.object
+    d.location = "mid"
+    assert not d._url_alert.visible
+
+
+def test_back_and_forward_restore_the_view():
+    from app.history import BrowserHistory
+
+    loc = Location(search="")
+    d = Dashboard(url=loc)
+    d._history = history = BrowserHistory()
+    history.param.watch(d._history_popped, ["pops"])
+    d.param.update(vessel="LPA", scenario="rarefaction", sensitivity="cs")
+    d._flush_url()
+    assert "vessel=LPA" in history.push
+    # the browser goes back to an entry of the nominal view at the RSV
+    entry = "?" + urllib.parse.urlencode(dash_module.st.ViewState(
+        d._nominal(), d.model, "nominal", "RSV", "RSA_D1", "distal", "flow").to_query())
+    history.param.update(popped=entry, pops=history.pops + 1)
+    assert (d.vessel, d.tree, d.scenario, d.alpha) == ("RSV", "RSA_D1", "nominal", 0.83)
+    assert (d.location, d.sensitivity) == ("distal", "flow")
+    assert history.push == entry  # nothing new pushed: Forward still works
+    assert not d._url_alert.visible
+
+
+def test_vessel_in_a_link_picks_its_tree_side():
+    d = Dashboard(url=Location(search="?vessel=LPA"))
+    assert d.tree in dash_module._VESSEL_TREES["LPA"] and d.tree.startswith("L")
+    d = Dashboard(url=Location(search="?vessel=LPA&tree=RIA_D1"))
+    assert d.tree.startswith("L") and "not fed or drained by LPA" in d._url_alert.object
+
+
+# --------------------------------------------------------------------------- ready for a class
+
+
+def test_several_pins_with_differences_on_the_cards(dash):
+    try:
+        dash.scenario = "nominal"
+        dash._pin_button.clicks += 1
+        dash.scenario = "rarefaction"
+        dash._pin_button.clicks += 1
+        dash.scenario = "stiff_arteries"
+        dash._pin_button.clicks += 1
+        dash.scenario = "distal_remodelling"
+        dash._pin_button.clicks += 1  # a fourth: the oldest goes
+        assert [p["key"] for p in dash.pins] == ["rarefaction", "stiff_arteries",
+                                                 "distal_remodelling"]
+        assert len(dash._figs["pressure"].pinned.data["xs"]) == 9  # 3 pins x 3 locations
+        assert len(set(dash._figs["pressure"].pinned.data["dash"])) == 3
+        now = dash.readout().mean
+        (_, rare), *_ = dash.pin_readouts()
+        text = dash._readout_pane.object
+        assert f"pin 1 (Microvascular rarefaction): {rare.mean:.1f}" in text
+        assert f"(now {now - rare.mean:+.1f})" in text
+        assert "pin 3: Distal remodelling" in dash._legend_pane.object
+    finally:
+        dash._unpin_button.clicks += 1
+        dash.scenario = "nominal"
+    assert dash.pins == [] and len(dash._figs["pressure"].pinned.data["xs"]) == 0
+
+
+def test_ph_thresholds_and_plain_names_on_the_page(dash):
+    text = dash._readout_pane.object
+    assert "PH if &gt; 20 mmHg" in text and "&gt; 2 WU" in text
+    assert "2022 ESC/ERS guidelines" in text and "Haemodynamic class: no PH" in text
+    try:
+        dash.scenario = "rarefaction"
+        assert "Haemodynamic class: pre-capillary PH" in dash._readout_pane.object
+        assert "ro-mpap ro-high" in dash._readout_pane.object
+    finally:
+        dash.scenario = "nominal"
+    for name in (*NAMES, "cardiac_output", "la_mean_pressure"):
+        assert st.PLAIN_NAMES[name] in dash.__panel__().select(pn.pane.HTML)[0].object or any(
+            st.PLAIN_NAMES[name] in p.object for p in dash.__panel__().select(pn.pane.HTML)
+            if isinstance(p.object, str)), name
+    for key in ("network", "pressure", "flow", "wss", "wave", "distal"):
+        assert "What am I looking at?" in dash._help_panes[key].object
+
+
+def test_guided_tour_sets_each_view(dash):
+    steps = dash.tour_steps()
+    assert 5 <= len(steps) <= 7
+    assert len(steps) == (7 if dash.boundary_live else 5)
+    try:
+        for i, step in enumerate(steps):
+            shown = dash.tour(i)
+            assert shown is step and dash.scenario == step.view["scenario"]
+            assert dash_module.escape(step.title) in dash._tour_text.object
+            if step.pin:
+                assert [p["key"] for p in dash.pins] == ["nominal"]
+        assert dash._tour_next.disabled and dash.tour(len(steps)) is None
+        # step 4's claim: the tree inputs carry much of the MPA pressure's variance, the
+        # stiffnesses almost none
+        dash.tour(3)
+        total = dict(zip(dash._sobol.source.data["name"], dash._sobol.source.data["total"],
+                         strict=True))
+        assert total["alpha"] + total["beta"] + total["r_min"] > 0.5
+        assert max(total["K_A"], total["K_ST"], total["K_V"]) < 0.05
+    finally:
+        dash._unpin_button.clicks += 1
+        dash.param.update(scenario="nominal", vessel="MPA", location="proximal",
+                          sensitivity="pressure")
+
+
+def test_a_closed_session_cancels_its_queued_solve():
+    gate = threading.Event()
+    queue = thread_queue(workers=1, pending=3)
+    blocker = queue.submit(gate.wait, 30)
+    d = Dashboard(queue=queue, solver=fake_solver)
+
+    async def run():
+        task = asyncio.create_task(d._verify())
+        await asyncio.sleep(0.6)
+        future = d._job["future"]
+        assert queue.pending == 2
+        d._session_destroyed(None)  # the browser tab closed
+        await asyncio.wait_for(task, 5)
+        return future
+
+    try:
+        future = run_async(run)
+    finally:
+        gate.set()
+    blocker.result(timeout=5)
+    assert future.cancelled() and queue.pending == 0 and d._job is None
