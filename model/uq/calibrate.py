@@ -1117,6 +1117,13 @@ def _write_netcdf(result: Calibration, path: Path) -> Path:
     return path
 
 
+def _save(plt, fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def _figures(result: Calibration, d: Path) -> list[Path]:
     import matplotlib
 
@@ -1144,11 +1151,7 @@ def _figures(result: Calibration, d: Path) -> list[Path]:
             if j == 0 and i > 0:
                 ax.set_ylabel(names[i], fontsize=7)
     fig.suptitle("Posterior (red: MAP)", fontsize=9)
-    fig.tight_layout()
-    path = d / "corner.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    files.append(path)
+    files.append(_save(plt, fig, d / "corner.png"))
 
     series = result.data.series
     fig, axes = plt.subplots(len(series), 1, figsize=(6.5, 2.6 * max(1, len(series))),
@@ -1169,11 +1172,7 @@ def _figures(result: Calibration, d: Path) -> list[Path]:
             ax.set_xlabel("time in cycle [s]")
         ax.set_ylabel(f"{s.group} [{NOISE_UNITS[s.group]}]")
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = d / "predictive.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    files.append(path)
+    files.append(_save(plt, fig, d / "predictive.png"))
 
     prof = result.profiles
     cols = 4
@@ -1190,11 +1189,7 @@ def _figures(result: Calibration, d: Path) -> list[Path]:
     for ax in axes.ravel()[len(prof):]:
         ax.axis("off")
     fig.suptitle("Profile likelihoods: 2 (l_max - l_p); red: 95 % threshold", fontsize=9)
-    fig.tight_layout()
-    path = d / "profiles.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    files.append(path)
+    files.append(_save(plt, fig, d / "profiles.png"))
     return files
 
 
