@@ -123,11 +123,9 @@ def boundary_nominal() -> dict[str, float]:
         ``cardiac_output`` (the period mean of the MPA inflow) [L/min] and
         ``la_mean_pressure`` (the period mean of the left-atrial waveform) [mmHg].
     """
-    from model import io as model_io
-    from model.boundary import ML_S_PER_L_MIN, period_mean
+    from model.boundary import nominal_boundary
 
-    return {"cardiac_output": period_mean(model_io.load_inflow()) / ML_S_PER_L_MIN,
-            "la_mean_pressure": period_mean(model_io.load_la_pressure())}
+    return nominal_boundary()
 
 
 def boundary_bounds() -> dict[str, tuple[float, float]]:
