@@ -33,18 +33,22 @@ CHROMIUM_ARGS = ["--no-sandbox", "--headless", "--disable-gpu", "--disable-backg
                  "--disable-background-timer-throttling", "--disable-renderer-backgrounding",
                  "--disable-backgrounding-occluded-windows"]
 
-_FIND = """(name) => { for (const d of Bokeh.documents) { const m = d.get_model_by_name(name);
-    if (m) return m; } return null; }"""
+
+def _bench_app():
+    """The single-session benchmark's page scripts (one home for the latency hook)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bench_app", Path(__file__).with_name(
+        "bench_app.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+_BENCH_APP = _bench_app()
+_FIND, _HOOK = _BENCH_APP._FIND, _BENCH_APP._HOOK
 _READY = f"""() => {{ if (!window.Bokeh || !Bokeh.documents.length) return false;
     const m = ({_FIND})('cds-pressure-current'); return !!m && m.data.xs.length > 0; }}"""
-# keydown -> first frame after the pressure source changes (rAF, then a task after it)
-_HOOK = f"""() => {{ window.__bench = {{t0: 0, done: []}};
-    const src = ({_FIND})('cds-pressure-current');
-    src.change.connect(() => {{ const t0 = window.__bench.t0;
-        requestAnimationFrame(() => setTimeout(
-            () => window.__bench.done.push(performance.now() - t0), 0)); }});
-    document.addEventListener('keydown', () => {{ window.__bench.t0 = performance.now(); }},
-                              true); }}"""
 # a student: the alpha slider set to a random value about once a second
 _MOVER = """(period) => { let m = null;
     for (const d of Bokeh.documents) for (const x of d.all_models)

@@ -403,6 +403,9 @@ class ForwardMap:
             else:  # summaries over the solver's own 512 samples
                 self._ops.append(spline_matrix(
                     (np.arange(SOLVER_SAMPLES) + 1) * period / SOLVER_SAMPLES, nt, period))
+        # (grid -> data) maps, transposed once, and their magnitudes for the error
+        self._ops_t = [np.ascontiguousarray(op.T) for op in self._ops]
+        self._abs_ops_t = [np.abs(op) for op in self._ops_t]
         self._nt = {g: layout[g]["shape"][2] for g in cols}
         self.blocks = {g: _Block(surrogate, g, np.asarray(c, dtype=np.int64))
                        for g, c in cols.items()}
@@ -428,10 +431,10 @@ class ForwardMap:
                 ) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
         """Per series, the predicted data (k, n_s) and the surrogate's 1-sigma error of it."""
         res = []
-        for s, op, (y, e) in zip(self.data.series, self._ops, self.series_values(x),
-                                 strict=True):
-            fine = y @ op.T
-            efine = e @ np.abs(op.T)
+        for s, op_t, abs_t, (y, e) in zip(self.data.series, self._ops_t, self._abs_ops_t,
+                                          self.series_values(x), strict=True):
+            fine = y @ op_t
+            efine = e @ abs_t
             if s.times is not None:
                 res.append((fine, efine))
                 continue
