@@ -35,7 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 from .params import ModelParameters, ParameterError
 from .settings import Settings, resolve
 from .structured_tree import DEFAULT_BLOOD, node_admittances, settings_viscosity
-from .units import DYN_PER_MMHG, Blood
+from .units import DYN_PER_MMHG, PERIOD_S, Blood
 
 #: Points of the normalised pathway profiles (numerics §6.5).
 PROFILE_POINTS: int = 50
@@ -245,6 +245,7 @@ def march_pathways(
     settings: Settings | str | None = None,
     *,
     blood: Blood = DEFAULT_BLOOD,
+    period_s: float = PERIOD_S,
 ) -> DistalResult:
     """Pressures, flows, cyclic stretch and WSS along the alpha and beta pathways.
 
@@ -264,6 +265,8 @@ def march_pathways(
         2 pi j/0.85 rad/s), the viscosity law, the Womersley factor and the radius law
         (:func:`area_law`).
     blood : Blood
+    period_s : float
+        The cardiac period the pressures span (sets the harmonics' frequencies). [s]
 
     Returns
     -------
@@ -304,7 +307,7 @@ def march_pathways(
     k = micro_stiffness(params, settings)
     law = area_law(settings)
     tree = node_admittances(root_radius, params, settings, stiffness=k, n_samples=n,
-                            blood=blood, store="pathways")
+                            blood=blood, store="pathways", period_s=period_s)
     pa_hat = np.fft.rfft(pa * DYN_PER_MMHG) / n
     pv_hat = np.fft.rfft(pv * DYN_PER_MMHG) / n
     k43 = 4.0 / 3.0 * k

@@ -287,7 +287,7 @@ def write_output_dir(solution, directory) -> None:
 
     wia = solution.wave_intensity()
     nl, nv, ni = wia.fcw.shape
-    t = qoi_times()[:ni]
+    t = qoi_times(period_s=solution.period_s)[:ni]
     li, vi, ii = np.meshgrid(np.arange(nl), np.arange(nv), np.arange(ni), indexing="ij")
     order = np.lexsort((vi.ravel(), li.ravel(), ii.ravel()))  # time, location, vessel
     cols = [t[ii.ravel()][order], names[vi.ravel()][order], locs[li.ravel()][order]]

@@ -43,6 +43,57 @@ FAST = {"contract", "arcp", "nsz"}
 NEWTON_MAXIT = 60
 
 
+# ------------------------------------------------------------------------ damped Newton
+# The junction and matching solves share one iteration (numerics §3.7): evaluate the
+# residual f(x); stop when |f|_1 <= tol or the last step was below tol; if the residual did
+# not fall, halve the step back from the previous iterate (backtracking); otherwise take a
+# new Newton step dx, halved until the ghost areas stay positive. Each solve writes its
+# residual and Newton step; these two helpers are the rest of the iteration.
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FAST)
+def _newton_backtrack(x, xo, dx, n, it, fsum, fprev, lam):
+    """After a residual |f|_1 = fsum that is not converged: -1 (fail), 1 (backtracked: x
+    is reset to xo + lam dx with the returned lam halved, evaluate again) or 0 (the
+    residual fell: take a new Newton step). Returns (code, lam)."""
+    if it == NEWTON_MAXIT - 1:
+        return -1, lam
+    if not (fsum < fprev):
+        # backtracking: the full Newton step did not reduce the residual
+        if it == 0 or lam < 1e-4:
+            return -1, lam
+        lam *= 0.5
+        for r in range(n):
+            x[r] = xo[r] + lam * dx[r]
+        return 1, lam
+    return 0, lam
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FAST)
+def _newton_update(x, xo, dx, n, first_area, n_areas, tol):
+    """x += lam dx with lam halved until the areas x[first_area + 2 i] (i < n_areas) stay
+    positive; xo keeps the iterate before. Returns (ok, converged on the step size, lam)."""
+    lam = 1.0
+    while lam > 1e-6:
+        positive = True
+        for i in range(n_areas):
+            if x[first_area + 2 * i] + lam * dx[first_area + 2 * i] <= 0.0:
+                positive = False
+        if positive:
+            break
+        lam *= 0.5
+    dsum = 0.0
+    for r in range(n):
+        xo[r] = x[r]
+        x[r] += lam * dx[r]
+        dsum += abs(lam * dx[r])
+    ok = dsum < 1e300
+    for i in range(n_areas):
+        if x[first_area + 2 * i] <= 0.0:
+            ok = False
+    return ok, dsum <= tol, lam
+
+
 @njit(cache=True, inline="always", error_model="numpy", fastmath=FAST)
 def _p(A, A0s, fr):
     """Pressure P(A); A0s = sqrt(A0)."""
@@ -140,15 +191,10 @@ def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
         for r in range(6):
             fsum += abs(f[r])
         if not (fsum <= tol or step_converged):
-            if it == NEWTON_MAXIT - 1:
+            code, lam = _newton_backtrack(x, xo, dx, 6, it, fsum, fprev, lam)
+            if code < 0:
                 return -1
-            if not (fsum < fprev):
-                # backtracking: the full Newton step did not reduce the residual
-                if it == 0 or lam < 1e-4:
-                    return -1
-                lam *= 0.5
-                for r in range(6):
-                    x[r] = xo[r] + lam * dx[r]
+            if code > 0:
                 continue
             fprev = fsum
             # Newton step by elimination (_junction_step)
@@ -161,20 +207,11 @@ def junction_solve(p, d1, d2, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N,
             dx[0], dx[1], dx[2], dx[3], dx[4], dx[5] = _junction_step(
                 f[0], f[1], f[2], f[3], f[4], f[5], dpph, dpp1, s1, s2, e1, e2, gqp, gap,
                 gq1, ga1, gq2, ga2)
-            # damped step: halve it until the ghost areas stay positive
-            lam = 1.0
-            while (x[1] + lam * dx[1] <= 0.0 or x[3] + lam * dx[3] <= 0.0
-                   or x[5] + lam * dx[5] <= 0.0) and lam > 1e-6:
-                lam *= 0.5
-            dsum = 0.0
-            for r in range(6):
-                xo[r] = x[r]
-                x[r] += lam * dx[r]
-                dsum += abs(lam * dx[r])
-            if x[1] <= 0.0 or x[3] <= 0.0 or x[5] <= 0.0 or not (dsum < 1e300):
+            # damped step (ghost areas x[1], x[3], x[5] kept positive); when converged on
+            # the step size, one more pass evaluates the new iterate
+            ok, step_converged, lam = _newton_update(x, xo, dx, 6, 1, 3, tol)
+            if not ok:
                 return -1
-            # converged on the step size: one more pass evaluates the new iterate
-            step_converged = dsum <= tol
             continue
         Qn[ib0] = q1p
         An[ib0] = a1p
@@ -347,15 +384,10 @@ def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0s
         f[3] = 0.5 * (x[3] + Qh[hv]) - (sig_v + y21 * pah + y22 * pvh)
         fsum = abs(f[0]) + abs(f[1]) + abs(f[2]) + abs(f[3])
         if not (fsum <= tol or step_converged):
-            if it == NEWTON_MAXIT - 1:
+            code, lam = _newton_backtrack(x, xo, dx, 4, it, fsum, fprev, lam)
+            if code < 0:
                 return -1
-            if not (fsum < fprev):
-                # backtracking: the full Newton step did not reduce the residual
-                if it == 0 or lam < 1e-4:
-                    return -1
-                lam *= 0.5
-                for r in range(4):
-                    x[r] = xo[r] + lam * dx[r]
+            if code > 0:
                 continue
             fprev = fsum
             dpa1 = _dp(a1a, A0sv[a], frv[a]) * hqa  # d pa1 / d Qa_g
@@ -365,17 +397,10 @@ def matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v, A0s
             dx[0], dx[1], dx[2], dx[3] = _matching_step(
                 f[0], f[1], f[2], f[3], y11, y12, y21, y22, gqa, gaa, gqv, gav, dpa1, dpv1,
                 dpah, dpvh)
-            lam = 1.0
-            while (x[0] + lam * dx[0] <= 0.0 or x[2] + lam * dx[2] <= 0.0) and lam > 1e-6:
-                lam *= 0.5
-            dsum = 0.0
-            for r in range(4):
-                xo[r] = x[r]
-                x[r] += lam * dx[r]
-                dsum += abs(lam * dx[r])
-            if x[0] <= 0.0 or x[2] <= 0.0 or not (dsum < 1e300):
+            # damped step (ghost areas x[0], x[2] kept positive)
+            ok, step_converged, lam = _newton_update(x, xo, dx, 4, 0, 2, tol)
+            if not ok:
                 return -1
-            step_converged = dsum <= tol
             continue
         Qn[ia] = q1a
         An[ia] = a1a
@@ -680,14 +705,21 @@ def recent_sums(y11, y12, y21, y22, pa, pv, start, count):
 
 
 @njit(cache=True, error_model="numpy", fastmath=FAST)
-def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
-              noff, hoff, N, A0v, A0sv, frv, thv,
-              k, fr2, fric, ff, gf, p_scale_mmhg,
-              inflow_v, q_in, la_v, p_la, la_consistent, la_average, char_matching,
-              jp, jd1, jd2, jghost, ta, tv, y, H2, ghosts, memory_from,
-              B, G, Xc, Cold, bitrev, tw,
-              newton_tol_j, newton_tol_m, rec_every, rec, rec_nodes, err):
+def run_steps(n0, nsteps, state, grid, coef, topo, forcing, conv, tols, out):
     """Advance the network ``nsteps`` steps from global step ``n0`` (numerics §2.4, §3.0).
+
+    The inputs come in tuples, one per kind (built by ``kernel_args()`` of the classes of the
+    same names in :mod:`model.solver`):
+
+    - ``state`` = (A, Q, An, Qn, Ah, Qh, R2h, S2h, H2, Xc, Cold, ghosts, jghost), updated in
+      place;
+    - ``grid`` = (noff, hoff, N, A0v, A0sv, frv, thv), the nodes and the vessels' constants;
+    - ``coef`` = (k, fr2, fric, ff, gf, p_scale_mmhg), the scheme's scalars;
+    - ``topo`` = (inflow_v, jp, jd1, jd2, ta, tv, la_v), junctions, terminal pairs, outlets;
+    - ``forcing`` = (q_in, p_la, la_consistent, la_average, char_matching);
+    - ``conv`` = (y, memory_from, B, G, bitrev, tw), the trees' impulse responses;
+    - ``tols`` = (newton_tol_j, newton_tol_m);
+    - ``out`` = (rec_every, rec, rec_nodes, err), the recording.
 
     History: H2[t, 0|1, :] is a circular buffer (length nt) of the nondimensional pressures
     at the distal ends of terminal artery t (0) and its vein (1). The history sums
@@ -700,6 +732,14 @@ def run_steps(n0, nsteps, A, Q, An, Qn, Ah, Qh, R2h, S2h,
     (flat indices) are written to rec[sample, :, field]. On error err = (code, vessel, step).
     ``char_matching`` selects :func:`matching_characteristic` over :func:`matching_solve`.
     """
+    A, Q, An, Qn, Ah, Qh, R2h, S2h, H2, Xc, Cold, ghosts, jghost = state
+    noff, hoff, N, A0v, A0sv, frv, thv = grid
+    k, fr2, fric, ff, gf, p_scale_mmhg = coef
+    inflow_v, jp, jd1, jd2, ta, tv, la_v = topo
+    q_in, p_la, la_consistent, la_average, char_matching = forcing
+    y, memory_from, B, G, bitrev, tw = conv
+    newton_tol_j, newton_tol_m = tols
+    rec_every, rec, rec_nodes, err = out
     nt = y.shape[2]
     nv = N.shape[0]
     T = ta.shape[0]

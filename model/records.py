@@ -232,7 +232,7 @@ def sample_record(
     q = series(solution.blood_flow_ml_s)
     A = series(solution.area_cm2)
     K = wia_stiffness(point, net.is_vein, settings)
-    wia = wave_intensity(qoi_times(), p, q, A, net.radius[:, np.newaxis], K[:, np.newaxis],
+    wia = wave_intensity(qoi_times(period_s=solution.period_s), p, q, A, net.radius[:, np.newaxis], K[:, np.newaxis],
                          rho=blood.rho)
     record = {
         "pressure": p,
@@ -298,7 +298,8 @@ def distal_profiles(
         vein = net.paired_vein[artery]
         res = march_pathways(solution.pressure_mmhg[:, distal, artery],
                              solution.pressure_mmhg[:, distal, vein],
-                             float(net.radius[artery]), params, settings)
+                             float(net.radius[artery]), params, settings,
+                             blood=solution.blood, period_s=solution.period_s)
         for w, pathway in enumerate(DISTAL_PATHWAYS):
             pw = res.pathway(pathway)
             for name, q in quantity.items():

@@ -155,7 +155,7 @@ class Solution:
             return np.moveaxis(subsample(x, axis=0), 0, -1)
 
         K = wia_stiffness(self.params, self.network.is_vein, self.settings)
-        return wave_intensity(qoi_times(), series(self.pressure_mmhg),
+        return wave_intensity(qoi_times(period_s=self.period_s), series(self.pressure_mmhg),
                               series(self.blood_flow_ml_s), series(self.area_cm2),
                               self.network.radius, K)
 
@@ -170,7 +170,8 @@ class Solution:
             v = self.network.paired_vein[a]
             out.append(march_pathways(self.pressure_mmhg[:, 2, a], self.pressure_mmhg[:, 2, v],
                                       float(self.network.radius[a]), self.params,
-                                      self.settings))
+                                      self.settings, blood=self.blood,
+                                      period_s=self.period_s))
         return out
 
     def to_xarray(self):
@@ -235,6 +236,10 @@ class _Model:
     hv: np.ndarray
     rec_nodes: np.ndarray
     x_cm: np.ndarray
+
+    def kernel_args(self) -> tuple:
+        """``grid`` of :func:`model.kernels.run_steps`."""
+        return (self.noff, self.hoff, self.N, self.A0v, self.A0sv, self.frv, self.thv)
 
 
 def _compile(net: Network, point: ModelParameters, settings: Settings, k: float,
@@ -429,8 +434,8 @@ def prepare_inputs(
 
 
 # --------------------------------------------------------------------------- kernel inputs
-# The arguments of kernels.run_steps, grouped by what they are. The kernel takes them
-# flat (numba arrays and scalars); advance() is the one place that spreads them out.
+# The arguments of kernels.run_steps, grouped by what they are. The kernel takes one tuple
+# of arrays and scalars per group (``kernel_args()``, in the order run_steps documents).
 
 
 @dataclass(frozen=True, slots=True)
@@ -453,6 +458,9 @@ class Coefficients:
                             inputs.settings.ghost_flux_factor,
                             scales.pressure / DYN_PER_MMHG)
 
+    def kernel_args(self) -> tuple:
+        return (self.k, self.fr2, self.fric, self.ff, self.gf, self.p_scale_mmhg)
+
 
 @dataclass(frozen=True, slots=True)
 class Topology:
@@ -474,6 +482,9 @@ class Topology:
                         net.daughters[jp, 1].astype(np.int64), ta,
                         net.paired_vein[ta].astype(np.int64), net.la_outlets.astype(np.int64))
 
+    def kernel_args(self) -> tuple:
+        return (self.inflow, self.jp, self.jd1, self.jd2, self.ta, self.tv, self.la_v)
+
 
 @dataclass(frozen=True, slots=True)
 class Forcing:
@@ -492,6 +503,10 @@ class Forcing:
                        inputs.la_pressure_mmhg * DYN_PER_MMHG / sc.pressure,
                        s.la_area_law == "consistent", s.la_half_step == "average",
                        s.matching == "characteristic")
+
+    def kernel_args(self) -> tuple:
+        return (self.q_nd, self.p_la_nd, self.la_consistent, self.la_average,
+                self.char_matching)
 
 
 @dataclass(frozen=True, slots=True)
@@ -513,6 +528,9 @@ class Convolution:
         bitrev, tw = kernels.fft_tables(2 * B)
         return Convolution(y, 0 if settings.first_period_memory else nt + 1, B,
                            kernels.partition_kernels(y, B), bitrev, tw)
+
+    def kernel_args(self) -> tuple:
+        return (self.y, self.memory_from, self.B, self.G, self.bitrev, self.tw)
 
 
 @dataclass(slots=True)
@@ -536,6 +554,10 @@ class State:
     Cold: np.ndarray
     ghosts: np.ndarray
     jghost: np.ndarray
+
+    def kernel_args(self) -> tuple:
+        return (self.A, self.Q, self.An, self.Qn, self.Ah, self.Qh, self.R2h, self.S2h,
+                self.H2, self.Xc, self.Cold, self.ghosts, self.jghost)
 
     def periodic_part(self) -> tuple[np.ndarray, ...]:
         """The arrays that carry over from period to period (extrapolated together)."""
@@ -564,17 +586,12 @@ def advance(n0: int, nsteps: int, grid: _Model, coef: Coefficients, topo: Topolo
     The kernel writes the samples of its steps from slot 0 of the array it is given; a run
     that starts inside a period gets the view from that step's slot on, so that the samples
     land at their place in the period."""
-    s = state
     nt = out.every * out.samples.shape[0]
     samples = out.samples[(n0 % nt) // out.every:]
-    kernels.run_steps(
-        n0, nsteps, s.A, s.Q, s.An, s.Qn, s.Ah, s.Qh, s.R2h, s.S2h, grid.noff, grid.hoff,
-        grid.N, grid.A0v, grid.A0sv, grid.frv, grid.thv, coef.k, coef.fr2, coef.fric, coef.ff,
-        coef.gf, coef.p_scale_mmhg, topo.inflow, forcing.q_nd, topo.la_v, forcing.p_la_nd,
-        forcing.la_consistent, forcing.la_average, forcing.char_matching, topo.jp, topo.jd1,
-        topo.jd2, s.jghost, topo.ta, topo.tv, conv.y, s.H2, s.ghosts, conv.memory_from,
-        conv.B, conv.G, s.Xc, s.Cold, conv.bitrev, conv.tw, NEWTON_TOL_JUNCTION,
-        NEWTON_TOL_MATCHING, out.every, samples, out.nodes, out.err)
+    kernels.run_steps(n0, nsteps, state.kernel_args(), grid.kernel_args(), coef.kernel_args(),
+                      topo.kernel_args(), forcing.kernel_args(), conv.kernel_args(),
+                      (NEWTON_TOL_JUNCTION, NEWTON_TOL_MATCHING),
+                      (out.every, samples, out.nodes, out.err))
 
 
 # --------------------------------------------------------------------------- start states

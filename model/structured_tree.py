@@ -1248,6 +1248,7 @@ def node_admittances(
     n_samples: int | None = None,
     blood: Blood = DEFAULT_BLOOD,
     store: str = "all",
+    period_s: float = PERIOD_S,
 ) -> NodeAdmittances:
     """Admittances of the nodes and segments of a tree (for marching down pathways).
 
@@ -1262,7 +1263,7 @@ def node_admittances(
     if store not in ("all", "pathways"):
         raise ValueError(f"store = {store!r} must be 'all' or 'pathways'")
     settings = resolve(settings)
-    omega = tree_frequencies(settings, n_samples)
+    omega = tree_frequencies(settings, n_samples, period_s)
     nodes, stored, out_node, out_seg = _evaluate(root_radius, params, settings, omega,
                                                  stiffness, store, blood)
     seg_a = np.stack([out_seg[..., 0], out_seg[..., 1], out_seg[..., 0]], axis=-1)

@@ -234,7 +234,7 @@ def test_a_jump_the_scheme_cannot_take_is_undone(monkeypatch):
     def failing_after_jump(*args):
         calls.append(args[0])
         if len(calls) == 5:  # the steady start jumps after its 4th period
-            err = args[-1]
+            err = args[-1][-1]  # the recording (every, samples, nodes, err)
             err[0], err[1], err[2] = kernels.ERR_CFL, 0, args[0]
             return None
         return real(*args)
