@@ -360,15 +360,18 @@ class _Block:
         self.error = g.error
         self.sigma = (np.asarray(g.error.sigma, dtype=np.float64)[columns]
                       if g.error is not None else None)
+        # the input the output transform subtracts (e.g. the mean left-atrial pressure)
+        self.base = surrogate.names.index(g.transform.base) if g.transform.base else None
 
-    def __call__(self, psi: NDArray, psi_err: NDArray | None
+    def __call__(self, psi: NDArray, psi_err: NDArray | None, x: NDArray[np.float64]
                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         t = (psi @ self.coef) @ self.modes + self.offset
-        y = self.transform.inverse(t)
+        base = None if self.base is None else x[:, self.base]
+        y = self.transform.inverse(t, base)
         if self.error is None or psi_err is None:
             return y, np.zeros_like(y)
         w = np.exp(np.clip(psi_err @ self.error.coef, -20.0, 20.0))
-        hw = self.error.z90 * w[:, None] * self.sigma[None, :] * self.transform.slope(y)
+        hw = self.error.z90 * w[:, None] * self.sigma[None, :] * self.transform.slope(y, base)
         return y, hw / Z90
 
 
@@ -419,7 +422,7 @@ class ForwardMap:
         """Per series, the surrogate's (k, 128) series and its 1-sigma error at k points."""
         psi = self.basis.evaluate(x)
         psi_err = self._err_basis.evaluate(x) if self._err_basis is not None else None
-        out = {g: b(psi, psi_err) for g, b in self.blocks.items()}
+        out = {g: b(psi, psi_err, x) for g, b in self.blocks.items()}
         res = []
         for group, first in self._where:
             nt = self._nt[group]

@@ -168,41 +168,70 @@ class Prediction(Mapping):
 
 @dataclass(frozen=True)
 class OutputTransform:
-    """Map of a group's outputs before POD and regression: ``t = log(y + shift)`` or none.
+    """Map of a group's outputs before POD and regression: ``t = log(y - b + shift)`` or none.
 
     Pressure rises steeply toward the prior's corners (8-170 mmHg mean PA pressure): its
     logarithm is far closer to a low-degree polynomial, and the back-transformed prediction
-    can never fall below ``-shift``.
+    can never fall below ``b - shift``. ``base`` names an input whose value ``b`` is
+    subtracted first (``""``: b = 0): with the mean left-atrial pressure as an input, pressure
+    is fitted above the left-atrial side, where the outlet condition adds it, so the
+    left-atrial pressure enters additively as it does in the model.
     """
 
     kind: str = "none"
     shift: float = 0.0
+    base: str = ""
 
     def __post_init__(self):
         if self.kind not in ("none", "log"):
             raise ValueError(f"unknown output transform {self.kind!r}; choose none or log")
+        if self.base and self.kind == "none":
+            raise ValueError("an output transform with a base input needs kind 'log'")
 
     @property
     def identity(self) -> bool:
         return self.kind == "none"
 
-    def forward(self, y: NDArray[np.float64]) -> NDArray[np.float64]:
+    def _base(self, base: NDArray[np.float64] | None, ndim: int) -> NDArray[np.float64] | float:
+        """The base values shaped to broadcast against (k, ...) outputs (0 without base)."""
+        if not self.base:
+            return 0.0
+        if base is None:
+            raise ValueError(f"this transform subtracts the input {self.base!r}: pass its "
+                             "values at the points")
+        b = np.asarray(base, dtype=np.float64)
+        return b.reshape(b.shape + (1,) * (ndim - b.ndim))
+
+    def forward(self, y: NDArray[np.float64], base: NDArray[np.float64] | None = None
+                ) -> NDArray[np.float64]:
+        """``t`` of outputs ``y`` (k, ...); ``base``: the base input's values (k,)."""
         if self.identity:
             return y
-        if not np.all(y + self.shift > 0):
-            raise ValueError(f"log transform with shift {self.shift}: outputs reach "
-                             f"{float(np.min(y)):.4g}, not above -{self.shift}")
-        return np.log(y + self.shift)
+        v = y - self._base(base, y.ndim) + self.shift
+        if not np.all(v > 0):
+            below = f" - {self.base}" if self.base else ""
+            raise ValueError(f"log transform with shift {self.shift}: outputs{below} reach "
+                             f"{float(np.min(v) - self.shift):.4g}, not above -{self.shift}")
+        return np.log(v)
 
-    def inverse(self, t: NDArray[np.floating]) -> NDArray[np.float64]:
-        return t if self.identity else np.exp(t) - self.shift
+    def inverse(self, t: NDArray[np.floating], base: NDArray[np.float64] | None = None
+                ) -> NDArray[np.float64]:
+        if self.identity:
+            return t
+        return np.exp(t) - self.shift + self._base(base, t.ndim)
 
-    def slope(self, y: NDArray[np.float64]) -> NDArray[np.float64]:
+    def slope(self, y: NDArray[np.float64], base: NDArray[np.float64] | None = None
+              ) -> NDArray[np.float64]:
         """dy/dt at the output y (1 for none): turns transformed errors into output units."""
-        return np.ones_like(y) if self.identity else y + self.shift
+        if self.identity:
+            return np.ones_like(y)
+        return y - self._base(base, y.ndim) + self.shift
 
     def as_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "shift": self.shift}
+        out: dict[str, Any] = {"kind": self.kind, "shift": self.shift}
+        if self.base:
+            out["base"] = self.base
+        return out
 
 
 @dataclass(frozen=True)
@@ -330,12 +359,33 @@ class Surrogate:
 
     # --- evaluation -------------------------------------------------------------------
 
+    def _base_values(self, g: _Group, x: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """The values (k,) at points x of the input a group's transform subtracts, or None."""
+        if not g.transform.base:
+            return None
+        return x[:, self.names.index(g.transform.base)]
+
+    def _boundary_fill(self) -> dict[str, float]:
+        """Values of the boundary inputs a caller may leave out (a ten-input surrogate): the
+        cardiac output and mean left-atrial pressure of the shipped waveforms, the values a
+        solve without them uses."""
+        if not hasattr(self, "_fill"):
+            from ..boundary import BOUNDARY_SPECS, nominal_boundary
+
+            tail = [k for k in self.names if k in BOUNDARY_SPECS]
+            ok = tail and list(self.names[-len(tail):]) == tail
+            self._fill = ({k: float(v) for k, v in nominal_boundary().items() if k in tail}
+                          if ok else {})
+        return self._fill
+
     def _points(self, params: Any, check: bool) -> tuple[NDArray[np.float64], bool]:
         if isinstance(params, ModelParameters):
             params = params.as_dict()
+        fill = self._boundary_fill()
         if isinstance(params, Mapping):
             unknown = sorted(set(params) - set(self.names))
-            missing = [k for k in self.names if k not in params]
+            missing = [k for k in self.names if k not in params and k not in fill]
+            params = {**fill, **params}
             if unknown or missing:
                 raise ValueError(f"parameters must name exactly {', '.join(self.names)}"
                                  + (f"; unknown: {', '.join(unknown)}" if unknown else "")
@@ -346,6 +396,10 @@ class Surrogate:
             x = np.asarray(params, dtype=np.float64)
             single = x.ndim == 1
             x = np.atleast_2d(x)
+            if fill and x.ndim == 2 and x.shape[1] == len(self.names) - len(fill):
+                # the eight parameters only: the boundary inputs at the shipped waveforms'
+                x = np.hstack([x, np.tile([fill[k] for k in self.names[x.shape[1]:]],
+                                          (len(x), 1))])
             if x.ndim != 2 or x.shape[1] != len(self.names):
                 raise ValueError(f"points must have shape (k, {len(self.names)}) in the order "
                                  f"{', '.join(self.names)}, got {np.shape(params)}")
@@ -368,9 +422,12 @@ class Surrogate:
 
         Parameters
         ----------
-        params : mapping name -> value, ModelParameters, or array (k, 8) / (8,)
+        params : mapping name -> value, ModelParameters, or array (k, d) / (d,)
             Parameter values [units of ``model.params.PARAMETERS``]; arrays in the order
-            ``names``.
+            ``names``. A ten-input surrogate also takes the eight parameters alone (a
+            mapping without ``cardiac_output`` / ``la_mean_pressure``, or (k, 8) arrays):
+            the boundary inputs are then those of the shipped waveforms (6.86 L/min,
+            5.9 mmHg), as in a solve without them.
         check : bool
             Refuse points outside the training prior (naming the parameter, its value and
             the range); with False they are extrapolated.
@@ -411,7 +468,8 @@ class Surrogate:
             y = (np.einsum("kr,rm->km", zg, modes) if len(x) == 1 else zg @ modes
                  ).astype(np.float64)
             y += g.offset
-            y = g.transform.inverse(y)
+            base = self._base_values(g, x)
+            y = g.transform.inverse(y, base)
             shape = tuple(self.layout[name]["shape"])
             out[name] = y[0].reshape(shape) if single else y.reshape(len(x), *shape)
             if error:
@@ -419,7 +477,7 @@ class Surrogate:
                 key = id(g.error.basis)
                 if key not in weights:
                     weights[key] = g.error.basis.evaluate(x)
-                e = g.error.half_width(x, weights[key]) * g.transform.slope(y)
+                e = g.error.half_width(x, weights[key]) * g.transform.slope(y, base)
                 err[name] = e[0].reshape(shape) if single else e.reshape(len(x), *shape)
         return Prediction(out, self.layout, err if error else None)
 
@@ -496,7 +554,8 @@ class Surrogate:
         s1 = np.zeros(g.offset.size)
         s2 = np.zeros(g.offset.size)
         for i in range(0, n, 1024):
-            y = g.transform.inverse(z[i:i + 1024].astype(np.float64) @ g.modes + g.offset)
+            y = g.transform.inverse(z[i:i + 1024].astype(np.float64) @ g.modes + g.offset,
+                                    self._base_values(g, x[i:i + 1024]))
             s1 += y.sum(axis=0)
             s2 += (y * y).sum(axis=0)
         m = s1 / n
@@ -528,9 +587,13 @@ class Surrogate:
                 abi = a.copy()
                 abi[:, i] = b[:, i]
                 pts.append(abi)
-            z = self._modal_samples(group, np.concatenate(pts))
-            self._pick_freeze[group] = z.reshape(d + 2, n, -1)
-        z = self._pick_freeze[group].astype(np.float64)
+            pts = np.concatenate(pts)
+            z = self._modal_samples(group, pts)
+            base = self._base_values(g, pts)
+            self._pick_freeze[group] = (z.reshape(d + 2, n, -1),
+                                        None if base is None else base.reshape(d + 2, n))
+        z, base = self._pick_freeze[group]
+        z = z.astype(np.float64)
         flat = index.ravel()
         d = len(self.names)
         var = np.empty(flat.size)
@@ -539,7 +602,7 @@ class Surrogate:
         for j in range(0, flat.size, 64):  # (d + 2) N x 64 outputs at a time
             cols = flat[j:j + 64]
             f = g.transform.inverse(np.einsum("snr,rm->snm", z, g.modes[:, cols])
-                                    + g.offset[cols])
+                                    + g.offset[cols], base)
             fa, fb, fab = f[0], f[1], f[2:]
             var[j:j + 64] = np.concatenate([fa, fb]).var(axis=0, ddof=1)
             first[:, j:j + 64] = np.mean(fb[None] * (fab - fa[None]), axis=1)

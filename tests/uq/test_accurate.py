@@ -239,3 +239,73 @@ def test_paper_surrogate_refuses_error_bands():
                           layout={"level": LAYOUT["level"]})
     with pytest.raises(ValueError, match="no error model"):
         sur.predict(x[0], error=True)
+
+
+def test_log_transform_above_a_base_input_is_exact_with_exact_indices(tmp_path):
+    # y = lrr_A + 30 exp(0.6 u_KA) f(t): fitted as log(y - lrr_A), the input enters additively
+    # (as the mean left-atrial pressure does for pressure) and the fit is exact
+    rng = np.random.default_rng(3)
+    x, xt = (LO + (HI - LO) * rng.random((m, 8)) for m in (300, 100))
+    j = NAMES.index("lrr_A")
+    t = np.linspace(0, 1, 16)
+    f = 1 + 0.3 * np.sin(2 * np.pi * t)
+
+    def records(z):
+        u = _u(z)
+        a = z[:, j, None] + 30 * np.exp(0.6 * u[:, 0])[:, None] * f[None]
+        b = z[:, j, None] + 8 * np.exp(0.3 * u[:, 1])[:, None] * np.ones(16)[None]
+        return {"wave": np.stack([a, b], axis=1)}
+
+    transform = OutputTransform("log", 0.0, "lrr_A")
+    sur = build_accurate(x, records(x), layout={"wave": LAYOUT["wave"]}, max_degree=3,
+                         output_transforms={"wave": transform})
+    np.testing.assert_allclose(sur.predict(xt)["wave"], records(xt)["wave"], rtol=1e-6)
+    # exact moments: E[e^{cu}] = sinh(c)/c for u ~ U[-1, 1]; lrr_A ~ U[10, 50]
+    m1, m2 = np.sinh(0.6) / 0.6, np.sinh(1.2) / 1.2
+    var_g = 900 * (m2 - m1 ** 2) * f ** 2
+    var_b = 40.0 ** 2 / 12
+    np.testing.assert_allclose(sur.mean["wave"][0], 30 + 30 * m1 * f, rtol=1e-3)
+    np.testing.assert_allclose(sur.sd["wave"][0], np.sqrt(var_b + var_g), rtol=5e-3)
+    s1, st = sur.sobol("wave", vessel="A")
+    np.testing.assert_allclose(s1[j], var_b / (var_b + var_g), atol=0.01)
+    np.testing.assert_allclose(s1[0], var_g / (var_b + var_g), atol=0.01)
+    np.testing.assert_allclose(st[j], s1[j], atol=0.01)
+    # the base survives a round trip; outputs below base - shift are refused by name
+    sur.save(tmp_path / "based")
+    back = load_surrogate(tmp_path / "based")
+    assert back.transform("wave") == transform
+    np.testing.assert_allclose(back.predict(xt[:4])["wave"], records(xt[:4])["wave"],
+                               rtol=1e-5)
+    low = records(x)["wave"].reshape(len(x), -1) - 200.0
+    with pytest.raises(ValueError, match="outputs - lrr_A reach"):
+        transform.forward(low, x[:, j])
+
+
+def test_ten_input_surrogate_takes_the_eight_parameters_alone():
+    # a ten-input surrogate evaluated at the eight parameters uses the shipped waveforms'
+    # cardiac output and left-atrial pressure, as a solve without them does
+    from model.boundary import BOUNDARY_SPECS, nominal_boundary
+
+    b10 = {**BOUNDS, **{k: (s.lower, s.upper) for k, s in BOUNDARY_SPECS.items()}}
+    lo10 = np.array([v[0] for v in b10.values()])
+    hi10 = np.array([v[1] for v in b10.values()])
+    rng = np.random.default_rng(4)
+    x = lo10 + (hi10 - lo10) * rng.random((200, 10))
+
+    def rec(z):
+        return {"level": np.stack([z[:, 8] + z[:, 3], z[:, 9] * z[:, 4], z[:, 5]], 1)}
+
+    sur = build_accurate(x, rec(x), bounds=b10, layout={"level": LAYOUT["level"]},
+                         max_degree=2, output_transforms={}, pod_tol=1e-12)
+    nb = nominal_boundary()
+    x8 = LO + (HI - LO) * rng.random((5, 8))
+    full = np.hstack([x8, np.tile([nb["cardiac_output"], nb["la_mean_pressure"]], (5, 1))])
+    np.testing.assert_allclose(sur.predict(x8)["level"], sur.predict(full)["level"])
+    np.testing.assert_allclose(sur.predict(x8)["level"], rec(full)["level"], rtol=1e-6)  # float32 modes
+    point = dict(zip(NAMES, x8[0], strict=True))
+    np.testing.assert_allclose(sur.predict(point)["level"], rec(full[:1])["level"][0],
+                               rtol=1e-6)
+    with pytest.raises(ValueError, match=r"points must have shape \(k, 10\)"):
+        sur.predict(x8[:, :7])
+    with pytest.raises(ValueError, match="missing: alpha"):
+        sur.predict({k: v for k, v in point.items() if k != "alpha"})
