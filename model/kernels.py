@@ -705,6 +705,307 @@ def recent_sums(y11, y12, y21, y22, pa, pv, start, count):
 
 
 @njit(cache=True, error_model="numpy", fastmath=FAST)
+def _interior(n, state, grid, coef, R2n, S2n, err):
+    """Predictor with CFL check, then the interior corrector, vessel by vessel (numerics
+    §2.4). Returns True on a CFL violation or NaN (err set)."""
+    A, Q, An, Qn, Ah, Qh, R2h, S2h, H2, Xc, Cold, ghosts, jghost = state
+    noff, hoff, N, A0v, A0sv, frv, thv = grid
+    k, fr2, fric, ff, gf, p_scale_mmhg = coef
+    kappa = 0.5 * k
+    nv = N.shape[0]
+    # --- predictor with CFL check, then the interior corrector, vessel by vessel.
+    # The loops are branch-free over the nodes of a vessel, so that they vectorise.
+    for v in range(nv):
+        o = noff[v]
+        oh = hoff[v]
+        Nv = N[v]
+        A0 = A0v[v]
+        A0s = A0sv[v]
+        fr = frv[v]
+        th = thv[v]
+        bcoef = fr / (3.0 * fr2)
+        ccoef = fr / (A0s * 2.0 * fr2)
+        speed_limit = 1.0 / th
+        a_ = A[o:o + Nv + 1]
+        q_ = Q[o:o + Nv + 1]
+        bad = False
+        for i in range(Nv + 1):
+            a = a_[i]
+            q = q_[i]
+            sa = np.sqrt(a)
+            u = q / a
+            R2n[i] = ff * q * u + bcoef * (a * sa / A0s - A0)
+            S2n[i] = fric * u
+            # CFL: |u| + c <= 1/th, c^2 = ccoef sqrt(a); false for NaN too
+            margin = speed_limit - abs(u)
+            bad |= not (margin >= 0.0 and ccoef * sa <= margin * margin)
+        if bad:
+            err[0] = ERR_CFL
+            for i in range(Nv + 1):
+                w = abs(q_[i] / a_[i]) + np.sqrt(ccoef * np.sqrt(a_[i]))
+                if w != w:
+                    err[0] = ERR_NAN
+            err[1] = v
+            err[2] = n
+            return True
+        ah_ = Ah[oh:oh + Nv]
+        qh_ = Qh[oh:oh + Nv]
+        rh_ = R2h[oh:oh + Nv]
+        sh_ = S2h[oh:oh + Nv]
+        for i in range(Nv):
+            ah = 0.5 * (a_[i] + a_[i + 1]) - 0.5 * th * (q_[i + 1] - q_[i])
+            qh = (0.5 * (q_[i] + q_[i + 1]) - 0.5 * th * (R2n[i + 1] - R2n[i])
+                  + 0.5 * kappa * (S2n[i] + S2n[i + 1]))
+            uh = qh / ah
+            ah_[i] = ah
+            qh_[i] = qh
+            rh_[i] = ff * qh * uh + bcoef * (ah * np.sqrt(ah) / A0s - A0)
+            sh_[i] = fric * uh
+        an_ = An[o:o + Nv + 1]
+        qn_ = Qn[o:o + Nv + 1]
+        for i in range(1, Nv):
+            an_[i] = a_[i] - th * (qh_[i] - qh_[i - 1])
+            qn_[i] = (q_[i] - th * (rh_[i] - rh_[i - 1])
+                      + kappa * (sh_[i] + sh_[i - 1]))
+    return False
+
+
+@njit(cache=True, error_model="numpy", fastmath=FAST)
+def _inflow_and_atrium(n, nt, state, grid, coef, topo, forcing):
+    """The MPA inflow (numerics §3.2) and the left-atrial pressure at x = 0 of the large
+    veins (§3.5, Q2)."""
+    A, Q, An, Qn, Ah, Qh, R2h, S2h, H2, Xc, Cold, ghosts, jghost = state
+    noff, hoff, N, A0v, A0sv, frv, thv = grid
+    k, fr2, fric, ff, gf, p_scale_mmhg = coef
+    inflow_v, jp, jd1, jd2, ta, tv, la_v = topo
+    q_in, p_la, la_consistent, la_average, char_matching = forcing
+    kappa = 0.5 * k
+    s_old = sample_index(n, nt)
+    s_new = sample_index(n + 1, nt)
+    # --- MPA inflow (numerics §3.2)
+    o = noff[inflow_v]
+    qin1 = q_in[s_new]
+    qg = qin1 + q_in[s_old] - Qh[hoff[inflow_v]]
+    Qn[o] = qin1
+    An[o] = A[o] - thv[inflow_v] * (Qh[hoff[inflow_v]] - qg)
+    # --- left-atrial pressure at x = 0 of the large veins (numerics §3.5, Q2)
+    for j in range(la_v.shape[0]):
+        v = la_v[j]
+        o = noff[v]
+        oh = hoff[v]
+        A0 = A0v[v]
+        fr = frv[v]
+        pn = p_la[s_new]
+        if la_average:
+            ph = 0.5 * (p_la[s_old] + p_la[s_new])
+        else:
+            ph = p_la[s_old]
+        if la_consistent:
+            a1 = A0 * (1.0 + pn / fr) ** 2
+            ahalf = A0 * (1.0 + ph / fr) ** 2
+        else:
+            a1 = A0 / (1.0 - pn / fr) ** 2
+            ahalf = A0 / (1.0 - ph / fr) ** 2
+        ag = 2.0 * ahalf - Ah[oh]
+        qg = Qh[oh] + (a1 - A[o]) / thv[v]
+        r2g = ff * qg * qg / ag + _b(ag, A0, A0sv[v], fr, fr2)
+        s2g = fric * qg / ag
+        An[o] = a1
+        Qn[o] = Q[o] - thv[v] * (R2h[oh] - r2g) + kappa * (S2h[oh] + s2g)
+
+
+@njit(cache=True, error_model="numpy", fastmath=FAST)
+def _junctions(n, state, grid, coef, topo, jtab, work, tol, err):
+    """The junctions (numerics §3.3), Newton started from the previous step's ghosts: all at
+    once (junction_batch), and by the damped scalar solver where that is not enough.
+    Returns True if one fails (err set)."""
+    A, Q, An, Qn, Ah, Qh, R2h, S2h, H2, Xc, Cold, ghosts, jghost = state
+    noff, hoff, N, A0v, A0sv, frv, thv = grid
+    k, fr2, fric, ff, gf, p_scale_mmhg = coef
+    inflow_v, jp, jd1, jd2, ta, tv, la_v = topo
+    kappa = 0.5 * k
+    nj, jnode, jhalf, jsta, jdyn, jX, jout = jtab
+    fw, dxw, xw6, xow = work
+    newton_tol_j = tol
+    # --- junctions (numerics §3.3), Newton started from the previous step's ghosts: all at
+    # once (junction_batch), and by the damped scalar solver where that is not enough
+    for j in range(nj):
+        # quadratic extrapolation of the ghosts of the three previous steps
+        for c in range(6):
+            cur = jghost[j, c]
+            prev = jghost[j, 6 + c]
+            if n >= 2:
+                g0 = 3.0 * (cur - prev) + jghost[j, 12 + c]
+            elif n == 1:
+                g0 = 2.0 * cur - prev
+            else:
+                g0 = cur
+            jX[c, j] = g0
+            jghost[j, 12 + c] = prev
+            jghost[j, 6 + c] = cur
+            jghost[j, c] = g0
+        for c in range(3):
+            _gather_side(jdyn, 6 * c, j, jnode[j, c], jhalf[j, c], Q, A, Qh, R2h, S2h, Ah)
+    junction_batch(nj, jdyn, jsta, kappa, fr2, fric, gf, jX, jout)
+    for j in range(nj):
+        if jout[6, j] <= newton_tol_j:
+            for c in range(6):
+                jghost[j, c] = jX[c, j]
+            for c in range(3):
+                ib = jnode[j, c]
+                Qn[ib] = jout[2 * c, j]
+                An[ib] = jout[2 * c + 1, j]
+            continue
+        for c in range(6):
+            xw6[c] = jghost[j, c]  # the extrapolated guess
+        it = junction_solve(jp[j], jd1[j], jd2[j], A, Q, An, Qn, Ah, Qh, R2h, S2h, noff,
+                            hoff, N, A0v, A0sv, frv, thv, kappa, fr2, fric, gf,
+                            newton_tol_j, fw, dxw, xw6, xow)
+        for c in range(6):
+            jghost[j, c] = xw6[c]
+        if it < 0:
+            err[0] = ERR_JUNCTION
+            err[1] = jp[j]
+            err[2] = n
+            return True
+    return False
+
+
+@njit(cache=True, error_model="numpy", fastmath=FAST)
+def _matchings(n, r, nt, state, grid, coef, topo, forcing, conv, mtab, Rb, work, tol, err):
+    """The terminal matchings through the structured trees (numerics §3.6), and the new
+    distal pressures into the history. Returns True if one fails (err set)."""
+    A, Q, An, Qn, Ah, Qh, R2h, S2h, H2, Xc, Cold, ghosts, jghost = state
+    noff, hoff, N, A0v, A0sv, frv, thv = grid
+    k, fr2, fric, ff, gf, p_scale_mmhg = coef
+    inflow_v, jp, jd1, jd2, ta, tv, la_v = topo
+    q_in, p_la, la_consistent, la_average, char_matching = forcing
+    y, memory_from, B, G, bitrev, tw = conv
+    kappa = 0.5 * k
+    T = ta.shape[0]
+    msta, myk, mdyn, msig, mX, mout = mtab
+    fw, dxw, xw6, xow = work
+    newton_tol_m = tol
+    # --- terminal matching through the structured trees (numerics §3.6)
+    s0 = (n + 1) % nt
+    for t in range(T):
+        a = ta[t]
+        v = tv[t]
+        sig_a = 0.0
+        sig_v = 0.0
+        if n >= memory_from:
+            # P[n + 1 - m] for m < r were computed in this block: Rb[t, :, B - r + m]
+            rec_a, rec_v = recent_sums(y[t, 0, 1:], y[t, 1, 1:], y[t, 2, 1:],
+                                       y[t, 3, 1:], Rb[t, 0], Rb[t, 1], B - r + 1, r - 1)
+            sig_a = k * (Cold[t, 0, r] + rec_a)
+            sig_v = k * (Cold[t, 1, r] + rec_v)
+        msig[0, t] = sig_a
+        msig[1, t] = sig_v
+        g = ghosts[t]
+        if n <= nt:  # first period: start Newton from the boundary values
+            ia = noff[a] + N[a]
+            iv = noff[v] + N[v]
+            g[0] = A[ia]
+            g[1] = Q[ia]
+            g[2] = A[iv]
+            g[3] = Q[iv]
+        if char_matching:
+            it = matching_characteristic(a, v, A, Q, An, Qn, noff, N, A0v, A0sv, frv, thv,
+                                         k, fr2, fric, gf, y[t, :, 0], sig_a, sig_v,
+                                         newton_tol_m, g)
+            if it < 0:
+                err[0] = ERR_MATCHING
+                err[1] = a
+                err[2] = n
+                return True
+            continue
+        # linear extrapolation of the ghosts of the two previous steps
+        for c in range(4):
+            cur = g[c]
+            if n > nt + 1:
+                g[c] = 2.0 * cur - g[4 + c]
+            g[4 + c] = cur
+            mX[c, t] = g[c]
+        _gather_side(mdyn, 0, t, noff[a] + N[a], hoff[a] + N[a] - 1, Q, A, Qh, R2h, S2h,
+                     Ah)
+        _gather_side(mdyn, 6, t, noff[v] + N[v], hoff[v] + N[v] - 1, Q, A, Qh, R2h, S2h,
+                     Ah)
+    if not char_matching:
+        # all ghost-point matchings at once, the damped solver where that is not enough
+        matching_batch(T, mdyn, msta, myk, msig, kappa, fr2, fric, gf, mX, mout)
+        for t in range(T):
+            a = ta[t]
+            v = tv[t]
+            g = ghosts[t]
+            ia = noff[a] + N[a]
+            iv = noff[v] + N[v]
+            if mout[4, t] <= newton_tol_m:
+                for c in range(4):
+                    g[c] = mX[c, t]
+                Qn[ia] = mout[0, t]
+                An[ia] = mout[1, t]
+                Qn[iv] = mout[2, t]
+                An[iv] = mout[3, t]
+                continue
+            it = matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v,
+                                A0sv, frv, thv, kappa, fr2, fric, gf, k, y[t, :, 0],
+                                msig[0, t], msig[1, t], newton_tol_m, fw, dxw, g, g, xow)
+            if it < 0:
+                err[0] = ERR_MATCHING
+                err[1] = a
+                err[2] = n
+                return True
+    for t in range(T):
+        a = ta[t]
+        v = tv[t]
+        pa1 = _p(An[noff[a] + N[a]], A0sv[a], frv[a])
+        pv1 = _p(An[noff[v] + N[v]], A0sv[v], frv[v])
+        H2[t, 0, s0] = pa1
+        H2[t, 1, s0] = pv1
+        Rb[t, 0, B - r] = pa1  # P[jB + r], newest first
+        Rb[t, 1, B - r] = pv1
+    return False
+
+
+@njit(cache=True, error_model="numpy", fastmath=FAST)
+def _advance_and_record(n, step, state, grid, coef, out):
+    """n+1 becomes the current step; every rec_every steps the nodes are checked (area > 0,
+    finite flow) and the samples recorded. Returns True on a bad value (err set)."""
+    A, Q, An, Qn, Ah, Qh, R2h, S2h, H2, Xc, Cold, ghosts, jghost = state
+    noff, hoff, N, A0v, A0sv, frv, thv = grid
+    k, fr2, fric, ff, gf, p_scale_mmhg = coef
+    rec_every, rec, rec_nodes, err = out
+    nv = N.shape[0]
+    # --- advance
+    for i in range(A.shape[0]):
+        A[i] = An[i]
+        Q[i] = Qn[i]
+    if (n + 1) % rec_every == 0:
+        ok = True
+        for i in range(A.shape[0]):
+            if not (A[i] > 0.0 and abs(Q[i]) < 1e300):
+                ok = False
+        if not ok:
+            for v in range(nv):
+                for i in range(N[v] + 1):
+                    ii = noff[v] + i
+                    if not (A[ii] > 0.0 and abs(Q[ii]) < 1e300):
+                        err[0] = ERR_NAN
+                        err[1] = v
+                        err[2] = n + 1
+                        return True
+        if rec.shape[0] > 0:
+            rr = step // rec_every
+            for c in range(rec_nodes.shape[0]):
+                ii = rec_nodes[c, 0]
+                v = rec_nodes[c, 1]
+                rec[rr, c, 0] = _p(A[ii], A0sv[v], frv[v]) * p_scale_mmhg
+                rec[rr, c, 1] = Q[ii]
+                rec[rr, c, 2] = A[ii]
+    return False
+
+
+@njit(cache=True, error_model="numpy", fastmath=FAST)
 def run_steps(n0, nsteps, state, grid, coef, topo, forcing, conv, tols, out):
     """Advance the network ``nsteps`` steps from global step ``n0`` (numerics §2.4, §3.0).
 
@@ -743,7 +1044,6 @@ def run_steps(n0, nsteps, state, grid, coef, topo, forcing, conv, tols, out):
     nt = y.shape[2]
     nv = N.shape[0]
     T = ta.shape[0]
-    kappa = 0.5 * k
     fw = np.empty(6)
     dxw = np.empty(6)
     xw6 = np.empty(6)
@@ -792,6 +1092,9 @@ def run_steps(n0, nsteps, state, grid, coef, topo, forcing, conv, tols, out):
     mout = np.empty((5, T))
     jX = np.empty((6, nj))
     jout = np.empty((7, nj))
+    jtab = (nj, jnode, jhalf, jsta, jdyn, jX, jout)
+    mtab = (msta, myk, mdyn, msig, mX, mout)
+    work = (fw, dxw, xw6, xow)
     for step in range(nsteps):
         n = n0 + step
         r = n % B + 1
@@ -800,234 +1103,13 @@ def run_steps(n0, nsteps, state, grid, coef, topo, forcing, conv, tols, out):
             for t in range(T):
                 block_history(t, n, B, nt, H2, G, Xc, (n // B) % G.shape[2], Cold, z,
                               acc, bitrev, tw, need)
-        # --- predictor with CFL check, then the interior corrector, vessel by vessel.
-        # The loops are branch-free over the nodes of a vessel, so that they vectorise.
-        for v in range(nv):
-            o = noff[v]
-            oh = hoff[v]
-            Nv = N[v]
-            A0 = A0v[v]
-            A0s = A0sv[v]
-            fr = frv[v]
-            th = thv[v]
-            bcoef = fr / (3.0 * fr2)
-            ccoef = fr / (A0s * 2.0 * fr2)
-            speed_limit = 1.0 / th
-            a_ = A[o:o + Nv + 1]
-            q_ = Q[o:o + Nv + 1]
-            bad = False
-            for i in range(Nv + 1):
-                a = a_[i]
-                q = q_[i]
-                sa = np.sqrt(a)
-                u = q / a
-                R2n[i] = ff * q * u + bcoef * (a * sa / A0s - A0)
-                S2n[i] = fric * u
-                # CFL: |u| + c <= 1/th, c^2 = ccoef sqrt(a); false for NaN too
-                margin = speed_limit - abs(u)
-                bad |= not (margin >= 0.0 and ccoef * sa <= margin * margin)
-            if bad:
-                err[0] = ERR_CFL
-                for i in range(Nv + 1):
-                    w = abs(q_[i] / a_[i]) + np.sqrt(ccoef * np.sqrt(a_[i]))
-                    if w != w:
-                        err[0] = ERR_NAN
-                err[1] = v
-                err[2] = n
-                return
-            ah_ = Ah[oh:oh + Nv]
-            qh_ = Qh[oh:oh + Nv]
-            rh_ = R2h[oh:oh + Nv]
-            sh_ = S2h[oh:oh + Nv]
-            for i in range(Nv):
-                ah = 0.5 * (a_[i] + a_[i + 1]) - 0.5 * th * (q_[i + 1] - q_[i])
-                qh = (0.5 * (q_[i] + q_[i + 1]) - 0.5 * th * (R2n[i + 1] - R2n[i])
-                      + 0.5 * kappa * (S2n[i] + S2n[i + 1]))
-                uh = qh / ah
-                ah_[i] = ah
-                qh_[i] = qh
-                rh_[i] = ff * qh * uh + bcoef * (ah * np.sqrt(ah) / A0s - A0)
-                sh_[i] = fric * uh
-            an_ = An[o:o + Nv + 1]
-            qn_ = Qn[o:o + Nv + 1]
-            for i in range(1, Nv):
-                an_[i] = a_[i] - th * (qh_[i] - qh_[i - 1])
-                qn_[i] = (q_[i] - th * (rh_[i] - rh_[i - 1])
-                          + kappa * (sh_[i] + sh_[i - 1]))
-        s_old = sample_index(n, nt)
-        s_new = sample_index(n + 1, nt)
-        # --- MPA inflow (numerics §3.2)
-        o = noff[inflow_v]
-        qin1 = q_in[s_new]
-        qg = qin1 + q_in[s_old] - Qh[hoff[inflow_v]]
-        Qn[o] = qin1
-        An[o] = A[o] - thv[inflow_v] * (Qh[hoff[inflow_v]] - qg)
-        # --- left-atrial pressure at x = 0 of the large veins (numerics §3.5, Q2)
-        for j in range(la_v.shape[0]):
-            v = la_v[j]
-            o = noff[v]
-            oh = hoff[v]
-            A0 = A0v[v]
-            fr = frv[v]
-            pn = p_la[s_new]
-            if la_average:
-                ph = 0.5 * (p_la[s_old] + p_la[s_new])
-            else:
-                ph = p_la[s_old]
-            if la_consistent:
-                a1 = A0 * (1.0 + pn / fr) ** 2
-                ahalf = A0 * (1.0 + ph / fr) ** 2
-            else:
-                a1 = A0 / (1.0 - pn / fr) ** 2
-                ahalf = A0 / (1.0 - ph / fr) ** 2
-            ag = 2.0 * ahalf - Ah[oh]
-            qg = Qh[oh] + (a1 - A[o]) / thv[v]
-            r2g = ff * qg * qg / ag + _b(ag, A0, A0sv[v], fr, fr2)
-            s2g = fric * qg / ag
-            An[o] = a1
-            Qn[o] = Q[o] - thv[v] * (R2h[oh] - r2g) + kappa * (S2h[oh] + s2g)
-        # --- junctions (numerics §3.3), Newton started from the previous step's ghosts: all at
-        # once (junction_batch), and by the damped scalar solver where that is not enough
-        for j in range(nj):
-            # quadratic extrapolation of the ghosts of the three previous steps
-            for c in range(6):
-                cur = jghost[j, c]
-                prev = jghost[j, 6 + c]
-                if n >= 2:
-                    g0 = 3.0 * (cur - prev) + jghost[j, 12 + c]
-                elif n == 1:
-                    g0 = 2.0 * cur - prev
-                else:
-                    g0 = cur
-                jX[c, j] = g0
-                jghost[j, 12 + c] = prev
-                jghost[j, 6 + c] = cur
-                jghost[j, c] = g0
-            for c in range(3):
-                _gather_side(jdyn, 6 * c, j, jnode[j, c], jhalf[j, c], Q, A, Qh, R2h, S2h, Ah)
-        junction_batch(nj, jdyn, jsta, kappa, fr2, fric, gf, jX, jout)
-        for j in range(nj):
-            if jout[6, j] <= newton_tol_j:
-                for c in range(6):
-                    jghost[j, c] = jX[c, j]
-                for c in range(3):
-                    ib = jnode[j, c]
-                    Qn[ib] = jout[2 * c, j]
-                    An[ib] = jout[2 * c + 1, j]
-                continue
-            for c in range(6):
-                xw6[c] = jghost[j, c]  # the extrapolated guess
-            it = junction_solve(jp[j], jd1[j], jd2[j], A, Q, An, Qn, Ah, Qh, R2h, S2h, noff,
-                                hoff, N, A0v, A0sv, frv, thv, kappa, fr2, fric, gf,
-                                newton_tol_j, fw, dxw, xw6, xow)
-            for c in range(6):
-                jghost[j, c] = xw6[c]
-            if it < 0:
-                err[0] = ERR_JUNCTION
-                err[1] = jp[j]
-                err[2] = n
-                return
-        # --- terminal matching through the structured trees (numerics §3.6)
-        s0 = (n + 1) % nt
-        for t in range(T):
-            a = ta[t]
-            v = tv[t]
-            sig_a = 0.0
-            sig_v = 0.0
-            if n >= memory_from:
-                # P[n + 1 - m] for m < r were computed in this block: Rb[t, :, B - r + m]
-                rec_a, rec_v = recent_sums(y[t, 0, 1:], y[t, 1, 1:], y[t, 2, 1:],
-                                           y[t, 3, 1:], Rb[t, 0], Rb[t, 1], B - r + 1, r - 1)
-                sig_a = k * (Cold[t, 0, r] + rec_a)
-                sig_v = k * (Cold[t, 1, r] + rec_v)
-            msig[0, t] = sig_a
-            msig[1, t] = sig_v
-            g = ghosts[t]
-            if n <= nt:  # first period: start Newton from the boundary values
-                ia = noff[a] + N[a]
-                iv = noff[v] + N[v]
-                g[0] = A[ia]
-                g[1] = Q[ia]
-                g[2] = A[iv]
-                g[3] = Q[iv]
-            if char_matching:
-                it = matching_characteristic(a, v, A, Q, An, Qn, noff, N, A0v, A0sv, frv, thv,
-                                             k, fr2, fric, gf, y[t, :, 0], sig_a, sig_v,
-                                             newton_tol_m, g)
-                if it < 0:
-                    err[0] = ERR_MATCHING
-                    err[1] = a
-                    err[2] = n
-                    return
-                continue
-            # linear extrapolation of the ghosts of the two previous steps
-            for c in range(4):
-                cur = g[c]
-                if n > nt + 1:
-                    g[c] = 2.0 * cur - g[4 + c]
-                g[4 + c] = cur
-                mX[c, t] = g[c]
-            _gather_side(mdyn, 0, t, noff[a] + N[a], hoff[a] + N[a] - 1, Q, A, Qh, R2h, S2h,
-                         Ah)
-            _gather_side(mdyn, 6, t, noff[v] + N[v], hoff[v] + N[v] - 1, Q, A, Qh, R2h, S2h,
-                         Ah)
-        if not char_matching:
-            # all ghost-point matchings at once, the damped solver where that is not enough
-            matching_batch(T, mdyn, msta, myk, msig, kappa, fr2, fric, gf, mX, mout)
-            for t in range(T):
-                a = ta[t]
-                v = tv[t]
-                g = ghosts[t]
-                ia = noff[a] + N[a]
-                iv = noff[v] + N[v]
-                if mout[4, t] <= newton_tol_m:
-                    for c in range(4):
-                        g[c] = mX[c, t]
-                    Qn[ia] = mout[0, t]
-                    An[ia] = mout[1, t]
-                    Qn[iv] = mout[2, t]
-                    An[iv] = mout[3, t]
-                    continue
-                it = matching_solve(a, v, A, Q, An, Qn, Ah, Qh, R2h, S2h, noff, hoff, N, A0v,
-                                    A0sv, frv, thv, kappa, fr2, fric, gf, k, y[t, :, 0],
-                                    msig[0, t], msig[1, t], newton_tol_m, fw, dxw, g, g, xow)
-                if it < 0:
-                    err[0] = ERR_MATCHING
-                    err[1] = a
-                    err[2] = n
-                    return
-        for t in range(T):
-            a = ta[t]
-            v = tv[t]
-            pa1 = _p(An[noff[a] + N[a]], A0sv[a], frv[a])
-            pv1 = _p(An[noff[v] + N[v]], A0sv[v], frv[v])
-            H2[t, 0, s0] = pa1
-            H2[t, 1, s0] = pv1
-            Rb[t, 0, B - r] = pa1  # P[jB + r], newest first
-            Rb[t, 1, B - r] = pv1
-        # --- advance
-        for i in range(A.shape[0]):
-            A[i] = An[i]
-            Q[i] = Qn[i]
-        if (n + 1) % rec_every == 0:
-            ok = True
-            for i in range(A.shape[0]):
-                if not (A[i] > 0.0 and abs(Q[i]) < 1e300):
-                    ok = False
-            if not ok:
-                for v in range(nv):
-                    for i in range(N[v] + 1):
-                        ii = noff[v] + i
-                        if not (A[ii] > 0.0 and abs(Q[ii]) < 1e300):
-                            err[0] = ERR_NAN
-                            err[1] = v
-                            err[2] = n + 1
-                            return
-            if rec.shape[0] > 0:
-                rr = step // rec_every
-                for c in range(rec_nodes.shape[0]):
-                    ii = rec_nodes[c, 0]
-                    v = rec_nodes[c, 1]
-                    rec[rr, c, 0] = _p(A[ii], A0sv[v], frv[v]) * p_scale_mmhg
-                    rec[rr, c, 1] = Q[ii]
-                    rec[rr, c, 2] = A[ii]
+        if _interior(n, state, grid, coef, R2n, S2n, err):
+            return
+        _inflow_and_atrium(n, nt, state, grid, coef, topo, forcing)
+        if _junctions(n, state, grid, coef, topo, jtab, work, newton_tol_j, err):
+            return
+        if _matchings(n, r, nt, state, grid, coef, topo, forcing, conv, mtab, Rb, work,
+                      newton_tol_m, err):
+            return
+        if _advance_and_record(n, step, state, grid, coef, out):
+            return
