@@ -152,7 +152,10 @@ PRESETS_TEXT = (
     "Table-1 geometry, the viscosity constant, true Bessel functions, among others). "
     "<b>Reference</b> reproduces the published code, errors included, so its curves match the "
     "paper's figures. Mean pressures agree closely; pulse pressure and the distal profiles "
-    "differ. Use Corrected unless you compare with the paper.")
+    "differ. Use Corrected unless you compare with the paper. <b>+ CO/wedge</b>: the same "
+    "preset's surrogate with the cardiac output and the left-atrial (wedge) pressure as two "
+    "more inputs, so their sliders move the prediction (it is a little less accurate at the "
+    "resting values, where the eight-input one is trained).")
 
 #: Relative prior standard deviation below which an output counts as fixed (a boundary
 #: condition): the fixed ones sit at 1e-7 to 1e-4, the least varying free one at 2e-3.
@@ -341,7 +344,9 @@ class Dashboard(pn.viewable.Viewer):
     la_mean_pressure = _boundary("la_mean_pressure")
 
     model = param.Selector(default="corrected", objects=list(st.MODELS),
-                           doc="Surrogate preset: corrected or reference solver settings.")
+                           doc="Surrogate: corrected or reference solver settings, with eight "
+                               "inputs or ten (boundary-PRESET: cardiac output and wedge "
+                               "pressure too).")
     scenario = param.Selector(default="nominal", objects=[*st.SCENARIOS, st.CUSTOM],
                               doc="Teaching scenario the parameters equal, or custom.")
     vessel = param.Selector(default="MPA", objects=_VESSELS, doc="Picked proximal vessel.")
@@ -691,9 +696,8 @@ class Dashboard(pn.viewable.Viewer):
     # ------------------------------------------------------------------ widgets
 
     def _build_widgets(self) -> None:
-        labels = {"corrected": "Corrected", "reference": "Reference"}
         self._model_widget = pn.widgets.RadioButtonGroup.from_param(
-            self.param.model, options={labels.get(m, m): m for m in self._models},
+            self.param.model, options={st.MODEL_LABELS.get(m, m): m for m in self._models},
             color="primary", variant="outline", sizing_mode="stretch_width",
             margin=(2, 5))
         missing = [m for m in st.MODELS if m not in self._models]
@@ -1171,7 +1175,7 @@ class Dashboard(pn.viewable.Viewer):
         """Run the full solver in the background queue and overlay its curves."""
         if self._job is not None:
             return
-        point, preset = self.inputs(), self.model
+        point, preset = self.inputs(), st.solver_preset(self.model)
         try:
             future = self._queue.submit(self._solver, self._solver_inputs(), preset)
         except QueueFull as exc:
@@ -1260,7 +1264,7 @@ class Dashboard(pn.viewable.Viewer):
                       f"{r_sur.mean:.1f} ± {e_sur.mean:.1f}: "
                       + ("**inside** the band." if ok else "**outside** the band."))
         elapsed = float(result.get("elapsed_s", time.perf_counter()))
-        current = point == self.inputs() and preset == self.model
+        current = point == self.inputs() and preset == st.solver_preset(self.model)
         self._verify_alert.param.update(
             object=(f"**Full solver vs surrogate** ({preset} preset, solved in {elapsed:.1f} s; "
                     "all 27 vessels × 3 locations × 128 times): "
@@ -1553,7 +1557,10 @@ class Dashboard(pn.viewable.Viewer):
             "Chesler) · instant answers from a polynomial-chaos surrogate</div></div>"
             f"<div style='display:flex;flex-wrap:wrap;gap:8px'>{''.join(badges)}</div></div>")
         if self._model_missing:
-            names = " and ".join(self._model_missing)
-            self._model_note.object = (f"<div class='note'>The {names} surrogate is not "
-                                       "shipped yet; it appears here once it is.</div>")
+            miss = self._model_missing
+            names = miss[0] if len(miss) == 1 else ", ".join(miss[:-1]) + " and " + miss[-1]
+            self._model_note.object = (
+                f"<div class='note'>The {escape(names)} surrogate"
+                + (" is" if len(miss) == 1 else "s are") + " not shipped yet; "
+                + ("it appears" if len(miss) == 1 else "each appears") + " here once it is.</div>")
         self._download.filename = self._csv_name()

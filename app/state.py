@@ -43,6 +43,7 @@ __all__ = [
     "UNIT_DISPLAY",
     "LOCATIONS",
     "MODELS",
+    "MODEL_LABELS",
     "SCENARIOS",
     "SENSITIVITY_QUANTITIES",
     "ErrorSummary",
@@ -66,11 +67,24 @@ __all__ = [
     "read_query",
     "rms_errors",
     "slider_step",
+    "solver_preset",
     "vessel_trees",
 ]
 
-#: Surrogate presets the dashboard knows, in the order offered.
-MODELS: tuple[str, ...] = ("corrected", "reference")
+#: Surrogate presets the dashboard knows, in the order offered: the eight-input surrogates
+#: of the two solver presets and their ten-input ones (cardiac output and mean left-atrial
+#: pressure as inputs too, ``model.uq.accurate.shipped_name``).
+MODELS: tuple[str, ...] = ("corrected", "boundary-corrected", "reference", "boundary-reference")
+
+#: Button labels of the surrogates.
+MODEL_LABELS: dict[str, str] = {
+    "corrected": "Corrected", "boundary-corrected": "Corrected + CO/wedge",
+    "reference": "Reference", "boundary-reference": "Reference + CO/wedge"}
+
+
+def solver_preset(model: str) -> str:
+    """The solver preset behind a surrogate (``boundary-corrected`` -> ``corrected``)."""
+    return model.removeprefix("boundary-")
 
 #: Quantities offered for the Sobol' bars: name -> (label, unit) (``model.labels``).
 SENSITIVITY_QUANTITIES: dict[str, tuple[str, str]] = dict(QUANTITIES)

@@ -72,6 +72,11 @@ BOUNDARY_OUTPUT_TRANSFORMS: dict[str, OutputTransform] = {
     "distal_pressure": OutputTransform("log", 1.0, "la_mean_pressure"),
 }
 
+#: POD truncation of the groups the regression cannot resolve, relative to their
+#: leave-one-out error (:func:`build_accurate`'s ``pod_fraction``): adds at most 0.5 % to
+#: their error and keeps the shipped surrogates small.
+POD_FRACTION = 0.1
+
 #: Largest basis allowed, as a fraction of the training runs (leave-one-out needs n >> P).
 MAX_TERMS_FRACTION = 0.5
 
@@ -158,6 +163,7 @@ def build_accurate(
     q_norms: Sequence[float] = (1.0, 0.75),
     max_degree: int = 8,
     pod_tol: float = 1e-2,
+    pod_fraction: float | None = None,
     metadata: Mapping[str, Any] | None = None,
     log: Callable[[str], None] | None = None,
 ) -> Surrogate:
@@ -175,6 +181,10 @@ def build_accurate(
         leave-one-out error, each mode its own degree within it.
     max_degree : highest degree tried (sets larger than half the runs are never tried).
     pod_tol : relative RMS POD truncation error per group (in transformed units).
+    pod_fraction : if given, a group whose modal leave-one-out error e (relative) exceeds
+        ``pod_tol / pod_fraction`` keeps only the modes that leave a POD error of at most
+        ``pod_fraction * e``: the dropped modes add ``pod_fraction^2`` to its relative
+        squared error and nothing the regression could resolve, and the group shrinks.
     metadata : stored with the surrogate; the selection is added under ``"selection"``.
     log : progress messages (e.g. ``print``).
     """
@@ -222,6 +232,21 @@ def build_accurate(
         assert best is not None and best_q is not None
         _, choice, loo, mse = best
         alpha, sizes, degrees, q_mat, r_mat = chains[best_q]
+        pod_used = pod_tol
+        if pod_fraction is not None:
+            # a group the regression fits to within e (relative) needs no modes below
+            # pod_fraction * e: they add (pod_fraction)^2 to its squared error, and size
+            loo_all = np.sqrt(np.sum(np.min(mse, axis=0))
+                              / max(float(np.sum(np.var(z, axis=0))), 1e-300))
+            if pod_fraction * loo_all > pod_tol and z.shape[1] > 1:
+                pod_used = float(pod_fraction * loo_all)
+                dev2 = float(np.sum((y - mu) ** 2))
+                left = dev2 - np.cumsum(np.sum(z * z, axis=0))
+                r = min(int(np.searchsorted(-left, -(pod_used ** 2) * dev2) + 1), z.shape[1])
+                z, modes, loo, mse, choice = z[:, :r], modes[:r], loo[:, :r], mse[:, :r], \
+                    choice[:r]
+                pod_res = (y - mu) - z @ modes
+                pod_err = float(np.sqrt(max(left[r - 1], 0.0) / dev2))
         # coefficients of each mode on its own prefix, zero beyond it
         qz = q_mat.T @ z
         coef = np.zeros((len(alpha), z.shape[1]))
@@ -236,6 +261,7 @@ def build_accurate(
         loo_rel = float(np.sqrt(np.sum(np.min(mse, axis=0)) / max(np.sum(var_z), 1e-300)))
         selection[name] = {
             "q": best_q, "rank": int(modes.shape[0]), "pod_relative_rms": pod_err,
+            "pod_tolerance": pod_used,
             "degrees": {str(degrees[j]): int(np.sum(choice == j)) for j in np.unique(choice)},
             "loo_relative_rms_modal": loo_rel, "transform": transform.as_dict(),
             "error_z90": error.z90,
@@ -362,6 +388,11 @@ def prior_sweep(surrogate: Surrogate, n: int = SWEEP_SIZE, seed: int = SWEEP_SEE
             "below_zero": int(np.sum(mpa < 0)), "below_la": int(np.sum(mpa < la))}
 
 
+def shipped_name(preset: str, boundary: bool = False) -> str:
+    """The shipped surrogate's name: ``PRESET`` (eight inputs) or ``boundary-PRESET`` (ten)."""
+    return f"boundary-{preset}" if boundary else preset
+
+
 def run_build(
     preset: str,
     *,
@@ -449,6 +480,7 @@ def run_build(
     }
     t0 = time.perf_counter()
     sur = build_accurate(X, rec, bounds=bounds, metadata=meta, log=say,
+                         pod_fraction=POD_FRACTION,
                          output_transforms=(BOUNDARY_OUTPUT_TRANSFORMS if boundary
                                             else DEFAULT_OUTPUT_TRANSFORMS))
     timings["fit_s"] = round(time.perf_counter() - t0, 1)
@@ -466,7 +498,7 @@ def run_build(
     say(f"test set ({len(Xt)} runs): " + ", ".join(
         f"{g} a={m['a']:.3f}" for g, m in report["groups"].items()))
     if ship:
-        dest = surrogate_dir(preset)
+        dest = surrogate_dir(shipped_name(preset, boundary))
         if dest.exists():
             shutil.rmtree(dest)
         shutil.copytree(output, dest)

@@ -252,7 +252,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="ten inputs: the cardiac output and the mean left-atrial pressure "
                         "vary over their priors too (stores runs/acc10-PRESET-*)")
     b.add_argument("--ship", action="store_true",
-                   help="copy the surrogate to assets/surrogates/PRESET")
+                   help="copy the surrogate to assets/surrogates/PRESET (with --boundary: "
+                        "assets/surrogates/boundary-PRESET)")
     b.add_argument("--quiet", action="store_true", help="no progress bar or messages")
     b.set_defaults(func=_cmd_surrogate_build)
 

@@ -395,8 +395,31 @@ def test_unavailable_model_falls_back_with_a_message(monkeypatch):
     d = Dashboard(model="corrected")
     assert d.model == "reference"
     assert d._url_alert.visible and "not available yet" in d._url_alert.object
-    assert "corrected surrogate is not shipped yet" in d._model_note.object
+    assert ("The corrected, boundary-corrected and boundary-reference surrogates are not "
+            "shipped yet") in d._model_note.object
     assert d._model_widget.options == {"Reference": "reference"}
+
+
+def test_ten_input_model_is_offered_and_verified_with_its_preset():
+    # the shipped ten-input corrected surrogate: its own button, live boundary sliders, and
+    # Verify runs the corrected solver preset with the two boundary inputs
+    if "boundary-corrected" not in dash_module.available_models():
+        pytest.fail("the ten-input corrected surrogate is not shipped")
+    seen = {}
+
+    def solver(params, preset):
+        seen.update(params, preset=preset)
+        return fake_solver(params, "boundary-corrected")
+
+    d = Dashboard(model="boundary-corrected", queue=thread_queue(), solver=solver)
+    assert d._model_widget.options["Corrected + CO/wedge"] == "boundary-corrected"
+    assert d.boundary_live and not d._sliders["cardiac_output"].disabled
+    base = d.readout().mean
+    d.la_mean_pressure = 15.0
+    assert d.readout().mean > base + 5.0  # a raised wedge pressure raises mean PA pressure
+    run_async(d._verify)
+    assert seen["preset"] == "corrected" and seen["la_mean_pressure"] == 15.0
+    assert st.solver_preset("boundary-reference") == "reference"
 
 
 def test_model_selector_switches_surrogates(monkeypatch):
@@ -412,7 +435,8 @@ def test_model_selector_switches_surrogates(monkeypatch):
     d = Dashboard(queue=thread_queue(), solver=fake_solver)
     assert d.model == "corrected" and "corrected surrogate" in d._header.object
     assert d._model_widget.options == {"Corrected": "corrected", "Reference": "reference"}
-    assert d._model_note.object == ""
+    assert "The boundary-corrected and boundary-reference surrogates are not shipped" in \
+        d._model_note.object
     run_async(d._verify)
     assert d._solver_record is not None
     d._model_widget.value = "reference"

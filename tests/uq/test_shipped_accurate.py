@@ -20,7 +20,9 @@ from model.settings import resolve
 from model.solver import simulate
 from model.uq.surrogate import load_surrogate, surrogate_dir
 
-PRESETS = ("corrected", "reference")
+#: The shipped accurate surrogates: eight inputs per preset, and the ten-input corrected one
+#: (cardiac output and mean left-atrial pressure as inputs too).
+PRESETS = ("corrected", "reference", "boundary-corrected")
 GROUPS = ("pressure", "flow", "wss", "cs", "fcw", "fdw", "bcw", "bdw", "distal_pressure",
           "distal_flow", "distal_wss", "distal_cs")
 
@@ -33,7 +35,8 @@ def shipped(request):
 def test_metadata_reports_the_held_out_test_set(shipped):
     preset, sur = shipped
     meta = json.loads((surrogate_dir(preset) / "metadata.json").read_text())
-    assert meta["kind"] == "accurate" and meta["preset"] == preset
+    assert meta["kind"] == "accurate" and meta["preset"] == preset.removeprefix("boundary-")
+    assert meta.get("inputs", list(meta["bounds"])) == list(sur.names) == list(meta["bounds"])
     test = meta["test"]
     assert test["n_test"] >= 200 and meta["n_train"] >= 2000
     assert meta["designs"]["test"]["seed"] != meta["designs"]["training"]["seed"]
@@ -45,6 +48,12 @@ def test_metadata_reports_the_held_out_test_set(shipped):
         assert test["groups"]["pressure"]["a"] <= 0.03
         assert test["groups"]["pressure"]["b"] <= 0.02
         assert test["mpap"]["worst_relative"] <= 0.05
+    elif preset == "boundary-corrected":  # over the prior with the boundary inputs
+        assert len(sur.names) == 10
+        assert test["groups"]["pressure"]["a"] <= 0.035
+        assert test["groups"]["pressure"]["b"] <= 0.02
+        assert test["mpap"]["worst_relative"] <= 0.05
+        assert test["groups"]["distal_flow"]["a"] <= 0.07
     else:
         assert test["groups"]["pressure"]["a"] <= 0.06 and test["groups"]["cs"]["a"] <= 0.06
     assert test["groups"]["distal_pressure"]["a"] <= 0.03
@@ -57,7 +66,7 @@ def test_metadata_reports_the_held_out_test_set(shipped):
 
 def test_fresh_solver_runs_lie_in_the_band(shipped):
     preset, sur = shipped
-    settings = resolve(preset)
+    settings = resolve(preset.removeprefix("boundary-"))
     rng = np.random.default_rng(20261215)  # no ensemble uses this seed
     box = sur.bounds  # the eight parameters, and the boundary inputs of a ten-input one
     assert list(box)[:8] == list(bounds())
