@@ -21,6 +21,10 @@ __all__ = [
     "PROXIMAL_GROUPS",
     "WAVE_GROUPS",
     "distal_index_summary",
+    "pathway_distance",
+    "pointwise_index_summary",
+    "prior_quantiles",
+    "prior_samples",
     "proximal_index_summary",
     "select_realisation",
     "validation_errors",
@@ -357,7 +361,8 @@ def select_realisation(X: ArrayLike, records: Mapping[str, ArrayLike], names: Se
     -------
     dict
         A realisation for :func:`fig10`: 'time', 'flow' (27, 3, 128), 'pressure' if given,
-        'params', and 'index' (row of X).
+        'params', 'index' (row of X), 'n_searched' (runs searched) and 'n_veins_s1_s2' (how
+        many of the four large veins show both S1 and S2 in it: 0 when no run does).
     """
     network = _network(network)
     t = np.asarray(time, dtype=float)
@@ -365,14 +370,133 @@ def select_realisation(X: ArrayLike, records: Mapping[str, ArrayLike], names: Se
     loc = LOCATIONS.index(location)
     veins = [list(network.names).index(v) for v in _vessel_sets(network)["large_veins"]]
     mpa = network.inflow
-    scores = []
+    scores, n_s2 = [], []
     for k in range(len(flow)):
         te = _ejection_end(t, flow[k, mpa, loc])
         found = [venous_flow_peaks(t, flow[k, v, loc], te) for v in veins]
-        scores.append(sum("S2" in f for f in found) * 10 + sum(len(f) for f in found))
+        n_s2.append(sum("S2" in f for f in found))
+        scores.append(n_s2[-1] * 10 + sum(len(f) for f in found))
     best = int(np.argmax(scores))
-    out = {"time": t, "flow": flow[best], "index": best,
+    out = {"time": t, "flow": flow[best], "index": best, "n_searched": len(flow),
+           "n_veins_s1_s2": int(n_s2[best]),
            "params": {n: float(x) for n, x in zip(names, np.asarray(X)[best])}}
     if "pressure" in records:
         out["pressure"] = np.asarray(records["pressure"])[best]
     return out
+
+
+# --------------------------------------------------------------------------- prior samples
+
+
+def prior_samples(surrogate, group: str, n: int = 2048, seed: int = 20261215) -> NDArray:
+    """The surrogate's prediction of one group at ``n`` scrambled-Sobol' points of its prior.
+
+    Parameters
+    ----------
+    surrogate : Surrogate
+    group : str
+    n : int
+        Points (a power of two keeps the design balanced).
+    seed : int
+        Scrambling seed (fixed: the same sample every time).
+
+    Returns
+    -------
+    ndarray, (n, *group shape)
+    """
+    from scipy.stats import qmc
+
+    lower = np.array([surrogate.bounds[k][0] for k in surrogate.names])
+    upper = np.array([surrogate.bounds[k][1] for k in surrogate.names])
+    u = qmc.Sobol(len(lower), scramble=True, seed=seed).random(n)
+    x = lower + u * (upper - lower)
+    return np.asarray(surrogate.predict(x, check=False, groups=[group])[group], dtype=float)
+
+
+def prior_quantiles(surrogate, group: str, quantiles: tuple[float, float] = (0.05, 0.95),
+                    n: int = 2048, seed: int = 20261215) -> tuple[NDArray, NDArray]:
+    """Lower and upper prior quantiles of one group, by sampling the surrogate
+    (:func:`prior_samples`); unlike mean +/- 1 sd they follow a skewed distribution and stay
+    inside the range of the outputs (a sign-definite quantity keeps its sign).
+
+    Returns
+    -------
+    (lower, upper) : ndarrays of the group's shape [group unit]
+    """
+    y = prior_samples(surrogate, group, n=n, seed=seed)
+    lo, hi = np.quantile(y, quantiles, axis=0)
+    return lo, hi
+
+
+def pointwise_index_summary(surrogate, group: str, side: str, pathway: str,
+                            point: int = -1) -> IndexSummary:
+    """Ordinary Sobol' indices of a distal profile at one point, over the eight trees.
+
+    The paper's convention for the distal CS bars (SPEC Q22b: its micro bar-plot script
+    takes the pointwise index at the last profile point, which is the capillary end of an
+    arterial pathway and the vein root of a venous one).
+
+    Parameters
+    ----------
+    surrogate : Surrogate
+    group : str
+        A distal group, e.g. 'distal_cs'.
+    side, pathway : str
+    point : int
+        Profile point (default the last).
+    """
+    first, total = surrogate.sobol(group, side=side, pathway=pathway)
+    first, total = np.asarray(first)[:, :, point], np.asarray(total)[:, :, point]
+    return IndexSummary.of(surrogate.names, first, total, _coords(surrogate, group, "tree"))
+
+
+def pathway_distance(tree: str, pathway: str, network=None, params=None,
+                     n_points: int = 50) -> tuple[NDArray, NDArray]:
+    """Distance along a structured-tree pathway at the records' profile points.
+
+    The records' profile points are fractions ``xi = j/J`` of the pathway's generations
+    (numerics §6.5), whose number ``J`` varies with the sample (alpha, beta, r_min). This maps
+    them to the distance along the pathway of one tree (default: the nominal parameters):
+    node ``j`` of the alpha (beta) pathway has radius ``r0 alpha^j`` (``r0 beta^j``), the
+    last node being the first below r_min; its arterial segment is ``lrr_A r`` long, its
+    venous segment ``lrr_V r``, and the distance is interpolated linearly in ``xi``.
+
+    Parameters
+    ----------
+    tree : str
+        Terminal artery of the tree (its radius is the root radius ``r0``).
+    pathway : {'alpha', 'beta'}
+    network : Network, optional
+    params : mapping, optional
+        Default :func:`model.params.nominal`.
+    n_points : int
+
+    Returns
+    -------
+    arterial, venous : ndarray, (n_points,)
+        Distance from the tree root to the arterial profile points, and from the capillary
+        end to the venous profile points (venous point 0 is the smallest vein, at the
+        capillary end). [cm]
+    """
+    from ..params import nominal
+
+    network = _network(network)
+    p = dict(nominal()) if params is None else dict(params)
+    ratio = float(p["alpha"] if pathway == "alpha" else p["beta"])
+    r = float(network.radius[list(network.names).index(tree)])
+    radii = [r]
+    while radii[-1] >= float(p["r_min"]):
+        radii.append(radii[-1] * ratio)
+    radii_a = np.asarray(radii)
+    J = len(radii_a) - 1
+    xi = np.linspace(0.0, 1.0, n_points)
+    nodes = np.arange(J + 1) / J
+
+    def along(lrr: float) -> NDArray:
+        start = np.concatenate([[0.0], np.cumsum(lrr * radii_a[:-1])])  # inlet of node j
+        return np.interp(xi, nodes, start)
+
+    art = along(float(p["lrr_A"]))
+    ven_from_root = along(float(p["lrr_V"]))
+    ven = ven_from_root[-1] - ven_from_root[::-1]  # point 0 = smallest vein (capillary end)
+    return art, ven

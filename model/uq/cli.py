@@ -89,7 +89,20 @@ def _cmd_status(args: argparse.Namespace) -> int:
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
-    from .study import run_study
+    from .study import run_study, write_comparison
+
+    if args.compare:
+        counts = write_comparison(args.output)
+        for preset, c in counts.items():
+            print(f"{preset}: " + ", ".join(f"{n} {k}" for k, n in c.items()))
+        return 0
+    if args.figures:
+        from .study import render_shipped
+
+        written = render_shipped(args.preset, args.output)
+        print(f"{len(written)} figure files of {args.preset} in "
+              f"{written[0].parent if written else args.output}")
+        return 0
 
     try:
         summary = run_study(args.preset, quick=args.quick, store=args.store,
@@ -220,6 +233,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     st.add_argument("--ship", action="store_true",
                     help="copy the surrogate to assets/surrogates/paper-PRESET (full study only)")
     st.add_argument("--quiet", action="store_true", help="no progress bar or messages")
+    st.add_argument("--compare", action="store_true",
+                    help="only regenerate comparison.md/.csv (every claim of the paper's "
+                         "Results, with tolerance and verdict) from the shipped paper-study "
+                         "surrogates, into --output (default docs/study); runs nothing")
+    st.add_argument("--figures", action="store_true",
+                    help="only redraw figures 2-10 of --preset from the shipped data (surrogate, "
+                         "Fig. 2 errors, Fig. 10 realisation) into --output (default "
+                         "docs/study/PRESET); runs nothing")
     st.set_defaults(func=_cmd_study)
 
     sg = subparsers.add_parser(

@@ -12,18 +12,23 @@ writes all of them. This module renders; the numbers behind the figures are comp
 figure      content (builder)
 ==========  ============================================================================
 Fig. 2      validation MSE vs training size per degree, MPA and large veins (:func:`fig2`)
-Fig. 3      mean +/- 1 sd of pressure, flow, WSS over the cycle: MPA, LPA, RPA (:func:`fig3`)
+Fig. 3      mean and prior band of pressure, flow, WSS over the cycle: MPA, LPA, RPA (:func:`fig3`)
 Fig. 4      the same in the four large veins LIV, LSV, RIV, RSV (:func:`fig4`)
-Fig. 5      mean +/- 1 sd of FCW, FDW, BCW, BDW: arteries, veins, zoom (:func:`fig5`)
+Fig. 5      mean and prior band of FCW, FDW, BCW, BDW: arteries, veins, zoom (:func:`fig5`)
 Fig. 6      generalized Sobol' indices of pressure, flow, WSS, CS: arteries, veins (:func:`fig6`)
 Fig. 7      generalized Sobol' indices of the four wave types: arteries, veins (:func:`fig7`)
-Fig. 8      distal profiles (mean +/- 1 sd) along the alpha and beta pathways (:func:`fig8`)
+Fig. 8      distal profiles (mean and prior band) along the alpha and beta pathways (:func:`fig8`)
 Fig. 9      distal generalized Sobol' indices, median and range over the trees (:func:`fig9`)
 Fig. 10     one realisation with the S1/S2 systolic venous flow peaks (:func:`fig10`)
 ==========  ============================================================================
 
 Conventions
 -----------
+* Bands (Figs. 3, 4, 5, 8): ``band='quantile'`` (default) shades the 5-95 % prior quantiles,
+  from the surrogate sampled at 1024 scrambled-Sobol' points of the prior
+  (:func:`model.uq.analysis.prior_quantiles`): they follow the skewed distributions and never
+  leave the range of the output (no negative pressure, WSS or CS, no wave intensity of the
+  wrong sign). ``band='sd'`` shades the paper's mean +/- 1 sd. The title says which.
 * Proximal quantities are taken at one location of every vessel, ``location='mid'`` by
   default (the records keep proximal, mid and distal; the paper does not say which it shows).
 * Sobol' bars (Figs. 6, 7, 9) show the **median** over the vessels (or trees) as the bar and
@@ -35,9 +40,16 @@ Conventions
   position in place of time).
 * The paper's FEW/BEW (expansion waves) are this project's FDW/BDW (decompression waves).
 * Wave intensities are plotted in kW/m^2 (records hold W/m^2).
-* Fig. 8's x axis runs artery root (0) -> capillaries (1) -> vein root (2): the arterial
-  profile at ``xi`` and the venous one at ``1 + xi``; the venous records already run from the
-  smallest vein (point 0) to the vein root (point 49), so no reversal is needed.
+* Fig. 8's x axis is the distance along the pathway (``x='distance'``, default): artery root
+  (0) -> capillaries -> vein root, in cm of the nominal tree (the records' 50 points are
+  fractions of the pathway's generations, whose number varies with the sample; they are
+  placed at the nominal tree's distances, :func:`model.uq.analysis.pathway_distance`).
+  ``x='normalised'`` keeps the records' axis: root (0) -> capillaries (1) -> vein root (2).
+  Flow is on a log axis by default. The venous records already run from the smallest vein
+  (point 0) to the vein root (point 49), so no reversal is needed.
+* Fig. 9's CS panels use the generalized indices along the pathway by default;
+  ``cs='pointwise'`` uses the paper's convention (SPEC Q22b): ordinary indices at the last
+  profile point (arterial: the capillary end; venous: the vein root).
 
 HoloViews (with both plotting backends) is imported by this module, so ``import model``
 never loads it: import :mod:`model.uq.figures` explicitly.
@@ -248,12 +260,14 @@ def _box_aspect(aspect: float):
     return hook
 
 
-def _layout(panels: Sequence, cols: int, title: str, title_tex: str | None = None):
+def _layout(panels: Sequence, cols: int, title: str, title_tex: str | None = None,
+            vspace: float = 0.15, hspace: float = 0.4):
     """A titled layout without automatic sublabels (titles carry the paper's (a), (b)...);
-    ``title_tex`` is the PNG's title where it differs (matplotlib mathtext)."""
+    ``title_tex`` is the PNG's title where it differs (matplotlib mathtext); ``vspace`` and
+    ``hspace`` the PNG's gaps between panels (fractions of a panel)."""
     lay = hv.Layout(list(panels)).cols(cols)
     lay.opts(title=title if title_tex is None else title_tex, sublabel_format="",
-             fig_inches=_MPL_IN, hspace=0.4, vspace=0.15, fontsize={"title": 11},
+             fig_inches=_MPL_IN, hspace=hspace, vspace=vspace, fontsize={"title": 11},
              backend="matplotlib")
     lay.opts(title=title, shared_axes=True, backend="bokeh")
     return lay
@@ -272,13 +286,53 @@ def _select(surrogate, group: str, **sel: Any) -> tuple[NDArray, NDArray]:
             np.asarray(surrogate.sd[group])[tuple(take)])
 
 
-def _band(st: _Styles, x: NDArray, mean: NDArray, sd: NDArray, xdim, ydim, colour: str,
-          label: str = "", floor: float | None = None):
-    """Mean curve (black unless ``label``) over a shaded mean +/- sd band."""
-    lower = np.asarray(sd, dtype=float)
+#: Band kinds and the words the titles use for them.
+BANDS = {"quantile": "mean and 5–95 % prior quantiles", "sd": "mean ± 1 sd"}
+
+_QUANTILE_CACHE: dict[tuple[int, str], tuple[Any, NDArray, NDArray]] = {}
+
+
+def _quantiles(surrogate, group: str) -> tuple[NDArray, NDArray]:
+    """5-95 % prior quantiles of a whole group (cached per surrogate object)."""
+    from .analysis import prior_quantiles
+
+    key = (id(surrogate), group)
+    hit = _QUANTILE_CACHE.get(key)
+    if hit is None or hit[0] is not surrogate:
+        lo, hi = prior_quantiles(surrogate, group, n=1024)
+        if len(_QUANTILE_CACHE) > 64:
+            _QUANTILE_CACHE.clear()
+        hit = _QUANTILE_CACHE[key] = (surrogate, lo, hi)
+    return hit[1], hit[2]
+
+
+def _check_band(band: str) -> None:
+    if band not in BANDS:
+        raise ValueError(f"band {band!r} must be one of {', '.join(BANDS)}")
+
+
+def _bands(surrogate, group: str, band: str, **sel: Any) -> tuple[NDArray, NDArray, NDArray]:
+    """Mean and the band's lower and upper edges of a group at coordinate labels."""
+    _check_band(band)
+    mean, sd = _select(surrogate, group, **sel)
+    if band == "sd":
+        return mean, mean - sd, mean + sd
+    lo, hi = _quantiles(surrogate, group)
+    spec = surrogate.layout[group]
+    take = tuple(list(spec["coords"][d]).index(sel[d]) if d in sel else slice(None)
+                 for d in spec["dims"])
+    return mean, lo[take], hi[take]
+
+
+def _band(st: _Styles, x: NDArray, mean: NDArray, lo: NDArray, hi: NDArray, xdim, ydim,
+          colour: str, label: str = "", floor: float | None = None):
+    """Mean curve (black unless ``label``) over a band shaded from ``lo`` to ``hi``."""
+    mean = np.asarray(mean, dtype=float)
+    lower = mean - np.asarray(lo, dtype=float)
+    sd = np.asarray(hi, dtype=float) - mean
     if floor is not None:
         # log axes: keep the lower edge positive (documented where used)
-        lower = np.minimum(lower, np.asarray(mean) - floor * np.abs(mean))
+        lower = np.minimum(lower, mean - floor * np.abs(mean))
         lower = np.maximum(lower, 0.0)
     # 'color' too: otherwise the overlay's colour cycle overrides the face colour
     band = st("Spread", mpl={"color": colour, "facecolor": colour, "alpha": 0.3,
@@ -386,8 +440,9 @@ def fig2(errors: Mapping, quantities: Sequence[str] = PROXIMAL_GROUPS,
                                  "background_fill_alpha": 0.8},
                     backend="bokeh")
         panels.append(ov)
+    # vspace: the lower row's titles clear the upper row's tick labels
     return _layout(panels, 2, "Fig. 2  PCE validation error (100 held-out runs) vs "
-                              "training size and degree K")
+                              "training size and degree K", vspace=0.32)
 
 
 # --------------------------------------------------------------------------- Figs. 3, 4
@@ -395,8 +450,9 @@ def fig2(errors: Mapping, quantities: Sequence[str] = PROXIMAL_GROUPS,
 
 def uncertainty_bands(surrogate, vessels: Sequence[str], colour: str, *,
                       quantities: Sequence[str] = ("pressure", "flow", "wss"),
-                      location: str = "mid", title: str = "") -> hv.Layout:
-    """Mean (black) and mean +/- 1 sd (shaded) over the cycle, vessels by quantities.
+                      location: str = "mid", title: str = "",
+                      band: str = "quantile") -> hv.Layout:
+    """Mean (black) and a shaded prior band over the cycle, vessels by quantities.
 
     Parameters
     ----------
@@ -411,6 +467,8 @@ def uncertainty_bands(surrogate, vessels: Sequence[str], colour: str, *,
         'proximal', 'mid' or 'distal'.
     title : str
         Figure title.
+    band : {'quantile', 'sd'}
+        5-95 % prior quantiles (default) or mean +/- 1 sd (the paper's).
 
     Returns
     -------
@@ -421,9 +479,9 @@ def uncertainty_bands(surrogate, vessels: Sequence[str], colour: str, *,
     for r, q in enumerate(quantities):
         ydim = _dim(q, _label(q))
         for c, v in enumerate(vessels):
-            mean, sd = _select(surrogate, q, vessel=v, location=location)
+            mean, lo, hi = _bands(surrogate, q, band, vessel=v, location=location)
             st = _Styles()
-            ov = _band(st, t, mean, sd, _TIME, ydim, colour)
+            ov = _band(st, t, mean, lo, hi, _TIME, ydim, colour)
             _panel(ov, f"({chr(97 + c)}) {v}" if r == 0 else "", styles=st,
                    xlabel=None if r == len(quantities) - 1 else "")
             panels.append(ov)
@@ -431,9 +489,9 @@ def uncertainty_bands(surrogate, vessels: Sequence[str], colour: str, *,
 
 
 def fig3(surrogate, vessels: Sequence[str] = ("MPA", "LPA", "RPA"),
-         location: str = "mid") -> hv.Layout:
+         location: str = "mid", band: str = "quantile") -> hv.Layout:
     """Fig. 3: pressure, flow and WSS (rows) in the MPA, LPA and RPA (columns), mean
-    (black) +/- 1 sd (blue).
+    (black) and prior band (blue).
 
     Parameters
     ----------
@@ -441,14 +499,18 @@ def fig3(surrogate, vessels: Sequence[str] = ("MPA", "LPA", "RPA"),
     vessels : sequence of str
     location : str
         'proximal', 'mid' or 'distal' along each vessel.
+    band : {'quantile', 'sd'}
+        5-95 % prior quantiles (default) or the paper's mean +/- 1 sd.
     """
-    return uncertainty_bands(surrogate, vessels, ARTERY_COLOUR, location=location,
-                             title=f"Fig. 3  Proximal arteries ({location}): mean ± 1 sd")
+    _check_band(band)
+    return uncertainty_bands(surrogate, vessels, ARTERY_COLOUR, location=location, band=band,
+                             title=f"Fig. 3  Proximal arteries ({location}): {BANDS[band]}")
 
 
 def fig4(surrogate, vessels: Sequence[str] | None = None, location: str = "mid",
-         network=None) -> hv.Layout:
-    """Fig. 4: pressure, flow and WSS in the four large veins, mean (black) +/- 1 sd (red).
+         network=None, band: str = "quantile") -> hv.Layout:
+    """Fig. 4: pressure, flow and WSS in the four large veins, mean (black) and prior band
+    (red).
 
     Parameters
     ----------
@@ -457,47 +519,51 @@ def fig4(surrogate, vessels: Sequence[str] | None = None, location: str = "mid",
         Default: the left-atrial outlets of the network (LIV, LSV, RIV, RSV).
     location : str
     network : Network, optional
+    band : {'quantile', 'sd'}
+        5-95 % prior quantiles (default) or the paper's mean +/- 1 sd.
     """
+    _check_band(band)
     if vessels is None:
         vessels = _vessel_sets(_network(network))["large_veins"]
-    return uncertainty_bands(surrogate, vessels, VEIN_COLOUR, location=location,
-                             title=f"Fig. 4  Proximal veins ({location}): mean ± 1 sd")
+    return uncertainty_bands(surrogate, vessels, VEIN_COLOUR, location=location, band=band,
+                             title=f"Fig. 4  Proximal veins ({location}): {BANDS[band]}")
 
 
 # --------------------------------------------------------------------------- Fig. 5
 
 
 def _wave_panel(surrogate, vessel: str, location: str, ydim, title: str, legend: bool,
-                ylim: tuple | None, xlabel: str | None = None):
+                ylim: tuple | None, xlabel: str | None = None, band: str = "quantile"):
     t = np.asarray(_coords(surrogate, "fcw", "interval"), dtype=float)
     dt = float(np.diff(t).mean()) if t.size > 1 else 0.0
     t = t + 0.5 * dt  # an interval's intensity belongs to its midpoint
     layers = []
     st = _Styles()
     for w in WAVE_GROUPS:
-        mean, sd = _select(surrogate, w, vessel=vessel, location=location)
-        layers.append(_band(st, t, mean / _W_PER_KW, sd / _W_PER_KW, _TIME, ydim,
-                            WAVE_COLOURS[w], label=_WAVE_NAMES[w]))
+        mean, lo, hi = _bands(surrogate, w, band, vessel=vessel, location=location)
+        layers.append(_band(st, t, mean / _W_PER_KW, lo / _W_PER_KW, hi / _W_PER_KW, _TIME,
+                            ydim, WAVE_COLOURS[w], label=_WAVE_NAMES[w]))
     ov = hv.Overlay(layers)
     _panel(ov, title, styles=st, legend=legend, ylim=ylim, xlabel=xlabel)
     return ov
 
 
-def _wave_limits(surrogate, vessels: Sequence[str], location: str) -> tuple[float, float]:
+def _wave_limits(surrogate, vessels: Sequence[str], location: str,
+                 band: str = "quantile") -> tuple[float, float]:
     lo, hi = 0.0, 0.0
     for v in vessels:
         for w in WAVE_GROUPS:
-            mean, sd = _select(surrogate, w, vessel=v, location=location)
-            lo = min(lo, float(np.min(mean - sd)))
-            hi = max(hi, float(np.max(mean + sd)))
+            _, a, b = _bands(surrogate, w, band, vessel=v, location=location)
+            lo = min(lo, float(np.min(a)))
+            hi = max(hi, float(np.max(b)))
     pad = 0.05 * (hi - lo)
     return (lo - pad) / _W_PER_KW, (hi + pad) / _W_PER_KW
 
 
 def fig5(surrogate, arteries: Sequence[str] = ("MPA", "LPA", "RPA"),
          veins: Sequence[str] | None = None, zoom: Sequence[str] | None = ("LSV", "RIV", "RSV"),
-         location: str = "mid", network=None) -> hv.Layout:
-    """Fig. 5: wave intensities (mean +/- 1 sd) of FCW, FDW, BCW and BDW.
+         location: str = "mid", network=None, band: str = "quantile") -> hv.Layout:
+    """Fig. 5: wave intensities (mean and prior band) of FCW, FDW, BCW and BDW.
 
     Row (a) the first three arteries, (b) the four large veins on one scale, (c) a zoom on
     ``zoom`` (the paper: LSV, RIV, RSV, whose waves are small next to the LIV's).
@@ -509,12 +575,15 @@ def fig5(surrogate, arteries: Sequence[str] = ("MPA", "LPA", "RPA"),
         ``veins`` defaults to the network's large veins; ``zoom=None`` leaves row (c) out.
     location : str
     network : Network, optional
+    band : {'quantile', 'sd'}
+        5-95 % prior quantiles (default; a wave keeps its sign) or the paper's mean +/- 1 sd.
 
     Returns
     -------
     holoviews.Layout
         Intensities in kW/m^2 at interval midpoints; the paper's FEW/BEW are FDW/BDW.
     """
+    _check_band(band)
     if veins is None:
         veins = _vessel_sets(_network(network))["large_veins"]
     label = "Wave intensity [kW/m²]"
@@ -524,11 +593,11 @@ def fig5(surrogate, arteries: Sequence[str] = ("MPA", "LPA", "RPA"),
     if zoom:
         rows.append(("c", zoom, _dim("wi_zoom", label)))
     for letter, vessels, ydim in rows:
-        ylim = _wave_limits(surrogate, vessels, location)
+        ylim = _wave_limits(surrogate, vessels, location, band)
         row = [_wave_panel(surrogate, v, location, ydim,
                            f"({letter}) {v}" + (" (zoom)" if letter == "c" else ""),
                            legend=(letter == "a" and i == 0), ylim=ylim,
-                           xlabel=None if letter == rows[-1][0] else "")
+                           xlabel=None if letter == rows[-1][0] else "", band=band)
                for i, v in enumerate(vessels)]
         if letter == "c":
             # put each zoom under its vessel in row (b)
@@ -537,7 +606,7 @@ def fig5(surrogate, arteries: Sequence[str] = ("MPA", "LPA", "RPA"),
                 slots[list(veins).index(v) if v in veins else row.index(p)] = p
             row = slots
         panels += row + [hv.Empty() for _ in range(cols - len(row))]
-    return _layout(panels, cols, f"Fig. 5  Wave intensity ({location}): mean ± 1 sd")
+    return _layout(panels, cols, f"Fig. 5  Wave intensity ({location}): {BANDS[band]}")
 
 
 # --------------------------------------------------------------------------- Figs. 6, 7, 9
@@ -643,7 +712,7 @@ def fig7(surrogate, location: str = "mid", network=None) -> hv.Layout:
                           "median (bars) and range (whiskers) over the vessels")
 
 
-def fig9(surrogate) -> hv.Layout:
+def fig9(surrogate, cs: str = "generalized") -> hv.Layout:
     """Fig. 9: generalized Sobol' indices of the distal pressure, flow, WSS and CS along the
     pathway (``point`` axis), median and range over the eight trees: (a) alpha arteries,
     (b) beta arteries, (c) alpha veins, (d) beta veins.
@@ -651,31 +720,47 @@ def fig9(surrogate) -> hv.Layout:
     Parameters
     ----------
     surrogate : Surrogate
+    cs : {'generalized', 'pointwise'}
+        CS panels: generalized indices along the pathway (default), or the paper's
+        convention (SPEC Q22b): ordinary indices at the last profile point (the capillary
+        end of the arterial pathways, the vein root of the venous ones).
     """
+    from .analysis import pointwise_index_summary
+
+    if cs not in ("generalized", "pointwise"):
+        raise ValueError(f"cs {cs!r} must be 'generalized' or 'pointwise'")
     panels = []
     cases = (("a", "arterial", "alpha"), ("b", "arterial", "beta"),
              ("c", "venous", "alpha"), ("d", "venous", "beta"))
     for letter, side, pathway in cases:
         kind = "arteries" if side == "arterial" else "veins"
         for g in DISTAL_GROUPS:
-            s = distal_index_summary(surrogate, g, side, pathway)
             q = _QUANTITY[g.removeprefix("distal_")][0]
+            if g == "distal_cs" and cs == "pointwise":
+                s = pointwise_index_summary(surrogate, g, side, pathway)
+                where = "capillary end" if side == "arterial" else "vein root"
+                q = f"{q} at the {where}"
+            else:
+                s = distal_index_summary(surrogate, g, side, pathway)
             panels.append(sobol_bars(
                 s, f"({letter}) {q}, {'α' if pathway == 'alpha' else 'β'} {kind}"))
     title = ("Fig. 9  Generalized Sobol' indices along the distal pathways: median (bars) "
              "and range (whiskers) over the 8 trees")
+    if cs == "pointwise":
+        title += "; CS: pointwise at the last profile point (the paper's convention)"
     return _layout(panels, len(DISTAL_GROUPS), title + _BAR_KEY, title + _BAR_KEY_TEX)
 
 
 # --------------------------------------------------------------------------- Fig. 8
 
 
-def fig8(surrogate, tree: str = DEFAULT_TREE, *, log_flow: bool = False) -> hv.Layout:
-    """Fig. 8: distal profiles (mean +/- 1 sd) in one structured tree, (a) alpha and (b)
-    beta pathway; rows pressure, flow, WSS and CS.
+def fig8(surrogate, tree: str = DEFAULT_TREE, *, log_flow: bool = True,
+         band: str = "quantile", x: str = "distance", network=None) -> hv.Layout:
+    """Fig. 8: distal profiles (mean and prior band) in one structured tree, (a) alpha and
+    (b) beta pathway; rows pressure, flow, WSS and CS.
 
-    The x axis runs artery root (0) -> capillaries (1, dotted line) -> vein root (2): the
-    arterial profile (blue band) at ``xi`` and the venous one (red band) at ``1 + xi``.
+    The x axis runs artery root -> capillaries (dotted line) -> vein root: the arterial
+    profile (blue band), then the venous one (red band).
 
     Parameters
     ----------
@@ -683,30 +768,59 @@ def fig8(surrogate, tree: str = DEFAULT_TREE, *, log_flow: bool = False) -> hv.L
     tree : str
         Terminal artery of the tree (the paper's RIA-D1, default).
     log_flow : bool
-        Log axis for the flow, which falls by about five decades to the capillaries; the
-        lower band edge is then clipped at 1 % of the mean.
+        Log axis for the flow (default), which falls by about five decades to the
+        capillaries; a mean +/- 1 sd band's lower edge is then clipped at 1 % of the mean.
+    band : {'quantile', 'sd'}
+        5-95 % prior quantiles (default) or the paper's mean +/- 1 sd.
+    x : {'distance', 'normalised'}
+        Distance along the pathway in cm of the nominal tree (default; the paper's axis,
+        :func:`model.uq.analysis.pathway_distance`), or the records' normalised position
+        (0 root, 1 capillaries, 2 vein root).
+    network : Network, optional
+        For the tree's root radius (default: the network of the surrogate's settings).
 
     Returns
     -------
     holoviews.Layout
     """
+    from .analysis import pathway_distance
+
+    _check_band(band)
+    if x not in ("distance", "normalised"):
+        raise ValueError(f"x {x!r} must be 'distance' or 'normalised'")
     xi = np.asarray(_coords(surrogate, "distal_pressure", "point"), dtype=float)
-    xdim = _dim("xi", "Position along pathway [–]")
-    ticks = [(0.0, "artery root"), (1.0, "capillaries"), (2.0, "vein root")]
+    if network is None:
+        geometry = (surrogate.metadata.get("settings") or {}).get("geometry", "paper")
+        from .. import io
+
+        network = io.load_network("paper" if geometry == "paper" else "reference")
     panels = []
     for r, g in enumerate(DISTAL_GROUPS):
         q = g.removeprefix("distal_")
         ydim = _dim(g, _label(q))
         log = log_flow and q == "flow"
         for c, pathway in enumerate(("alpha", "beta")):
+            if x == "distance":
+                d_art, d_ven = pathway_distance(tree, pathway, network, n_points=xi.size)
+                cap = float(d_art[-1])
+                xs = {"arterial": d_art, "venous": cap + d_ven}
+                xdim = _dim(f"x_{pathway}", "Distance along pathway [cm]")
+                ticks = None
+            else:
+                cap = 1.0
+                xs = {"arterial": xi, "venous": 1.0 + xi}
+                xdim = _dim("xi", "Position along pathway [–]")
+                ticks = [(0.0, "artery root"), (1.0, "capillaries"), (2.0, "vein root")]
             layers = []
             st = _Styles()
-            for side, colour, offset in (("arterial", ARTERY_COLOUR, 0.0),
-                                         ("venous", VEIN_COLOUR, 1.0)):
-                mean, sd = _select(surrogate, g, tree=tree, side=side, pathway=pathway)
-                layers.append(_band(st, xi + offset, mean, sd, xdim, ydim, colour,
-                                    floor=0.01 if log else None))
-            vline = hv.VLine(1.0, group=st(
+            for side, colour in (("arterial", ARTERY_COLOUR), ("venous", VEIN_COLOUR)):
+                mean, lo, hi = _bands(surrogate, g, band, tree=tree, side=side,
+                                      pathway=pathway)
+                if log:
+                    lo = np.maximum(lo, 1e-3 * np.abs(mean))
+                layers.append(_band(st, xs[side], mean, lo, hi, xdim, ydim, colour,
+                                    floor=0.01 if log and band == "sd" else None))
+            vline = hv.VLine(cap, group=st(
                 "VLine", mpl={"color": "black", "linestyle": ":", "linewidth": 1},
                 bk={"color": "black", "line_dash": "dotted", "line_width": 1.5}))
             ov = hv.Overlay([*layers, vline])
@@ -715,8 +829,11 @@ def fig8(surrogate, tree: str = DEFAULT_TREE, *, log_flow: bool = False) -> hv.L
             _panel(ov, title, styles=st, logy=log, xticks=ticks,
                    xlabel=None if r == len(DISTAL_GROUPS) - 1 else "")
             panels.append(ov)
+    axis = ("distance along the pathway of the nominal tree" if x == "distance"
+            else "normalised position")
     return _layout(panels, 2, f"Fig. 8  Distal profiles in the {tree.replace('_', '-')} tree: "
-                              "mean ± 1 sd (blue arterial, red venous)")
+                              f"{BANDS[band]} (blue arterial, red venous; dotted: "
+                              f"capillaries)\nx: {axis}")
 
 
 # --------------------------------------------------------------------------- Fig. 10
@@ -759,7 +876,7 @@ def fig10(realisation: Mapping[str, Any], network=None, location: str = "mid") -
     mpa = network.inflow
     te = _ejection_end(t, flow[mpa, loc])
     panels = []
-    any_s1 = False
+    any_s2 = False
     if "pressure" in realisation:
         y, q = np.asarray(realisation["pressure"], dtype=float)[mpa, loc], "pressure"
     else:
@@ -779,7 +896,7 @@ def fig10(realisation: Mapping[str, Any], network=None, location: str = "mid") -
                                       bk={"color": "#999999", "line_width": 1}))
         layers = [c, zero]  # the first layer names the axes
         peaks = venous_flow_peaks(t, qv, te)
-        any_s1 = any_s1 or "S1" in peaks
+        any_s2 = any_s2 or "S2" in peaks
         if peaks:
             pts = list(peaks.values())
             s = hv.Scatter(pts, kdims=[_TIME], vdims=[ydim], group=st(
@@ -792,8 +909,18 @@ def fig10(realisation: Mapping[str, Any], network=None, location: str = "mid") -
                 txt = hv.Text(tp, qp + dy, lab, fontsize=8)
                 layers.append(txt)
         panels.append(_panel(hv.Overlay(layers), f"({chr(98 + k)}) {v} flow", styles=st))
-    title = "Fig. 10  One realisation" + (" with S1/S2 venous flow peaks" if any_s1 else
-                                          ": venous flow waves")
+    n_s2 = realisation.get("n_veins_s1_s2")
+    searched = realisation.get("n_searched")
+    if n_s2 is None:  # a realisation not chosen by select_realisation: say what it shows
+        title = "Fig. 10  One realisation" + (" with S1/S2 venous flow peaks" if any_s2 else
+                                              ": venous flow waves (no S1/S2 pair)")
+    elif n_s2 > 0:
+        title = (f"Fig. 10  A realisation with S1 and S2 in {n_s2} of the 4 large veins"
+                 + (f" (best of {searched} runs)" if searched else ""))
+    else:
+        title = ("Fig. 10  No realisation shows S1 and S2"
+                 + (f" in any of {searched} runs" if searched else "")
+                 + ": the run with the most venous waves")
     if realisation.get("params"):
         title += "\n" + _format_params(realisation["params"])
     return _layout(panels, 3, title)

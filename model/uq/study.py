@@ -14,14 +14,22 @@ ensembles (:func:`model.uq.ensemble.run_ensemble`), then
 Outputs in ``output``::
 
     fig02_validation.png/.html ... fig10_realisation.png/.html
-    comparison.md, comparison.csv   paper vs ours (this preset, and the other preset's shipped
-                                    surrogate where it exists)
+    comparison.md, comparison.csv   every claim of the paper's Results, paper vs ours, with
+                                    tolerance and verdict (this preset, and the other preset's
+                                    shipped surrogate where it exists; model.uq.claims)
     validation.json                 Fig. 2 errors and the surrogate's per-group errors
-    surrogate/                      the surrogate (metadata.json + surrogate.npz)
+    surrogate/                      the surrogate (metadata.json + surrogate.npz), with the
+                                    Fig. 2 errors (fig2_errors.json) and the Fig. 10
+                                    realisation (realisation.npz) that ship beside it
     study.json                      sizes, timings, failures
 
 ``ship=True`` copies the surrogate to ``assets/surrogates/paper-<preset>/`` (refused for a quick
 study: shipped surrogates come from the full 1900 + 100 design).
+
+:func:`write_comparison` regenerates ``docs/study/comparison.md`` and ``.csv`` from the shipped
+paper-study surrogates alone (``python -m model study --compare``), and
+:func:`load_fig2_errors` / :func:`load_realisation` read the small data shipped beside them, so
+that every figure can be drawn from a clone.
 """
 
 from __future__ import annotations
@@ -52,7 +60,12 @@ from .surrogate import (
     surrogate_dir,
 )
 
-__all__ = ["FULL", "QUICK", "StudySize", "fig2_errors", "run_study"]
+__all__ = ["FULL", "QUICK", "StudySize", "fig2_errors", "load_fig2_errors", "load_realisation",
+           "render_shipped", "run_study", "save_realisation", "write_comparison"]
+
+#: Files shipped beside a paper-study surrogate (assets/surrogates/paper-PRESET/).
+FIG2_FILE = "fig2_errors.json"
+REALISATION_FILE = "realisation.npz"
 
 #: The Fig. 2 quantities (record groups) and their display order.
 FIG2_QUANTITIES = PROXIMAL_GROUPS  # the quantities of Fig. 2 (model.uq.analysis)
@@ -133,19 +146,132 @@ def fig2_errors(
                               vessels, vessel_names, location, prior_bounds())
 
 
-def _comparison_table(rows_by_preset: dict[str, list[dict[str, Any]]], path_md: Path,
-                      path_csv: Path) -> None:
-    presets = list(rows_by_preset)
-    first = rows_by_preset[presets[0]]
-    lines = ["| quantity | paper | " + " | ".join(presets) + " |",
-             "|---|---|" + "---|" * len(presets)]
-    csv = ["quantity,paper," + ",".join(presets)]
-    for i, row in enumerate(first):
-        ours = [str(rows_by_preset[p][i]["ours"]) for p in presets]
-        lines.append(f"| {row['quantity']} | {row['paper']} | " + " | ".join(ours) + " |")
-        csv.append(",".join(f'"{c}"' for c in [row["quantity"], row["paper"], *ours]))
-    path_md.write_text("\n".join(lines) + "\n")
-    path_csv.write_text("\n".join(csv) + "\n")
+def _fig2_json(errors: dict) -> dict:
+    return {str(d): {str(n): v for n, v in e.items()} for d, e in errors.items()}
+
+
+def load_fig2_errors(preset: str | Path) -> dict | None:
+    """The Fig. 2 errors shipped beside a paper-study surrogate (``errors[degree][n][quantity]
+    [vessel]``, int keys), or None when there are none.
+
+    Parameters
+    ----------
+    preset : str or Path
+        'reference' / 'corrected' (the shipped ``paper-<preset>``) or a surrogate directory.
+    """
+    path = _study_dir(preset) / FIG2_FILE
+    if not path.exists():
+        return None
+    raw = json.loads(path.read_text())
+    return {int(d): {int(n): v for n, v in e.items()} for d, e in raw.items()}
+
+
+def _study_dir(preset: str | Path) -> Path:
+    if isinstance(preset, str) and preset in ("reference", "corrected"):
+        return surrogate_dir(f"paper-{preset}")
+    return Path(preset)
+
+
+def save_realisation(realisation: dict[str, Any], directory: str | Path) -> Path:
+    """Write a Fig. 10 realisation (:func:`model.uq.analysis.select_realisation`) as npz."""
+    path = Path(directory) / REALISATION_FILE
+    meta = {k: realisation[k] for k in ("params", "id", "n_searched", "n_veins_s1_s2",
+                                        "source") if k in realisation}
+    arrays = {k: np.asarray(realisation[k], dtype=np.float32) for k in ("time", "flow",
+                                                                        "pressure")
+              if k in realisation}
+    np.savez_compressed(path, meta=json.dumps(meta), **arrays)
+    return path
+
+
+def load_realisation(preset: str | Path) -> dict[str, Any] | None:
+    """The Fig. 10 realisation shipped beside a paper-study surrogate, or None."""
+    path = _study_dir(preset) / REALISATION_FILE
+    if not path.exists():
+        return None
+    with np.load(path) as z:
+        out: dict[str, Any] = json.loads(str(z["meta"]))
+        for k in z.files:
+            if k != "meta":
+                out[k] = np.asarray(z[k], dtype=float)
+    return out
+
+
+def _comparison_files(surrogates: dict[str, Any], fig2: dict[str, Any], directory: Path,
+                      network=None) -> dict[str, dict[str, int]]:
+    from .claims import comparison, comparison_tables, verdict_counts
+
+    presets = [p for p in ("reference", "corrected") if p in surrogates]
+    rows = comparison({p: surrogates[p] for p in presets}, fig2, network=network)
+    md, csv = comparison_tables(rows, presets)
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / "comparison.md").write_text(md)
+    (directory / "comparison.csv").write_text(csv)
+    return {p: verdict_counts(rows, p) for p in presets}
+
+
+def write_comparison(directory: str | Path | None = None) -> dict[str, dict[str, int]]:
+    """Regenerate ``comparison.md`` / ``.csv`` from the shipped paper-study surrogates.
+
+    Parameters
+    ----------
+    directory : path, optional
+        Default ``docs/study`` of the checkout (or of the working directory when installed).
+
+    Returns
+    -------
+    dict
+        Verdict counts per preset.
+    """
+    directory = Path(directory) if directory is not None else io.PROJECT_ROOT / "docs" / "study"
+    surs = {p: load_surrogate(f"paper-{p}") for p in ("reference", "corrected")
+            if (surrogate_dir(f"paper-{p}") / "metadata.json").exists()}
+    fig2 = {p: load_fig2_errors(p) for p in surs}
+    return _comparison_files(surs, fig2, directory)
+
+
+def render_shipped(preset: str, output: str | Path | None = None, *, html: bool = False,
+                   dpi: int = 150) -> list[Path]:
+    """Figures 2-10 of a preset from the shipped data alone (paper-study surrogate, Fig. 2
+    errors, Fig. 10 realisation), with the default conventions of :mod:`model.uq.figures`
+    (5-95 % prior quantile bands, Fig. 8 on distance with log flow), plus the paper's
+    conventions beside them: ``fig03_sd`` ... (mean +/- 1 sd) and ``fig09_pointwise``.
+
+    Parameters
+    ----------
+    preset : {'reference', 'corrected'}
+    output : path, optional
+        Default ``docs/study/<preset>``.
+    html : bool
+        Also write the interactive HTML.
+    dpi : int
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    from . import figures
+
+    settings = resolve(preset)
+    network = io.load_network(settings.network)
+    out = Path(output) if output is not None else io.PROJECT_ROOT / "docs" / "study" / preset
+    sur = load_surrogate(f"paper-{preset}")
+    written = figures.render_figures(sur, load_fig2_errors(preset), load_realisation(preset),
+                                     out, network=network, location=settings.qoi_location,
+                                     dpi=dpi, html=html)
+    extra = {"fig03_sd": figures.fig3(sur, location=settings.qoi_location, band="sd"),
+             "fig04_sd": figures.fig4(sur, location=settings.qoi_location, network=network,
+                                      band="sd"),
+             "fig05_sd": figures.fig5(sur, location=settings.qoi_location, network=network,
+                                      band="sd"),
+             "fig08_sd": figures.fig8(sur, band="sd", network=network),
+             "fig09_pointwise": figures.fig9(sur, cs="pointwise")}
+    for name, obj in extra.items():
+        path = out / f"{name}.png"
+        figures._save_png(obj, path, dpi)
+        written.append(path)
+    return written
 
 
 def run_study(
@@ -279,19 +405,23 @@ def run_study(
         X_tr, {"flow": rec_tr["flow"], "pressure": rec_tr["pressure"]}, list(sur.names),
         time_s, network=network, location=settings.qoi_location)
     realisation["id"] = int(ids_tr[realisation["index"]])
+    realisation["source"] = _portable(store, root)
+    save_realisation(realisation, output / "surrogate")
+    (output / "surrogate" / FIG2_FILE).write_text(json.dumps(_fig2_json(errors)) + "\n")
     paths = figures.render_figures(sur, errors, realisation, output, network=network,
                                    location=settings.qoi_location)
     timings["figures_s"] = time.perf_counter() - t0
 
-    rows = {preset: figures.comparison_rows(sur)}
+    surs = {preset: sur}
+    fig2 = {preset: errors}
     other = "reference" if preset == "corrected" else "corrected"
     if (surrogate_dir(f"paper-{other}") / "metadata.json").exists():
-        rows[other] = figures.comparison_rows(load_surrogate(f"paper-{other}"))
-    ordered = {p: rows[p] for p in ("reference", "corrected") if p in rows}
-    _comparison_table(ordered, output / "comparison.md", output / "comparison.csv")
+        surs[other] = load_surrogate(f"paper-{other}")
+        fig2[other] = load_fig2_errors(other)
+    _comparison_files(surs, fig2, output, network=network)
 
     (output / "validation.json").write_text(json.dumps(
-        {"fig2_mse": {str(d): {str(n): v for n, v in e.items()} for d, e in errors.items()},
+        {"fig2_mse": _fig2_json(errors),
          "surrogate": val, "degree": degree}, indent=1) + "\n")
     if ship:
         dest = surrogate_dir(f"paper-{preset}")
