@@ -413,17 +413,33 @@ def prior_samples(surrogate, group: str, n: int = 2048, seed: int = 20261215) ->
     return np.asarray(surrogate.predict(x, check=False, groups=[group])[group], dtype=float)
 
 
+#: The sign of the groups that have one by definition: pressure, CS and the distal profiles
+#: are positive, FCW/FDW >= 0 and BCW/BDW <= 0 (model.records). Flow and WSS reverse.
+SIGNS = {"pressure": 1, "cs": 1, "fcw": 1, "fdw": 1, "bcw": -1, "bdw": -1,
+         "distal_pressure": 1, "distal_flow": 1, "distal_wss": 1, "distal_cs": 1}
+
+
 def prior_quantiles(surrogate, group: str, quantiles: tuple[float, float] = (0.05, 0.95),
                     n: int = 2048, seed: int = 20261215) -> tuple[NDArray, NDArray]:
     """Lower and upper prior quantiles of one group, by sampling the surrogate
-    (:func:`prior_samples`); unlike mean +/- 1 sd they follow a skewed distribution and stay
-    inside the range of the outputs (a sign-definite quantity keeps its sign).
+    (:func:`prior_samples`).
+
+    Unlike mean +/- 1 sd they follow a skewed distribution. A polynomial surrogate can dip
+    below zero where a quantity is zero or sign-definite (a wave intensity between waves);
+    the samples of the groups in :data:`SIGNS` are therefore clipped to their sign before
+    the quantiles are taken (the true outputs have it, so clipping only removes surrogate
+    error), and the bands never leave the outputs' range.
 
     Returns
     -------
     (lower, upper) : ndarrays of the group's shape [group unit]
     """
     y = prior_samples(surrogate, group, n=n, seed=seed)
+    sign = SIGNS.get(group)
+    if sign == 1:
+        y = np.maximum(y, 0.0)
+    elif sign == -1:
+        y = np.minimum(y, 0.0)
     lo, hi = np.quantile(y, quantiles, axis=0)
     return lo, hi
 

@@ -259,3 +259,85 @@ def test_parameter_vocabulary_covers_the_surrogate(sur):
     parser = MathTextParser("path")
     for tex in F.PARAMETER_TEX.values():  # every PNG label is valid mathtext
         parser.parse(tex)
+
+
+def _spread(panel):
+    """(x, lower edge, upper edge) of the first band of an overlay panel."""
+    sp = panel.get(0)
+    x = sp.dimension_values(0)
+    y = sp.dimension_values(1)
+    return x, y - sp.dimension_values(2), y + sp.dimension_values(3)
+
+
+def test_quantile_bands_are_the_prior_quantiles_and_keep_the_sign(sur):
+    from scipy.stats import qmc
+
+    lay = F.fig5(sur, zoom=None)
+    panel = list(lay)[0]  # (a) MPA: FCW first
+    _, lo, hi = _spread(panel)
+    # independently: the surrogate at 1024 scrambled-Sobol' prior points, clipped to the
+    # FCW's sign (>= 0), 5 and 95 % quantiles
+    lower = np.array([b[0] for b in sur.bounds.values()])
+    upper = np.array([b[1] for b in sur.bounds.values()])
+    x = lower + (upper - lower) * qmc.Sobol(8, scramble=True, seed=20261215).random(1024)
+    mpa = sur.index("vessel", "MPA")
+    y = np.maximum(sur.predict(x, check=False, groups=["fcw"])["fcw"][:, mpa, 1], 0.0)
+    np.testing.assert_allclose(lo, np.quantile(y, 0.05, axis=0) / 1e3, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(hi, np.quantile(y, 0.95, axis=0) / 1e3, rtol=1e-6, atol=1e-9)
+    # the FCW is never negative; mean - 1 sd is, which is why quantiles are the default
+    mean, sd = F._select(sur, "fcw", vessel="MPA", location="mid")
+    assert lo.min() >= 0 and (mean - sd).min() < 0
+    assert np.all(lo <= hi)
+    assert "5–95 % prior quantiles" in lay.opts.get(backend="bokeh").kwargs["title"]
+    sd_lay = F.fig5(sur, zoom=None, band="sd")
+    _, lo_sd, _ = _spread(list(sd_lay)[0])
+    np.testing.assert_allclose(lo_sd, (mean - sd) / 1e3, rtol=1e-9, atol=1e-9)
+    with pytest.raises(ValueError, match="band"):
+        F.fig3(sur, band="iqr")
+
+
+def test_fig8_distance_axis_is_the_nominal_trees_pathway(sur, network):
+    from model.params import nominal, validate
+    from model.settings import preset
+    from model.structured_tree import node_admittances
+    from model.uq.analysis import pathway_distance
+
+    p = validate(dict(nominal()))
+    r0 = float(network.radius[list(network.names).index("RIA_D1")])
+    tree = node_admittances(r0, p, preset("reference"), n_samples=64, store="pathways")
+    for c, name in enumerate(("alpha", "beta")):
+        radius = tree.nodes.radius[tree.nodes.pathway(name)]
+        # root to the inlet of the last node (the first below r_min)
+        length_a = float(np.sum(p.lrr_A * radius[:-1]))
+        length_v = float(np.sum(p.lrr_V * radius[:-1]))
+        art, ven = pathway_distance("RIA_D1", name, network)
+        assert art[0] == 0 and art[-1] == pytest.approx(length_a, rel=1e-12)
+        assert ven[0] == 0 and ven[-1] == pytest.approx(length_v, rel=1e-12)
+        assert np.all(np.diff(art) > 0) and np.all(np.diff(ven) > 0)
+        lay = F.fig8(sur, network=network)
+        x_art, _, _ = _spread(list(lay)[c])  # row 0: pressure, column c: pathway
+        np.testing.assert_allclose(x_art, art)
+    flow_panel = list(F.fig8(sur, network=network))[2]
+    assert flow_panel.opts.get(backend="bokeh").kwargs["logy"]
+
+
+def test_fig9_pointwise_cs_bars(sur):
+    lay = F.fig9(sur, cs="pointwise")
+    panel = list(lay)[4 * 2 + 3]  # (c) venous alpha, CS
+    rects = panel.get(0).dframe()
+    tot = rects[rects["order"] == "total"]["y1"].to_numpy()
+    _, total = sur.sobol("distal_cs", side="venous", pathway="alpha")
+    np.testing.assert_allclose(tot, np.median(np.asarray(total)[:, :, -1], axis=1),
+                               rtol=1e-12)
+    # the reference's venous CS is set by K_V at the vein root (the paper's finding)
+    assert sur.names[int(np.argmax(tot))] == "K_V"
+
+
+def test_fig10_title_says_whether_s1_s2_were_found(sur, network):
+    r = nominal_realisation(sur)
+    title = F.fig10({**r, "n_veins_s1_s2": 0, "n_searched": 12}, network=network).opts.get(
+        backend="bokeh").kwargs["title"]
+    assert title.startswith("Fig. 10  No realisation shows S1 and S2 in any of 12 runs")
+    title = F.fig10({**r, "n_veins_s1_s2": 3, "n_searched": 12}, network=network).opts.get(
+        backend="bokeh").kwargs["title"]
+    assert "S1 and S2 in 3 of the 4 large veins" in title
