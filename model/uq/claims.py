@@ -179,7 +179,14 @@ def _fig2_last(ctx: Context) -> tuple[dict, int]:
 
 
 def _no_fig2(ctx: Context) -> tuple[str, bool] | None:
-    return ("no Fig. 2 data", False) if not ctx.fig2 else None
+    """A reason the Fig. 2 claims cannot be checked (no data, or a study without degrees 2
+    and 4 at 990+ runs, e.g. a quick one), else None."""
+    if not ctx.fig2:
+        return ("no Fig. 2 data", False)
+    e = {int(d): {int(n) for n in sizes} for d, sizes in ctx.fig2.items()}
+    if not {2, 4} <= set(e) or not any(n >= 2 * 495 for n in e[4]):
+        return ("no K = 2 and K = 4 fits at 990+ runs", False)
+    return None
 
 
 @claim("F2-1", "3.1 Fig. 2", "K = 4 has the best validation accuracy across all four "

@@ -34,12 +34,26 @@ def test_quick_study_writes_figures_table_and_surrogate(quick_study):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
         assert "bokeh" in html.read_text(errors="ignore").lower()
     table = (out / "comparison.md").read_text()
-    assert "paper" in table and "reference" in table and "Proximal arterial CS" in table
+    # every claim of the paper, with this preset's numbers and verdicts beside the paper's
+    assert "| id | section | claim | paper | tolerance | reference | verdict |" in table
+    assert "| F3-3 | 3.2 | Average proximal arterial CS | 4.3–4.5 % |" in table
+    # the Fig. 2 errors and the Fig. 10 realisation ship beside the surrogate
+    from model.uq.study import load_fig2_errors, load_realisation
+
+    fig2 = load_fig2_errors(out / "surrogate")
+    assert set(fig2) == set(QUICK.degrees)
+    real = load_realisation(out / "surrogate")
+    assert real["flow"].shape == (27, 3, 128) and 0 <= real["n_veins_s1_s2"] <= 4
+    assert real["n_searched"] >= QUICK.n_train - summary_failed(out)
     summary = json.loads((out / "study.json").read_text())
     status = summary["status"]
     assert status["planned"] == QUICK.n_train + QUICK.n_validation
     assert status["done"] + status["failed"] == status["planned"] and status["pending"] == 0
     assert "surrogate" in done.stdout
+
+
+def summary_failed(out) -> int:
+    return int(json.loads((out / "study.json").read_text())["status"]["failed"])
 
 
 def test_quick_surrogate_metadata_and_validation(quick_study):
