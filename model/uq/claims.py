@@ -743,7 +743,7 @@ def _(ctx):
 
 
 @claim("F8-9", "3.5 Fig. 8", "Mean WSS at the capillaries, α pathway", "≈15 dyn/cm²",
-       "RIA-D1 within 15 % of 15", explained="alpha-wss")
+       "RIA-D1 within 15 % of 15")
 def _(ctx):
     a, s = _tree_and_range(ctx, ctx.distal("distal_wss", _ART, _A)[:, -1], "{:.1f}")
     return s + " dyn/cm²", abs(a - 15) <= 0.15 * 15
