@@ -289,21 +289,14 @@ def _select(surrogate, group: str, **sel: Any) -> tuple[NDArray, NDArray]:
 #: Band kinds and the words the titles use for them.
 BANDS = {"quantile": "mean and 5–95 % prior quantiles", "sd": "mean ± 1 sd"}
 
-_QUANTILE_CACHE: dict[tuple[int, str], tuple[Any, NDArray, NDArray]] = {}
-
-
-def _quantiles(surrogate, group: str) -> tuple[NDArray, NDArray]:
-    """5-95 % prior quantiles of a whole group (cached per surrogate object)."""
+def _quantiles(surrogate, group: str, cache: dict) -> tuple[NDArray, NDArray]:
+    """5-95 % prior quantiles of a whole group; ``cache`` (one per figure) keeps them for
+    the figure's other panels."""
     from .analysis import prior_quantiles
 
-    key = (id(surrogate), group)
-    hit = _QUANTILE_CACHE.get(key)
-    if hit is None or hit[0] is not surrogate:
-        lo, hi = prior_quantiles(surrogate, group, n=1024)
-        if len(_QUANTILE_CACHE) > 64:
-            _QUANTILE_CACHE.clear()
-        hit = _QUANTILE_CACHE[key] = (surrogate, lo, hi)
-    return hit[1], hit[2]
+    if group not in cache:
+        cache[group] = prior_quantiles(surrogate, group, n=1024)
+    return cache[group]
 
 
 def _check_band(band: str) -> None:
@@ -311,13 +304,14 @@ def _check_band(band: str) -> None:
         raise ValueError(f"band {band!r} must be one of {', '.join(BANDS)}")
 
 
-def _bands(surrogate, group: str, band: str, **sel: Any) -> tuple[NDArray, NDArray, NDArray]:
+def _bands(surrogate, group: str, band: str, cache: dict,
+           **sel: Any) -> tuple[NDArray, NDArray, NDArray]:
     """Mean and the band's lower and upper edges of a group at coordinate labels."""
     _check_band(band)
     mean, sd = _select(surrogate, group, **sel)
     if band == "sd":
         return mean, mean - sd, mean + sd
-    lo, hi = _quantiles(surrogate, group)
+    lo, hi = _quantiles(surrogate, group, cache)
     spec = surrogate.layout[group]
     take = tuple(list(spec["coords"][d]).index(sel[d]) if d in sel else slice(None)
                  for d in spec["dims"])
@@ -476,10 +470,11 @@ def uncertainty_bands(surrogate, vessels: Sequence[str], colour: str, *,
     """
     t = np.asarray(_coords(surrogate, quantities[0], "time"), dtype=float)
     panels = []
+    cache: dict = {}
     for r, q in enumerate(quantities):
         ydim = _dim(q, _label(q))
         for c, v in enumerate(vessels):
-            mean, lo, hi = _bands(surrogate, q, band, vessel=v, location=location)
+            mean, lo, hi = _bands(surrogate, q, band, cache, vessel=v, location=location)
             st = _Styles()
             ov = _band(st, t, mean, lo, hi, _TIME, ydim, colour)
             _panel(ov, f"({chr(97 + c)}) {v}" if r == 0 else "", styles=st,
@@ -533,14 +528,16 @@ def fig4(surrogate, vessels: Sequence[str] | None = None, location: str = "mid",
 
 
 def _wave_panel(surrogate, vessel: str, location: str, ydim, title: str, legend: bool,
-                ylim: tuple | None, xlabel: str | None = None, band: str = "quantile"):
+                ylim: tuple | None, xlabel: str | None = None, band: str = "quantile",
+                cache: dict | None = None):
     t = np.asarray(_coords(surrogate, "fcw", "interval"), dtype=float)
     dt = float(np.diff(t).mean()) if t.size > 1 else 0.0
     t = t + 0.5 * dt  # an interval's intensity belongs to its midpoint
     layers = []
     st = _Styles()
     for w in WAVE_GROUPS:
-        mean, lo, hi = _bands(surrogate, w, band, vessel=vessel, location=location)
+        mean, lo, hi = _bands(surrogate, w, band, {} if cache is None else cache,
+                              vessel=vessel, location=location)
         layers.append(_band(st, t, mean / _W_PER_KW, lo / _W_PER_KW, hi / _W_PER_KW, _TIME,
                             ydim, WAVE_COLOURS[w], label=_WAVE_NAMES[w]))
     ov = hv.Overlay(layers)
@@ -549,11 +546,12 @@ def _wave_panel(surrogate, vessel: str, location: str, ydim, title: str, legend:
 
 
 def _wave_limits(surrogate, vessels: Sequence[str], location: str,
-                 band: str = "quantile") -> tuple[float, float]:
+                 band: str = "quantile", cache: dict | None = None) -> tuple[float, float]:
+    cache = {} if cache is None else cache
     lo, hi = 0.0, 0.0
     for v in vessels:
         for w in WAVE_GROUPS:
-            _, a, b = _bands(surrogate, w, band, vessel=v, location=location)
+            _, a, b = _bands(surrogate, w, band, cache, vessel=v, location=location)
             lo = min(lo, float(np.min(a)))
             hi = max(hi, float(np.max(b)))
     pad = 0.05 * (hi - lo)
@@ -592,12 +590,14 @@ def fig5(surrogate, arteries: Sequence[str] = ("MPA", "LPA", "RPA"),
     rows = [("a", arteries, _dim("wi_art", label)), ("b", veins, _dim("wi_ven", label))]
     if zoom:
         rows.append(("c", zoom, _dim("wi_zoom", label)))
+    cache: dict = {}
     for letter, vessels, ydim in rows:
-        ylim = _wave_limits(surrogate, vessels, location, band)
+        ylim = _wave_limits(surrogate, vessels, location, band, cache)
         row = [_wave_panel(surrogate, v, location, ydim,
                            f"({letter}) {v}" + (" (zoom)" if letter == "c" else ""),
                            legend=(letter == "a" and i == 0), ylim=ylim,
-                           xlabel=None if letter == rows[-1][0] else "", band=band)
+                           xlabel=None if letter == rows[-1][0] else "", band=band,
+                           cache=cache)
                for i, v in enumerate(vessels)]
         if letter == "c":
             # put each zoom under its vessel in row (b)
@@ -795,6 +795,7 @@ def fig8(surrogate, tree: str = DEFAULT_TREE, *, log_flow: bool = True,
 
         network = io.load_network("paper" if geometry == "paper" else "reference")
     panels = []
+    cache: dict = {}
     for r, g in enumerate(DISTAL_GROUPS):
         q = g.removeprefix("distal_")
         ydim = _dim(g, _label(q))
@@ -814,7 +815,7 @@ def fig8(surrogate, tree: str = DEFAULT_TREE, *, log_flow: bool = True,
             layers = []
             st = _Styles()
             for side, colour in (("arterial", ARTERY_COLOUR), ("venous", VEIN_COLOUR)):
-                mean, lo, hi = _bands(surrogate, g, band, tree=tree, side=side,
+                mean, lo, hi = _bands(surrogate, g, band, cache, tree=tree, side=side,
                                       pathway=pathway)
                 if log:
                     lo = np.maximum(lo, 1e-3 * np.abs(mean))
