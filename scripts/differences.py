@@ -91,7 +91,7 @@ def root_sd(surs, X, rec, trees) -> dict:
     if X is not None:
         dp = rec["distal_pressure"][:, :, ART, :, 0].astype(float)  # (n, 8, 2)
         out["monte_carlo_reference"] = {"sd_root": _r(dp.std(0, ddof=1), 2)}
-        # the paper's micro PCEs: degree 3, OLS, 330 training runs (SPEC 8.3)
+        # the paper's micro PCEs: degree 3, OLS, 330 training runs (the published micro-PCE script)
         b = prior_bounds()
         names = list(b)
         rng = np.random.default_rng(16)

@@ -448,7 +448,7 @@ def pointwise_index_summary(surrogate, group: str, side: str, pathway: str,
                             point: int = -1) -> IndexSummary:
     """Ordinary Sobol' indices of a distal profile at one point, over the eight trees.
 
-    The paper's convention for the distal CS bars (SPEC Q22b: its micro bar-plot script
+    The paper's convention for the distal CS bars (numerics §10, Q22b: its micro bar-plot script
     takes the pointwise index at the last profile point, which is the capillary end of an
     arterial pathway and the vein root of a venous one).
 

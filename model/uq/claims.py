@@ -115,7 +115,7 @@ class Context:
 
     def pointwise_summary(self, side: str, pathway: str, point: int = -1):
         """Ordinary indices of distal CS at one profile point, over the eight trees (the
-        paper's micro bar-plot convention, SPEC Q22b)."""
+        paper's micro bar-plot convention, numerics §10, Q22b)."""
         from .analysis import IndexSummary
 
         first, total = self.sur.sobol("distal_cs", side=side, pathway=pathway)
@@ -912,8 +912,8 @@ def _(ctx):
 
 
 @claim("F9-9", "3.6 Fig. 9", "Venous CS: K_V has the largest S_i and S_T (the paper's "
-       "pointwise indices at the last profile point, SPEC Q22b)", "K_V first", "K_V first by "
-       "median S_T and by median S_i at the vein root, both venous pathways")
+       "pointwise indices at the last profile point, numerics §10, Q22b)", "K_V first",
+       "K_V first by median S_T and by median S_i at the vein root, both venous pathways")
 def _(ctx):
     out, ok = [], True
     for p in ("alpha", "beta"):

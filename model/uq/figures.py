@@ -48,7 +48,7 @@ Conventions
   Flow is on a log axis by default. The venous records already run from the smallest vein
   (point 0) to the vein root (point 49), so no reversal is needed.
 * Fig. 9's CS panels use the generalized indices along the pathway by default;
-  ``cs='pointwise'`` uses the paper's convention (SPEC Q22b): ordinary indices at the last
+  ``cs='pointwise'`` uses the paper's convention (numerics §10, Q22b): ordinary indices at the last
   profile point (arterial: the capillary end; venous: the vein root).
 
 HoloViews (with both plotting backends) is imported by this module, so ``import model``
@@ -722,7 +722,7 @@ def fig9(surrogate, cs: str = "generalized") -> hv.Layout:
     surrogate : Surrogate
     cs : {'generalized', 'pointwise'}
         CS panels: generalized indices along the pathway (default), or the paper's
-        convention (SPEC Q22b): ordinary indices at the last profile point (the capillary
+        convention (numerics §10, Q22b): ordinary indices at the last profile point (the capillary
         end of the arterial pathways, the vein root of the venous ones).
     """
     from .analysis import pointwise_index_summary

@@ -63,7 +63,7 @@ def test_claim_values_match_independent_numbers(ref):
     q = np.asarray(ref.mean["flow"])[:, 1].mean(axis=-1)
     names = list(net.names)
     assert rows["F4-3"]["ok"] == (q[names.index("RPA")] > q[names.index("LPA")])
-    # venous CS: K_V dominates by the paper's pointwise convention (SPEC Q22b)
+    # venous CS: K_V dominates by the paper's pointwise convention (numerics §10, Q22b)
     first, total = ref.sobol("distal_cs", side="venous", pathway="alpha")
     med = np.median(np.asarray(total)[:, :, -1], axis=1)
     assert rows["F9-9"]["ok"] == (ref.names[int(np.argmax(med))] == "K_V")
