@@ -30,8 +30,9 @@
    surrogate's training box (Table 2 and the boundary priors).
 
 4. **Inference.** MAP by L-BFGS-B from the best points of a Sobol' screen; the posterior by
-   ``emcee`` (affine-invariant ensemble), run until the chain is 50 integrated
-   autocorrelation times long, with R-hat and bulk ESS from ``arviz`` (walkers as chains);
+   ``emcee`` (ensembles of differential-evolution and snooker moves, :data:`MOVES`, in the
+   prior box itself), run until the draws after burn-in are 50 integrated autocorrelation
+   times long, with R-hat and bulk ESS from ``arviz`` (walkers as chains);
    profile likelihoods per input (the others re-optimised along a grid) give the
    identifiability verdict: "identifiable" when the 95 % profile interval
    (``2 (l_max - l_p) <= 3.84``) closes inside the prior on both sides, "practically
@@ -44,6 +45,8 @@ References
 ----------
 D. Foreman-Mackey, D. W. Hogg, D. Lang, J. Goodman, "emcee: The MCMC Hammer", PASP 125 (2013)
 306-312. doi:10.1086/670067
+C. J. F. ter Braak, J. A. Vrugt, "Differential Evolution Markov Chain with snooker updater and
+fewer chains", Statistics and Computing 18 (2008) 435-446. doi:10.1007/s11222-008-9104-9
 A. Raue et al., "Structural and practical identifiability analysis of partially observed
 dynamical models by exploiting the profile likelihood", Bioinformatics 25 (2009) 1923-1929.
 doi:10.1093/bioinformatics/btp358
@@ -108,6 +111,8 @@ CHUNK = 256
 CHI2_1_95 = 3.841458820694124
 #: The kept half of each chain must be this many integrated autocorrelation times long.
 STEPS_PER_TAU = 50.0
+#: Default wall-time bound of each MCMC ensemble (the command's budget is 60 s in all). [s]
+MCMC_SECONDS = 40.0
 #: Spread of a uniform prior in z = logit(u) (the logistic distribution's sd, pi/sqrt(3)).
 PRIOR_Z_SD = math.pi / math.sqrt(3.0)
 
@@ -348,16 +353,99 @@ def spline_matrix(targets: ArrayLike, n: int = 128, period: float = PERIOD_S
 
 
 
+class _PrefixBasis:
+    """The design matrix of a :class:`~model.uq.marginals.TensorBasis`, evaluated along the
+    tree of its multi-indices' prefixes: each distinct prefix ``(a_1..a_i)`` is one product
+    of the previous prefix's column and one table column, so the shipped 8-input basis
+    (1451 terms) takes about 3500 products per point instead of 8 x 1451, and the
+    polynomial tables of all inputs come from one recurrence. Same values as
+    ``basis.evaluate`` (to rounding), columns in the basis' own order."""
+
+    def __init__(self, basis):
+        self.marginals = basis.marginals
+        alpha = np.asarray(basis.multi_indices, dtype=np.int64)
+        p, d = alpha.shape
+        self.degree = int(alpha.max(initial=0))
+        deg = self.degree
+        # recurrence coefficients of every input, padded to the largest degree
+        self._a = np.zeros((deg + 1, d))
+        self._sb = np.ones((deg + 2, d))
+        for i, m in enumerate(self.marginals):
+            n = min(m.degree, deg)
+            self._a[:n + 1, i] = m.a[:n + 1]
+            self._sb[1:n + 1, i] = np.sqrt(m.b[1:n + 1])
+        self._centre = np.array([m.centre for m in self.marginals])
+        self._half = np.array([m.half for m in self.marginals])
+        kinds = [m.kind for m in self.marginals]
+        self._log = np.flatnonzero([k == "log" for k in kinds])
+        self._rec = np.flatnonzero([k == "reciprocal" for k in kinds])
+        # the prefix tree: level i holds the distinct prefixes of length i + 1, each with its
+        # parent (a column of level i - 1) and its last index
+        order = np.lexsort(alpha.T[::-1])
+        self._levels: list[tuple[NDArray[np.int64], NDArray[np.int64]]] = []
+        parent = np.zeros(p, dtype=np.int64)
+        for i in range(d):
+            keys = alpha[order, :i + 1]
+            _uniq, first, inverse = np.unique(keys, axis=0, return_index=True,
+                                              return_inverse=True)
+            inverse = inverse.reshape(-1)
+            self._levels.append((parent[first], alpha[order[first], i] * d + i))
+            parent = inverse
+        self._cols = np.empty(p, dtype=np.int64)
+        self._cols[order] = parent  # basis column -> leaf of the last level
+
+    def tables(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(k, (degree + 1) * d): p_n(x_i) at column ``n * d + i``."""
+        s = x.copy()
+        if self._log.size:
+            s[:, self._log] = np.log(x[:, self._log])
+        if self._rec.size:
+            s[:, self._rec] = 1.0 / x[:, self._rec]
+        s = (s - self._centre) / self._half
+        k, d = s.shape
+        out = np.empty((k, self.degree + 1, d))
+        out[:, 0] = 1.0
+        if self.degree >= 1:
+            out[:, 1] = (s - self._a[0]) / self._sb[1]
+        for n in range(1, self.degree):
+            out[:, n + 1] = ((s - self._a[n]) * out[:, n]
+                             - self._sb[n] * out[:, n - 1]) / self._sb[n + 1]
+        return out.reshape(k, -1)
+
+    def leaves(self, x: ArrayLike) -> NDArray[np.float64]:
+        """The design matrix with its columns in the tree's leaf order (see :meth:`rows`)."""
+        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
+        table = self.tables(x)
+        q = np.ones((len(x), 1))
+        for parent, col in self._levels:
+            q = q[:, parent] * table[:, col]
+        return q
+
+    def rows(self, coef: NDArray) -> NDArray:
+        """Coefficients (rows in the basis' order) reordered to the leaf order, so that
+        ``leaves(x) @ rows(coef) == evaluate(x) @ coef``."""
+        out = np.empty_like(coef)
+        out[self._cols] = coef
+        return out
+
+    def evaluate(self, x: ArrayLike) -> NDArray[np.float64]:
+        return self.leaves(x)[:, self._cols]
+
+
 class _Block:
     """The outputs of one surrogate group that the data needs, in double precision."""
 
-    def __init__(self, surrogate, group: str, columns: NDArray[np.int64]):
+    def __init__(self, surrogate, group: str, columns: NDArray[np.int64],
+                 basis: _PrefixBasis, err_basis: _PrefixBasis | None):
         g = surrogate._groups[group]
-        self.coef = np.asarray(g.coef, dtype=np.float64)
+        # coefficients in the prefix tree's leaf order (ForwardMap evaluates its leaves)
+        self.coef = basis.rows(np.asarray(g.coef, dtype=np.float64))
         self.modes = np.asarray(g.modes, dtype=np.float64)[:, columns]
         self.offset = np.asarray(g.offset, dtype=np.float64)[columns]
         self.transform = g.transform
         self.error = g.error
+        self.err_coef = (err_basis.rows(np.asarray(g.error.coef, dtype=np.float64))
+                         if g.error is not None and err_basis is not None else None)
         self.sigma = (np.asarray(g.error.sigma, dtype=np.float64)[columns]
                       if g.error is not None else None)
 
@@ -367,7 +455,7 @@ class _Block:
         y = self.transform.inverse(t)
         if self.error is None or psi_err is None:
             return y, np.zeros_like(y)
-        w = np.exp(np.clip(psi_err @ self.error.coef, -20.0, 20.0))
+        w = np.exp(np.clip(psi_err @ self.err_coef, -20.0, 20.0))
         hw = self.error.z90 * w[:, None] * self.sigma[None, :] * self.transform.slope(y)
         return y, hw / Z90
 
@@ -378,7 +466,7 @@ class ForwardMap:
 
     def __init__(self, surrogate, data: Measurements, period: float = PERIOD_S):
         # only what the likelihood needs (small, so a Posterior pickles cheaply)
-        self.basis = surrogate.basis
+        self.basis = _PrefixBasis(surrogate.basis)
         self.bounds = dict(surrogate.bounds)
         self.data = data
         layout = surrogate.layout
@@ -407,19 +495,27 @@ class ForwardMap:
         self._ops_t = [np.ascontiguousarray(op.T) for op in self._ops]
         self._abs_ops_t = [np.abs(op) for op in self._ops_t]
         self._nt = {g: layout[g]["shape"][2] for g in cols}
-        self.blocks = {g: _Block(surrogate, g, np.asarray(c, dtype=np.int64))
+        # each group's error model has its own basis (usually one, shared): evaluated once
+        self._err_bases: dict[int, _PrefixBasis] = {}
+        self._err_key: dict[str, int | None] = {}
+        for g in cols:
+            err = surrogate._groups[g].error
+            key = id(err.basis) if err is not None else None
+            if key is not None and key not in self._err_bases:
+                self._err_bases[key] = _PrefixBasis(err.basis)
+            self._err_key[g] = key
+        self.blocks = {g: _Block(surrogate, g, np.asarray(c, dtype=np.int64), self.basis,
+                                 self._err_bases.get(self._err_key[g]))
                        for g, c in cols.items()}
-        self.has_error = all(b.error is not None for b in self.blocks.values())
-        err_bases = [b.error.basis for b in self.blocks.values() if b.error is not None]
-        self._err_basis = err_bases[0] if err_bases else None
+        self.has_error = all(k is not None for k in self._err_key.values())
         self.names = surrogate.names
 
     def series_values(self, x: NDArray[np.float64]
                       ) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
         """Per series, the surrogate's (k, 128) series and its 1-sigma error at k points."""
-        psi = self.basis.evaluate(x)
-        psi_err = self._err_basis.evaluate(x) if self._err_basis is not None else None
-        out = {g: b(psi, psi_err) for g, b in self.blocks.items()}
+        psi = self.basis.leaves(x)
+        psi_err = {k: b.leaves(x) for k, b in self._err_bases.items()}
+        out = {g: b(psi, psi_err.get(self._err_key[g])) for g, b in self.blocks.items()}
         res = []
         for group, first in self._where:
             nt = self._nt[group]
@@ -742,21 +838,46 @@ def _laplace_scale(post: Posterior, z0: NDArray) -> NDArray[np.float64]:
     return evecs * np.sqrt(var)[None, :]
 
 
+#: Mixture of emcee moves of the sampler: differential evolution, with snooker updates
+#: for curved ridges (ter Braak & Vrugt 2008). On the MPA-waveform posterior they gave half
+#: the autocorrelation time of the stretch move, per step, in the parameters' own box.
+MOVES: tuple[tuple[str, float], ...] = (("DEMove", 0.8), ("DESnookerMove", 0.2))
+#: Burn-in: at least this many autocorrelation times, and at least this fraction, of the
+#: chain are discarded before the kept draws (at most half of it: a chain too short for
+#: that is also too short for the STEPS_PER_TAU criterion).
+BURN_TAUS, BURN_FRACTION = 10.0, 0.2
+
+
+#: Walkers of each ensemble: at least MIN_WALKERS, and WALKERS_PER_DIM per dimension.
+MIN_WALKERS, WALKERS_PER_DIM = 48, 6
+
+
+def _burn_in(steps: int, tau: float) -> int:
+    tau = float(tau) if np.isfinite(tau) else steps
+    return int(min(steps // 2, max(BURN_FRACTION * steps, BURN_TAUS * tau)))
+
+
 def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int, seed: int,
               max_steps: int, chunk: int, steps_per_tau: float, seconds: float,
               log: Callable[[str], None] | None = None, verbose: bool = False
               ) -> tuple[NDArray, dict[str, Any]]:
-    """One emcee ensemble in z, started from the Laplace approximation at z0, run in chunks
-    until its second half is ``steps_per_tau`` integrated autocorrelation times long (or
-    ``max_steps``, or ``seconds`` of wall time: then it is reported as not converged)."""
+    """One emcee ensemble, started from the Laplace approximation at the MAP (drawn in z and
+    mapped into the box), sampling ``theta`` itself (uniform priors: a box with hard walls,
+    where a posterior that piles against a prior bound stays a simple shape, while the
+    logit map curls it into a long curved tail) with differential-evolution moves
+    (:data:`MOVES`). Run in chunks until the draws after burn-in (:func:`_burn_in`) are
+    ``steps_per_tau`` integrated autocorrelation times long (or ``max_steps``, or
+    ``seconds`` of wall time: then it is reported as not converged)."""
     import emcee
     from threadpoolctl import threadpool_limits
 
     rng = np.random.default_rng(seed)
-    p0 = z0[None, :] + rng.standard_normal((nwalkers, post.dim)) @ start_scale.T
-    sampler = emcee.EnsembleSampler(nwalkers, post.dim, post.log_posterior_z, vectorize=True)
+    p0 = post.from_z(z0[None, :] + rng.standard_normal((nwalkers, post.dim)) @ start_scale.T)
+    moves = [(getattr(emcee.moves, name)(), w) for name, w in MOVES]
+    sampler = emcee.EnsembleSampler(nwalkers, post.dim, post.log_posterior, vectorize=True,
+                                    moves=moves)
     sampler.random_state = np.random.RandomState(int(rng.integers(2**31))).get_state()
-    state, tau, converged = p0, np.full(post.dim, np.inf), False
+    state, tau, converged, burn = p0, np.full(post.dim, np.inf), False, 0
     t0 = time.perf_counter()
     if log is None and verbose:
         def log(m):
@@ -764,21 +885,31 @@ def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int,
     with threadpool_limits(1, user_api="blas"):
         while sampler.iteration < max_steps and time.perf_counter() - t0 < seconds:
             state = sampler.run_mcmc(state, chunk, progress=False)
-            half = sampler.get_chain()[sampler.iteration // 2:]
-            tau = emcee.autocorr.integrated_time(half, tol=0)
+            chain = sampler.get_chain()
+            # tau of the chain after the current burn-in estimate (re-estimated: the burn-in
+            # follows tau, which follows the burn-in)
+            burn = _burn_in(len(chain), float(np.max(tau)) if np.all(np.isfinite(tau))
+                            else len(chain) / 2)
+            tau = emcee.autocorr.integrated_time(chain[burn:], tol=0)
+            burn = _burn_in(len(chain), float(np.max(tau)))
             if log is not None:
                 log(f"MCMC {sampler.iteration} steps x {nwalkers} walkers, max "
                     f"autocorrelation time {float(np.max(tau)):.0f} steps")
-            if half.shape[0] >= steps_per_tau * np.max(tau):
-                converged = True
-                break
+            if len(chain) - burn >= steps_per_tau * np.max(tau):
+                tau = emcee.autocorr.integrated_time(chain[burn:], tol=0)
+                converged = bool(len(chain) - burn >= steps_per_tau * np.max(tau))
+                if converged:
+                    break
     chain = sampler.get_chain()
-    kept = chain[chain.shape[0] // 2:]
+    burn = _burn_in(len(chain), float(np.max(tau)))
+    kept = chain[burn:]
+    tau = emcee.autocorr.integrated_time(kept, tol=0)
     return np.swapaxes(kept, 0, 1), {
-        "steps": int(sampler.iteration), "burn_in": int(chain.shape[0] // 2),
+        "steps": int(sampler.iteration), "burn_in": int(burn),
         "autocorrelation_time": [float(t) for t in tau],
         "acceptance_fraction": float(np.mean(sampler.acceptance_fraction)),
-        "autocorrelation_converged": bool(converged),
+        "autocorrelation_converged": bool(converged and len(kept) >= steps_per_tau
+                                          * np.max(tau)),
         "seconds": round(time.perf_counter() - t0, 2)}
 
 
@@ -787,7 +918,7 @@ def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: 
           ) -> tuple[NDArray, dict[str, Any]]:
     """Independent ensembles (one per worker process) from the MAP; chains in theta."""
     n_ens = max(1, int(workers))
-    nwalkers = max(48, 6 * post.dim)
+    nwalkers = max(MIN_WALKERS, WALKERS_PER_DIM * post.dim)
     z0 = post.to_z(start)[0]
     args = dict(start_scale=_laplace_scale(post, z0), nwalkers=nwalkers,
                 max_steps=max_steps, chunk=chunk, steps_per_tau=STEPS_PER_TAU, seconds=seconds)
@@ -804,17 +935,18 @@ def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: 
                                    and progress is not _quiet, **args) for sd in seeds]
             runs = [f.result() for f in futures]
     draws = min(r[0].shape[1] for r in runs)
-    z = np.concatenate([r[0][:, -draws:] for r in runs], axis=0)  # (walkers, draws, dim)
-    w, n, d = z.shape
-    chains = post.from_z(z.reshape(-1, d)).reshape(w, n, d)
+    chains = np.concatenate([r[0][:, -draws:] for r in runs], axis=0)  # (walkers, draws, dim)
+    n = chains.shape[1]
     taus = np.max([r[1]["autocorrelation_time"] for r in runs], axis=0)
     info = {"ensembles": n_ens, "walkers": nwalkers * n_ens,
+            "moves": {name: w for name, w in MOVES}, "space": "theta (the prior box)",
             "steps": max(r[1]["steps"] for r in runs),
             "burn_in": max(r[1]["burn_in"] for r in runs), "draws_kept": int(n),
             "autocorrelation_time": [float(t) for t in taus],
             "steps_per_autocorrelation_time": float(n / np.max(taus)),
             "acceptance_fraction": float(np.mean([r[1]["acceptance_fraction"] for r in runs])),
-            "autocorrelation_converged": all(r[1]["autocorrelation_converged"] for r in runs)}
+            "autocorrelation_converged": all(r[1]["autocorrelation_converged"] for r in runs)
+            and bool(n >= STEPS_PER_TAU * np.max(taus))}
     progress(f"MCMC: {info['steps']} steps, max autocorrelation time "
              f"{float(np.max(taus)):.0f} steps")
     return chains, info
@@ -822,9 +954,10 @@ def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: 
 
 def calibrate(data: Measurements, surrogate, *, noise_sd: Mapping[str, float] | None = None,
               samples: int = 4000, seed: int = 0, n_starts: int = 8, max_steps: int = 20000,
-              mcmc_seconds: float = 30.0, profile_points: int = 9, verify: bool = True,
-              verify_draws: int = 3, workers: int = 2, progress: Callable[[str], None] | None = None
-              ) -> Calibration:
+              mcmc_seconds: float = MCMC_SECONDS, profile_points: int = 9, verify: bool = True,
+              verify_draws: int = 3, workers: int = 2,
+              progress: Callable[[str], None] | None = None,
+              first_answer: Callable[[dict[str, Any]], None] | None = None) -> Calibration:
     """Posterior, MAP, profile likelihoods and a solver check for measurements.
 
     Parameters
@@ -843,6 +976,10 @@ def calibrate(data: Measurements, surrogate, *, noise_sd: Mapping[str, float] | 
         the convergence criteria hold is reported as not converged.
     verify : bool
         Run the full solver at the MAP and ``verify_draws`` posterior draws.
+    first_answer : callable, optional
+        Called once the MAP is found, before the MCMC, with :func:`first_answer`'s dict (the
+        MAP and the Laplace approximation's marginals): a quick answer for an interactive
+        caller (the dashboard), replaced by the posterior when the chains are done.
     """
     from threadpoolctl import threadpool_limits
 
@@ -852,7 +989,7 @@ def calibrate(data: Measurements, surrogate, *, noise_sd: Mapping[str, float] | 
                           n_starts=n_starts, max_steps=max_steps, mcmc_seconds=mcmc_seconds,
                           profile_points=profile_points,
                           verify=verify, verify_draws=verify_draws, workers=workers,
-                          progress=progress)
+                          progress=progress, first_answer=first_answer)
 
 
 def _quiet(_message: str) -> None:
@@ -860,7 +997,8 @@ def _quiet(_message: str) -> None:
 
 
 def _calibrate(data, surrogate, *, noise_sd, samples, seed, n_starts, max_steps, mcmc_seconds,
-               profile_points, verify, verify_draws, workers, progress) -> Calibration:
+               profile_points, verify, verify_draws, workers, progress,
+               first_answer=None) -> Calibration:
     say = progress or _quiet
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -882,6 +1020,8 @@ def _calibrate(data, surrogate, *, noise_sd, samples, seed, n_starts, max_steps,
     assert best_theta is not None
     timings["map_s"] = round(time.perf_counter() - t0, 2)
     say(f"MAP log-likelihood {best:.2f} ({timings['map_s']} s)")
+    if first_answer is not None:
+        first_answer(laplace_answer(post, best_theta, best, seed))
     t1 = time.perf_counter()
     chains, mc = _mcmc(post, best_theta, seed=seed, max_steps=max_steps, chunk=250,
                        workers=workers, seconds=mcmc_seconds, progress=say)
@@ -927,6 +1067,29 @@ def _calibrate(data, surrogate, *, noise_sd, samples, seed, n_starts, max_steps,
         timings["verify_s"] = round(time.perf_counter() - t3, 2)
     timings["total_s"] = round(time.perf_counter() - t0, 2)
     return result
+
+
+def laplace_answer(post: Posterior, map_theta: NDArray, map_ll: float, seed: int = 0,
+                   n: int = 2000) -> dict[str, Any]:
+    """The quick answer at the MAP: its values, the marginals of the Laplace approximation
+    (a Gaussian in the logit coordinates, mapped into the prior box: an approximation, not
+    the posterior) and each series' surrogate prediction at the MAP."""
+    z0 = post.to_z(map_theta)[0]
+    scale = _laplace_scale(post, z0)
+    rng = np.random.default_rng(seed)
+    draws = _physical(post, post.from_z(z0[None, :] + rng.standard_normal((n, post.dim))
+                                        @ scale.T))
+    map_x = _physical(post, map_theta)[0]
+    params = {}
+    for j, name in enumerate(post.labels):
+        q05, q25, q50, q75, q95 = np.quantile(draws[:, j], [0.05, 0.25, 0.5, 0.75, 0.95])
+        params[name] = {"map": float(map_x[j]), "q05": float(q05), "q25": float(q25),
+                        "q50": float(q50), "q75": float(q75), "q95": float(q95)}
+    obs = post.fmap.observe(post.to_x(map_theta))
+    return {"stage": "laplace", "map": {k: float(v) for k, v in zip(post.labels, map_x,
+                                                                     strict=True)},
+            "map_log_likelihood": float(map_ll), "parameters": params,
+            "predictive": [{"map": y[0].tolist(), "map_error": e[0].tolist()} for y, e in obs]}
 
 
 def _physical_chains(post: Posterior, chains: NDArray) -> NDArray:
@@ -1220,7 +1383,7 @@ def parse_noise(items: Sequence[str] | None) -> dict[str, float] | None:
 def run_calibration(data: str | Path, output: str | Path, *, preset: str = "corrected",
                     surrogate: str | Path | None = None, noise_sd: Sequence[str] | None = None,
                     samples: int = 4000, seed: int = 0, verify: bool = True,
-                    verify_draws: int = 3, workers: int = 2, mcmc_seconds: float = 30.0,
+                    verify_draws: int = 3, workers: int = 2, mcmc_seconds: float = MCMC_SECONDS,
                     progress: Callable[[str], None] | None = print) -> Calibration:
     """The ``calibrate`` command: check everything, then calibrate and write ``output``."""
     from .surrogate import load_surrogate

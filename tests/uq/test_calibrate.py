@@ -151,6 +151,38 @@ def test_periodic_spline_is_exact_on_the_knots_and_on_smooth_periodic_series():
     np.testing.assert_allclose(spline_matrix(t) @ f(knots), f(t), atol=2e-5)
 
 
+def test_prefix_tree_basis_equals_the_tensor_basis(sur):
+    # the likelihood's design matrix (prefix tree) against TensorBasis.evaluate, on the
+    # shipped basis (a log-mapped input among them) and a small one with all three maps
+    from model.uq.calibrate import _PrefixBasis
+    from model.uq.marginals import TensorBasis, hyperbolic_indices
+
+    rng = np.random.default_rng(3)
+    lo = np.array([b[0] for b in sur.bounds.values()])
+    hi = np.array([b[1] for b in sur.bounds.values()])
+    x = lo + rng.random((37, len(lo))) * (hi - lo)
+    fast = _PrefixBasis(sur.basis)
+    np.testing.assert_allclose(fast.evaluate(x), sur.basis.evaluate(x), rtol=1e-13, atol=1e-13)
+    coef = rng.normal(size=(len(sur.basis.multi_indices), 3))
+    np.testing.assert_allclose(fast.leaves(x) @ fast.rows(coef), sur.basis.evaluate(x) @ coef,
+                               rtol=1e-11, atol=1e-11)
+    small = TensorBasis.from_maps({"a": "log", "b": "reciprocal"},
+                                  {"a": (1.0, 5.0), "b": (0.5, 2.0), "c": (-1.0, 3.0)},
+                                  hyperbolic_indices(3, 5, 0.8))
+    y = np.column_stack([rng.uniform(1, 5, 11), rng.uniform(0.5, 2, 11), rng.uniform(-1, 3, 11)])
+    np.testing.assert_allclose(_PrefixBasis(small).evaluate(y), small.evaluate(y), rtol=1e-13,
+                               atol=1e-13)
+
+
+def test_burn_in_follows_the_autocorrelation_time_and_keeps_half_at_least():
+    from model.uq.calibrate import _burn_in
+
+    assert _burn_in(10000, 50.0) == 2000  # a fifth of the chain
+    assert _burn_in(10000, 300.0) == 3000  # ten autocorrelation times
+    assert _burn_in(10000, 900.0) == 5000  # never more than half
+    assert _burn_in(1000, float("inf")) == 500
+
+
 def test_forward_map_matches_the_surrogates_prediction(sur):
     t = series_times()
     data = Measurements((Series("pressure", "LPA", "mid", np.zeros(128), times=t),
