@@ -37,6 +37,7 @@ from model.labels import UNIT_DISPLAY
 from model.params import NAMES, SPECS
 from model.uq.surrogate import Surrogate, load_surrogate, surrogate_dir
 
+from . import fit as fitting
 from . import state as st
 from . import views
 from .evaluator import FastPredictor, prior_bands
@@ -325,6 +326,12 @@ class Dashboard(pn.viewable.Viewer):
     solver : callable, optional
         ``solver(params, preset) -> dict(record=..., elapsed_s=...)`` run in the queue
         (default :func:`app.verify.solve`; must be importable for process pools).
+    fitter : callable, optional
+        ``fitter(measurements, preset, noise_sd, files, seed, mcmc_seconds) -> dict``, the
+        "Fit to measurements" job run in the same queue (default :func:`app.fit.fit`).
+    fit_seconds : float, optional
+        Wall-time bound of the fit's MCMC (default :data:`app.fit.MCMC_SECONDS`, or the
+        environment variable ``PULMO_FIT_MCMC_SECONDS``).
     **params
         Initial values of the parameters below.
     """
@@ -354,12 +361,20 @@ class Dashboard(pn.viewable.Viewer):
 
     def __init__(self, *, sync_url: bool | None = None, url=None,
                  queue: SolverQueue | None = None,
-                 solver: Callable[..., Mapping[str, Any]] | None = None, **params):
+                 solver: Callable[..., Mapping[str, Any]] | None = None,
+                 fitter: Callable[..., Mapping[str, Any]] | None = None,
+                 fit_seconds: float | None = None, **params):
         if "location" in params and not isinstance(params["location"], str):
             url = params.pop("location")  # the URL location (older keyword)
         self._models = available_models()
         self._queue = queue if queue is not None else QUEUE
         self._solver = solver if solver is not None else solve
+        self._fitter = fitter if fitter is not None else fitting.fit
+        self._fit_seconds = (float(fit_seconds) if fit_seconds is not None
+                             else fitting.default_mcmc_seconds())
+        self._fit_job: dict[str, Any] | None = None
+        #: The last fit shown: its first answer, then its posterior (see app.fit).
+        self.fit_answer: dict[str, Any] | None = None
         self._url_messages: list[str] = []
         self._url_timer = None
         #: the page's own history (Back/Forward) when served: see app.history
@@ -797,6 +812,214 @@ class Dashboard(pn.viewable.Viewer):
                                      css_classes=[f"help-{k}"])
                             for k, text in HELP.items()}
         self._build_tour()
+        self._build_fit()
+
+    # ------------------------------------------------------------------ fit to measurements
+
+    def _build_fit(self) -> None:
+        note = ("<div class='note'>Upload a CSV in the format <code>simulate --output</code> "
+                "writes (any rows and value columns: <code>time_in_cycle_s, vessel_name, "
+                "location, pressure_mmHg, flow_ml_s</code>) or a JSON of catheter summaries "
+                "(e.g. <code>{\"MPA\": {\"systolic_mmHg\": 32, \"diastolic_mmHg\": 12, "
+                "\"mean_mmHg\": 19}}</code>), or type the main pulmonary artery's pressures. "
+                "The fit runs on the surrogate in the background (the same queue as Verify): "
+                "the MAP and approximate marginals first, then the MCMC posterior, the "
+                "identifiability verdicts and the full solver at the MAP.</div>")
+        self._fit_help = _html(note, sizing_mode="stretch_width")
+        self._fit_file = pn.widgets.FileInput(accept=".csv,.json", multiple=False,
+                                              margin=(4, 5), css_classes=["fit-file"])
+        self._fit_file.param.watch(self._fit_uploaded, ["value"])
+        self._fit_inputs = {
+            key: pn.widgets.FloatInput(label=f"{label} [mmHg]", value=None, start=0.0,
+                                       end=250.0, width=120, margin=(2, 5),
+                                       css_classes=[f"fit-{key}"])
+            for key, label in (("systolic", "Systolic"), ("diastolic", "Diastolic"),
+                               ("mean", "Mean"))}
+        self._fit_noise = pn.widgets.FloatInput(label="Noise sd [mmHg]", value=1.0, start=0.01,
+                                                end=50.0, width=120, margin=(2, 5),
+                                                css_classes=["fit-noise"])
+        self._fit_values_button = pn.widgets.Button(label="Fit typed pressures",
+                                                    color="primary", margin=(4, 5),
+                                                    css_classes=["fit-values-button"])
+        self._fit_values_button.on_click(self._fit_values)
+        self._fit_cancel_button = pn.widgets.Button(label="Cancel fit", color="warning",
+                                                    visible=False, width=100, margin=(4, 5),
+                                                    css_classes=["fit-cancel"])
+        self._fit_cancel_button.on_click(self._fit_cancel)
+        self._fit_map_button = pn.widgets.Button(label="Set the sliders to the MAP",
+                                                 disabled=True, margin=(4, 5),
+                                                 css_classes=["fit-map-button"])
+        self._fit_map_button.on_click(self._fit_set_map)
+        self._fit_progress = pn.indicators.Progress(active=True, value=-1, visible=False,
+                                                    sizing_mode="stretch_width", height=8,
+                                                    bar_color="primary", margin=(2, 8))
+        # every text here may carry user input (file names, contents, typed values, the
+        # reader's messages): shown escaped, as plain text
+        self._fit_status = _html("", sizing_mode="stretch_width", css_classes=["fit-status"])
+        self._fit_table = _html("", sizing_mode="stretch_width", css_classes=["fit-table"])
+        self._fit_verdicts = _html("", sizing_mode="stretch_width",
+                                   css_classes=["fit-verdicts"])
+        self._fit_intervals = views.IntervalFigure(list(self._sur.names))
+        self._fit_predictive = views.PredictiveFigure()
+        self._fit_plots = pn.FlexBox(
+            pn.Column(_bokeh(self._fit_intervals.figure, 260), sizing_mode="stretch_width",
+                      margin=0, styles={"flex": "1 1 320px", "min-width": "0"}),
+            pn.Column(_bokeh(self._fit_predictive.figure, 260), sizing_mode="stretch_width",
+                      margin=0, styles={"flex": "1 1 320px", "min-width": "0"}),
+            sizing_mode="stretch_width", visible=False, margin=0)
+
+    def _fit_say(self, text: str, kind: str = "note") -> None:
+        self._fit_status.object = f"<div class='{kind}'>{escape(text)}</div>"
+
+    def _fit_uploaded(self, event) -> None:
+        if not event.new:
+            return
+        try:
+            data = fitting.measurements_from_upload(self._fit_file.filename or "", event.new)
+        except fitting.FitInputError as exc:
+            self._fit_say(f"Cannot fit this file: {exc}", "fit-error")
+            return
+        asyncio.ensure_future(self.fit(data))
+
+    async def _fit_values(self, event=None) -> None:
+        try:
+            data = fitting.measurements_from_values(
+                *(self._fit_inputs[k].value for k in ("systolic", "diastolic", "mean")))
+        except fitting.FitInputError as exc:
+            self._fit_say(f"Cannot fit these values: {exc}", "fit-error")
+            return
+        await self.fit(data)
+
+    async def fit(self, data) -> dict[str, Any] | None:
+        """Fit measurements (:class:`model.uq.calibrate.Measurements`) in the background
+        queue, showing the first answer and then the posterior; returns the final answer
+        (None when refused, cancelled or failed)."""
+        if self._fit_job is not None:
+            self._fit_say("A fit is already running; cancel it first.", "fit-error")
+            return None
+        noise = self._fit_noise.value
+        noise_sd = {"pressure": float(noise)} if noise else None
+        files = fitting.FitFiles.new()
+        try:
+            future = self._queue.submit(self._fitter, data, self.model, noise_sd, files, 0,
+                                        self._fit_seconds)
+        except QueueFull as exc:
+            self._fit_say(f"Solver busy: {exc}.", "fit-error")
+            files.remove()
+            return None
+        job = {"future": future, "cancelled": False, "t0": time.perf_counter(),
+               "files": files, "first": False, "model": self.model}
+        self._fit_job = job
+        self.fit_answer = None
+        self._fit_map_button.disabled = True
+        self._fit_values_button.disabled = True
+        self._fit_cancel_button.visible = True
+        self._fit_progress.visible = True
+        self._fit_verdicts.object = ""
+        self._fit_say(f"Fitting {data.source} ({data.n_values} values) ...")
+        waiting = asyncio.wrap_future(future)
+        try:
+            while not job["cancelled"]:
+                done, _ = await asyncio.wait({waiting}, timeout=0.25)
+                if done:
+                    break
+                self._fit_poll(job)
+            if job["cancelled"]:
+                return None
+            result = waiting.result()
+        except asyncio.CancelledError:
+            return None
+        except Exception as exc:  # the fit's own errors arrive here from the worker
+            self._fit_say(f"The fit failed ({type(exc).__name__}): {exc}", "fit-error")
+            return None
+        else:
+            self._show_fit(result, final=True)
+            return result
+        finally:
+            if self._fit_job is job:
+                self._fit_job = None
+            files.remove()
+            self._fit_values_button.disabled = False
+            self._fit_cancel_button.visible = False
+            self._fit_progress.visible = False
+
+    def _fit_poll(self, job: dict[str, Any]) -> None:
+        elapsed = time.perf_counter() - job["t0"]
+        ahead = self._queue.position(job["future"])
+        if ahead:
+            self._fit_say(f"The solver queue is busy: {ahead} run(s) ahead of this fit. "
+                          f"Waiting {elapsed:.1f} s ...")
+            return
+        if not job["first"]:
+            answer = job["files"].first_answer()
+            if answer is not None:
+                job["first"] = True
+                self._show_fit(answer, final=False)
+        line = job["files"].last_progress()
+        stage = ("first answer shown; sampling the posterior" if job["first"]
+                 else "finding the MAP")
+        self._fit_say(f"Fitting ({stage}) ... {elapsed:.0f} s" + (f". {line}" if line else ""))
+
+    def _show_fit(self, answer: Mapping[str, Any], final: bool) -> None:
+        self.fit_answer = dict(answer)
+        rows = fitting.marginal_rows(answer, self._bounds())
+        series = answer["series"][0]
+        with pn.io.hold():
+            self._fit_intervals.set(rows)
+            self._fit_predictive.set(
+                fitting.predictive_data(answer, 0), waveform=series["times"] is not None,
+                y_label=f"{series['group']} at {series['vessel']} {series['location']} "
+                        f"[{series['unit']}]", stats=series["stats"])
+            self._fit_plots.visible = True
+            what = ("Posterior (MCMC)" if final else
+                    "Laplace approximation at the MAP (preliminary: the MCMC is running)")
+            head = ("<tr><th>input</th><th>MAP</th><th>median</th><th>5-95 %</th>"
+                    + ("<th>identifiability (95 % profile)</th>" if final else "") + "</tr>")
+            body = "".join(
+                f"<tr><td>{escape(r['name'])}</td><td>{_fmt(r['map'], 4)}</td>"
+                f"<td>{_fmt(r['q50'], 4)}</td><td>{_fmt(r['q05'], 3)} – {_fmt(r['q95'], 3)}</td>"
+                + (f"<td>{escape(r['verdict'] or '')}</td>" if final else "") + "</tr>"
+                for r in rows)
+            more = (f" Plot: the first of {len(answer['series'])} measured series."
+                    if len(answer["series"]) > 1 else "")
+            self._fit_table.object = (f"<div class='note'><b>{escape(what)}</b>.{escape(more)}"
+                                      f"</div><table class='fit'>{head}{body}</table>")
+            if final:
+                lines = fitting.verdict_lines(answer) + [str(n) for n in answer.get("notes", [])]
+                self._fit_verdicts.object = (
+                    "<ul class='note'>" + "".join(f"<li>{escape(x)}</li>" for x in lines)
+                    + "</ul>")
+                t = answer.get("timings", {}).get("total_s")
+                self._fit_say(f"Fit done in {t:.0f} s." if t is not None else "Fit done.")
+            else:
+                self._fit_say(f"First answer after {answer.get('elapsed_s', 0):.1f} s; "
+                              "sampling the posterior ...")
+            self._fit_map_button.disabled = False
+        self._push()
+
+    def _fit_cancel(self, event=None) -> None:
+        job = self._fit_job
+        if job is None:
+            return
+        job["cancelled"] = True
+        stopped = self._queue.cancel(job["future"])
+        self._fit_job = None
+        self._fit_values_button.disabled = False
+        self._fit_cancel_button.visible = False
+        self._fit_progress.visible = False
+        self._fit_say("Fit cancelled" + ("." if stopped else " (the fit already running "
+                                          "finishes in the background; its result is "
+                                          "discarded)."))
+
+    def _fit_set_map(self, event=None) -> None:
+        """Set the sliders to the fitted MAP (the inputs the surrogate has; the URL follows)."""
+        answer = self.fit_answer
+        if not answer:
+            return
+        bounds = self._bounds()
+        values = {k: float(min(max(v, bounds[k][0]), bounds[k][1]))
+                  for k, v in answer["map"].items() if k in bounds and k in INPUTS}
+        self.param.update(**values)
 
     # ------------------------------------------------------------------ tour
 
@@ -940,8 +1163,19 @@ class Dashboard(pn.viewable.Viewer):
                                     css_classes=["accuracy"])
         accuracy = pn.Card(self._accuracy_pane, title="Surrogate accuracy on held-out solver runs",
                            collapsed=True, sizing_mode="stretch_width", margin=(6, 6))
+        self._fit_card = pn.Card(
+            self._fit_help, pn.FlexBox(self._fit_file, margin=0, sizing_mode="stretch_width"),
+            pn.FlexBox(*self._fit_inputs.values(), self._fit_noise, margin=0,
+                       sizing_mode="stretch_width"),
+            pn.FlexBox(self._fit_values_button, self._fit_cancel_button, self._fit_map_button,
+                       margin=0, sizing_mode="stretch_width"),
+            self._fit_progress, self._fit_status, self._fit_plots, self._fit_table,
+            self._fit_verdicts, title="Fit to measurements", collapsed=False,
+            sizing_mode="stretch_width", margin=(6, 6), css_classes=["fit-card"],
+            header_background="#eef2f7")
         main = pn.Column(self._url_alert, self._tour_card, self._readout_pane, strip, top,
-                         middle, distal, accuracy, sizing_mode="stretch_width", margin=(4, 4),
+                         middle, distal, self._fit_card, accuracy,
+                         sizing_mode="stretch_width", margin=(4, 4),
                          styles={"flex": "1000 1 560px", "min-width": "0"},
                          css_classes=["main"])
         body = pn.FlexBox(sidebar, main, flex_wrap="wrap", align_items="flex-start",

@@ -20,6 +20,7 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 from bokeh.models import (
+    BasicTicker,
     ColumnDataSource,
     DataRange1d,
     FactorRange,
@@ -43,7 +44,9 @@ __all__ = [
     "PATHWAY_COLORS",
     "WAVE_COLORS",
     "CurveFigure",
+    "IntervalFigure",
     "NetworkSchematic",
+    "PredictiveFigure",
     "SobolFigure",
     "band_data",
     "network_schematic",
@@ -679,3 +682,84 @@ class NetworkSchematic:
         index = [self.trees.index(name)]
         if list(self.beds.selected.indices) != index:
             self.beds.selected.indices = index
+
+
+class IntervalFigure:
+    """The fit's marginals: per input, its 5-95 % (thin) and 25-75 % (thick) posterior
+    interval and its MAP (dot), as fractions of the input's prior range, so that all inputs
+    share one axis and an interval that fills the range reads as "not determined".
+
+    Sources ``cds-fit-intervals`` (columns ``name``, ``f05``, ``f25``, ``f50``, ``f75``,
+    ``f95``, ``f_map``)."""
+
+    def __init__(self, names: Sequence[str], height: int = 260):
+        self.names = list(names)
+        fig = figure(name="fig-fit-intervals", height=height, sizing_mode="stretch_width",
+                     y_range=FactorRange(*reversed(self.names)), x_range=Range1d(-0.02, 1.02),
+                     tools="save", toolbar_location=None, title="")
+        _style(fig, "position in the prior range (0 = lower bound, 1 = upper)", "")
+        self.source = ColumnDataSource({k: [] for k in ("name", "f05", "f25", "f50", "f75",
+                                                        "f95", "f_map")},
+                                       name="cds-fit-intervals")
+        fig.hbar(y="name", left="f05", right="f95", height=0.12, source=self.source,
+                 color="#0072B2", alpha=0.5)
+        fig.hbar(y="name", left="f25", right="f75", height=0.4, source=self.source,
+                 color="#0072B2", alpha=0.8)
+        fig.scatter(x="f_map", y="name", source=self.source, size=8, color="#D55E00",
+                    legend_label="MAP")
+        fig.legend.location = "top_right"
+        fig.legend.label_text_font_size = "8pt"
+        self.figure = fig
+
+    def set(self, rows: Sequence[Mapping]) -> None:
+        def num(v):
+            return float("nan") if v is None else float(v)
+
+        self.source.data = {
+            "name": [r["name"] for r in rows],
+            **{k: [num(r[k]) for r in rows] for k in ("f05", "f25", "f50", "f75", "f95",
+                                                      "f_map")}}
+
+
+class PredictiveFigure:
+    """The data with the surrogate at the MAP and the posterior-predictive 5-95 % band.
+
+    Sources ``cds-fit-data``, ``cds-fit-map`` and ``cds-fit-band``."""
+
+    def __init__(self, height: int = 260):
+        fig = figure(name="fig-fit-predictive", height=height, sizing_mode="stretch_width",
+                     tools="pan,wheel_zoom,box_zoom,reset,save", active_scroll=None, title="")
+        _style(fig, "time in cycle [s]", "")
+        self.band = ColumnDataSource({"x": [], "lo": [], "hi": []}, name="cds-fit-band")
+        self.map = ColumnDataSource({"x": [], "y": []}, name="cds-fit-map")
+        self.data = ColumnDataSource({"x": [], "y": []}, name="cds-fit-data")
+        fig.varea(x="x", y1="lo", y2="hi", source=self.band, fill_color="#0072B2",
+                  fill_alpha=0.25, legend_label="posterior predictive 5-95 %")
+        self._line = fig.line(x="x", y="y", source=self.map, color="#0072B2", line_width=2,
+                              legend_label="surrogate at the MAP")
+        self._marks = fig.scatter(x="x", y="y", source=self.map, color="#0072B2", size=9,
+                                  marker="diamond", visible=False)
+        fig.scatter(x="x", y="y", source=self.data, color="black", size=4,
+                    legend_label="data")
+        fig.legend.location = "top_right"
+        fig.legend.label_text_font_size = "8pt"
+        self.figure = fig
+
+    def set(self, columns: Mapping[str, Sequence[float]], *, waveform: bool, y_label: str,
+            stats: Sequence[str] = ()) -> None:
+        x = list(columns["x"])
+        self.figure.yaxis.axis_label = y_label
+        self.figure.xaxis.axis_label = "time in cycle [s]" if waveform else ""
+        names = {"max": "systolic", "min": "diastolic", "mean": "mean"}
+        self.figure.xaxis.ticker = BasicTicker() if waveform else FixedTicker(ticks=x)
+        self.figure.xaxis.major_label_overrides = ({} if waveform else
+                                                   {i: names.get(s, s)
+                                                    for i, s in zip(x, stats, strict=False)})
+        self._line.visible = waveform
+        self._marks.visible = not waveform
+        self.data.data = {"x": x, "y": list(columns["data"])}
+        self.map.data = {"x": x, "y": list(columns["map"])}
+        if "q05" in columns:
+            self.band.data = {"x": x, "lo": list(columns["q05"]), "hi": list(columns["q95"])}
+        else:
+            self.band.data = {"x": [], "lo": [], "hi": []}
