@@ -171,6 +171,18 @@ def _series_info(s: Series) -> dict[str, Any]:
             "times": None if s.times is None else s.times.tolist(), "stats": list(s.stats)}
 
 
+_SURROGATES: dict[str, Any] = {}
+
+
+def _surrogate(preset: str):
+    """The preset's surrogate, loaded once per worker process."""
+    from model.uq.surrogate import load_surrogate
+
+    if preset not in _SURROGATES:
+        _SURROGATES[preset] = load_surrogate(preset)
+    return _SURROGATES[preset]
+
+
 def fit(data: Measurements, preset: str, noise_sd: Mapping[str, float] | None,
         files: FitFiles, seed: int = 0, mcmc_seconds: float = MCMC_SECONDS) -> dict[str, Any]:
     """Calibrate ``data`` on the ``preset`` surrogate (worker-process entry point).
@@ -180,7 +192,6 @@ def fit(data: Measurements, preset: str, noise_sd: Mapping[str, float] | None,
     ``verify``, ``predictive`` (per series: MAP, 5-95 % band), ``series`` and ``timings``.
     """
     from model.uq.calibrate import _jsonable, calibrate
-    from model.uq.surrogate import load_surrogate
 
     t0 = time.perf_counter()
 
@@ -195,7 +206,7 @@ def fit(data: Measurements, preset: str, noise_sd: Mapping[str, float] | None,
         Path(tmp).write_text(json.dumps(_jsonable(answer)))
         os.replace(tmp, files.first)  # the page never reads a half-written file
 
-    sur = load_surrogate(preset)
+    sur = _surrogate(preset)
     progress("finding the MAP ...")
     res = calibrate(data, sur, noise_sd=noise_sd, samples=2000, seed=seed, verify=True,
                     verify_draws=0, workers=1, mcmc_seconds=mcmc_seconds, profile_points=7,

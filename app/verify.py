@@ -73,9 +73,18 @@ def solve(params: Mapping[str, float], preset: str) -> dict[str, Any]:
 
 
 def warm_up() -> int:
-    """Import the solver in a worker (numba loads its cached kernels); returns the pid."""
+    """Import the solver (numba loads its cached kernels) and the calibration's samplers in a
+    worker, so that neither a first Verify nor a first fit pays for it; returns the pid."""
     import model.records  # noqa: F401
     import model.solver  # noqa: F401
+
+    try:  # the fit panel's imports (a second or two of arviz and xarray)
+        import arviz  # noqa: F401
+        import emcee  # noqa: F401
+
+        import model.uq.calibrate  # noqa: F401
+    except ImportError:  # the solver still works without them
+        pass
 
     return os.getpid()
 

@@ -25,7 +25,8 @@ def free_port() -> int:
 def start_server(port: int, timeout: float = 120.0,
                  log_name: str = "app-server.log") -> subprocess.Popen:
     """Start ``python -m app`` on ``port`` and wait for its liveness endpoint."""
-    env = {**os.environ, "PULMO_VERIFY_WORKERS": "1", "PYTHONWARNINGS": "ignore"}
+    env = {**os.environ, "PULMO_VERIFY_WORKERS": "1", "PYTHONWARNINGS": "ignore",
+           "PULMO_FIT_MCMC_SECONDS": "5"}  # the fit panel: a short MCMC in tests
     SHOTS.mkdir(exist_ok=True)
     log = SHOTS / log_name
     with log.open("w") as out:  # a file, not a pipe: a full pipe would block the server

@@ -336,3 +336,65 @@ def test_boundary_sliders_in_the_browser(page, app_url):
     else:  # an 8-input surrogate: fixed, said in plain words
         assert "Fixed at 6.86 L/min and 5.9 mmHg" in text_of(page.locator(".boundary-note"))
         assert before.startswith("6.86")
+
+
+def _fit_map_value(page, name: str) -> float:
+    """The MAP of ``name`` as the fit panel's table shows it (4 significant digits)."""
+    rows = page.locator(".fit-table").evaluate(
+        "el => Array.from((el.shadowRoot || el).querySelectorAll('tr')).map("
+        "r => Array.from(r.children).map(c => c.textContent))")
+    row = next(r for r in rows if r[0] == name)
+    return float(row[1].replace(",", ""))
+
+
+def test_fit_panel_fits_an_upload_and_sets_the_sliders_to_the_map(page, app_url, shot,
+                                                                   tmp_path):
+    import json
+
+    dialogs = []
+    page.on("dialog", lambda d: (dialogs.append(d.message), d.dismiss()))
+    open_app(page, app_url)
+    upload = page.locator(".fit-file input[type=file]")
+    # a bad file first: a clear error, shown as text, and nothing runs
+    bad = tmp_path / "<img src=x onerror=alert(1)>.json"
+    bad.write_text(json.dumps({"MPA": {"mean_mmHg": 18}, "<script>alert(1)</script>": 1}))
+    upload.set_input_files(str(bad))
+    status = page.locator(".fit-status")
+    status.get_by_text("Cannot fit this file").wait_for(timeout=20_000)
+    assert "unknown key" in text_of(status) and "<script>alert(1)</script>" in text_of(status)
+    assert page.evaluate(_INJECTED) == []
+    # a catheter summary: the first answer (MAP + marginals) comes within seconds
+    good = tmp_path / "rhc.json"
+    good.write_text(json.dumps({"MPA": {"systolic_mmHg": 26, "diastolic_mmHg": 9,
+                                        "mean_mmHg": 15}}))
+    upload.set_input_files(str(good))
+    page.locator(".fit-table").get_by_text("MAP").first.wait_for(timeout=120_000)
+    assert len(page.evaluate(f"() => ({_FIND})('cds-fit-intervals').data.name")) == 8
+    assert page.evaluate(f"() => Array.from(({_FIND})('cds-fit-data').data.y)") == [26, 9, 15]
+    fitted = {name: _fit_map_value(page, name) for name in ("K_A", "alpha", "r_min")}
+    page.get_by_role("button", name="Set the sliders to the MAP").click()
+    page.wait_for_function(
+        "(v) => Math.abs(parseFloat(new URLSearchParams(document.location.search).get('K_A'))"
+        " / v - 1) < 2e-3", arg=fitted["K_A"], timeout=10_000)
+    q = query(page)
+    for name, value in fitted.items():
+        assert float(q[name]) == pytest.approx(value, rel=2e-3), name
+    assert page.locator(".scenario-select select").input_value() == "Custom (edited)"
+    # then the posterior: verdicts and the solver's check of the MAP
+    page.locator(".fit-verdicts").get_by_text("R-hat").first.wait_for(timeout=300_000)
+    verdicts = text_of(page.locator(".fit-verdicts"))
+    assert "non-identifiable" in verdicts and "Full solver at the MAP vs data" in verdicts
+    assert len(page.evaluate(f"() => Array.from(({_FIND})('cds-fit-band').data.lo)")) == 3
+    shot(page, "fit")
+    assert dialogs == []
+
+
+def test_fit_panel_fits_typed_pressures(page, app_url):
+    open_app(page, app_url)
+    for key, value in (("systolic", "24"), ("diastolic", "8"), ("mean", "14")):
+        box = page.locator(f".fit-{key} input")
+        box.fill(value)
+        box.press("Enter")
+    page.get_by_role("button", name="Fit typed pressures").click()
+    page.locator(".fit-table").get_by_text("MAP").first.wait_for(timeout=120_000)
+    assert page.evaluate(f"() => Array.from(({_FIND})('cds-fit-data').data.y)") == [24, 8, 14]

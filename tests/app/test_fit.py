@@ -12,9 +12,8 @@ from panel.io.location import Location
 from app import dashboard as dash_module
 from app import fit
 from app.dashboard import Dashboard
-from model.params import NAMES
-
 from app.verify import SolverQueue
+from model.params import NAMES
 
 
 def thread_queue(workers=1, pending=2):
