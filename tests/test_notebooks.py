@@ -16,7 +16,7 @@ nbclient = pytest.importorskip("nbclient")
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 
 #: Notebooks executed here, with their per-cell time limit [s].
-EXECUTED = {"paper_reproduction.ipynb": 300}
+EXECUTED = {"paper_reproduction.ipynb": 300, "calibration.ipynb": 300}
 
 pytestmark = pytest.mark.notebook
 
