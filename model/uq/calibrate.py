@@ -112,7 +112,7 @@ CHI2_1_95 = 3.841458820694124
 #: The kept half of each chain must be this many integrated autocorrelation times long.
 STEPS_PER_TAU = 50.0
 #: Default wall-time bound of each MCMC ensemble (the command's budget is 60 s in all). [s]
-MCMC_SECONDS = 40.0
+MCMC_SECONDS = 45.0
 #: Spread of a uniform prior in z = logit(u) (the logistic distribution's sd, pi/sqrt(3)).
 PRIOR_Z_SD = math.pi / math.sqrt(3.0)
 
@@ -412,10 +412,25 @@ class _PrefixBasis:
                              - self._sb[n] * out[:, n - 1]) / self._sb[n + 1]
         return out.reshape(k, -1)
 
-    def leaves(self, x: ArrayLike) -> NDArray[np.float64]:
-        """The design matrix with its columns in the tree's leaf order (see :meth:`rows`)."""
+    def shares_tables(self, other: _PrefixBasis) -> bool:
+        """Whether this basis' tables are the leading columns of ``other``'s (the same
+        inputs, maps and recurrences, up to this basis' degree): then :meth:`leaves` can
+        take ``other.tables(x)``."""
+        n = self.degree
+        return bool(
+            other.degree >= n and self._a.shape[1] == other._a.shape[1]
+            and np.array_equal(self._log, other._log) and np.array_equal(self._rec, other._rec)
+            and np.array_equal(self._centre, other._centre)
+            and np.array_equal(self._half, other._half)
+            and np.array_equal(self._a[:n], other._a[:n])
+            and np.array_equal(self._sb[1:n + 1], other._sb[1:n + 1]))
+
+    def leaves(self, x: ArrayLike, table: NDArray | None = None) -> NDArray[np.float64]:
+        """The design matrix with its columns in the tree's leaf order (see :meth:`rows`);
+        ``table``: this basis' tables at x, or those of a basis it shares them with."""
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
-        table = self.tables(x)
+        if table is None:
+            table = self.tables(x)
         q = np.ones((len(x), 1))
         for parent, col in self._levels:
             q = q[:, parent] * table[:, col]
@@ -508,13 +523,16 @@ class ForwardMap:
                                  self._err_bases.get(self._err_key[g]))
                        for g, c in cols.items()}
         self.has_error = all(k is not None for k in self._err_key.values())
+        self._shared = {k: b.shares_tables(self.basis) for k, b in self._err_bases.items()}
         self.names = surrogate.names
 
     def series_values(self, x: NDArray[np.float64]
                       ) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
         """Per series, the surrogate's (k, 128) series and its 1-sigma error at k points."""
-        psi = self.basis.leaves(x)
-        psi_err = {k: b.leaves(x) for k, b in self._err_bases.items()}
+        table = self.basis.tables(np.atleast_2d(np.asarray(x, dtype=np.float64)))
+        psi = self.basis.leaves(x, table)
+        psi_err = {k: b.leaves(x, table if self._shared[k] else None)
+                   for k, b in self._err_bases.items()}
         out = {g: b(psi, psi_err.get(self._err_key[g])) for g, b in self.blocks.items()}
         res = []
         for group, first in self._where:
@@ -845,11 +863,14 @@ MOVES: tuple[tuple[str, float], ...] = (("DEMove", 0.8), ("DESnookerMove", 0.2))
 #: Burn-in: at least this many autocorrelation times, and at least this fraction, of the
 #: chain are discarded before the kept draws (at most half of it: a chain too short for
 #: that is also too short for the STEPS_PER_TAU criterion).
-BURN_TAUS, BURN_FRACTION = 10.0, 0.2
+BURN_TAUS, BURN_FRACTION = 5.0, 0.1
 
 
-#: Walkers of each ensemble: at least MIN_WALKERS, and WALKERS_PER_DIM per dimension.
-MIN_WALKERS, WALKERS_PER_DIM = 48, 6
+#: Walkers of each ensemble: at least MIN_WALKERS, and WALKERS_PER_DIM per dimension (each
+#: half of the ensemble, from which the moves draw their pairs, must span all d directions,
+#: so at least d + 1 walkers; more cost time per step while the likelihood's fixed cost per
+#: call dominates, and the kept chain must be 50 autocorrelation times long in steps).
+MIN_WALKERS, WALKERS_PER_DIM = 24, 3
 
 
 def _burn_in(steps: int, tau: float) -> int:
@@ -883,33 +904,26 @@ def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int,
         def log(m):
             print(f"[ensemble {seed % 1000}] {m}", flush=True)
     with threadpool_limits(1, user_api="blas"):
-        while sampler.iteration < max_steps and time.perf_counter() - t0 < seconds:
+        while sampler.iteration == 0 or (sampler.iteration < max_steps
+                                         and time.perf_counter() - t0 < seconds):
             state = sampler.run_mcmc(state, chunk, progress=False)
             chain = sampler.get_chain()
-            # tau of the chain after the current burn-in estimate (re-estimated: the burn-in
-            # follows tau, which follows the burn-in)
-            burn = _burn_in(len(chain), float(np.max(tau)) if np.all(np.isfinite(tau))
-                            else len(chain) / 2)
-            tau = emcee.autocorr.integrated_time(chain[burn:], tol=0)
+            # burn-in from the previous estimate of tau, then tau of what is kept: the
+            # convergence test and the kept draws use the same two numbers
             burn = _burn_in(len(chain), float(np.max(tau)))
+            tau = emcee.autocorr.integrated_time(chain[burn:], tol=0)
             if log is not None:
                 log(f"MCMC {sampler.iteration} steps x {nwalkers} walkers, max "
                     f"autocorrelation time {float(np.max(tau)):.0f} steps")
             if len(chain) - burn >= steps_per_tau * np.max(tau):
-                tau = emcee.autocorr.integrated_time(chain[burn:], tol=0)
-                converged = bool(len(chain) - burn >= steps_per_tau * np.max(tau))
-                if converged:
-                    break
-    chain = sampler.get_chain()
-    burn = _burn_in(len(chain), float(np.max(tau)))
-    kept = chain[burn:]
-    tau = emcee.autocorr.integrated_time(kept, tol=0)
+                converged = True
+                break
+    kept = sampler.get_chain()[burn:]
     return np.swapaxes(kept, 0, 1), {
         "steps": int(sampler.iteration), "burn_in": int(burn),
         "autocorrelation_time": [float(t) for t in tau],
         "acceptance_fraction": float(np.mean(sampler.acceptance_fraction)),
-        "autocorrelation_converged": bool(converged and len(kept) >= steps_per_tau
-                                          * np.max(tau)),
+        "autocorrelation_converged": bool(converged),
         "seconds": round(time.perf_counter() - t0, 2)}
 
 
@@ -953,7 +967,7 @@ def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: 
 
 
 def calibrate(data: Measurements, surrogate, *, noise_sd: Mapping[str, float] | None = None,
-              samples: int = 4000, seed: int = 0, n_starts: int = 8, max_steps: int = 20000,
+              samples: int = 4000, seed: int = 0, n_starts: int = 8, max_steps: int = 50000,
               mcmc_seconds: float = MCMC_SECONDS, profile_points: int = 9, verify: bool = True,
               verify_draws: int = 3, workers: int = 2,
               progress: Callable[[str], None] | None = None,

@@ -194,7 +194,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="posterior draws checked by the solver besides the MAP (default 3)")
     c.add_argument("--workers", type=int, default=2, metavar="W",
                    help="processes: independent MCMC ensembles and solver checks (default 2)")
-    c.add_argument("--mcmc-seconds", type=float, default=40.0, metavar="T",  # MCMC_SECONDS
+    c.add_argument("--mcmc-seconds", type=float, default=45.0, metavar="T",  # MCMC_SECONDS
                    help="wall-time bound of each MCMC ensemble; a chain stopped by it before "
                         "it converges is reported as not converged (default %(default)s)")
     c.add_argument("--output", required=True, metavar="DIR", help="output directory")

@@ -177,9 +177,9 @@ def test_prefix_tree_basis_equals_the_tensor_basis(sur):
 def test_burn_in_follows_the_autocorrelation_time_and_keeps_half_at_least():
     from model.uq.calibrate import _burn_in
 
-    assert _burn_in(10000, 50.0) == 2000  # a fifth of the chain
-    assert _burn_in(10000, 300.0) == 3000  # ten autocorrelation times
-    assert _burn_in(10000, 900.0) == 5000  # never more than half
+    assert _burn_in(10000, 50.0) == 1000  # a tenth of the chain
+    assert _burn_in(10000, 300.0) == 1500  # five autocorrelation times
+    assert _burn_in(10000, 1500.0) == 5000  # never more than half
     assert _burn_in(1000, float("inf")) == 500
 
 
