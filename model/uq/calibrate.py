@@ -873,6 +873,11 @@ BURN_TAUS, BURN_FRACTION = 5.0, 0.1
 MIN_WALKERS, WALKERS_PER_DIM = 24, 3
 
 
+#: An ensemble stops when its kept draws are this many times STEPS_PER_TAU autocorrelation
+#: times long (by its own estimate), so that the ensembles' draws together pass it.
+STOP_MARGIN = 1.1
+
+
 def _burn_in(steps: int, tau: float) -> int:
     tau = float(tau) if np.isfinite(tau) else steps
     return int(min(steps // 2, max(BURN_FRACTION * steps, BURN_TAUS * tau)))
@@ -915,7 +920,9 @@ def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int,
             if log is not None:
                 log(f"MCMC {sampler.iteration} steps x {nwalkers} walkers, max "
                     f"autocorrelation time {float(np.max(tau)):.0f} steps")
-            if len(chain) - burn >= steps_per_tau * np.max(tau):
+            # a margin over the criterion: the draws of all ensembles are judged together
+            # (see _mcmc), and another ensemble's tau may come out a little longer
+            if len(chain) - burn >= STOP_MARGIN * steps_per_tau * np.max(tau):
                 converged = True
                 break
     kept = sampler.get_chain()[burn:]
@@ -948,19 +955,26 @@ def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: 
             futures = [pool.submit(_ensemble, post, z0, seed=sd, verbose=progress is not None
                                    and progress is not _quiet, **args) for sd in seeds]
             runs = [f.result() for f in futures]
+    import emcee
+
     draws = min(r[0].shape[1] for r in runs)
     chains = np.concatenate([r[0][:, -draws:] for r in runs], axis=0)  # (walkers, draws, dim)
     n = chains.shape[1]
-    taus = np.max([r[1]["autocorrelation_time"] for r in runs], axis=0)
+    # tau of the kept draws of all walkers together (emcee's estimator averages the
+    # autocorrelation over walkers: more walkers, a steadier estimate), judged as one sample
+    taus = emcee.autocorr.integrated_time(np.swapaxes(chains, 0, 1), tol=0)
     info = {"ensembles": n_ens, "walkers": nwalkers * n_ens,
             "moves": {name: w for name, w in MOVES}, "space": "theta (the prior box)",
             "steps": max(r[1]["steps"] for r in runs),
             "burn_in": max(r[1]["burn_in"] for r in runs), "draws_kept": int(n),
             "autocorrelation_time": [float(t) for t in taus],
+            "autocorrelation_time_per_ensemble": [r[1]["autocorrelation_time"] for r in runs],
             "steps_per_autocorrelation_time": float(n / np.max(taus)),
             "acceptance_fraction": float(np.mean([r[1]["acceptance_fraction"] for r in runs])),
-            "autocorrelation_converged": all(r[1]["autocorrelation_converged"] for r in runs)
-            and bool(n >= STEPS_PER_TAU * np.max(taus))}
+            "ensembles_stopped_converged": [r[1]["autocorrelation_converged"] for r in runs],
+            # the criterion on the kept draws themselves (each ensemble ran until its own
+            # estimate passed it with STOP_MARGIN, or until its time was up)
+            "autocorrelation_converged": bool(n >= STEPS_PER_TAU * np.max(taus))}
     progress(f"MCMC: {info['steps']} steps, max autocorrelation time "
              f"{float(np.max(taus)):.0f} steps")
     return chains, info
@@ -1126,8 +1140,8 @@ def _diagnostics(post: Posterior, chains: NDArray, mc: dict[str, Any]) -> dict[s
     out.update({"rhat": rh, "ess_bulk": es, "rhat_max": max(rh.values()),
                 "ess_min": min(es.values()),
                 "converged": bool(mc["autocorrelation_converged"] and ok_rhat and ok_ess),
-                "criteria": "chain >= 50 autocorrelation times, R-hat < 1.05 (walkers as "
-                            "chains), bulk ESS >= 400"})
+                "criteria": "kept draws (after burn-in) >= 50 autocorrelation times, R-hat < "
+                            "1.05 (walkers as chains), bulk ESS >= 400"})
     return out
 
 
