@@ -715,8 +715,12 @@ class IntervalFigure:
         def num(v):
             return float("nan") if v is None else float(v)
 
+        names = [r["name"] for r in rows]
+        if names != self.names:  # another surrogate's inputs (8 or 10)
+            self.names = names
+            self.figure.y_range.factors = list(reversed(names))
         self.source.data = {
-            "name": [r["name"] for r in rows],
+            "name": names,
             **{k: [num(r[k]) for r in rows] for k in ("f05", "f25", "f50", "f75", "f95",
                                                       "f_map")}}
 
