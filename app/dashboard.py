@@ -448,6 +448,10 @@ class Dashboard(pn.viewable.Viewer):
         """The browser page closed: cancel this session's solve if it is still waiting
         (a running one finishes in its worker and is discarded), so a room of closed tabs
         does not keep the shared solver busy."""
+        fit_job, self._fit_job = self._fit_job, None
+        if fit_job is not None:
+            fit_job["cancelled"] = True
+            self._queue.cancel(fit_job["future"])
         job = self._job
         if job is None:
             return

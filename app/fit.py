@@ -195,16 +195,23 @@ def fit(data: Measurements, preset: str, noise_sd: Mapping[str, float] | None,
 
     t0 = time.perf_counter()
 
+    # the page removes the files of a cancelled fit: writing then fails, and is skipped
     def progress(message: str) -> None:
-        with open(files.progress, "a") as fh:
-            fh.write(f"{time.perf_counter() - t0:.1f} s: {message}\n")
+        try:
+            with open(files.progress, "a") as fh:
+                fh.write(f"{time.perf_counter() - t0:.1f} s: {message}\n")
+        except OSError:
+            pass
 
     def first(answer: dict[str, Any]) -> None:
         answer = {**answer, "series": [_series_info(s) for s in data.series],
                   "elapsed_s": time.perf_counter() - t0}
         tmp = files.first + ".part"
-        Path(tmp).write_text(json.dumps(_jsonable(answer)))
-        os.replace(tmp, files.first)  # the page never reads a half-written file
+        try:
+            Path(tmp).write_text(json.dumps(_jsonable(answer)))
+            os.replace(tmp, files.first)  # the page never reads a half-written file
+        except OSError:
+            pass
 
     sur = _surrogate(preset)
     progress("finding the MAP ...")
