@@ -151,6 +151,38 @@ def test_periodic_spline_is_exact_on_the_knots_and_on_smooth_periodic_series():
     np.testing.assert_allclose(spline_matrix(t) @ f(knots), f(t), atol=2e-5)
 
 
+def test_prefix_tree_basis_equals_the_tensor_basis(sur):
+    # the likelihood's design matrix (prefix tree) against TensorBasis.evaluate, on the
+    # shipped basis (a log-mapped input among them) and a small one with all three maps
+    from model.uq.calibrate import _PrefixBasis
+    from model.uq.marginals import TensorBasis, hyperbolic_indices
+
+    rng = np.random.default_rng(3)
+    lo = np.array([b[0] for b in sur.bounds.values()])
+    hi = np.array([b[1] for b in sur.bounds.values()])
+    x = lo + rng.random((37, len(lo))) * (hi - lo)
+    fast = _PrefixBasis(sur.basis)
+    np.testing.assert_allclose(fast.evaluate(x), sur.basis.evaluate(x), rtol=1e-13, atol=1e-13)
+    coef = rng.normal(size=(len(sur.basis.multi_indices), 3))
+    np.testing.assert_allclose(fast.leaves(x) @ fast.rows(coef), sur.basis.evaluate(x) @ coef,
+                               rtol=1e-11, atol=1e-11)
+    small = TensorBasis.from_maps({"a": "log", "b": "reciprocal"},
+                                  {"a": (1.0, 5.0), "b": (0.5, 2.0), "c": (-1.0, 3.0)},
+                                  hyperbolic_indices(3, 5, 0.8))
+    y = np.column_stack([rng.uniform(1, 5, 11), rng.uniform(0.5, 2, 11), rng.uniform(-1, 3, 11)])
+    np.testing.assert_allclose(_PrefixBasis(small).evaluate(y), small.evaluate(y), rtol=1e-13,
+                               atol=1e-13)
+
+
+def test_burn_in_follows_the_autocorrelation_time_and_keeps_half_at_least():
+    from model.uq.calibrate import _burn_in
+
+    assert _burn_in(10000, 50.0) == 1000  # a tenth of the chain
+    assert _burn_in(10000, 300.0) == 1500  # five autocorrelation times
+    assert _burn_in(10000, 1500.0) == 5000  # never more than half
+    assert _burn_in(1000, float("inf")) == 500
+
+
 def test_forward_map_matches_the_surrogates_prediction(sur):
     t = series_times()
     data = Measurements((Series("pressure", "LPA", "mid", np.zeros(128), times=t),
@@ -196,6 +228,25 @@ def test_boundary_data_needs_a_ten_input_surrogate(sur):
     else:
         with pytest.raises(CalibrationError, match="ten-input surrogate"):
             Posterior(ForwardMap(sur, data))
+
+
+def test_measured_boundary_values_pick_the_ten_input_surrogate(tmp_path):
+    from model.uq.calibrate import choose_surrogate
+    from model.uq.surrogate import load_surrogate
+
+    p = tmp_path / "rhc.json"
+    p.write_text(json.dumps({"MPA": {"mean_mmHg": 19}, "wedge_mmHg": 9}))
+    assert choose_surrogate(read_measurements(p), "corrected") == "boundary-corrected"
+    # and the likelihood then takes the wedge pressure as the left-atrial input's datum
+    sur = load_surrogate("boundary-corrected")
+    post = Posterior(ForwardMap(sur, read_measurements(p)))
+    assert [b[0] for b in post.boundary] == [sur.names.index("la_mean_pressure")]
+    p.write_text(json.dumps({"MPA": {"mean_mmHg": 19}}))
+    assert choose_surrogate(read_measurements(p), "corrected") == "corrected"
+    # no ten-input reference surrogate is shipped: the eight-input one (Posterior then refuses
+    # the cardiac output by name, test_boundary_data_needs_a_ten_input_surrogate)
+    p.write_text(json.dumps({"MPA": {"mean_mmHg": 19}, "cardiac_output_l_min": 5.0}))
+    assert choose_surrogate(read_measurements(p), "reference") == "reference"
 
 
 # ------------------------------------------------------------------ a case made by the solver
