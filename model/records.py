@@ -232,8 +232,8 @@ def sample_record(
     q = series(solution.blood_flow_ml_s)
     A = series(solution.area_cm2)
     K = wia_stiffness(point, net.is_vein, settings)
-    wia = wave_intensity(qoi_times(period_s=solution.period_s), p, q, A, net.radius[:, np.newaxis], K[:, np.newaxis],
-                         rho=blood.rho)
+    wia = wave_intensity(qoi_times(period_s=solution.period_s), p, q, A,
+                         net.radius[:, np.newaxis], K[:, np.newaxis], rho=blood.rho)
     record = {
         "pressure": p,
         "flow": q,
