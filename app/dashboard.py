@@ -1005,16 +1005,23 @@ class Dashboard(pn.viewable.Viewer):
             self._fit_map_button.disabled = False
         self._push()
 
+    def _stop_job(self, job: dict[str, Any], start_button, cancel_button, progress) -> bool:
+        """Cancel a queued background job (Verify or a fit) and reset its controls; True if
+        it had not started (False: it finishes in the background, its result discarded)."""
+        job["cancelled"] = True
+        stopped = self._queue.cancel(job["future"])
+        start_button.disabled = False
+        cancel_button.visible = False
+        progress.visible = False
+        return stopped
+
     def _fit_cancel(self, event=None) -> None:
         job = self._fit_job
         if job is None:
             return
-        job["cancelled"] = True
-        stopped = self._queue.cancel(job["future"])
         self._fit_job = None
-        self._fit_values_button.disabled = False
-        self._fit_cancel_button.visible = False
-        self._fit_progress.visible = False
+        stopped = self._stop_job(job, self._fit_values_button, self._fit_cancel_button,
+                                 self._fit_progress)
         self._fit_say("Fit cancelled" + ("." if stopped else " (the fit already running "
                                           "finishes in the background; its result is "
                                           "discarded)."))
@@ -1468,12 +1475,8 @@ class Dashboard(pn.viewable.Viewer):
         job = self._job
         if job is None:
             return
-        job["cancelled"] = True
-        stopped = self._queue.cancel(job["future"])
         self._job = None
-        self._verify_button.disabled = False
-        self._cancel_button.visible = False
-        self._progress.visible = False
+        stopped = self._stop_job(job, self._verify_button, self._cancel_button, self._progress)
         self._verify_text.object = (
             "<div class='note'>Verification cancelled"
             + ("." if stopped else " (the solve already running finishes in the background; "

@@ -30,7 +30,13 @@ def _quick(nb) -> None:
     raise AssertionError("the notebook has no cell tagged 'parameters' (QUICK = ...)")
 
 
-@pytest.mark.parametrize("name", sorted(EXECUTED))
+#: Executed only with ``-m slow``: the calibration walk-through (its steps are the default
+#: run's tests/uq/test_calibrate.py, solver-made case included).
+SLOW = {"calibration.ipynb"}
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n
+                                  for n in sorted(EXECUTED)])
 def test_notebook_executes(name, monkeypatch):
     # jupyter_core warns (DeprecationWarning, an error here) unless the platformdirs
     # layout is chosen explicitly

@@ -39,8 +39,9 @@ def _third_party_imports(*folders: str) -> dict[str, set[str]]:
                     continue
                 for name in names:
                     top = name.split(".")[0]
-                    if top not in sys.stdlib_module_names and top not in ("model", "app",
-                                                                          "conftest"):
+                    local = (path.parent / f"{top}.py").exists()  # a sibling script's module
+                    if top not in sys.stdlib_module_names and not local and top not in (
+                            "model", "app", "conftest"):
                         found.setdefault(DISTRIBUTION.get(top, top).lower(), set()).add(
                             str(path.relative_to(ROOT)))
     return found
