@@ -925,16 +925,10 @@ class Dashboard(pn.viewable.Viewer):
         self._fit_progress.visible = True
         self._fit_verdicts.object = ""
         self._fit_say(f"Fitting {data.source} ({data.n_values} values) ...")
-        waiting = asyncio.wrap_future(future)
         try:
-            while not job["cancelled"]:
-                done, _ = await asyncio.wait({waiting}, timeout=0.25)
-                if done:
-                    break
-                self._fit_poll(job)
+            result = await self._wait_job(job, self._fit_poll)
             if job["cancelled"]:
                 return None
-            result = waiting.result()
         except asyncio.CancelledError:
             return None
         except Exception as exc:  # the fit's own errors arrive here from the worker
@@ -947,9 +941,8 @@ class Dashboard(pn.viewable.Viewer):
             if self._fit_job is job:
                 self._fit_job = None
             files.remove()
-            self._fit_values_button.disabled = False
-            self._fit_cancel_button.visible = False
-            self._fit_progress.visible = False
+            self._reset_job_controls(self._fit_values_button, self._fit_cancel_button,
+                                     self._fit_progress)
 
     def _fit_poll(self, job: dict[str, Any]) -> None:
         elapsed = time.perf_counter() - job["t0"]
@@ -1005,14 +998,31 @@ class Dashboard(pn.viewable.Viewer):
             self._fit_map_button.disabled = False
         self._push()
 
+    @staticmethod
+    async def _wait_job(job: dict[str, Any], poll: Callable[[dict[str, Any]], None]) -> Any:
+        """Wait for a background job's result (Verify or a fit), calling ``poll(job)`` every
+        0.25 s; None once the job is cancelled. The worker's own errors are raised here."""
+        waiting = asyncio.wrap_future(job["future"])
+        while not job["cancelled"]:
+            done, _ = await asyncio.wait({waiting}, timeout=0.25)
+            if done:
+                return waiting.result()
+            poll(job)
+        return None
+
+    @staticmethod
+    def _reset_job_controls(start_button, cancel_button, progress) -> None:
+        """A background job's controls once it is over: start again, no cancel, no progress."""
+        start_button.disabled = False
+        cancel_button.visible = False
+        progress.visible = False
+
     def _stop_job(self, job: dict[str, Any], start_button, cancel_button, progress) -> bool:
         """Cancel a queued background job (Verify or a fit) and reset its controls; True if
         it had not started (False: it finishes in the background, its result discarded)."""
         job["cancelled"] = True
         stopped = self._queue.cancel(job["future"])
-        start_button.disabled = False
-        cancel_button.visible = False
-        progress.visible = False
+        self._reset_job_controls(start_button, cancel_button, progress)
         return stopped
 
     def _fit_cancel(self, event=None) -> None:
@@ -1433,16 +1443,10 @@ class Dashboard(pn.viewable.Viewer):
         self._cancel_button.visible = True
         self._progress.visible = True
         self._verify_alert.visible = False
-        waiting = asyncio.wrap_future(future)
         try:
-            while not job["cancelled"]:
-                done, _ = await asyncio.wait({waiting}, timeout=0.25)
-                if done:
-                    break
-                self._verify_status(job, preset)
+            result = await self._wait_job(job, lambda j: self._verify_status(j, preset))
             if job["cancelled"]:
                 return
-            result = waiting.result()
         except asyncio.CancelledError:
             return
         except Exception as exc:  # the solver's own errors arrive here from the worker
@@ -1456,9 +1460,7 @@ class Dashboard(pn.viewable.Viewer):
         finally:
             if self._job is job:
                 self._job = None
-            self._verify_button.disabled = False
-            self._cancel_button.visible = False
-            self._progress.visible = False
+            self._reset_job_controls(self._verify_button, self._cancel_button, self._progress)
 
     def _verify_status(self, job: Mapping[str, Any], preset: str) -> None:
         elapsed = time.perf_counter() - job["t0"]

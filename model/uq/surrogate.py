@@ -38,6 +38,7 @@ Typical use::
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import json
 import math
 from collections.abc import Iterator, Mapping, Sequence
@@ -365,23 +366,22 @@ class Surrogate:
             return None
         return x[:, self.names.index(g.transform.base)]
 
+    @functools.cached_property
     def _boundary_fill(self) -> dict[str, float]:
         """Values of the boundary inputs a caller may leave out (a ten-input surrogate): the
         cardiac output and mean left-atrial pressure of the shipped waveforms, the values a
-        solve without them uses."""
-        if not hasattr(self, "_fill"):
-            from ..boundary import BOUNDARY_SPECS, nominal_boundary
+        solve without them uses (read once: the waveforms are files)."""
+        from ..boundary import BOUNDARY_SPECS, nominal_boundary
 
-            tail = [k for k in self.names if k in BOUNDARY_SPECS]
-            ok = tail and list(self.names[-len(tail):]) == tail
-            self._fill = ({k: float(v) for k, v in nominal_boundary().items() if k in tail}
-                          if ok else {})
-        return self._fill
+        tail = [k for k in self.names if k in BOUNDARY_SPECS]
+        if not tail or list(self.names[-len(tail):]) != tail:
+            return {}
+        return {k: float(v) for k, v in nominal_boundary().items() if k in tail}
 
     def _points(self, params: Any, check: bool) -> tuple[NDArray[np.float64], bool]:
         if isinstance(params, ModelParameters):
             params = params.as_dict()
-        fill = self._boundary_fill()
+        fill = self._boundary_fill
         if isinstance(params, Mapping):
             unknown = sorted(set(params) - set(self.names))
             missing = [k for k in self.names if k not in params and k not in fill]
