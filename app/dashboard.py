@@ -417,8 +417,11 @@ class Dashboard(pn.viewable.Viewer):
         self._sur = get_surrogate(self.model)
         self._predictor = get_predictor(self.model)
         self._time = np.asarray(self._sur.layout["pressure"]["coords"]["time"], dtype=float)
+        # what the view shows (NaN outside it, see _predict) and the whole prediction, made
+        # when something needs it (the CSV, Verify) and kept for the same inputs
         self._pred = None
         self._err = None
+        self._full: tuple[tuple, dict, dict | None] | None = None
         self._pins: list[dict[str, Any]] = []
         self._solver_record: dict[str, np.ndarray] | None = None
         self._verified_point: dict[str, float] | None = None
@@ -581,7 +584,16 @@ class Dashboard(pn.viewable.Viewer):
     @property
     def prediction(self):
         """The surrogate's prediction at the current parameters (group -> ndarray)."""
-        return self._pred
+        return self._full_prediction()[0]
+
+    def _full_prediction(self) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray] | None]:
+        """Every output and its error band at the current inputs (made once per point)."""
+        inputs = self.inputs()
+        key = (self.model, *inputs.values())
+        if self._full is None or self._full[0] != key:
+            pred, err = self._predictor.predict_with_error(inputs)
+            self._full = (key, pred, err)
+        return self._full[1], self._full[2]
 
     def readout(self) -> st.Readout:
         """Readout numbers of the current prediction (cardiac output and left-atrial pressure
@@ -1227,13 +1239,17 @@ class Dashboard(pn.viewable.Viewer):
     # ------------------------------------------------------------------ callbacks
 
     def _predict(self) -> None:
-        self._pred, self._err = self._predictor.predict_with_error(self.inputs())
+        """The outputs the view shows, at the current inputs: the picked vessel's and the
+        MPA's (the readout), the picked tree's; NaN elsewhere (a fifth of the cost of every
+        output, which a slider move in a full room must not pay)."""
+        view = {"vessel": tuple(sorted({0, self._k()})), "tree": (self._tree_index(),)}
+        self._pred, self._err = self._predictor.predict_view(self.inputs(), view)
 
     @property
     def prediction_error(self):
         """Half-widths of the surrogate's 90 % error band at the current parameters (group ->
         ndarray), or None for a surrogate without an error model."""
-        return self._err
+        return self._full_prediction()[1]
 
     def readout_error(self) -> st.ReadoutError | None:
         """90 % half-widths of the readout numbers (None without an error model)."""
@@ -1328,6 +1344,7 @@ class Dashboard(pn.viewable.Viewer):
         with pn.io.hold():
             if trees and self.tree not in trees:
                 self.tree = trees[0]
+            self._predict()
             self._schematic.show_vessel(event.new)
             self._draw_proximal_all()
             self._draw_sobol()
@@ -1337,6 +1354,7 @@ class Dashboard(pn.viewable.Viewer):
 
     def _tree_changed(self, event) -> None:
         with pn.io.hold():
+            self._predict()
             self._schematic.show_tree(event.new)
             self._draw_distal_all()
             self._write_url()
@@ -1419,7 +1437,8 @@ class Dashboard(pn.viewable.Viewer):
                   **{k: f"{v:.6g} {(SPECS[k] if k in SPECS else BOUNDARY_SPECS[k]).unit}"
                      for k, v in self.inputs().items()},
                   "haemodynamic class": st.classify_ph(r.mean, r.la_mean, r.pvr_wood)}
-        return st.prediction_csv(self._pred, self._sur.layout, header, st.readout_rows(r))
+        return st.prediction_csv(self._full_prediction()[0], self._sur.layout, header,
+                                 st.readout_rows(r))
 
     def _csv(self) -> io.StringIO:
         return io.StringIO(self.csv_text())
@@ -1491,7 +1510,7 @@ class Dashboard(pn.viewable.Viewer):
         if point != self.inputs():
             pred, band = self._predictor.predict_with_error(point)
         else:
-            pred, band = self._pred, self._err
+            pred, band = self._full_prediction()
         errors = st.rms_errors(pred, record)
         inside = ""
         if band is not None:

@@ -30,6 +30,7 @@ class FastPredictor:
     def __init__(self, surrogate):
         self.surrogate = surrogate
         self.names = tuple(surrogate.names)
+        self._column_cache: dict[tuple, dict[str, tuple]] = {}
 
     @property
     def has_error(self) -> bool:
@@ -48,6 +49,59 @@ class FastPredictor:
         x = np.array([float(point[k]) for k in self.names])
         pred = self.surrogate.predict(x, check=False, error=self.has_error)
         return dict(pred), (dict(pred.error) if pred.error is not None else None)
+
+    def predict_view(self, point: Mapping[str, float], view: Mapping[str, tuple[int, ...]]
+                     ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray] | None]:
+        """Like :meth:`predict_with_error`, but only the outputs a view shows.
+
+        ``view`` maps a dimension to the indices shown along it (e.g. ``{"vessel": (0, 5),
+        "tree": (2,)}``): a group with that dimension is computed at those indices only,
+        at all of its other dimensions' values. The arrays have the groups' full shapes,
+        NaN outside the view, so that a reader of an output not computed sees NaN, never
+        a plausible number. About a fifth of the cost of the whole prediction for one
+        vessel and one tree. [group units]
+        """
+        x = np.array([float(point[k]) for k in self.names])
+        key = tuple(sorted((d, tuple(int(i) for i in v)) for d, v in view.items()))
+        columns = self._columns(key)
+        values, errors = self.surrogate.predict_columns(
+            x, {g: r for g, (_, r, _) in columns.items()}, error=self.has_error)
+
+        def full(group: str, flat: np.ndarray) -> np.ndarray:
+            cols, _, shape = columns[group]
+            out = np.full(int(np.prod(shape)), np.nan)
+            out[cols] = flat
+            return out.reshape(shape)
+
+        pred = {g: full(g, v) for g, v in values.items()}
+        err = None if errors is None else {g: full(g, e) for g, e in errors.items()}
+        return pred, err
+
+    def _columns(self, key: tuple[tuple[str, tuple[int, ...]], ...]
+                 ) -> dict[str, tuple[np.ndarray, list[tuple[int, int]], tuple[int, ...]]]:
+        """group -> (flat indices of the view, the same as contiguous (start, stop) ranges,
+        full shape), worked out once per view."""
+        if key in self._column_cache:
+            return self._column_cache[key]
+        view = dict(key)
+        out = {}
+        for group, spec in self.surrogate.layout.items():
+            shape = tuple(int(n) for n in spec["shape"])
+            index = np.arange(int(np.prod(shape))).reshape(shape)
+            for axis, dim in enumerate(spec["dims"]):
+                if dim in view:
+                    index = np.take(index, list(view[dim]), axis=axis)
+            cols = np.sort(index.ravel())
+            breaks = np.flatnonzero(np.diff(cols) != 1) + 1
+            starts = np.concatenate([[0], breaks])
+            stops = np.concatenate([breaks, [len(cols)]])
+            ranges = [(int(cols[a]), int(cols[b - 1]) + 1) for a, b in zip(starts, stops,
+                                                                          strict=True)]
+            out[group] = (cols, ranges, shape)
+        if len(self._column_cache) >= 256:  # views: vessels x trees, a few hundred at most
+            self._column_cache.clear()
+        self._column_cache[key] = out
+        return out
 
 
 #: Groups whose every value is positive (pressures above zero, time-mean flows, WSS and

@@ -17,6 +17,7 @@ Two layers of functions:
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from bokeh.models import (
@@ -233,6 +234,37 @@ def _style(fig, x_label: str, y_label: str) -> None:
 # --------------------------------------------------------------------------- figures
 
 
+def _same(old: Any, new: Any) -> bool:
+    """Whether a column's new value equals the one the browser has (lists of arrays too)."""
+    if old is new:
+        return True
+    if isinstance(new, np.ndarray) or isinstance(old, np.ndarray):
+        return (isinstance(old, np.ndarray) and isinstance(new, np.ndarray)
+                and old.shape == new.shape and bool(np.array_equal(old, new)))
+    if isinstance(new, list | tuple) and isinstance(old, list | tuple):
+        return len(old) == len(new) and all(_same(a, b) for a, b in zip(old, new, strict=True))
+    return bool(old == new)
+
+
+def update_source(source: ColumnDataSource, data: dict[str, Any]) -> None:
+    """Set a source's columns, sending the browser only those that changed.
+
+    A slider move changes the curves' y values but not their x axis, colours or labels:
+    sending those again cost a full room's server a third of its time in serialisation,
+    and the browser as much in decoding. A new set of columns replaces the data whole.
+    """
+    old = source.data
+    if set(old) != set(data):
+        source.data = data
+        return
+    changed = {k: v for k, v in data.items() if not _same(old[k], v)}
+    if changed:
+        lengths = {len(v) for v in data.values()}
+        if len(lengths) > 1:  # columns of unequal lengths: not a valid source
+            raise ValueError(f"columns of unequal lengths: {sorted(lengths)}")
+        source.data.update(changed)
+
+
 class CurveFigure:
     """A figure with four layers of the same curves: prior band, pinned, solver, current.
 
@@ -356,7 +388,7 @@ class CurveFigure:
         self.figure.title.text = text
 
     def set_current(self, data: Mapping[str, np.ndarray] | None) -> None:
-        self.current.data = self._lines(data)
+        update_source(self.current, self._lines(data))
 
     def set_band(self, data: Mapping[str, np.ndarray] | None) -> None:
         if self.band is None:
@@ -381,8 +413,9 @@ class CurveFigure:
         xs = [np.concatenate([x, x[::-1]])] * len(self.keys)
         ys = [np.concatenate([data[f"{k}_lo"], np.asarray(data[f"{k}_hi"])[::-1]])
               for k in self.keys]
-        self.error.data = {"xs": xs, "ys": ys, "color": self._colors}
-        self._error_patches.visible = True
+        update_source(self.error, {"xs": xs, "ys": ys, "color": self._colors})
+        if not self._error_patches.visible:
+            self._error_patches.visible = True
 
     def set_pinned(self, data: Mapping[str, np.ndarray] | Sequence[Mapping[str, np.ndarray]]
                    | None) -> None:

@@ -1,19 +1,37 @@
 """Load benchmark of a served dashboard: a classroom on one server (issue 17, item 6).
 
-Opens ``--sessions`` browser pages (Chromium, one Bokeh session each) on a dashboard served
-by ``python -m app`` on the loopback interface; every page but the measured one moves a
-slider about once a second (the value is set on the page's own slider model, which sends it
-to the server as a drag would); ``--verifying`` of them press **Verify with the full
-solver** at once. In the one page that is not verifying, an arrow key moves the K_A slider
-``--moves`` times and the round trip is timed from the keydown event to the first frame
-after the pressure curve's data changed. Then the pages whose solves are still waiting in
-the queue are closed, and the server's log must say that their solves were cancelled; then
-all pages are closed. The server's resident memory is read before, at the peak and after.
+Opens ``--sessions`` Bokeh sessions on a dashboard served by ``python -m app`` on the
+loopback interface. Every session but the measured one moves the alpha slider about once a
+second (the value is set on the session's own slider model, which sends it to the server as
+a drag would); ``--verifying`` of them press **Verify with the full solver** at once. The
+measured session is a Chromium page: an arrow key moves its K_A slider ``--moves`` times and
+the round trip is timed from the keydown event to the first frame after the pressure
+curve's data changed. Then three more pages press Verify together, those whose solves still
+wait in the queue are closed, and the server's log must say that their solves were
+cancelled. The server's resident memory is read before, at the peak and after, and the CPU
+time of the server, its solver workers, the other sessions' clients and Chromium over the
+timed moves.
+
+The other sessions' clients, by ``--clients``:
+
+``protocol`` (default)
+    Bokeh's own Python client (:func:`bokeh.client.pull_session`), one thread per session
+    in one process: the same websocket messages as a browser tab (the slider's value, the
+    button's click event); the patches the server sends back are received and counted,
+    not applied or painted. In a classroom each student's browser paints on the
+    student's own machine; on a 2-core box, 19 headless Chromium pages painting nine plots
+    once a second take about 85 % of both cores (measured: 0.19 CPU-s per repaint), so the
+    server would be measured against the browsers rather than against its own load.
+``browser``
+    Chromium pages for every session, all on this machine (the figure then measures the
+    box, browsers included).
 
 Prints (the goals of issue 17 in brackets): slider round trip median [<= 100 ms] and p90
-[<= 200 ms], server memory per session, cancelled queued solves of closed pages.
+[<= 200 ms], server memory per session, cancelled queued solves of closed pages, the CPU
+split.
 
     .venv/bin/python benchmarks/bench_load.py [--sessions 20] [--verifying 4] [--moves 30]
+                                              [--clients protocol|browser]
 
 ``tests/app/test_load.py`` (marked ``slow``) runs :func:`load_test` and asserts the goals.
 Timings depend on the load of the machine: the load average is printed with them.
@@ -23,7 +41,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -60,6 +80,114 @@ _MOVER = """(period) => { let m = null;
     return true; }"""
 
 
+def _register_client_models() -> None:
+    """Make the dashboard's Bokeh model types known to a Python client (Panel's own and the
+    app's custom components), so that it can decode the served document."""
+    import importlib
+    import pkgutil
+
+    import panel.models
+
+    for info in pkgutil.iter_modules(panel.models.__path__):
+        importlib.import_module(f"panel.models.{info.name}")
+    from app.history import BrowserHistory
+
+    BrowserHistory().get_root()  # defines the component's model type
+
+
+def _find(doc, css: str | None = None, name: str | None = None, label: str | None = None):
+    for m in doc.models:
+        if css is not None and css in (getattr(m, "css_classes", None) or []) \
+                and hasattr(m, "value"):
+            return m
+        if name is not None and getattr(m, "name", None) == name:
+            return m
+        if label is not None and getattr(m, "label", None) == label:
+            return m
+    raise LookupError(css or name or label)
+
+
+def _client_session(url: str, verify: bool, period_s: float, seed: int,
+                    ready: threading.Barrier, go: threading.Event, stop: threading.Event,
+                    counts: list[int]) -> None:
+    """One session driven by Bokeh's Python client, on its own event loop (a thread)."""
+    import asyncio
+    import random
+
+    from bokeh.client import pull_session
+    from bokeh.document.events import MessageSentEvent
+    from bokeh.events import ButtonClick
+    from tornado.ioloop import IOLoop
+
+    asyncio.set_event_loop(asyncio.new_event_loop())
+    session = pull_session(url=url, io_loop=IOLoop.current())
+    doc = session.document
+    slider = _find(doc, css="slider-alpha")
+    button = _find(doc, label="Verify with the full solver")
+    index = len(counts)
+    counts.append(0)
+
+    def received(message) -> None:
+        # a browser tab decodes each patch and paints; this client only counts them (the
+        # server's cost is the same): applying them to a Python document costs ~0.1 CPU-s
+        # each, more than Chromium's repaint, and 19 such clients would take both cores
+        counts[index] += 1
+
+    session._handle_patch = received
+    ready.wait()
+    go.wait()
+    rng = random.Random(seed)
+    if verify:  # the click as a browser sends it: a button event in a document patch
+        doc.add_next_tick_callback(lambda: session._connection._send_patch_document(
+            session.id, MessageSentEvent(doc, "bokeh_event", ButtonClick(button))))
+
+    def move() -> None:
+        if stop.is_set():
+            session.close()
+            return
+        u = rng.random()
+        slider.value = round((slider.start + (slider.end - slider.start) * u) / slider.step
+                             ) * slider.step
+        doc.add_timeout_callback(move, 1e3 * period_s * (0.75 + 0.5 * rng.random()))
+
+    doc.add_timeout_callback(move, 1e3 * period_s * rng.random())
+    session._loop_until_closed()
+
+
+def run_clients(url: str, sessions: int, verifying: int, period_s: float) -> None:
+    """``sessions`` protocol clients moving a slider (``verifying`` of them press Verify
+    first); prints ``ready`` when all are connected, starts on a line ``go`` on standard
+    input, stops when it closes, and then prints how many document patches they received."""
+    _register_client_models()
+    ready, counts = threading.Barrier(sessions + 1), []
+    go, stop = threading.Event(), threading.Event()
+    threads = [threading.Thread(target=_client_session, daemon=True,
+                                args=(url, i < verifying, period_s, i, ready, go, stop, counts))
+               for i in range(sessions)]
+    for t in threads:
+        t.start()
+    ready.wait(timeout=600)
+    print("ready", flush=True)
+    sys.stdin.readline()  # "go"
+    go.set()
+    sys.stdin.read()  # until the benchmark closes the pipe
+    stop.set()
+    for t in threads:
+        t.join(timeout=10)
+    print(f"received {sum(counts)}", flush=True)
+
+
+def _cpu_s(procs) -> float:
+    total = 0.0
+    for p in procs:
+        try:
+            t = p.cpu_times()
+            total += t.user + t.system
+        except Exception:  # a process that ended
+            pass
+    return total
+
+
 def percentile(values: list[float], q: float) -> float:
     import numpy as np
 
@@ -68,37 +196,42 @@ def percentile(values: list[float], q: float) -> float:
 
 def load_test(url: str, server_pid: int, server_log: Path, *, sessions: int = 20,
               verifying: int = 4, moves: int = 30, mover_period_ms: int = 1000,
-              deadline_s: float = 900.0) -> dict:
-    """Drive ``sessions`` pages of a served dashboard; return the measured figures.
+              deadline_s: float = 900.0, clients: str = "protocol") -> dict:
+    """Drive ``sessions`` sessions of a served dashboard; return the measured figures.
 
     Parameters
     ----------
     url : str
         The served dashboard (loopback).
     server_pid : int
-        Its process (for the resident memory).
+        Its process (for the resident memory and CPU time).
     server_log : Path
         Its log (stderr), where closed sessions' cancelled solves are reported.
     sessions, verifying, moves : int
-        Pages, pages pressing Verify, and timed slider moves in the measured page.
+        Sessions, sessions pressing Verify, and timed slider moves in the measured page.
     mover_period_ms : int
-        Mean time between slider moves of each other page. [ms]
+        Mean time between slider moves of each other session. [ms]
     deadline_s : float
         Give up (raise TimeoutError) after this long. [s]
+    clients : {'protocol', 'browser'}
+        What drives the sessions other than the measured page (module docstring).
 
     Returns
     -------
     dict
         ``round_trip_ms`` (list), ``median_ms``, ``p90_ms``, ``rss_mb`` (base, peak, after),
         ``waiting_closed`` (pages closed while their solve waited), ``cancelled`` (solves
-        the server cancelled for closed sessions), ``open_s`` (time to open every page),
-        ``load_average``.
+        the server cancelled for closed sessions), ``open_s`` (time to open every session),
+        ``cpu`` (cores used over the timed moves by the server, its solver workers, the
+        protocol clients and Chromium), ``clients``, ``load_average``.
     """
     import psutil
     from playwright.sync_api import sync_playwright
 
     if not 1 <= verifying < sessions:
         raise ValueError("need 1 <= verifying < sessions")
+    if clients not in ("protocol", "browser"):
+        raise ValueError(f"clients must be 'protocol' or 'browser', not {clients!r}")
     t_start = time.monotonic()
 
     def left() -> float:
@@ -108,78 +241,116 @@ def load_test(url: str, server_pid: int, server_log: Path, *, sessions: int = 20
         return remaining * 1e3
 
     server = psutil.Process(server_pid)
+    me = psutil.Process()
+    helper = None
 
     def rss_mb() -> float:  # the server and its solver workers
         procs = [server, *server.children(recursive=True)]
         return sum(p.memory_info().rss for p in procs if p.is_running()) / 2**20
 
+    def cpu() -> dict[str, float]:
+        mine = me.children(recursive=True)
+        return {"server": _cpu_s([server]),
+                "solver workers": _cpu_s(server.children(recursive=True)),
+                "protocol clients": _cpu_s([p for p in mine if helper is not None
+                                            and p.pid == helper.pid]),
+                "chromium": _cpu_s([p for p in mine if "chrom" in p.name().lower()]),
+                "wall": time.monotonic()}
+
     log_start = server_log.stat().st_size if server_log.exists() else 0
-    out: dict = {"rss_mb": {"base": rss_mb()}}
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        context = browser.new_context(viewport={"width": 1280, "height": 900})
-        t0 = time.monotonic()
-        pages = []
-        for _ in range(sessions):
-            page = context.new_page()
-            page.goto(url, wait_until="commit", timeout=left())
-            pages.append(page)
-        for page in pages:
-            page.wait_for_function(_READY, timeout=min(left(), 300_000))
-        out["open_s"] = time.monotonic() - t0
-        out["rss_mb"]["opened"] = rss_mb()
-        measured, verifiers = pages[-1], pages[:verifying]
-        for page in pages[:-1]:
-            page.evaluate(_MOVER, mover_period_ms)
-        for page in verifiers:
-            page.get_by_role("button", name="Verify with the full solver").click()
-        measured.evaluate(_HOOK)
-        handle = measured.locator(".slider-K_A .noUi-handle")
-        handle.focus()
-        for i in range(moves):
-            n = measured.evaluate("() => window.__bench.done.length")
-            handle.press("ArrowRight" if (i // 5) % 2 == 0 else "ArrowLeft")
-            measured.wait_for_function(f"() => window.__bench.done.length > {n}",
-                                       timeout=min(left(), 60_000))
-            measured.wait_for_timeout(150)
-        out["round_trip_ms"] = measured.evaluate("() => window.__bench.done")
-        out["rss_mb"]["peak"] = rss_mb()
-        # closed tabs: three more pages press Verify together; those whose solve still
-        # waits in the queue are closed, and the server must cancel those solves
-        extra = []
-        for _ in range(3):
-            page = context.new_page()
-            page.goto(url, timeout=left())
-            page.wait_for_function(_READY, timeout=min(left(), 300_000))
-            extra.append(page)
-        # the same instant in every page (one Playwright click after another lets each
-        # solve finish before the next is asked for)
-        at = time.time() * 1e3 + 8000.0  # an absolute time: the pages share the clock
-        for page in extra:
-            page.get_by_role("button", name="Verify with the full solver").evaluate(
-                "(el, at) => setTimeout(() => el.click(), Math.max(0, at - Date.now()))", at)
-        time.sleep(max(0.0, (at - time.time() * 1e3) / 1e3) + 0.8)
-        pages += extra
-        waiting = []
-        t_wait = time.monotonic()
-        while not waiting and time.monotonic() - t_wait < 30:
-            waiting = [pg for pg in extra if "ahead of yours" in pg.locator(
-                ".verify-status").evaluate("el => (el.shadowRoot || el).textContent")]
-        for page in waiting:
-            page.close()
-        out["waiting_closed"] = len(waiting)
-        cancelled = 0
-        while time.monotonic() - t_start < deadline_s:
-            text = server_log.read_text(errors="replace")[log_start:]
-            cancelled = text.count("session closed: queued solve cancelled")
-            if cancelled >= len(waiting):
-                break
-            time.sleep(0.5)
-        out["cancelled"] = cancelled
-        for page in pages:
-            if not page.is_closed():
+    out: dict = {"rss_mb": {"base": rss_mb()}, "clients": clients}
+    t0 = time.monotonic()
+    if clients == "protocol":
+        helper = subprocess.Popen(
+            [sys.executable, str(Path(__file__).resolve()), "--run-clients", url,
+             str(sessions - 1), str(verifying), str(mover_period_ms / 1e3)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+            cwd=Path(__file__).resolve().parents[1])
+        line = helper.stdout.readline()
+        if line.strip() != "ready":
+            helper.kill()
+            raise RuntimeError(f"the protocol clients did not connect: {line!r}")
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+            context = browser.new_context(viewport={"width": 1280, "height": 900})
+            pages = []
+            for _ in range(sessions if clients == "browser" else 1):
+                page = context.new_page()
+                page.goto(url, wait_until="commit", timeout=left())
+                pages.append(page)
+            for page in pages:
+                page.wait_for_function(_READY, timeout=min(left(), 300_000))
+            out["open_s"] = time.monotonic() - t0
+            out["rss_mb"]["opened"] = rss_mb()
+            measured = pages[-1]
+            if helper is not None:  # the other sessions start moving and verifying now
+                helper.stdin.write("go\n")
+                helper.stdin.flush()
+            else:
+                for page in pages[:-1]:
+                    page.evaluate(_MOVER, mover_period_ms)
+                for page in pages[:verifying]:
+                    page.get_by_role("button", name="Verify with the full solver").click()
+            measured.evaluate(_HOOK)
+            handle = measured.locator(".slider-K_A .noUi-handle")
+            handle.focus()
+            c0 = cpu()
+            for i in range(moves):
+                n = measured.evaluate("() => window.__bench.done.length")
+                handle.press("ArrowRight" if (i // 5) % 2 == 0 else "ArrowLeft")
+                measured.wait_for_function(f"() => window.__bench.done.length > {n}",
+                                           timeout=min(left(), 60_000))
+                measured.wait_for_timeout(150)
+            c1 = cpu()
+            wall = c1.pop("wall") - c0.pop("wall")
+            out["cpu"] = {k: (c1[k] - c0[k]) / wall for k in c1}
+            out["round_trip_ms"] = measured.evaluate("() => window.__bench.done")
+            out["rss_mb"]["peak"] = rss_mb()
+            if helper is not None:
+                helper.stdin.close()  # the protocol clients stop and close their sessions
+                out["client_updates"] = helper.stdout.read().strip()
+                helper.wait(timeout=60)
+            # closed tabs: three more pages press Verify together; those whose solve still
+            # waits in the queue are closed, and the server must cancel those solves
+            extra = []
+            for _ in range(3):
+                page = context.new_page()
+                page.goto(url, timeout=left())
+                page.wait_for_function(_READY, timeout=min(left(), 300_000))
+                extra.append(page)
+            # the same instant in every page (one Playwright click after another lets each
+            # solve finish before the next is asked for)
+            at = time.time() * 1e3 + 8000.0  # an absolute time: the pages share the clock
+            for page in extra:
+                page.get_by_role("button", name="Verify with the full solver").evaluate(
+                    "(el, at) => setTimeout(() => el.click(), Math.max(0, at - Date.now()))",
+                    at)
+            time.sleep(max(0.0, (at - time.time() * 1e3) / 1e3) + 0.8)
+            pages += extra
+            waiting = []
+            t_wait = time.monotonic()
+            while not waiting and time.monotonic() - t_wait < 30:
+                waiting = [pg for pg in extra if "ahead of yours" in pg.locator(
+                    ".verify-status").evaluate("el => (el.shadowRoot || el).textContent")]
+            for page in waiting:
                 page.close()
-        browser.close()
+            out["waiting_closed"] = len(waiting)
+            cancelled = 0
+            while time.monotonic() - t_start < deadline_s:
+                text = server_log.read_text(errors="replace")[log_start:]
+                cancelled = text.count("session closed: queued solve cancelled")
+                if cancelled >= len(waiting):
+                    break
+                time.sleep(0.5)
+            out["cancelled"] = cancelled
+            for page in pages:
+                if not page.is_closed():
+                    page.close()
+            browser.close()
+    finally:
+        if helper is not None and helper.poll() is None:
+            helper.kill()
     time.sleep(4.0)  # the server frees closed sessions after about 2 s
     out["rss_mb"]["after"] = rss_mb()
     rt = out["round_trip_ms"]
@@ -191,26 +362,38 @@ def load_test(url: str, server_pid: int, server_log: Path, *, sessions: int = 20
 def report(figures: dict, sessions: int, verifying: int) -> str:
     rss = figures["rss_mb"]
     per = (rss["peak"] - rss["base"]) / sessions
+    others = ("Bokeh protocol clients (one process, nothing painted)"
+              if figures["clients"] == "protocol" else "Chromium pages on this machine")
+    cpu = ", ".join(f"{k} {v:.2f}" for k, v in figures["cpu"].items())
     return "\n".join([
         f"load average (1, 5, 15 min): {', '.join(f'{x:.2f}' for x in figures['load_average'])}",
-        f"{sessions} sessions opened in {figures['open_s']:.1f} s; {verifying} pressed Verify; "
-        "the others move a slider about once a second",
+        f"{sessions} sessions opened in {figures['open_s']:.1f} s: the measured Chromium page "
+        f"and {sessions - 1} {others}; {verifying} pressed Verify; the others move a slider "
+        "about once a second",
         f"slider round trip in a session that is not verifying ({len(figures['round_trip_ms'])} "
         f"moves): median {figures['median_ms']:.0f} ms [goal <= 100], p90 "
         f"{figures['p90_ms']:.0f} ms [goal <= 200], max {max(figures['round_trip_ms']):.0f} ms",
+        f"cores used over the timed moves (of {os.cpu_count()}): {cpu}",
         f"server memory (with solver workers): {rss['base']:.0f} MB before, "
-        f"{rss['opened']:.0f} MB with the pages open, {rss['peak']:.0f} MB at the peak "
+        f"{rss['opened']:.0f} MB with the sessions open, {rss['peak']:.0f} MB at the peak "
         f"({per:.0f} MB per session), {rss['after']:.0f} MB after closing them",
         f"closed pages with a waiting solve: {figures['waiting_closed']}; solves the server "
         f"cancelled for them: {figures['cancelled']}",
-    ])
+    ] + ([f"protocol clients: {figures['client_updates']} patches from the server"]
+         if figures.get("client_updates") else []))
 
 
 def main() -> int:
+    if len(sys.argv) == 6 and sys.argv[1] == "--run-clients":  # the clients' own process
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+        url, n, v, period = sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), float(sys.argv[5])
+        run_clients(url, n, v, period)
+        return 0
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sessions", type=int, default=20)
     parser.add_argument("--verifying", type=int, default=4)
     parser.add_argument("--moves", type=int, default=30)
+    parser.add_argument("--clients", choices=("protocol", "browser"), default="protocol")
     args = parser.parse_args()
     root = Path(__file__).resolve().parents[1]
     sys.path.insert(0, str(root / "tests" / "app"))
@@ -221,7 +404,7 @@ def main() -> int:
     try:
         figures = load_test(f"http://127.0.0.1:{port}/", proc.pid, proc.log,
                             sessions=args.sessions, verifying=args.verifying,
-                            moves=args.moves)
+                            moves=args.moves, clients=args.clients)
     finally:
         stop_server(proc)
     print(report(figures, args.sessions, args.verifying))

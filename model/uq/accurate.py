@@ -444,11 +444,16 @@ def run_build(
                                          ("training", train_store, n_train, "sobol",
                                           TRAIN_SEED)):
         t0 = time.perf_counter()
-        run_ensemble(store, n, design=design, seed=seed, preset=preset, bounds=bounds,
-                     workers=workers,
-                     scheduler=scheduler, retry_failed=retry_failed, progress=progress,
-                     dashboard_address=":0")
+        report = run_ensemble(store, n, design=design, seed=seed, preset=preset,
+                              bounds=bounds, workers=workers, scheduler=scheduler,
+                              retry_failed=retry_failed, progress=progress,
+                              dashboard_address=":0")
         timings[f"{role}_ensemble_s"] = round(time.perf_counter() - t0, 1)
+        if report.pending:  # the cluster went away mid-run: never fit on part of a design
+            raise RuntimeError(
+                f"the {role} ensemble in {store} stopped with {report.pending} of "
+                f"{report.planned} samples not run (the Dask cluster was lost); nothing was "
+                "fitted or shipped. Run the same command again: it resumes from the store.")
     t0 = time.perf_counter()
     X, rec, _ = load_ensemble(train_store, "training")
     Xt, rect, idt = load_ensemble(test_store, "training")

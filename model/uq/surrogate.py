@@ -481,6 +481,60 @@ class Surrogate:
                 err[name] = e[0].reshape(shape) if single else e.reshape(len(x), *shape)
         return Prediction(out, self.layout, err if error else None)
 
+    def predict_columns(self, x: NDArray[np.float64],
+                        columns: Mapping[str, Sequence[tuple[int, int]]], *, error: bool = False
+                        ) -> tuple[dict[str, NDArray[np.float64]],
+                                   dict[str, NDArray[np.float64]] | None]:
+        """Some outputs at one point, without the input checks of :meth:`predict`.
+
+        Only the named column ranges of each group's flattened outputs are reconstructed
+        from its POD modes (the dashboard's view of one vessel and one tree is about a
+        fifth of the outputs, and the mode products are most of a prediction's cost). The
+        products go through BLAS: run it with one thread in a server process (``python -m
+        app`` does), where threads waiting on busy cores stall a small product.
+
+        Parameters
+        ----------
+        x : ndarray (d,)
+            One point in the order ``names`` (inside the bounds: not checked).
+        columns : mapping group -> sequence of (start, stop)
+            Ranges of flat indices into each group's outputs (C order of
+            ``layout[group]['shape']``); contiguous ranges are read from the modes in place.
+        error : bool
+            Also return the half-widths of the 90 % error band (``has_error_model``).
+
+        Returns
+        -------
+        values, errors : dict group -> ndarray
+            The ranges' outputs one after the other, in the group's unit; ``errors`` is None
+            unless asked for.
+        """
+        x = np.asarray(x, dtype=np.float64).reshape(1, -1)
+        psi = self.basis.evaluate(x)
+        z = (psi[0] @ self._coef_all).astype(np.float32)
+        parts = dict(zip(self._groups, np.split(z, self._splits), strict=True))
+        values: dict[str, NDArray[np.float64]] = {}
+        errors: dict[str, NDArray[np.float64]] = {}
+        weights: dict[int, NDArray[np.float64]] = {}
+        for name, ranges in columns.items():
+            g = self._groups[name]
+            modes, zg = self._modes32[name], parts[name]
+            y = np.concatenate([zg @ modes[:, a:b] + g.offset[a:b] for a, b in ranges])[None, :]
+            base = self._base_values(g, x)
+            y = g.transform.inverse(y.astype(np.float64), base)
+            values[name] = y[0]
+            if error:
+                if g.error is None:
+                    raise ValueError("this surrogate has no error model")
+                key = id(g.error.basis)
+                if key not in weights:
+                    weights[key] = g.error.basis.evaluate(x)
+                w = float(np.exp(np.clip(weights[key] @ g.error.coef, -20.0, 20.0))[0])
+                sigma = np.concatenate([g.error.sigma[a:b] for a, b in ranges])
+                errors[name] = (g.error.z90 * w * sigma.astype(np.float64)
+                                * g.transform.slope(y, base)[0])
+        return values, (errors if error else None)
+
     # --- statistics and sensitivity ---------------------------------------------------
 
     def pce(self, group: str, **selection: Any) -> PCE:

@@ -309,3 +309,23 @@ def test_ten_input_surrogate_takes_the_eight_parameters_alone():
         sur.predict(x8[:, :7])
     with pytest.raises(ValueError, match="missing: alpha"):
         sur.predict({k: v for k, v in point.items() if k != "alpha"})
+
+
+def test_build_refuses_to_fit_on_an_ensemble_left_incomplete(tmp_path, monkeypatch):
+    """A lost Dask cluster leaves samples pending: the build stops before any fit or ship."""
+    from model.uq import accurate, ensemble
+
+    calls = []
+
+    def stopped(store, n, **kwargs):
+        calls.append(store)
+        return ensemble.RunReport(str(store), n, 7, 1, n - 8, 8, 1, 1.0, 0.1, (), (), [],
+                                  "")
+
+    monkeypatch.setattr(ensemble, "run_ensemble", stopped)
+    out = tmp_path / "surrogate"
+    with pytest.raises(RuntimeError, match=r"stopped with 24 of 32 samples not run"):
+        accurate.run_build("corrected", n_train=64, n_test=32, train_store=tmp_path / "tr",
+                           test_store=tmp_path / "te", output=out, ship=True,
+                           progress=False)
+    assert len(calls) == 1 and not out.exists()
