@@ -20,11 +20,13 @@
    (:class:`_Block`), in double precision.
 
 3. **Likelihood.** Gaussian. Within each measured series the covariance is
-   ``s^2 I + D/2 + u u^T/2`` with ``D = diag(e^2)`` and ``u = e``: ``s`` the measurement
-   noise (given, or estimated with the parameters under a log-uniform prior), ``e`` the
-   surrogate's own 1-sigma error (its calibrated 90 % band / 1.645) at that point, half of it
-   independent and half a common offset of the series (the dominant surrogate error is a
-   level error), so a surrogate that is unsure widens the posterior instead of biasing it.
+   ``s^2 I + F^T F + diag(e^2 - diag(F^T F))``: ``s`` the measurement noise (given, or
+   estimated with the parameters under a log-uniform prior), ``e`` the surrogate's own
+   1-sigma error (its calibrated 90 % band / 1.645) at that point, and ``F`` its part that
+   is correlated along the group's POD modes (:func:`modal_error_factors`): a surrogate's
+   error is a smooth error of the whole waveform (its level and first harmonics), which
+   512 samples cannot average away, so a surrogate that is unsure widens the posterior
+   instead of biasing it.
    Measured cardiac output and wedge pressure inform the two boundary inputs of a ten-input
    surrogate directly (Gaussian, default sd 10 % and 2 mmHg). Priors: uniform over the
    surrogate's training box (Table 2 and the boundary priors).
@@ -105,6 +107,8 @@ NOISE_PRIOR: dict[str, tuple[float, float]] = {"pressure": (0.05, 20.0), "flow":
 #: Solver samples per cycle and every how many of them a surrogate series keeps.
 SOLVER_SAMPLES, RECORD_STRIDE = 512, 4
 Z90 = 1.6448536269514722
+#: Most POD modes of a group whose correlated errors enter the likelihood (per series).
+MODAL_ERROR_MODES = 12
 #: Points per surrogate evaluation (larger batches are split: the basis tables grow as
 #: points x terms x inputs).
 CHUNK = 256
@@ -447,6 +451,41 @@ class _PrefixBasis:
         return self.leaves(x)[:, self._cols]
 
 
+def modal_error_factors(modes: NDArray, sigma: NDArray, columns: NDArray[np.int64],
+                        energy: float = 0.99, max_modes: int = MODAL_ERROR_MODES
+                        ) -> NDArray[np.float64]:
+    """Factors ``L`` (r, len(columns)) of the surrogate's error covariance over some columns
+    of a group, ``L^T L ~ diag(sigma^2)`` on them, in the group's transformed units.
+
+    The leave-one-out residuals of a POD surrogate are errors of its modal coordinates, so
+    they are correlated across a group's outputs along its modes: a level or harmonic error
+    of a whole waveform, not noise at each time point (at the benchmark's solver point, 90 %
+    of the surrogate's MPA-pressure error lies in the span of the pressure modes, and 3 %
+    along the error band's own shape). The variance of each mode's coordinate error,
+    ``v_k >= 0``, is fitted to the stored per-output residual variances, ``sigma_j^2 ~
+    sum_k v_k modes_kj^2 + c`` (non-negative least squares over all the group's outputs;
+    ``c`` a floor for truncation). The modes carrying ``energy`` of the variance over the
+    columns are kept, at most ``max_modes``.
+    """
+    from scipy.optimize import nnls
+
+    m2 = np.asarray(modes, dtype=np.float64) ** 2
+    sig2 = np.asarray(sigma, dtype=np.float64) ** 2
+    scale = float(np.mean(sig2)) or 1.0
+    v, _ = nnls(np.hstack([m2.T, np.ones((m2.shape[1], 1))]) / scale, sig2 / scale,
+                maxiter=50 * m2.shape[0])
+    v = v[:-1] * 1.0
+    block = np.asarray(modes, dtype=np.float64)[:, columns]
+    share = v * np.sum(block ** 2, axis=1)
+    order = np.argsort(share)[::-1]
+    total = float(share.sum())
+    if total <= 0.0:
+        return np.zeros((0, len(columns)))
+    keep = order[:max(1, int(np.searchsorted(np.cumsum(share[order]) / total, energy)) + 1)]
+    keep = keep[:max_modes]
+    return np.sqrt(v[keep])[:, None] * block[keep]
+
+
 class _Block:
     """The outputs of one surrogate group that the data needs, in double precision."""
 
@@ -465,17 +504,21 @@ class _Block:
                       if g.error is not None else None)
         # the input the output transform subtracts (e.g. the mean left-atrial pressure)
         self.base = surrogate.names.index(g.transform.base) if g.transform.base else None
+        self.modal = (modal_error_factors(g.modes, g.error.sigma, columns)
+                      if g.error is not None else np.zeros((0, len(columns))))
 
     def __call__(self, psi: NDArray, psi_err: NDArray | None, x: NDArray[np.float64]
-                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """Outputs (k, m), their 1-sigma errors (k, m) and the errors' scale (k,): the
+        correlated error at the k points is ``scale * slope * modal``."""
         t = (psi @ self.coef) @ self.modes + self.offset
         base = None if self.base is None else x[:, self.base]
         y = self.transform.inverse(t, base)
         if self.error is None or psi_err is None:
-            return y, np.zeros_like(y)
+            return y, np.zeros_like(y), np.zeros(len(y))
         w = np.exp(np.clip(psi_err @ self.err_coef, -20.0, 20.0))
         hw = self.error.z90 * w[:, None] * self.sigma[None, :] * self.transform.slope(y, base)
-        return y, hw / Z90
+        return y, hw / Z90, self.error.z90 * w / Z90
 
 
 class ForwardMap:
@@ -526,12 +569,22 @@ class ForwardMap:
                                  self._err_bases.get(self._err_key[g]))
                        for g, c in cols.items()}
         self.has_error = all(k is not None for k in self._err_key.values())
+        # per series: the correlated error's modal factors carried to the data's times
+        # (r, n_fine); the transform's slope is applied at the data, point by point
+        self._modal_t = [self.blocks[g].modal[:, first:first + self._nt[g]] @ op_t
+                         for (g, first), op_t in zip(self._where, self._ops_t, strict=True)]
         self._shared = {k: b.shares_tables(self.basis) for k, b in self._err_bases.items()}
         self.names = surrogate.names
 
     def series_values(self, x: NDArray[np.float64]
                       ) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
         """Per series, the surrogate's (k, 128) series and its 1-sigma error at k points."""
+        return [(y, e) for y, e, _ in self._series(x)]
+
+    def _series(self, x: NDArray[np.float64]) -> list[tuple[NDArray[np.float64],
+                                                           NDArray[np.float64],
+                                                           NDArray[np.float64]]]:
+        """:meth:`series_values` with the scale (k,) of each series' correlated error."""
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         table = self.basis.tables(x)
         psi = self.basis.leaves(x, table)
@@ -541,36 +594,48 @@ class ForwardMap:
         res = []
         for group, first in self._where:
             nt = self._nt[group]
-            y, e = out[group]
-            res.append((y[:, first:first + nt], e[:, first:first + nt]))
+            y, e, scale = out[group]
+            res.append((y[:, first:first + nt], e[:, first:first + nt], scale))
         return res
 
     def observe(self, x: NDArray[np.float64]
                 ) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
         """Per series, the predicted data (k, n_s) and the surrogate's 1-sigma error of it."""
+        return [(y, e) for y, e, _ in self.observe_correlated(x)]
+
+    def observe_correlated(self, x: NDArray[np.float64]) -> list[tuple[NDArray[np.float64],
+                                                                       NDArray[np.float64],
+                                                                       NDArray[np.float64]]]:
+        """Per series, the predicted data (k, n_s), the surrogate's 1-sigma error of it, and
+        its correlated part: factors (k, r, n_s) with ``F^T F`` the error covariance along
+        the group's POD modes (:func:`modal_error_factors`)."""
+        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         res = []
-        for s, op_t, abs_t, (y, e) in zip(self.data.series, self._ops_t, self._abs_ops_t,
-                                          self.series_values(x), strict=True):
+        for s, op_t, abs_t, modal, (y, e, scale), block in zip(
+                self.data.series, self._ops_t, self._abs_ops_t, self._modal_t,
+                self._series(x), (self.blocks[g] for g, _ in self._where), strict=True):
             fine = y @ op_t
             efine = e @ abs_t
+            base = None if block.base is None else x[:, block.base]
+            # the modal error in output units: the transform's slope at the data
+            slope = block.transform.slope(fine, base)
+            factor = scale[:, None, None] * slope[:, None, :] * modal[None, :, :]
             if s.times is not None:
-                res.append((fine, efine))
+                res.append((fine, efine, factor))
                 continue
-            vals, errs = [], []
+            vals, errs, facs = [], [], []
             rows = np.arange(len(fine))
             for stat in s.stats:
-                if stat == "max":
-                    j = np.argmax(fine, axis=1)
+                if stat in ("max", "min"):
+                    j = np.argmax(fine, axis=1) if stat == "max" else np.argmin(fine, axis=1)
                     vals.append(fine[rows, j])
                     errs.append(efine[rows, j])
-                elif stat == "min":
-                    j = np.argmin(fine, axis=1)
-                    vals.append(fine[rows, j])
-                    errs.append(efine[rows, j])
+                    facs.append(factor[rows, :, j])
                 else:
                     vals.append(fine.mean(axis=1))
                     errs.append(efine.mean(axis=1))
-            res.append((np.stack(vals, axis=1), np.stack(errs, axis=1)))
+                    facs.append(factor.mean(axis=2))
+            res.append((np.stack(vals, axis=1), np.stack(errs, axis=1), np.stack(facs, axis=2)))
         return res
 
 
@@ -644,20 +709,28 @@ class Posterior:
         th = theta[ok]
         x = self.to_x(th)
         noise = self.noise(th)
-        pred = self.fmap.observe(x)
+        pred = self.fmap.observe_correlated(x)
         out = np.zeros(len(th))
-        for s, obs, (y, e) in zip(self.fmap.data.series, self._obs, pred, strict=True):
+        for s, obs, (y, e, f) in zip(self.fmap.data.series, self._obs, pred, strict=True):
             r = obs[None, :] - y
             s2 = noise[s.group][:, None] ** 2
             if not surrogate_error:
-                e = np.zeros_like(e)
-            dvar = s2 + 0.5 * e ** 2
-            u = e * math.sqrt(0.5)
-            ri = r / dvar
-            ui = u / dvar
-            c = 1.0 + np.sum(u * ui, axis=1)
-            quad = np.sum(r * ri, axis=1) - np.sum(u * ri, axis=1) ** 2 / c
-            logdet = np.sum(np.log(dvar), axis=1) + np.log(c)
+                e, f = np.zeros_like(e), f[:, :0]
+            # covariance s^2 I + diag(d) + F^T F: the modal part, and the rest of the
+            # error's variance e^2 as independent (module docstring); Woodbury in r modes
+            dvar = s2 + np.maximum(e ** 2 - np.sum(f * f, axis=1), 0.0)
+            di = 1.0 / dvar
+            ri = r * di
+            quad = np.sum(r * ri, axis=1)
+            logdet = np.sum(np.log(dvar), axis=1)
+            if f.shape[1]:
+                ftr = np.einsum("krn,kn->kr", f, ri)
+                cap = np.einsum("krn,kn,ksn->krs", f, di, f)
+                cap[:, np.arange(f.shape[1]), np.arange(f.shape[1])] += 1.0
+                chol = np.linalg.cholesky(cap)
+                sol = np.linalg.solve(chol, ftr[:, :, None])[:, :, 0]
+                quad -= np.sum(sol * sol, axis=1)
+                logdet += 2.0 * np.sum(np.log(np.diagonal(chol, axis1=1, axis2=2)), axis=1)
             out += -0.5 * (quad + logdet + r.shape[1] * math.log(2 * math.pi))
         for j, value, sd in self.boundary:
             z = (x[:, j] - value) / sd
@@ -794,10 +867,14 @@ def _profile(post: Posterior, map_theta: NDArray, ll_max: float, n_grid: int
     out = {}
     box = post.box()
     for i, name in enumerate(post.names):
-        grid = np.linspace(0.0, 1.0, n_grid)
-        prof = np.full(n_grid, -np.inf)
-        start_idx = int(np.argmin(np.abs(grid - map_theta[i])))
-        for direction in (range(start_idx, n_grid), range(start_idx - 1, -1, -1)):
+        # the grid and the MAP's own value, where the profile is the maximum: a profile
+        # narrower than the grid's spacing then still holds the MAP, never a grid point
+        # beside it
+        grid = np.union1d(np.linspace(0.0, 1.0, n_grid), [float(map_theta[i])])
+        prof = np.full(len(grid), -np.inf)
+        start_idx = int(np.searchsorted(grid, map_theta[i]))
+        prof[start_idx] = ll_max
+        for direction in (range(start_idx + 1, len(grid)), range(start_idx - 1, -1, -1)):
             theta = map_theta.copy()
             for j in direction:
                 theta, val = _maximise(post.log_likelihood, theta, box, {i: grid[j]}, maxiter=40)
@@ -1219,7 +1296,9 @@ def _verify(post: Posterior, map_theta: NDArray, draws: NDArray, surrogate, work
 
     preset = str(surrogate.metadata.get("preset", "corrected"))
     thetas = np.vstack([map_theta[None, :], draws])
-    xs = post.to_x(thetas)
+    # inside the prior box exactly: lower + u (upper - lower) at u = 1 can pass the upper
+    # bound by a rounding error, which the solver's input check refuses
+    xs = np.clip(post.to_x(thetas), post.lower, post.upper)
     points = [{k: float(v) for k, v in zip(post.names, x, strict=True)} for x in xs]
     say(f"verifying with the full solver at {len(points)} point(s) ...")
     import multiprocessing as mp

@@ -1,4 +1,8 @@
-"""A classroom on one server (issue 17, item 6): 20 browser sessions, 4 of them verifying.
+"""A classroom on one server (issue 17, item 6): 20 sessions, 4 of them verifying.
+
+The measured session is a Chromium page; the 19 others are Bokeh's Python client sending a
+browser's messages (see ``benchmarks/bench_load.py``: students' browsers paint on their own
+machines, not on the server's cores).
 
 Slow (about 5-10 minutes on two cores): run with
 

@@ -202,22 +202,72 @@ def test_forward_map_matches_the_surrogates_prediction(sur):
 
 
 def test_likelihood_equals_the_dense_gaussian(sur):
-    # The Sherman-Morrison form against log N(obs; y, s^2 I + D/2 + e e^T/2) done densely.
+    # The Woodbury form against log N(obs; y, s^2 I + F^T F + diag(e^2 - diag F^T F)) done
+    # densely, for a waveform and for summaries.
     rng = np.random.default_rng(1)
     t = np.sort(rng.uniform(0, PERIOD_S, 20))
     obs = 20 + rng.normal(size=20)
-    data = Measurements((Series("pressure", "MPA", "proximal", obs, times=t),))
+    data = Measurements((Series("pressure", "MPA", "proximal", obs, times=t),
+                         Series("pressure", "LPA", "proximal", np.array([30.0, 9.0, 17.0]),
+                                stats=("max", "min", "mean"))))
     post = Posterior(ForwardMap(sur, data), {"pressure": 0.7})
     theta = rng.uniform(0.1, 0.9, size=(3, post.dim))
     ll = post.log_likelihood(theta)
-    (y, e), = post.fmap.observe(post.to_x(theta))
+    pred = post.fmap.observe_correlated(post.to_x(theta))
+    assert pred[0][2].shape[1] >= 2  # several correlated modes
     for k in range(3):
-        cov = 0.49 * np.eye(20) + 0.5 * np.diag(e[k] ** 2) + 0.5 * np.outer(e[k], e[k])
-        r = obs - y[k]
-        sign, logdet = np.linalg.slogdet(cov)
-        dense = -0.5 * (r @ np.linalg.solve(cov, r) + logdet + 20 * math.log(2 * math.pi))
+        dense = 0.0
+        for (y, e, f), o in zip(pred, (obs, data.series[1].values), strict=True):
+            fk = f[k]
+            cov = (0.49 * np.eye(len(o)) + fk.T @ fk
+                   + np.diag(np.maximum(e[k] ** 2 - np.sum(fk ** 2, axis=0), 0.0)))
+            r = o - y[k]
+            sign, logdet = np.linalg.slogdet(cov)
+            dense += -0.5 * (r @ np.linalg.solve(cov, r) + logdet
+                             + len(o) * math.log(2 * math.pi))
         assert ll[k] == pytest.approx(dense, rel=1e-10)
     assert np.all(post.log_likelihood(np.full((1, post.dim), 1.2)) == -np.inf)
+
+
+def test_modal_error_factors_recover_mode_variances_and_the_marginal_sd():
+    # errors made along orthonormal modes with known variances: the fit gives them back,
+    # and the factors' marginal variance on any block of columns equals sigma^2 there
+    from model.uq.calibrate import modal_error_factors
+
+    rng = np.random.default_rng(3)
+    q, _ = np.linalg.qr(rng.normal(size=(400, 5)))
+    modes = q.T  # (5, 400), orthonormal rows
+    v = np.array([4.0, 1.0, 0.25, 0.0, 0.01])
+    sigma = np.sqrt((modes ** 2).T @ v)
+    cols = np.arange(100, 228)
+    f = modal_error_factors(modes, sigma, cols, energy=1.0)
+    np.testing.assert_allclose(np.sum(f ** 2, axis=0), sigma[cols] ** 2, rtol=1e-6)
+    # the covariance along the modes, not only its diagonal
+    cov = modes[:, cols].T @ np.diag(v) @ modes[:, cols]
+    np.testing.assert_allclose(f.T @ f, cov, atol=1e-8 * cov.max())
+    assert len(modal_error_factors(modes, sigma, cols, energy=0.5)) < len(f)
+
+
+def test_solver_error_of_a_waveform_lies_along_the_modal_factors(sur):
+    # At a solver point, the surrogate's MPA-pressure error is mostly in the span of the
+    # correlated factors (which the old rank-one "level" model missed: 3 % along it).
+    from model.records import sample_record
+    from model.solver import simulate
+
+    truth = {"K_A": 9.0e5, "K_ST": 3.0e5, "K_V": 8.0e5, "alpha": 0.84, "beta": 0.66,
+             "lrr_A": 30.0, "lrr_V": 20.0, "r_min": 0.01}
+    truth = {k: truth.get(k, v) for k, v in sur.nominal().items()}
+    rec = sample_record(simulate(truth, preset="corrected"))
+    data = Measurements((Series("pressure", "MPA", "proximal", np.zeros(128),
+                                times=series_times()),))
+    fmap = ForwardMap(sur, data)
+    [(y, e, f)] = fmap.observe_correlated(np.array([list(truth.values())]))
+    delta = rec["pressure"][sur.index("vessel", "MPA"), 0] - y[0]
+    q, _ = np.linalg.qr(f[0].T)
+    along = np.sum((q.T @ delta) ** 2) / np.sum(delta ** 2)
+    assert along > 0.7, along
+    # and its size is within what the factors allow
+    assert np.sum(delta ** 2) < 4 * np.sum(f[0] ** 2)
 
 
 def test_boundary_data_needs_a_ten_input_surrogate(sur):
