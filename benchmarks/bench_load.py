@@ -111,16 +111,13 @@ def _client_session(url: str, verify: bool, period_s: float, seed: int,
                     ready: threading.Barrier, go: threading.Event, stop: threading.Event,
                     counts: list[int]) -> None:
     """One session driven by Bokeh's Python client, on its own event loop (a thread)."""
-    import asyncio
     import random
 
     from bokeh.client import pull_session
     from bokeh.document.events import MessageSentEvent
     from bokeh.events import ButtonClick
-    from tornado.ioloop import IOLoop
 
-    asyncio.set_event_loop(asyncio.new_event_loop())
-    session = pull_session(url=url, io_loop=IOLoop.current())
+    session = pull_session(url=url)  # on an event loop of its own
     doc = session.document
     slider = _find(doc, css="slider-alpha")
     button = _find(doc, label="Verify with the full solver")
