@@ -31,8 +31,10 @@ def _quick(nb) -> None:
 
 
 #: Executed only with ``-m slow``: the calibration walk-through (its steps are the default
-#: run's tests/uq/test_calibrate.py, solver-made case included).
-SLOW = {"calibration.ipynb"}
+#: run's tests/uq/test_calibrate.py, solver-made case included) and the paper reproduction
+#: (60-90 s; its figures, table and claims are the default run's tests/uq/test_figures.py,
+#: test_comparison.py and test_study.py), so that the default run stays within its time.
+SLOW = {"calibration.ipynb", "paper_reproduction.ipynb"}
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n
