@@ -474,15 +474,15 @@ def modal_error_factors(modes: NDArray, sigma: NDArray, columns: NDArray[np.int6
     scale = float(np.mean(sig2)) or 1.0
     v, _ = nnls(np.hstack([m2.T, np.ones((m2.shape[1], 1))]) / scale, sig2 / scale,
                 maxiter=50 * m2.shape[0])
-    v = v[:-1] * 1.0
+    v = v[:-1]
     block = np.asarray(modes, dtype=np.float64)[:, columns]
     share = v * np.sum(block ** 2, axis=1)
     order = np.argsort(share)[::-1]
     total = float(share.sum())
     if total <= 0.0:
         return np.zeros((0, len(columns)))
-    keep = order[:max(1, int(np.searchsorted(np.cumsum(share[order]) / total, energy)) + 1)]
-    keep = keep[:max_modes]
+    n_keep = int(np.searchsorted(np.cumsum(share[order]) / total, energy)) + 1
+    keep = order[:min(n_keep, max_modes)]
     return np.sqrt(v[keep])[:, None] * block[keep]
 
 
@@ -601,7 +601,7 @@ class ForwardMap:
     def observe(self, x: NDArray[np.float64]
                 ) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
         """Per series, the predicted data (k, n_s) and the surrogate's 1-sigma error of it."""
-        return [(y, e) for y, e, _ in self.observe_correlated(x)]
+        return [(y, e) for y, e, _ in self._observe(x, correlated=False)]
 
     def observe_correlated(self, x: NDArray[np.float64]) -> list[tuple[NDArray[np.float64],
                                                                        NDArray[np.float64],
@@ -609,6 +609,11 @@ class ForwardMap:
         """Per series, the predicted data (k, n_s), the surrogate's 1-sigma error of it, and
         its correlated part: factors (k, r, n_s) with ``F^T F`` the error covariance along
         the group's POD modes (:func:`modal_error_factors`)."""
+        return self._observe(x, correlated=True)
+
+    def _observe(self, x: NDArray[np.float64], correlated: bool) -> list[tuple]:
+        # the factors (k, r, n_s) are made only for the likelihood: a predictive band over
+        # thousands of draws needs values and errors alone
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         res = []
         for s, op_t, abs_t, modal, (y, e, scale), block in zip(
@@ -616,10 +621,11 @@ class ForwardMap:
                 self._series(x), (self.blocks[g] for g, _ in self._where), strict=True):
             fine = y @ op_t
             efine = e @ abs_t
-            base = None if block.base is None else x[:, block.base]
-            # the modal error in output units: the transform's slope at the data
-            slope = block.transform.slope(fine, base)
-            factor = scale[:, None, None] * slope[:, None, :] * modal[None, :, :]
+            factor = None
+            if correlated:  # the modal error in output units: the transform's slope at the data
+                base = None if block.base is None else x[:, block.base]
+                slope = block.transform.slope(fine, base)
+                factor = scale[:, None, None] * slope[:, None, :] * modal[None, :, :]
             if s.times is not None:
                 res.append((fine, efine, factor))
                 continue
@@ -630,12 +636,15 @@ class ForwardMap:
                     j = np.argmax(fine, axis=1) if stat == "max" else np.argmin(fine, axis=1)
                     vals.append(fine[rows, j])
                     errs.append(efine[rows, j])
-                    facs.append(factor[rows, :, j])
+                    if factor is not None:
+                        facs.append(factor[rows, :, j])
                 else:
                     vals.append(fine.mean(axis=1))
                     errs.append(efine.mean(axis=1))
-                    facs.append(factor.mean(axis=2))
-            res.append((np.stack(vals, axis=1), np.stack(errs, axis=1), np.stack(facs, axis=2)))
+                    if factor is not None:
+                        facs.append(factor.mean(axis=2))
+            res.append((np.stack(vals, axis=1), np.stack(errs, axis=1),
+                        np.stack(facs, axis=2) if facs else None))
         return res
 
 

@@ -48,9 +48,10 @@ def dash():
     return Dashboard(queue=thread_queue(), solver=fake_solver)
 
 
-def run_async(coroutine_function):
+def run_async(coroutine_function, timeout=60, must_finish=False):
     """``asyncio.run`` in a fresh thread: pytest-playwright's sync API keeps an event loop
-    running in the main thread once a browser test has run in the session."""
+    running in the main thread once a browser test has run in the session. ``must_finish``:
+    fail if it is still running after ``timeout`` seconds."""
     result = {}
 
     def target():
@@ -61,7 +62,8 @@ def run_async(coroutine_function):
 
     thread = threading.Thread(target=target)
     thread.start()
-    thread.join(timeout=60)
+    thread.join(timeout=timeout)
+    assert not (must_finish and thread.is_alive()), "it did not finish"
     if "error" in result:
         raise result["error"]
     return result.get("value")

@@ -8,6 +8,7 @@ import urllib.parse
 import numpy as np
 import pytest
 from panel.io.location import Location
+from test_dashboard import run_async  # a sibling test module
 
 from app import dashboard as dash_module
 from app import fit
@@ -24,24 +25,7 @@ def thread_queue(workers=1, pending=2):
 
 def run_long(coroutine_function, timeout=600):
     """:func:`run_async` with room for a whole fit on a busy machine."""
-    import asyncio
-    import threading
-
-    result = {}
-
-    def target():
-        try:
-            result["value"] = asyncio.run(coroutine_function())
-        except BaseException as exc:  # re-raised in the test's thread
-            result["error"] = exc
-
-    thread = threading.Thread(target=target)
-    thread.start()
-    thread.join(timeout=timeout)
-    assert not thread.is_alive(), "the fit did not finish"
-    if "error" in result:
-        raise result["error"]
-    return result.get("value")
+    return run_async(coroutine_function, timeout=timeout, must_finish=True)
 
 CSV_HEADER = "time_in_cycle_s,vessel_name,location,pressure_mmHg\n"
 
