@@ -60,6 +60,73 @@ def _harmonics(series: np.ndarray, K: int) -> np.ndarray:
     return np.fft.rfft(series)[1:K + 1] / series.size
 
 
+def _harmonic_solve(net: Network, N: np.ndarray, h: np.ndarray, A0: np.ndarray,
+                    fr: np.ndarray, Yt: np.ndarray, fric: float, fr2: float, omega: np.ndarray,
+                    q_in_h: np.ndarray, p_la_h: np.ndarray, ends: np.ndarray
+                    ) -> tuple[np.ndarray, ...]:
+    """Inlet harmonics (p0, q0) of every vessel, (V, K), and its line constants.
+
+    ``Yt`` (T, 4, K) holds the trees' admittances (y11, y12, y21, y22) at ``omega`` (K,);
+    ``q_in_h``, ``p_la_h`` (K,) the harmonics of the MPA inflow and left-atrial pressure.
+    Returns (gamma, Zc, ch, sh, p0, q0), each (V, K)."""
+    K = omega.size
+    V = net.n_vessels
+    p_mean = ends.mean(axis=1)
+    A_s = A0 * (1.0 + p_mean / fr) ** 2
+    C = 2.0 * np.sqrt(A_s * A0) / fr
+    Z = (fr2 / A_s)[:, None] * (1j * omega[None, :] - (fric / A_s)[:, None])  # (V, K)
+    Y = 1j * omega[None, :] * C[:, None]
+    gamma = np.sqrt(Z * Y)
+    Zc = Z / gamma
+    gL = gamma * (N * h)[:, None]
+    ch, sh = np.cosh(gL), np.sinh(gL)
+
+    # rows of pL and qL in terms of the unknowns (p0, q0) of the vessel
+    def p_end(v):
+        return ((2 * v, ch[v]), (2 * v + 1, -Zc[v] * sh[v]))
+
+    def q_end(v):
+        return ((2 * v, -sh[v] / Zc[v]), (2 * v + 1, ch[v]))
+
+    M = np.zeros((K, 2 * V, 2 * V), dtype=complex)
+    rhs = np.zeros((K, 2 * V), dtype=complex)
+    row = 0
+
+    def put(terms, scale=1.0):
+        for col, coef in terms:
+            M[:, row, col] += scale * coef
+
+    M[:, row, 2 * net.inflow + 1] = 1.0
+    rhs[:, row] = q_in_h
+    row += 1
+    for v in net.la_outlets:
+        M[:, row, 2 * v] = 1.0
+        rhs[:, row] = p_la_h
+        row += 1
+    for p in net.junction_parents:
+        d1, d2 = net.daughters[p]
+        for d in (d1, d2):
+            put(p_end(p))
+            M[:, row, 2 * d] -= 1.0
+            row += 1
+        put(q_end(p))
+        M[:, row, 2 * d1 + 1] -= 1.0
+        M[:, row, 2 * d2 + 1] -= 1.0
+        row += 1
+    ta = net.terminal_arteries
+    tv = net.paired_vein[ta]
+    for t, (a, v) in enumerate(zip(ta, tv)):
+        for side, (y_a, y_v) in ((a, (Yt[t, 0], Yt[t, 1])), (v, (Yt[t, 2], Yt[t, 3]))):
+            put(q_end(side))
+            put(p_end(a), -y_a)
+            put(p_end(v), -y_v)
+            row += 1
+    if row != 2 * V:
+        raise ValueError(f"network gives {row} equations for {2 * V} unknowns")
+    sol = np.linalg.solve(M, rhs[..., None])[..., 0]  # (K, 2V)
+    return gamma, Zc, ch, sh, sol[:, 0::2].T, sol[:, 1::2].T
+
+
 def periodic_state(net: Network, noff: np.ndarray, N: np.ndarray, h: np.ndarray,
                    A0: np.ndarray, fr: np.ndarray, y: np.ndarray, k: float, fric: float,
                    fr2: float, q_in: np.ndarray, p_la: np.ndarray, ends: np.ndarray,
@@ -88,65 +155,14 @@ def periodic_state(net: Network, noff: np.ndarray, N: np.ndarray, h: np.ndarray,
     """
     nt = q_in.size
     K = min(n_harmonics, nt // 2 - 1)
-    V = net.n_vessels
     omega = 2.0 * np.pi * np.arange(1, K + 1) / (nt * k)  # (K,)
-    p_mean = ends.mean(axis=1)
-    A_s = A0 * (1.0 + p_mean / fr) ** 2
-    C = 2.0 * np.sqrt(A_s * A0) / fr
-    Z = (fr2 / A_s)[:, None] * (1j * omega[None, :] - (fric / A_s)[:, None])  # (V, K)
-    Y = 1j * omega[None, :] * C[:, None]
-    gamma = np.sqrt(Z * Y)
-    Zc = Z / gamma
-    gL = gamma * (N * h)[:, None]
-    ch, sh = np.cosh(gL), np.sinh(gL)
-
-    # rows of pL and qL in terms of the unknowns (p0, q0) of the vessel
-    def p_end(v):
-        return ((2 * v, ch[v]), (2 * v + 1, -Zc[v] * sh[v]))
-
-    def q_end(v):
-        return ((2 * v, -sh[v] / Zc[v]), (2 * v + 1, ch[v]))
-
-    M = np.zeros((K, 2 * V, 2 * V), dtype=complex)
-    rhs = np.zeros((K, 2 * V), dtype=complex)
-    row = 0
-
-    def put(terms, scale=1.0):
-        for col, coef in terms:
-            M[:, row, col] += scale * coef
-
-    M[:, row, 2 * net.inflow + 1] = 1.0
-    rhs[:, row] = _harmonics(q_in, K)
-    row += 1
-    p_la_h = _harmonics(p_la, K)
-    for v in net.la_outlets:
-        M[:, row, 2 * v] = 1.0
-        rhs[:, row] = p_la_h
-        row += 1
-    for p in net.junction_parents:
-        d1, d2 = net.daughters[p]
-        for d in (d1, d2):
-            put(p_end(p))
-            M[:, row, 2 * d] -= 1.0
-            row += 1
-        put(q_end(p))
-        M[:, row, 2 * d1 + 1] -= 1.0
-        M[:, row, 2 * d2 + 1] -= 1.0
-        row += 1
     Yt = k * np.fft.rfft(y, axis=-1)[..., 1:K + 1]  # (T, 4, K)
+    gamma, Zc, ch, sh, p0, q0 = _harmonic_solve(net, N, h, A0, fr, Yt, fric, fr2, omega,
+                                                _harmonics(q_in, K), _harmonics(p_la, K),
+                                                ends)
+    V = net.n_vessels
     ta = net.terminal_arteries
     tv = net.paired_vein[ta]
-    for t, (a, v) in enumerate(zip(ta, tv)):
-        for side, (y_a, y_v) in ((a, (Yt[t, 0], Yt[t, 1])), (v, (Yt[t, 2], Yt[t, 3]))):
-            put(q_end(side))
-            put(p_end(a), -y_a)
-            put(p_end(v), -y_v)
-            row += 1
-    if row != 2 * V:
-        raise ValueError(f"network gives {row} equations for {2 * V} unknowns")
-    sol = np.linalg.solve(M, rhs[..., None])[..., 0]  # (K, 2V)
-    p0 = sol[:, 0::2].T  # (V, K)
-    q0 = sol[:, 1::2].T
 
     n_nodes = int((N + 1).sum())
     pressure = np.empty(n_nodes)

@@ -265,13 +265,15 @@ def _compile(net: Network, point: ModelParameters, settings: Settings, k: float,
                   x_cm)
 
 
-def steady_state(net: Network, m: _Model, y: np.ndarray, k: float, fric: float, fr2: float,
-                 q_mean_nd: float, p_la_nd: float) -> tuple[np.ndarray, np.ndarray]:
+def steady_state(net: Network, m: _Model, y: np.ndarray | None, k: float, fric: float,
+                 fr2: float, q_mean_nd: float, p_la_nd: float,
+                 conductance: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Mean-flow (steady) state of the network, nondimensional.
 
     Each vessel is a Poiseuille-like resistance ``-fric Fr^2 L / A0^2`` (the steady
     momentum balance without convective terms), each tree its DC conductance
-    ``k sum_m y11[m]``; nodal analysis with the MPA inflow injected and the left-atrial
+    ``k sum_m y11[m]`` (or ``conductance`` (T,), when given, with ``y`` unused); nodal
+    analysis with the MPA inflow injected and the left-atrial
     pressure imposed. Returns (end pressures (V, 2), vessel flows (V,)) with flows positive
     toward increasing x."""
     V = net.n_vessels
@@ -299,8 +301,10 @@ def steady_state(net: Network, m: _Model, y: np.ndarray, k: float, fric: float, 
 
     for v in range(V):
         edge(start[v], end[v], 1.0 / R[v])
+    if conductance is None:
+        conductance = k * y[:, 0].sum(axis=-1)
     for t, a in enumerate(net.terminal_arteries):
-        edge(end[a], end[net.paired_vein[a]], k * y[t, 0].sum())
+        edge(end[a], end[net.paired_vein[a]], float(conductance[t]))
     rhs[start[net.inflow]] += q_mean_nd
     fixed = {int(start[v]) for v in net.la_outlets}
     for i in fixed:

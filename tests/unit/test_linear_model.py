@@ -1,0 +1,72 @@
+"""The linearised model as a Solution (model.linear_model) against the data and the solver."""
+
+import numpy as np
+import pytest
+
+import model
+from model import io
+from model.linear_model import linear_solution, tree_admittances
+from model.records import sample_record
+from model.solver import prepare_inputs, simulate, tree_impulse_responses
+from model.units import PERIOD_S, SCALES
+
+
+@pytest.mark.parametrize("preset", ["corrected", "reference"])
+def test_tree_admittances_at_the_harmonics_are_the_solvers(preset):
+    # The trees' admittances at 2 (K + 1) samples per period are the discrete transform of
+    # the solver's impulse responses at the same harmonics (k * rfft(y)), to round-off.
+    inp = prepare_inputs({"alpha": 0.86, "r_min": 0.007}, preset=preset)
+    y = tree_impulse_responses(inp.network, inp.point, inp.settings)
+    k = SCALES.period_nd(PERIOD_S) / inp.settings.steps_per_period
+    ref = k * np.fft.rfft(y, axis=-1)[..., :9]
+    np.testing.assert_allclose(tree_admittances(inp, 8), ref, rtol=1e-9,
+                               atol=1e-12 * np.abs(ref).max())
+
+
+def test_linear_solution_carries_the_boundary_data():
+    # Mean MPA inflow = the cardiac output set; the large veins' atrial ends carry the
+    # left-atrial waveform (band-limited to the harmonics kept).
+    sol = linear_solution({"alpha": 0.87}, preset="corrected", cardiac_output=4.2,
+                          la_mean_pressure=14.0)
+    net = sol.network
+    q = sol.blood_flow_ml_s[:, 0, net.inflow]
+    assert q.mean() * 60.0 / 1000.0 == pytest.approx(4.2, rel=1e-9)
+    assert sol.boundary["cardiac_output_l_min"] == pytest.approx(4.2, rel=1e-9)
+    p_la = sol.pressure_mmhg[:, 0, net.la_outlets]
+    assert p_la.mean() == pytest.approx(14.0, abs=1e-9)
+    # the waveform band-limited to 64 harmonics, at the solver's output times s T / 512,
+    # s = 1..512: the same to round-off (the time axis is the solver's)
+    la = io.resample_period(io.load_la_pressure(None), 8193)[:8192]
+    la = la - la.mean() + 14.0
+    spec = np.fft.rfft(la)
+    spec[65:] = 0.0
+    band = np.fft.irfft(spec, 8192)[(16 * np.arange(1, 513)) % 8192]
+    raw = la[(16 * np.arange(1, 513)) % 8192]
+    for j in range(p_la.shape[1]):
+        np.testing.assert_allclose(p_la[:, j], band, atol=1e-9)
+        # and close to the waveform itself (RMS; the jump at the period's end rings)
+        assert np.sqrt(np.mean((p_la[:, j] - raw) ** 2)) < 0.05  # mmHg
+    # mass: the mean inflow leaves through the four large veins
+    q_out = sol.blood_flow_ml_s[:, 0, net.la_outlets].sum(axis=1)
+    assert q_out.mean() == pytest.approx(q.mean(), rel=1e-9)
+
+
+@pytest.mark.parametrize("preset, tol", [("corrected", 0.01), ("reference", 0.03)])
+def test_linear_solution_is_close_to_the_solver_at_nominal(preset, tol):
+    # At the nominal point the nonlinear part of the cycle is small: the linear model's
+    # pressure and flow are within 1 % (corrected) / 3 % (reference: coarser scheme) of the
+    # solver's, RMS over every vessel, location and time (measured 0.3 / 0.4 % and 1.3 / 1.0 %).
+    sol = simulate(preset=preset)
+    lin = linear_solution(preset=preset)
+    assert lin.pressure_mmhg.shape == sol.pressure_mmhg.shape
+    np.testing.assert_array_equal(lin.time_in_cycle_s, sol.time_in_cycle_s)
+    rec, rec_lin = sample_record(sol), sample_record(lin)
+    for group in ("pressure", "flow", "distal_pressure", "distal_flow"):
+        a, b = rec[group].astype(float), rec_lin[group].astype(float)
+        rel = np.sqrt(np.mean((a - b) ** 2) / np.mean(a**2))
+        assert rel < tol, (group, rel)
+
+
+def test_linear_solution_validates_like_simulate():
+    with pytest.raises(model.ParameterError, match="alpha"):
+        linear_solution({"alpha": 2.0})
