@@ -143,6 +143,9 @@ def prior_bands(surrogate, groups=BAND_GROUPS, n: int = 1024, seed: int = 202612
     """
     from scipy.stats import qmc
 
+    # a multi-fidelity surrogate's linear model costs tens of ms a point: the bands are prior
+    # statistics, sampled from its direct surrogate (microseconds a point)
+    surrogate = getattr(surrogate, "direct", surrogate)
     lower = np.array([surrogate.bounds[k][0] for k in surrogate.names])
     upper = np.array([surrogate.bounds[k][1] for k in surrogate.names])
     u = qmc.Sobol(len(lower), scramble=True, seed=seed).random(n)

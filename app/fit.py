@@ -179,7 +179,7 @@ def _surrogate(preset: str):
     from model.uq.surrogate import load_surrogate
 
     if preset not in _SURROGATES:
-        _SURROGATES[preset] = load_surrogate(preset)
+        _SURROGATES[preset] = load_surrogate(preset, fidelity="direct")  # MCMC: fast path
     return _SURROGATES[preset]
 
 

@@ -34,7 +34,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from .params import ModelParameters, ParameterError
 from .settings import Settings, resolve
-from .structured_tree import DEFAULT_BLOOD, node_admittances, settings_viscosity
+from .structured_tree import (
+    DEFAULT_BLOOD,
+    NodeAdmittances,
+    node_admittances,
+    settings_viscosity,
+)
 from .units import DYN_PER_MMHG, PERIOD_S, Blood
 
 #: Points of the normalised pathway profiles (numerics §6.5).
@@ -246,6 +251,7 @@ def march_pathways(
     *,
     blood: Blood = DEFAULT_BLOOD,
     period_s: float = PERIOD_S,
+    tree: NodeAdmittances | None = None,
 ) -> DistalResult:
     """Pressures, flows, cyclic stretch and WSS along the alpha and beta pathways.
 
@@ -267,6 +273,10 @@ def march_pathways(
     blood : Blood
     period_s : float
         The cardiac period the pressures span (sets the harmonics' frequencies). [s]
+    tree : NodeAdmittances, optional
+        The tree's pathway admittances at the N/2 + 1 harmonics, when already evaluated
+        (:func:`model.structured_tree.node_admittances` with ``store='pathways'``, the
+        stiffness of :func:`micro_stiffness` and ``n_samples = N``); computed otherwise.
 
     Returns
     -------
@@ -306,8 +316,12 @@ def march_pathways(
     n = pa.size
     k = micro_stiffness(params, settings)
     law = area_law(settings)
-    tree = node_admittances(root_radius, params, settings, stiffness=k, n_samples=n,
-                            blood=blood, store="pathways", period_s=period_s)
+    if tree is None:
+        tree = node_admittances(root_radius, params, settings, stiffness=k, n_samples=n,
+                                blood=blood, store="pathways", period_s=period_s)
+    elif tree.omega.size != n // 2 + 1:
+        raise ValueError(f"tree admittances at {tree.omega.size} harmonics for a series of "
+                         f"{n} samples (needs {n // 2 + 1})")
     pa_hat = np.fft.rfft(pa * DYN_PER_MMHG) / n
     pv_hat = np.fft.rfft(pv * DYN_PER_MMHG) / n
     k43 = 4.0 / 3.0 * k

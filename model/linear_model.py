@@ -22,17 +22,18 @@ Units: nondimensional inside (as :mod:`model.kernels`); the solution in mmHg, mL
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Mapping
 
 import numpy as np
 
 from .boundary import ML_S_PER_L_MIN, period_mean
-from .linear_network import N_HARMONICS, _harmonic_solve, _harmonics
+from .linear_network import N_HARMONICS, _harmonics
 from .params import ModelParameters
 from .solver import Coefficients, Solution, _compile, prepare_inputs, steady_state
 from .structured_tree import grand_admittance
-from .units import DYN_PER_MMHG, SAMPLES_PER_PERIOD
+from .units import DYN_PER_MMHG, PERIOD_S, SAMPLES_PER_PERIOD
 
 #: Smallest factor sqrt(A / A0) = 1 + P / fr the linear model's areas take (the linear
 #: pressure can fall below -fr in extreme corners of the prior, where A would vanish).
@@ -52,6 +53,232 @@ def tree_admittances(inputs, n_harmonics: int = N_HARMONICS) -> np.ndarray:
     return out
 
 
+class _Stamps:
+    """Where the linear network's equations put their coefficients (one network).
+
+    The unknowns are (p0, q0) of every vessel (columns 2 v, 2 v + 1); the rows are those of
+    :func:`model.linear_network._harmonic_solve`. Each entry is (row, column, kind, vessel,
+    tree term): kind 0 a constant +-1, 1 cosh(gamma L), 2 -Zc sinh(gamma L), 3
+    -sinh(gamma L)/Zc of the vessel, times minus the tree admittance term (t, c) where given.
+    """
+
+    def __init__(self, net) -> None:
+        V = net.n_vessels
+        rows, cols, kind, vessel, term, sign = [], [], [], [], [], []
+
+        def add(r, c, k, v=0, t=-1, s=1.0):
+            rows.append(r), cols.append(c), kind.append(k), vessel.append(v)
+            term.append(t), sign.append(s)
+
+        def p_end(r, v, t=-1):  # p(L) = ch p0 - Zc sh q0
+            add(r, 2 * v, 1, v, t), add(r, 2 * v + 1, 2, v, t)
+
+        def q_end(r, v):  # q(L) = -sh/Zc p0 + ch q0
+            add(r, 2 * v, 3, v), add(r, 2 * v + 1, 1, v)
+
+        row = 0
+        add(row, 2 * net.inflow + 1, 0)
+        self.inflow_row = row
+        row += 1
+        self.la_rows = []
+        for v in net.la_outlets:
+            add(row, 2 * v, 0)
+            self.la_rows.append(row)
+            row += 1
+        for p in net.junction_parents:
+            d1, d2 = net.daughters[p]
+            for d in (d1, d2):
+                p_end(row, p)
+                add(row, 2 * d, 0, s=-1.0)
+                row += 1
+            q_end(row, p)
+            add(row, 2 * d1 + 1, 0, s=-1.0)
+            add(row, 2 * d2 + 1, 0, s=-1.0)
+            row += 1
+        ta = net.terminal_arteries
+        for t, a in enumerate(ta):
+            v = net.paired_vein[a]
+            for c0, side in ((0, a), (2, v)):
+                q_end(row, side)
+                p_end(row, a, 4 * t + c0)      # - y_{side, a} p(L) of the artery
+                p_end(row, v, 4 * t + c0 + 1)  # - y_{side, v} p(L) of the vein
+                row += 1
+        if row != 2 * V:
+            raise ValueError(f"network gives {row} equations for {2 * V} unknowns")
+        self.n = 2 * V
+        self.flat = np.asarray(rows) * self.n + np.asarray(cols)
+        self.kind = np.asarray(kind)
+        self.vessel = np.asarray(vessel)
+        self.term = np.asarray(term)
+        self.sign = np.asarray(sign)
+
+    def matrices(self, ch, mzs, msz, Y) -> np.ndarray:
+        """The (K, 2V, 2V) system from the line constants (V, K) and admittances (T, 4, K)."""
+        K = ch.shape[1]
+        table = np.stack([np.ones_like(ch), ch, mzs, msz])  # (4, V, K)
+        vals = table[self.kind, self.vessel] * self.sign[:, None]  # (E, K)
+        tree = self.term >= 0
+        vals[tree] *= -Y.reshape(-1, K)[self.term[tree]]
+        M = np.zeros((K, self.n * self.n), dtype=complex)
+        for j in range(K):  # duplicates (same row and column) add up
+            M[j] = np.bincount(self.flat, weights=vals[:, j].real, minlength=self.n**2) \
+                + 1j * np.bincount(self.flat, weights=vals[:, j].imag, minlength=self.n**2)
+        return M.reshape(K, self.n, self.n)
+
+
+class LinearModel:
+    """The linear model of one set-up (preset, network, waveforms), for many points.
+
+    What does not depend on the point (the network, the waveforms, where the equations put
+    their coefficients) is done once; :meth:`solution` and :meth:`record` then take a point.
+
+    Parameters
+    ----------
+    preset : str, optional
+        Numerical settings preset (default ``'corrected'``); or ``settings``.
+    settings : Settings, optional
+    inflow, la : as for :func:`model.solver.simulate` (file names or arrays).
+    n_harmonics : int
+        Harmonics kept.
+    blood, period_s : as for :func:`model.solver.simulate`.
+    """
+
+    def __init__(self, preset: str | None = None, *, settings=None,
+                 inflow="reconstructed", la=None, n_harmonics: int = N_HARMONICS,
+                 blood=None, period_s: float = PERIOD_S, network=None) -> None:
+        from . import io as _io
+        from .settings import resolve
+
+        self.settings = resolve(preset if preset is not None else settings)
+        self.network = network if network is not None else _io.load_network(
+            self.settings.network)
+        self.inflow = (np.asarray(inflow, dtype=float) if isinstance(inflow, np.ndarray)
+                       else _io.load_inflow(inflow))
+        self.la = (np.asarray(la, dtype=float) if isinstance(la, np.ndarray)
+                   else _io.load_la_pressure(la))
+        self.K = min(int(n_harmonics), SAMPLES_PER_PERIOD // 2 - 1)
+        self.blood, self.period_s = blood, period_s
+        self.stamps = _Stamps(self.network)
+
+    def inputs(self, params, *, allow_outside_prior: bool = False, **boundary):
+        """The validated run inputs of a point (:func:`model.solver.prepare_inputs`)."""
+        return prepare_inputs(params, settings=self.settings, inflow=self.inflow, la=self.la,
+                              network=self.network, blood=self.blood, period_s=self.period_s,
+                              allow_outside_prior=allow_outside_prior, **boundary)
+
+    def _harmonic_state(self, inp, Yt):
+        """Steady ends and flows, and the harmonics of every vessel's inlet (V, K)."""
+        net, sc, settings = inp.network, inp.scales, inp.settings
+        nt = settings.steps_per_period
+        K = self.K
+        k = sc.period_nd(inp.period_s) / nt
+        m = _compile(net, inp.point, settings, k, sc)
+        coef = Coefficients.of(inp, k)
+        q_in = inp.inflow_ml_s[:nt] / sc.flow
+        p_la = inp.la_pressure_mmhg[:nt] * DYN_PER_MMHG / sc.pressure
+        ends, flows = steady_state(net, m, None, k, coef.fric, coef.fr2, float(q_in.mean()),
+                                   float(p_la.mean()), conductance=Yt[:, 0, 0].real)
+        omega = 2.0 * np.pi * np.arange(1, K + 1) / (nt * k)
+        A_s = m.A0v * (1.0 + ends.mean(axis=1) / m.frv) ** 2
+        C = 2.0 * np.sqrt(A_s * m.A0v) / m.frv
+        Z = (coef.fr2 / A_s)[:, None] * (1j * omega[None, :] - (coef.fric / A_s)[:, None])
+        gamma = np.sqrt(Z * (1j * omega[None, :] * C[:, None]))
+        Zc = Z / gamma
+        gL = gamma * (m.N * m.hv)[:, None]
+        ch, sh = np.cosh(gL), np.sinh(gL)
+        M = self.stamps.matrices(ch, -Zc * sh, -sh / Zc, Yt[..., 1:])
+        rhs = np.zeros((K, self.stamps.n), dtype=complex)
+        rhs[:, self.stamps.inflow_row] = _harmonics(q_in, K)
+        rhs[:, self.stamps.la_rows] = _harmonics(p_la, K)[:, None]
+        sol = np.linalg.solve(M, rhs[..., None])[..., 0]
+        return m, ends, flows, gamma, Zc, sol[:, 0::2].T, sol[:, 1::2].T
+
+    def solution(self, params=None, **kwargs) -> Solution:
+        """The linear model's :class:`~model.solver.Solution` at a point (as
+        :func:`linear_solution`); ``kwargs``: boundary inputs, ``allow_outside_prior``."""
+        t_start = time.perf_counter()
+        inp = self.inputs(params, **kwargs)
+        sol, _ = self._solve(inp, trees=False)
+        wall = time.perf_counter() - t_start
+        return dataclasses.replace(sol, wall_time_s=wall, timings={"linear_model_s": wall})
+
+    def _solve(self, inp, trees: bool):
+        net, sc = inp.network, inp.scales
+        K = self.K
+        shared = None
+        if trees:  # one evaluation per tree for the network and the distal march, if they
+            # use the same stiffness (corrected preset); else two
+            from .distal import micro_stiffness
+            from .structured_tree import node_admittances
+
+            k_micro = micro_stiffness(inp.point, inp.settings)
+            n_d = 2 * (K + 1)
+            shared = [node_admittances(float(net.radius[a]), inp.point, inp.settings,
+                                       stiffness=k_micro, n_samples=n_d, blood=inp.blood,
+                                       store="pathways", period_s=inp.period_s)
+                      for a in net.terminal_arteries]
+        if shared is not None and micro_stiffness(inp.point, inp.settings) == float(
+                inp.point.K_ST):
+            Yt = np.stack([t.node[0, :K + 1].reshape(-1, 4).T for t in shared]) / sc.admittance
+        else:
+            Yt = tree_admittances(inp, K)
+        m, ends, flows, gamma, Zc, p0, q0 = self._harmonic_state(inp, Yt)
+        # harmonics at the recorded nodes (x = 0, mid, L), then one period of 512 samples at
+        # t = s T / 512, s = 1..512 (the solver's output times)
+        length = m.N * m.hv
+        x = m.x_cm / sc.length  # (3, V)
+        gx = gamma[None, :, :] * x[:, :, None]  # (3, V, K)
+        cx, sx = np.cosh(gx), np.sinh(gx)
+        ph = cx * p0[None] - Zc[None] * sx * q0[None]
+        qh = -sx * p0[None] / Zc[None] + cx * q0[None]
+        p_mean = ends[:, 0][None] + (ends[:, 1] - ends[:, 0])[None] * x / length[None]
+        P = _series(p_mean, ph, SAMPLES_PER_PERIOD)
+        Q = _series(np.broadcast_to(flows, x.shape), qh, SAMPLES_PER_PERIOD)
+        factor = np.maximum(1.0 + P / m.frv, MIN_AREA_FACTOR)
+        area = m.A0v * factor**2 * sc.length**2
+        n = SAMPLES_PER_PERIOD
+        t_cycle = np.arange(1, n + 1) * inp.period_s / n
+        given = {key: v for key, v in inp.boundary.as_dict().items() if v is not None}
+        boundary_used = {
+            "cardiac_output_l_min": period_mean(inp.inflow_ml_s) / ML_S_PER_L_MIN,
+            "la_mean_pressure_mmhg": period_mean(inp.la_pressure_mmhg),
+            "set": given,
+        }
+        sol = Solution(inp.point, inp.settings, net, t_cycle,
+                       P * sc.pressure / DYN_PER_MMHG, Q * sc.flow, area, m.x_cm, 0, (), 0.0,
+                       {}, inp.inflow_ml_s, inp.la_pressure_mmhg, boundary_used,
+                       inp.period_s, inp.blood)
+        distal = None
+        if trees:  # the distal (x = L) pressures at 2 (K + 1) samples: all K harmonics
+            distal = (_series(p_mean[2], ph[2], 2 * (K + 1)) * sc.pressure / DYN_PER_MMHG,
+                      shared)
+        return sol, distal
+
+    def record(self, params=None, **kwargs) -> dict[str, np.ndarray]:
+        """The per-sample record (:func:`model.records.sample_record`) of the linear model
+        at a point; its distal profiles march the trees with the distal pressures at
+        2 (K + 1) samples per period (all the harmonics the model has)."""
+        from .records import RECORD_DTYPE, pathway_profiles, sample_record
+
+        inp = self.inputs(params, **kwargs)
+        sol, (p_distal, trees) = self._solve(inp, trees=True)
+        rec = sample_record(sol, include_distal=False)
+        prof = pathway_profiles(sol.network, p_distal, inp.point, inp.settings,
+                                blood=inp.blood, period_s=inp.period_s, trees=trees)
+        rec.update({k: np.ascontiguousarray(v, dtype=RECORD_DTYPE) for k, v in prof.items()})
+        return rec
+
+
+def _series(mean: np.ndarray, amp: np.ndarray, n: int) -> np.ndarray:
+    """One period at t = s T / n, s = 1..n, of mean + 2 Re sum_j amp_j exp(i w_j t):
+    (n,) + mean.shape from mean (...) and amp (..., K)."""
+    K = amp.shape[-1]
+    spec = np.zeros(amp.shape[:-1] + (n // 2 + 1,), dtype=complex)
+    spec[..., 1:K + 1] = n * amp
+    vals = mean[..., None] + np.fft.irfft(spec, n, axis=-1)
+    return np.moveaxis(np.roll(vals, -1, axis=-1), -1, 0)
+
+
 def linear_solution(params: Mapping[str, float] | ModelParameters | None = None, *,
                     n_harmonics: int = N_HARMONICS, **kwargs) -> Solution:
     """The linearised model's periodic solution, laid out as :func:`~model.solver.simulate`'s.
@@ -59,8 +286,9 @@ def linear_solution(params: Mapping[str, float] | ModelParameters | None = None,
     Parameters
     ----------
     params, **kwargs
-        As for :func:`model.solver.simulate` (preset or settings, boundary inputs, waveforms,
-        network, blood, period).
+        As for :func:`model.solver.simulate` (preset or settings, boundary inputs
+        ``cardiac_output`` and ``la_mean_pressure``, waveforms ``inflow`` and ``la``,
+        network, blood, period, allow_outside_prior).
     n_harmonics : int
         Harmonics kept (the MPA inflow's energy above the 64th is ~1e-5 of it).
 
@@ -74,54 +302,6 @@ def linear_solution(params: Mapping[str, float] | ModelParameters | None = None,
     ParameterError
         Invalid parameters or boundary inputs (the checks of :func:`simulate`).
     """
-    t_start = time.perf_counter()
-    inp = prepare_inputs(params, **kwargs)
-    net, sc, settings = inp.network, inp.scales, inp.settings
-    nt = settings.steps_per_period
-    K = min(int(n_harmonics), SAMPLES_PER_PERIOD // 2 - 1)
-    k = sc.period_nd(inp.period_s) / nt
-    m = _compile(net, inp.point, settings, k, sc)
-    coef = Coefficients.of(inp, k)
-    Yt = tree_admittances(inp, K)
-    q_in = inp.inflow_ml_s[:nt] / sc.flow
-    p_la = inp.la_pressure_mmhg[:nt] * DYN_PER_MMHG / sc.pressure
-    ends, flows = steady_state(net, m, None, k, coef.fric, coef.fr2, float(q_in.mean()),
-                               float(p_la.mean()), conductance=Yt[:, 0, 0].real)
-    omega = 2.0 * np.pi * np.arange(1, K + 1) / (nt * k)
-    gamma, Zc, _ch, _sh, p0, q0 = _harmonic_solve(
-        net, m.N, m.hv, m.A0v, m.frv, Yt[..., 1:], coef.fric, coef.fr2, omega,
-        _harmonics(q_in, K), _harmonics(p_la, K), ends)
-
-    # harmonics at the recorded nodes (x = 0, mid, L), then one period of 512 samples at
-    # t = s T / 512, s = 1..512 (the solver's output times)
-    length = m.N * m.hv
-    x = m.x_cm / sc.length  # (3, V)
-    gx = gamma[None, :, :] * x[:, :, None]  # (3, V, K)
-    cx, sx = np.cosh(gx), np.sinh(gx)
-    ph = cx * p0[None] - Zc[None] * sx * q0[None]
-    qh = -sx * p0[None] / Zc[None] + cx * q0[None]
-    n = SAMPLES_PER_PERIOD
-
-    def series(mean: np.ndarray, amp: np.ndarray) -> np.ndarray:  # -> (512, 3, V)
-        spec = np.zeros(amp.shape[:-1] + (n // 2 + 1,), dtype=complex)
-        spec[..., 1:K + 1] = n * amp
-        vals = mean[..., None] + np.fft.irfft(spec, n, axis=-1)
-        return np.moveaxis(np.roll(vals, -1, axis=-1), -1, 0)
-
-    p_mean = ends[:, 0][None] + (ends[:, 1] - ends[:, 0])[None] * x / length[None]
-    P = series(p_mean, ph)
-    Q = series(np.broadcast_to(flows, x.shape), qh)
-    factor = np.maximum(1.0 + P / m.frv, MIN_AREA_FACTOR)
-    area = m.A0v * factor**2 * sc.length**2
-    t_cycle = np.arange(1, n + 1) * inp.period_s / n
-    given = {key: v for key, v in inp.boundary.as_dict().items() if v is not None}
-    boundary_used = {
-        "cardiac_output_l_min": period_mean(inp.inflow_ml_s) / ML_S_PER_L_MIN,
-        "la_mean_pressure_mmhg": period_mean(inp.la_pressure_mmhg),
-        "set": given,
-    }
-    wall = time.perf_counter() - t_start
-    return Solution(inp.point, settings, net, t_cycle, P * sc.pressure / DYN_PER_MMHG,
-                    Q * sc.flow, area, m.x_cm, 0, (), wall, {"linear_model_s": wall},
-                    inp.inflow_ml_s, inp.la_pressure_mmhg, boundary_used, inp.period_s,
-                    inp.blood)
+    boundary = {k: kwargs.pop(k) for k in ("cardiac_output", "la_mean_pressure",
+                                           "allow_outside_prior") if k in kwargs}
+    return LinearModel(n_harmonics=n_harmonics, **kwargs).solution(params, **boundary)

@@ -65,7 +65,7 @@ from .qoi import (
     wall_shear_stress,
 )
 from .settings import Settings, resolve
-from .units import Blood
+from .units import PERIOD_S, Blood
 from .wave_intensity import wave_intensity, wia_stiffness
 
 __all__ = [
@@ -281,6 +281,18 @@ def distal_profiles(
     NotImplementedError
         If :mod:`model.distal` is not available.
     """
+    distal = LOCATIONS.index("distal")
+    return pathway_profiles(solution.network, solution.pressure_mmhg[:, distal], params,
+                            settings, blood=solution.blood, period_s=solution.period_s)
+
+
+def pathway_profiles(net, p_distal_mmhg: np.ndarray, params: ModelParameters,
+                     settings: Settings, *, blood: Blood | None = None,
+                     period_s: float = PERIOD_S, trees=None) -> dict[str, NDArray[np.float64]]:
+    """The distal profiles (as :func:`distal_profiles`) from one period of the distal
+    (x = L) pressures of every vessel, ``p_distal_mmhg`` (N, V), N even. ``trees``: the
+    trees' pathway admittances at the N/2 + 1 harmonics, in terminal-artery order, when
+    already evaluated (:func:`model.distal.march_pathways`). [mmHg]"""
     try:
         from .distal import march_pathways
     except ImportError:
@@ -289,17 +301,15 @@ def distal_profiles(
             "computed (use include_distal=False / --no-distal for proximal-only records)"
         ) from None
 
-    net = solution.network
-    distal = LOCATIONS.index("distal")
+    blood = Blood() if blood is None else blood
     quantity = {"distal_pressure": "pressure", "distal_flow": "flow", "distal_wss": "wss",
                 "distal_cs": "cs"}
     out = {name: np.empty(RECORD_LAYOUT[name].shape) for name in DISTAL_FIELDS}
     for t, artery in enumerate(net.terminal_arteries):
         vein = net.paired_vein[artery]
-        res = march_pathways(solution.pressure_mmhg[:, distal, artery],
-                             solution.pressure_mmhg[:, distal, vein],
-                             float(net.radius[artery]), params, settings,
-                             blood=solution.blood, period_s=solution.period_s)
+        res = march_pathways(p_distal_mmhg[:, artery], p_distal_mmhg[:, vein],
+                             float(net.radius[artery]), params, settings, blood=blood,
+                             period_s=period_s, tree=None if trees is None else trees[t])
         for w, pathway in enumerate(DISTAL_PATHWAYS):
             pw = res.pathway(pathway)
             for name, q in quantity.items():

@@ -296,6 +296,23 @@ def build_accurate(
     return Surrogate(union, bounds, groups, layout, meta, input_maps=maps)
 
 
+def build_delta(X: ArrayLike, records: Mapping[str, ArrayLike],
+                low_fidelity: Mapping[str, ArrayLike], spec: Mapping[str, Any], *,
+                bounds: Mapping[str, Sequence[float]] | None = None,
+                metadata: Mapping[str, Any] | None = None,
+                log: Callable[[str], None] | None = None) -> Surrogate:
+    """The delta surrogate of a multi-fidelity one (:mod:`model.uq.multifidelity`):
+    :func:`build_accurate` on ``solver - linear`` (no output transforms: the differences
+    are small and of either sign), with ``metadata['low_fidelity'] = spec``."""
+    delta = {k: np.asarray(records[k], dtype=np.float64)
+             - np.asarray(low_fidelity[k], dtype=np.float64) for k in records}
+    meta = dict(metadata or {})
+    meta["low_fidelity"] = dict(spec)
+    meta["kind"] = "multifidelity-delta"
+    return build_accurate(X, delta, bounds=bounds, output_transforms={}, metadata=meta,
+                          log=log, pod_fraction=POD_FRACTION)
+
+
 # --------------------------------------------------------------------------- test measures
 
 
@@ -366,21 +383,29 @@ TEST_SIZE, TEST_SEED = 256, 20261214
 SWEEP_SIZE, SWEEP_SEED = 4096, 99
 
 
-def prior_sweep(surrogate: Surrogate, n: int = SWEEP_SIZE, seed: int = SWEEP_SEED
-                ) -> dict[str, Any]:
+def sweep_points(surrogate, n: int = SWEEP_SIZE, seed: int = SWEEP_SEED) -> NDArray:
+    """The prior points of :func:`prior_sweep` (scrambled Sobol'), (n, d)."""
+    from scipy.stats import qmc
+
+    return np.array([[lo for lo, _ in surrogate.bounds.values()]]) + qmc.Sobol(
+        len(surrogate.names), scramble=True, seed=seed).random(n) * np.array(
+        [[hi - lo for lo, hi in surrogate.bounds.values()]])
+
+
+def prior_sweep(surrogate: Surrogate, n: int = SWEEP_SIZE, seed: int = SWEEP_SEED, *,
+                low_fidelity: Mapping[str, NDArray] | None = None) -> dict[str, Any]:
     """Mean MPA pressure against zero and against the left-atrial side at ``n`` prior points.
 
     The left-atrial side is the mean pressure at the atrial ends of the four large veins.
+    ``low_fidelity``: for a multi-fidelity surrogate, the linear model's records at
+    :func:`sweep_points` (computed in parallel by the caller).
     """
-    from scipy.stats import qmc
-
     from .. import io
 
     net = io.load_network()
-    x = np.array([[lo for lo, _ in surrogate.bounds.values()]]) + qmc.Sobol(
-        len(surrogate.names), scramble=True, seed=seed).random(n) * np.array(
-        [[hi - lo for lo, hi in surrogate.bounds.values()]])
-    p = surrogate.predict(x, groups=["pressure"])["pressure"]
+    x = sweep_points(surrogate, n, seed)
+    extra = {} if low_fidelity is None else {"low_fidelity": low_fidelity}
+    p = surrogate.predict(x, groups=["pressure"], **extra)["pressure"]
     mpa = p[:, surrogate.index("vessel", "MPA"), 0].mean(axis=-1)
     la = np.mean([p[:, int(v), 0].mean(axis=-1) for v in net.la_outlets], axis=0)  # atrial ends
     return {"n": int(n), "seed": int(seed), "mpap_min_mmhg": float(mpa.min()),
@@ -407,6 +432,8 @@ def run_build(
     ship: bool = False,
     progress: bool = True,
     boundary: bool = False,
+    multifidelity: bool = True,
+    multifidelity_only: bool = False,
 ) -> dict[str, Any]:
     """``python -m model surrogate build``: ensembles (resumable, on Dask), fit, test, ship.
 
@@ -418,6 +445,14 @@ def run_build(
     ``boundary=True`` makes the cardiac output and the mean left-atrial pressure two more
     uniform inputs over their priors (:data:`model.boundary.BOUNDARY_SPECS`): a ten-input
     surrogate, from its own stores (``runs/acc10-PRESET-*``).
+
+    ``multifidelity=True`` also fits the delta of a multi-fidelity surrogate
+    (:mod:`model.uq.multifidelity`) to the same training runs, from the linear model's
+    records at them (computed in ``workers`` processes), saves it in ``multifidelity/`` and
+    measures the stored copy on the same test runs and prior sweep.
+    ``multifidelity_only=True`` keeps the shipped direct surrogate (copied into ``output``,
+    its test report unchanged) and fits only the delta, on this command's training runs
+    (the linear model needs far fewer: e.g. ``n_train=512``).
     """
     import datetime as _dt
     import shutil
@@ -483,32 +518,106 @@ def run_build(
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "code_version": {"package": _package_version(), "git": _git_version()},
     }
-    t0 = time.perf_counter()
-    sur = build_accurate(X, rec, bounds=bounds, metadata=meta, log=say,
-                         pod_fraction=POD_FRACTION,
-                         output_transforms=(BOUNDARY_OUTPUT_TRANSFORMS if boundary
-                                            else DEFAULT_OUTPUT_TRANSFORMS))
-    timings["fit_s"] = round(time.perf_counter() - t0, 1)
-    t0 = time.perf_counter()
-    sur.save(output)  # also samples the transformed groups' prior statistics
-    timings["statistics_and_save_s"] = round(time.perf_counter() - t0, 1)
-    sur = load_surrogate(output)  # what ships is what is measured
-    report = holdout_report(sur, Xt, rect, idt)
-    sweep = prior_sweep(sur)
-    sur.metadata["test"] = report
-    sur.metadata["prior_sweep"] = sweep
-    sur.metadata["build"] = {"timings_s": timings, "status": {
-        "training": ensemble_status(train_store), "test": ensemble_status(test_store)}}
-    sur.save(output)
-    say(f"test set ({len(Xt)} runs): " + ", ".join(
-        f"{g} a={m['a']:.3f}" for g, m in report["groups"].items()))
+    from .multifidelity import LOW_FIDELITY_DIR
+
+    if multifidelity_only:
+        shipped = surrogate_dir(shipped_name(preset, boundary))
+        sur = load_surrogate(shipped, fidelity="direct")
+        if tuple(sur.names) != tuple(bounds):
+            raise ValueError(f"the shipped {shipped.name} surrogate has inputs {sur.names}, "
+                             f"not {tuple(bounds)}")
+        if output.resolve() != shipped.resolve():
+            if output.exists():
+                shutil.rmtree(output)
+            shutil.copytree(shipped, output, ignore=shutil.ignore_patterns(LOW_FIDELITY_DIR))
+        report, sweep = sur.metadata.get("test", {}), sur.metadata.get("prior_sweep", {})
+        meta["n_train_direct"] = sur.metadata.get("n_train")
+    else:
+        if (output / LOW_FIDELITY_DIR).exists():  # a delta of earlier runs: not this fit's
+            shutil.rmtree(output / LOW_FIDELITY_DIR)
+        t0 = time.perf_counter()
+        sur = build_accurate(X, rec, bounds=bounds, metadata=meta, log=say,
+                             pod_fraction=POD_FRACTION,
+                             output_transforms=(BOUNDARY_OUTPUT_TRANSFORMS if boundary
+                                                else DEFAULT_OUTPUT_TRANSFORMS))
+        timings["fit_s"] = round(time.perf_counter() - t0, 1)
+        t0 = time.perf_counter()
+        sur.save(output)  # also samples the transformed groups' prior statistics
+        timings["statistics_and_save_s"] = round(time.perf_counter() - t0, 1)
+        sur = load_surrogate(output, fidelity="direct")  # what ships is what is measured
+        report = holdout_report(sur, Xt, rect, idt)
+        sweep = prior_sweep(sur)
+        sur.metadata["test"] = report
+        sur.metadata["prior_sweep"] = sweep
+        sur.metadata["build"] = {"timings_s": timings, "status": {
+            "training": ensemble_status(train_store), "test": ensemble_status(test_store)}}
+        sur.save(output)
+        say(f"test set ({len(Xt)} runs): " + ", ".join(
+            f"{g} a={m['a']:.3f}" for g, m in report["groups"].items()))
+    mf_report = None
+    if multifidelity or multifidelity_only:
+        mf_report = _build_multifidelity(
+            preset, X, rec, Xt, rect, idt, bounds, meta, output, workers, timings, say,
+            {"training": ensemble_status(train_store), "test": ensemble_status(test_store)})
     if ship:
         dest = surrogate_dir(shipped_name(preset, boundary))
         if dest.exists():
             shutil.rmtree(dest)
         shutil.copytree(output, dest)
     return {"preset": preset, "output": str(output), "test": report, "prior_sweep": sweep,
-            "timings": timings, "shipped": bool(ship)}
+            "multifidelity": mf_report, "timings": timings, "shipped": bool(ship)}
+
+
+#: How the multi-fidelity surrogates are made (their metadata's ``method``).
+MULTIFIDELITY_METHOD = (
+    "multi-fidelity: the linear model (model.linear_model: the network linearised about its "
+    "steady state, trees at the first 64 harmonics, distal profiles marched at 130 samples) "
+    "plus a POD + PCE of solver - linear per group (log(r_min) input map, degree per POD "
+    "mode by leave-one-out among nested hyperbolic sets, no output transform), with the "
+    "delta's leave-one-out error model as the 90 % band; prior statistics and Sobol' "
+    "indices from the direct surrogate")
+
+
+def _build_multifidelity(preset, X, rec, Xt, rect, idt, bounds, meta, output, workers,
+                         timings, say, status) -> dict[str, Any]:
+    """Fit, save and measure the delta of the multi-fidelity surrogate (run_build)."""
+    import os
+
+    from ..linear_model import N_HARMONICS
+    from .multifidelity import LOW_FIDELITY_DIR, low_fidelity_records
+    from .surrogate import load_surrogate
+
+    spec = {"model": "linear", "preset": preset, "n_harmonics": N_HARMONICS,
+            "inflow": "reconstructed"}
+    names = list(bounds)
+    procs = workers or os.cpu_count() or 1
+    t0 = time.perf_counter()
+    lf_train = low_fidelity_records(spec, names, X, workers=procs)
+    timings["low_fidelity_training_s"] = round(time.perf_counter() - t0, 1)
+    say(f"linear model at the {len(X)} training points: {timings['low_fidelity_training_s']} s")
+    t0 = time.perf_counter()
+    delta = build_delta(X, rec, lf_train, spec, bounds=bounds,
+                        metadata={**meta, "method": MULTIFIDELITY_METHOD}, log=say)
+    timings["multifidelity_fit_s"] = round(time.perf_counter() - t0, 1)
+    path = output / LOW_FIDELITY_DIR
+    delta.save(path)
+    mf = load_surrogate(output, fidelity="multi")  # what ships is what is measured
+    t0 = time.perf_counter()
+    report = holdout_report(mf, Xt, rect, idt)  # the linear model evaluated in predict
+    timings["multifidelity_test_s"] = round(time.perf_counter() - t0, 1)
+    t0 = time.perf_counter()
+    sweep_x = sweep_points(mf)
+    sweep = prior_sweep(mf, low_fidelity=low_fidelity_records(spec, names, sweep_x,
+                                                              workers=procs))
+    timings["multifidelity_sweep_s"] = round(time.perf_counter() - t0, 1)
+    delta = mf.delta
+    delta.metadata["test"] = report
+    delta.metadata["prior_sweep"] = sweep
+    delta.metadata["build"] = {"timings_s": dict(timings), "status": status}
+    delta.save(path)
+    say(f"multi-fidelity, test set ({len(Xt)} runs): " + ", ".join(
+        f"{g} a={m['a']:.3f}" for g, m in report["groups"].items()))
+    return {"test": report, "prior_sweep": sweep}
 
 
 #: Accuracy goals of the shipped surrogates on the held-out test set: group -> (a), (b).

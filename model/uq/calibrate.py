@@ -1533,7 +1533,7 @@ def run_calibration(data: str | Path, output: str | Path, *, preset: str = "corr
     surrogate = choose_surrogate(measured, preset) if surrogate is None else surrogate
     if progress is not None and surrogate != preset:
         progress(f"surrogate: {surrogate}")
-    sur = load_surrogate(surrogate)
+    sur = load_surrogate(surrogate, fidelity="direct")  # thousands of evaluations
     fmap_check = ForwardMap(sur, measured)  # unknown groups etc. before any work
     Posterior(fmap_check, noise)  # boundary data against the surrogate's inputs
     result = calibrate(measured, sur, noise_sd=noise, samples=samples, seed=seed,

@@ -129,15 +129,19 @@ def _cmd_surrogate_build(args: argparse.Namespace) -> int:
                             output=args.output, workers=args.workers,
                             scheduler=args.scheduler, retry_failed=args.retry_failed,
                             ship=args.ship, progress=not args.quiet,
-                            boundary=args.boundary)
+                            boundary=args.boundary,
+                            multifidelity=not args.no_multifidelity,
+                            multifidelity_only=args.multifidelity_only)
     except KeyboardInterrupt:
         print("interrupted: completed runs are kept in the stores; re-run the same command "
               "to resume", file=sys.stderr)
         return 130
     mpap = summary["test"].get("mpap", {})
+    mf = (summary.get("multifidelity") or {}).get("test", {}).get("mpap", {})
     print(f"surrogate {summary['preset']} in {summary['output']}"
           + (" (shipped)" if summary["shipped"] else "")
-          + f"; worst test mPAP error {100 * mpap.get('worst_relative', float('nan')):.1f} %")
+          + f"; worst test mPAP error {100 * mpap.get('worst_relative', float('nan')):.1f} %"
+          + (f" (multi-fidelity {100 * mf['worst_relative']:.1f} %)" if mf else ""))
     return 0
 
 
@@ -272,6 +276,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--boundary", action="store_true",
                    help="ten inputs: the cardiac output and the mean left-atrial pressure "
                         "vary over their priors too (stores runs/acc10-PRESET-*)")
+    b.add_argument("--no-multifidelity", action="store_true",
+                   help="fit the direct surrogate only (by default the multi-fidelity one, "
+                        "linear model + PCE of solver - linear, is fitted and measured too)")
+    b.add_argument("--multifidelity-only", action="store_true",
+                   help="keep the shipped direct surrogate and fit only the multi-fidelity "
+                        "delta on this command's training runs (e.g. --n 512)")
     b.add_argument("--ship", action="store_true",
                    help="copy the surrogate to assets/surrogates/PRESET (with --boundary: "
                         "assets/surrogates/boundary-PRESET)")

@@ -840,7 +840,7 @@ def _modes_from(arrays: Mapping[str, np.ndarray], name: str) -> NDArray[np.float
     return bits.view(np.float16).astype(np.float32)
 
 
-def load_surrogate(preset: str | Path = "corrected") -> Surrogate:
+def load_surrogate(preset: str | Path = "corrected", *, fidelity: str = "auto"):
     """Load a surrogate: a shipped one by preset name, or any saved directory.
 
     Parameters
@@ -848,12 +848,20 @@ def load_surrogate(preset: str | Path = "corrected") -> Surrogate:
     preset : str or Path
         ``'corrected'`` or ``'reference'`` (``assets/surrogates/<preset>``), or a directory
         written by :meth:`Surrogate.save`.
+    fidelity : {'auto', 'direct', 'multi'}
+        ``'auto'``: the :class:`~model.uq.multifidelity.MultiFidelitySurrogate` where the
+        directory holds one (``multifidelity/``: the linear model plus a PCE of the solver's
+        departure from it; tens of ms a point, and far more accurate), else the direct
+        surrogate; ``'direct'``: the direct POD + PCE (microseconds a point: for sampling
+        many points, e.g. in calibration); ``'multi'``: the multi-fidelity one or an error.
 
     Raises
     ------
     FileNotFoundError
         If there is no surrogate there (naming what exists).
     """
+    if fidelity not in ("auto", "direct", "multi"):
+        raise ValueError(f"fidelity = {fidelity!r} must be 'auto', 'direct' or 'multi'")
     path = Path(preset)
     if not (path / _METADATA).exists():
         path = surrogate_dir(str(preset))
@@ -861,6 +869,14 @@ def load_surrogate(preset: str | Path = "corrected") -> Surrogate:
         shipped = sorted(p.name for p in surrogate_dir("").glob("*") if (p / _METADATA).exists())
         raise FileNotFoundError(f"no surrogate {preset!r}: {path} has no {_METADATA}; shipped "
                                 f"surrogates: {', '.join(shipped) or 'none'}")
+    if fidelity != "direct":
+        from .multifidelity import LOW_FIDELITY_DIR, MultiFidelitySurrogate
+
+        if (path / LOW_FIDELITY_DIR / _METADATA).exists():
+            return MultiFidelitySurrogate.load(path)
+        if fidelity == "multi":
+            raise FileNotFoundError(f"{path} holds no multi-fidelity surrogate "
+                                    f"({LOW_FIDELITY_DIR}/)")
     meta = json.loads((path / _METADATA).read_text())
     if meta.get("format") != SURROGATE_FORMAT:
         raise ValueError(f"{path} holds format {meta.get('format')!r}, not {SURROGATE_FORMAT}")
