@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -40,15 +40,22 @@ from .units import DYN_PER_MMHG, PERIOD_S, SAMPLES_PER_PERIOD
 MIN_AREA_FACTOR = 0.05
 
 
-def tree_admittances(inputs, n_harmonics: int = N_HARMONICS) -> np.ndarray:
+def tree_admittances(inputs, n_harmonics: int = N_HARMONICS, *,
+                     known: Mapping[int, np.ndarray] | None = None) -> np.ndarray:
     """The trees' admittances (y11, y12, y21, y22) at harmonics 0..K, (T, 4, K + 1),
-    nondimensional (``[Q_art; Q_ven] = Y [P_art; P_ven]``, flows into the tree)."""
+    nondimensional (``[Q_art; Q_ven] = Y [P_art; P_ven]``, flows into the tree).
+
+    ``known``: tree index -> its dimensional admittance (F, 2, 2) at 2 (K + 1) samples
+    (harmonics 0..K + 1), already evaluated."""
     net, sc = inputs.network, inputs.scales
     out = np.empty((net.terminal_arteries.size, 4, n_harmonics + 1), dtype=complex)
     for t, a in enumerate(net.terminal_arteries):
-        _, Y = grand_admittance(float(net.radius[a]), inputs.point, inputs.settings,
-                                n_samples=2 * (n_harmonics + 1), blood=inputs.blood,
-                                period_s=inputs.period_s)
+        if known is not None and t in known:
+            Y = known[t]
+        else:
+            _, Y = grand_admittance(float(net.radius[a]), inputs.point, inputs.settings,
+                                    n_samples=2 * (n_harmonics + 1), blood=inputs.blood,
+                                    period_s=inputs.period_s)
         out[t] = Y[:n_harmonics + 1].reshape(-1, 4).T / sc.admittance
     return out
 
@@ -198,28 +205,26 @@ class LinearModel:
         :func:`linear_solution`); ``kwargs``: boundary inputs, ``allow_outside_prior``."""
         t_start = time.perf_counter()
         inp = self.inputs(params, **kwargs)
-        sol, _ = self._solve(inp, trees=False)
+        sol, _ = self._solve(inp)
         wall = time.perf_counter() - t_start
         return dataclasses.replace(sol, wall_time_s=wall, timings={"linear_model_s": wall})
 
-    def _solve(self, inp, trees: bool):
+    def _solve(self, inp, trees: Sequence[int] = ()):
+        """The solution, and for the trees ``trees`` (indices in terminal-artery order)
+        their distal pressures at 2 (K + 1) samples and pathway admittances."""
+        from .distal import micro_stiffness
+        from .structured_tree import node_admittances
+
         net, sc = inp.network, inp.scales
         K = self.K
-        shared = None
-        if trees:  # one evaluation per tree for the network and the distal march, if they
-            # use the same stiffness (corrected preset); else two
-            from .distal import micro_stiffness
-            from .structured_tree import node_admittances
-
-            k_micro = micro_stiffness(inp.point, inp.settings)
-            n_d = 2 * (K + 1)
-            shared = [node_admittances(float(net.radius[a]), inp.point, inp.settings,
-                                       stiffness=k_micro, n_samples=n_d, blood=inp.blood,
-                                       store="pathways", period_s=inp.period_s)
-                      for a in net.terminal_arteries]
-        if shared is not None and micro_stiffness(inp.point, inp.settings) == float(
-                inp.point.K_ST):
-            Yt = np.stack([t.node[0, :K + 1].reshape(-1, 4).T for t in shared]) / sc.admittance
+        n_d = 2 * (K + 1)
+        k_micro = micro_stiffness(inp.point, inp.settings)
+        pathways = {t: node_admittances(float(net.radius[net.terminal_arteries[t]]), inp.point,
+                                        inp.settings, stiffness=k_micro, n_samples=n_d,
+                                        blood=inp.blood, store="pathways",
+                                        period_s=inp.period_s) for t in trees}
+        if k_micro == float(inp.point.K_ST):  # the network's trees are the marched ones
+            Yt = tree_admittances(inp, K, known={t: tr.node[0] for t, tr in pathways.items()})
         else:
             Yt = tree_admittances(inp, K)
         m, ends, flows, gamma, Zc, p0, q0 = self._harmonic_state(inp, Yt)
@@ -249,22 +254,38 @@ class LinearModel:
                        {}, inp.inflow_ml_s, inp.la_pressure_mmhg, boundary_used,
                        inp.period_s, inp.blood)
         distal = None
-        if trees:  # the distal (x = L) pressures at 2 (K + 1) samples: all K harmonics
-            distal = (_series(p_mean[2], ph[2], 2 * (K + 1)) * sc.pressure / DYN_PER_MMHG,
-                      shared)
+        if pathways:  # the distal (x = L) pressures at 2 (K + 1) samples: all K harmonics
+            distal = (_series(p_mean[2], ph[2], n_d) * sc.pressure / DYN_PER_MMHG, pathways)
         return sol, distal
 
-    def record(self, params=None, **kwargs) -> dict[str, np.ndarray]:
+    def record(self, params=None, *, trees: Sequence[int] | None = None,
+               **kwargs) -> dict[str, np.ndarray]:
         """The per-sample record (:func:`model.records.sample_record`) of the linear model
         at a point; its distal profiles march the trees with the distal pressures at
-        2 (K + 1) samples per period (all the harmonics the model has)."""
-        from .records import RECORD_DTYPE, pathway_profiles, sample_record
+        2 (K + 1) samples per period (all the harmonics the model has).
+
+        ``trees``: march only these trees (indices in terminal-artery order; the others'
+        distal profiles are NaN), e.g. the one a dashboard shows. ``kwargs``: boundary
+        inputs and ``allow_outside_prior``."""
+        from .records import (
+            DISTAL_FIELDS,
+            RECORD_DTYPE,
+            RECORD_LAYOUT,
+            pathway_profiles,
+            sample_record,
+        )
 
         inp = self.inputs(params, **kwargs)
-        sol, (p_distal, trees) = self._solve(inp, trees=True)
+        n_trees = inp.network.terminal_arteries.size
+        chosen = tuple(range(n_trees)) if trees is None else tuple(sorted(set(trees)))
+        sol, distal = self._solve(inp, chosen)
         rec = sample_record(sol, include_distal=False)
-        prof = pathway_profiles(sol.network, p_distal, inp.point, inp.settings,
-                                blood=inp.blood, period_s=inp.period_s, trees=trees)
+        if distal is None:
+            prof = {k: np.full(RECORD_LAYOUT[k].shape, np.nan) for k in DISTAL_FIELDS}
+        else:
+            p_distal, pathways = distal
+            prof = pathway_profiles(sol.network, p_distal, inp.point, inp.settings,
+                                    blood=inp.blood, period_s=inp.period_s, trees=pathways)
         rec.update({k: np.ascontiguousarray(v, dtype=RECORD_DTYPE) for k, v in prof.items()})
         return rec
 

@@ -290,9 +290,10 @@ def pathway_profiles(net, p_distal_mmhg: np.ndarray, params: ModelParameters,
                      settings: Settings, *, blood: Blood | None = None,
                      period_s: float = PERIOD_S, trees=None) -> dict[str, NDArray[np.float64]]:
     """The distal profiles (as :func:`distal_profiles`) from one period of the distal
-    (x = L) pressures of every vessel, ``p_distal_mmhg`` (N, V), N even. ``trees``: the
-    trees' pathway admittances at the N/2 + 1 harmonics, in terminal-artery order, when
-    already evaluated (:func:`model.distal.march_pathways`). [mmHg]"""
+    (x = L) pressures of every vessel, ``p_distal_mmhg`` (N, V), N even. ``trees``: tree
+    index (terminal-artery order) -> its pathway admittances at the N/2 + 1 harmonics,
+    already evaluated (:func:`model.distal.march_pathways`); only those trees are marched
+    then, the others' profiles are NaN. [mmHg]"""
     try:
         from .distal import march_pathways
     except ImportError:
@@ -304,8 +305,10 @@ def pathway_profiles(net, p_distal_mmhg: np.ndarray, params: ModelParameters,
     blood = Blood() if blood is None else blood
     quantity = {"distal_pressure": "pressure", "distal_flow": "flow", "distal_wss": "wss",
                 "distal_cs": "cs"}
-    out = {name: np.empty(RECORD_LAYOUT[name].shape) for name in DISTAL_FIELDS}
+    out = {name: np.full(RECORD_LAYOUT[name].shape, np.nan) for name in DISTAL_FIELDS}
     for t, artery in enumerate(net.terminal_arteries):
+        if trees is not None and t not in trees:
+            continue
         vein = net.paired_vein[artery]
         res = march_pathways(p_distal_mmhg[:, artery], p_distal_mmhg[:, vein],
                              float(net.radius[artery]), params, settings, blood=blood,

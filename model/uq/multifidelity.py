@@ -197,10 +197,12 @@ class MultiFidelitySurrogate:
             self._model = _linear_model(self.low_fidelity)
         return self._model
 
-    def low_fidelity_record(self, x: Iterable[float]) -> dict[str, np.ndarray]:
-        """The linear model's record at one point (in the order ``names``)."""
+    def low_fidelity_record(self, x: Iterable[float], trees: Sequence[int] | None = None
+                            ) -> dict[str, np.ndarray]:
+        """The linear model's record at one point (in the order ``names``); ``trees``: only
+        these trees' distal profiles (the others NaN)."""
         point = dict(zip(self.names, (float(v) for v in x), strict=True))
-        return self.model.record(point, allow_outside_prior=True)
+        return self.model.record(point, trees=trees, allow_outside_prior=True)
 
     def predict(self, params: Any, *, check: bool = True,
                 groups: Sequence[str] | None = None, error: bool = False,
@@ -233,7 +235,16 @@ class MultiFidelitySurrogate:
                         error: bool = False):
         """Some outputs at one point (as :meth:`Surrogate.predict_columns`)."""
         values, errors = self.delta.predict_columns(x, columns, error=error)
-        lf = self.low_fidelity_record(np.asarray(x, dtype=np.float64).ravel())
+        # march only the trees whose distal profiles are asked for (a dashboard shows one)
+        trees: set[int] = set()
+        for name, ranges in columns.items():
+            shape = self.layout[name]["shape"]
+            if self.layout[name]["dims"][0] == "tree":
+                per_tree = int(np.prod(shape[1:]))
+                for a, b in ranges:
+                    trees.update(range(a // per_tree, (b - 1) // per_tree + 1))
+        lf = self.low_fidelity_record(np.asarray(x, dtype=np.float64).ravel(),
+                                      trees=sorted(trees))
         for name, ranges in columns.items():
             flat = lf[name].reshape(-1).astype(np.float64)
             values[name] = values[name] + np.concatenate([flat[a:b] for a, b in ranges])
