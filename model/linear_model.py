@@ -23,6 +23,7 @@ Units: nondimensional inside (as :mod:`model.kernels`); the solution in mmHg, mL
 from __future__ import annotations
 
 import dataclasses
+import threading
 import time
 from collections.abc import Mapping, Sequence
 
@@ -34,6 +35,10 @@ from .params import ModelParameters
 from .solver import Coefficients, Solution, _compile, prepare_inputs, steady_state
 from .structured_tree import grand_admittance
 from .units import DYN_PER_MMHG, PERIOD_S, SAMPLES_PER_PERIOD
+
+#: Points whose tree admittances a :class:`LinearModel` keeps (the trees depend on six of
+#: the ten inputs: moving another reuses them).
+TREE_CACHE = 8
 
 #: Smallest factor sqrt(A / A0) = 1 + P / fr the linear model's areas take (the linear
 #: pressure can fall below -fr in extreme corners of the prior, where A would vanish).
@@ -113,10 +118,16 @@ class _Stamps:
         if row != 2 * V:
             raise ValueError(f"network gives {row} equations for {2 * V} unknowns")
         self.n = 2 * V
-        self.flat = np.asarray(rows) * self.n + np.asarray(cols)
+        flat = np.asarray(rows) * self.n + np.asarray(cols)
+        # entries that share a row and a column add up: scatter them through a 0/1 matrix
+        # from the distinct positions
+        self.cells, where = np.unique(flat, return_inverse=True)
+        self.scatter = np.zeros((self.cells.size, flat.size))
+        self.scatter[where, np.arange(flat.size)] = 1.0
         self.kind = np.asarray(kind)
         self.vessel = np.asarray(vessel)
         self.term = np.asarray(term)
+        self.tree = self.term >= 0
         self.sign = np.asarray(sign)
 
     def matrices(self, ch, mzs, msz, Y) -> np.ndarray:
@@ -124,12 +135,9 @@ class _Stamps:
         K = ch.shape[1]
         table = np.stack([np.ones_like(ch), ch, mzs, msz])  # (4, V, K)
         vals = table[self.kind, self.vessel] * self.sign[:, None]  # (E, K)
-        tree = self.term >= 0
-        vals[tree] *= -Y.reshape(-1, K)[self.term[tree]]
+        vals[self.tree] *= -Y.reshape(-1, K)[self.term[self.tree]]
         M = np.zeros((K, self.n * self.n), dtype=complex)
-        for j in range(K):  # duplicates (same row and column) add up
-            M[j] = np.bincount(self.flat, weights=vals[:, j].real, minlength=self.n**2) \
-                + 1j * np.bincount(self.flat, weights=vals[:, j].imag, minlength=self.n**2)
+        M[:, self.cells] = (self.scatter @ vals).T
         return M.reshape(K, self.n, self.n)
 
 
@@ -166,6 +174,9 @@ class LinearModel:
         self.K = min(int(n_harmonics), SAMPLES_PER_PERIOD // 2 - 1)
         self.blood, self.period_s = blood, period_s
         self.stamps = _Stamps(self.network)
+        #: the last few points' tree admittances (read-only once stored)
+        self._trees: dict[tuple, tuple] = {}
+        self._lock = threading.Lock()
 
     def inputs(self, params, *, allow_outside_prior: bool = False, **boundary):
         """The validated run inputs of a point (:func:`model.solver.prepare_inputs`)."""
@@ -219,14 +230,27 @@ class LinearModel:
         K = self.K
         n_d = 2 * (K + 1)
         k_micro = micro_stiffness(inp.point, inp.settings)
-        pathways = {t: node_admittances(float(net.radius[net.terminal_arteries[t]]), inp.point,
-                                        inp.settings, stiffness=k_micro, n_samples=n_d,
-                                        blood=inp.blood, store="pathways",
-                                        period_s=inp.period_s) for t in trees}
-        if k_micro == float(inp.point.K_ST):  # the network's trees are the marched ones
-            Yt = tree_admittances(inp, K, known={t: tr.node[0] for t, tr in pathways.items()})
+        pt = inp.point
+        # the trees depend on these only: a move of K_A (or of K_V in the corrected preset)
+        # or of the boundary inputs reuses them
+        key = (pt.alpha, pt.beta, pt.lrr_A, pt.lrr_V, pt.r_min, pt.K_ST, k_micro, tuple(trees))
+        cached = self._trees.get(key)
+        if cached is not None:
+            Yt, pathways = cached
         else:
-            Yt = tree_admittances(inp, K)
+            pathways = {t: node_admittances(float(net.radius[net.terminal_arteries[t]]), pt,
+                                            inp.settings, stiffness=k_micro, n_samples=n_d,
+                                            blood=inp.blood, store="pathways",
+                                            period_s=inp.period_s) for t in trees}
+            if k_micro == float(pt.K_ST):  # the network's trees are the marched ones
+                Yt = tree_admittances(inp, K, known={t: tr.node[0]
+                                                     for t, tr in pathways.items()})
+            else:
+                Yt = tree_admittances(inp, K)
+            with self._lock:  # one model may serve several threads (a server)
+                while len(self._trees) >= TREE_CACHE:
+                    self._trees.pop(next(iter(self._trees)))
+                self._trees[key] = (Yt, pathways)
         m, ends, flows, gamma, Zc, p0, q0 = self._harmonic_state(inp, Yt)
         # harmonics at the recorded nodes (x = 0, mid, L), then one period of 512 samples at
         # t = s T / 512, s = 1..512 (the solver's output times)
