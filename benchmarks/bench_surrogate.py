@@ -6,7 +6,10 @@ calls), with and without the 90 % error band, the load time, and, as the baselin
 the same run, the same prediction with the uncompressed per-output PCE (coefficients
 ``C V^T``, float32), with their ratio; for the accurate surrogates also the build timings
 recorded in their metadata. Goals: under 10 ms per prediction, loading under 2 s, all shipped
-surrogates under 60 MB.
+surrogates under 60 MB. Where a surrogate ships a multi-fidelity part (linear model + PCE of
+solver - linear), its prediction of every output, of one dashboard view (one vessel and one
+tree) and its load time are printed too, against the direct surrogate measured in the same
+run.
 
     python benchmarks/bench_surrogate.py [--repeat N]
 """
@@ -21,7 +24,12 @@ import numpy as np
 
 from model.uq.surrogate import load_surrogate, surrogate_dir
 
-SHIPPED = ("corrected", "reference", "paper-corrected", "paper-reference")
+SHIPPED = ("corrected", "reference", "boundary-corrected", "boundary-reference",
+           "paper-corrected", "paper-reference")
+
+
+def _size_mb(preset: str) -> float:
+    return sum(f.stat().st_size for f in surrogate_dir(preset).rglob("*") if f.is_file()) / 1e6
 
 
 def _median_ms(fn, repeat: int) -> float:
@@ -37,9 +45,9 @@ def _median_ms(fn, repeat: int) -> float:
 def bench(preset: str, repeat: int) -> None:
     """Time and size one shipped surrogate."""
     t0 = time.perf_counter()
-    sur = load_surrogate(preset)
+    sur = load_surrogate(preset, fidelity="direct")
     load_s = time.perf_counter() - t0
-    size = sum(f.stat().st_size for f in surrogate_dir(preset).iterdir()) / 1e6
+    size = _size_mb(preset)
     nominal = sur.nominal()
     ours = _median_ms(lambda: sur.predict(nominal), repeat)
     # baseline: the dense per-output PCE, one (P,) x (P, m) product
@@ -68,6 +76,33 @@ def bench(preset: str, repeat: int) -> None:
         if build:
             print("  build (from metadata): " + ", ".join(f"{k} {v:.0f} s"
                                                          for k, v in build.items()))
+    try:
+        t0 = time.perf_counter()
+        mf = load_surrogate(preset, fidelity="multi")
+        mf_load = time.perf_counter() - t0
+    except FileNotFoundError:
+        return
+    n_mf = max(10, repeat // 20)
+    full = _median_ms(lambda: mf.predict(nominal, error=True), n_mf)
+    direct = _median_ms(lambda: sur.predict(nominal, error=True), repeat)
+    view = {}
+    for g, spec in mf.layout.items():  # the second vessel or tree, all its outputs
+        per = int(np.prod(spec["shape"][1:]))
+        view[g] = [(per, 2 * per)]
+    xv = np.array([nominal[k] for k in mf.names])
+    one_view = _median_ms(lambda: mf.predict_columns(xv, view, error=True), n_mf)
+    moved = dict(nominal)
+    step = iter(np.linspace(0.0, 1.0, 10 * n_mf))
+
+    def k_a_move():  # a slider move that keeps the trees (cached tree admittances)
+        lo, hi = mf.bounds["K_A"]
+        moved["K_A"] = lo + (hi - lo) * next(step, 0.5)
+        mf.predict_columns(np.array([moved[k] for k in mf.names]), view, error=True)
+
+    k_a = _median_ms(k_a_move, n_mf)
+    print(f"  multi-fidelity: predict all outputs with the band {full:.1f} ms vs {direct:.2f} ms "
+          f"direct ({full / direct:.1f}x); one view (one vessel, one tree) {one_view:.1f} ms, "
+          f"{k_a:.1f} ms for a K_A move (trees kept); load {mf_load:.2f} s")
 
 
 def main() -> None:
@@ -78,7 +113,7 @@ def main() -> None:
     for preset in SHIPPED:
         if (surrogate_dir(preset) / "metadata.json").exists():
             bench(preset, args.repeat)
-            total += sum(f.stat().st_size for f in surrogate_dir(preset).iterdir()) / 1e6
+            total += _size_mb(preset)
         else:
             print(f"{preset}: not shipped")
     print(f"all shipped surrogates: {total:.1f} MB (goal <= 60 MB)")
