@@ -957,7 +957,9 @@ def accuracy_html(metadata: Mapping) -> str:
                     f"<td>{100 * m['b']:.1f} %</td><td>{100 * m['worst_point_b']:.1f} %</td>"
                     f"<td>{'' if cover is None else f'{100 * cover:.0f} %'}</td></tr>")
     mpap = test.get("mpap", {})
-    head = (f"<div class='note'>Measured on {test['n_test']} solver runs at random prior "
+    kind = ("Multi-fidelity surrogate (the linear model plus a polynomial chaos of the "
+            "solver's departure from it). " if metadata.get("low_fidelity") else "")
+    head = (f"<div class='note'>{kind}Measured on {test['n_test']} solver runs at random prior "
             "points used neither for fitting nor for choosing the model. (a) = sqrt(1 - R²), "
             "(b) = RMS error / RMS value, worst run = (b) of the worst run; band = share of "
             "outputs inside the stated 90 % error band.")

@@ -608,7 +608,7 @@ def _build_multifidelity(preset, X, rec, Xt, rect, idt, bounds, meta, output, wo
     t0 = time.perf_counter()
     sweep_x = sweep_points(mf)
     sweep = prior_sweep(mf, low_fidelity=low_fidelity_records(spec, names, sweep_x,
-                                                              workers=procs))
+                                                              workers=procs, trees=()))
     timings["multifidelity_sweep_s"] = round(time.perf_counter() - t0, 1)
     delta = mf.delta
     delta.metadata["test"] = report
@@ -648,7 +648,9 @@ def accuracy_markdown(metadata: Mapping[str, Any]) -> str:
     mp = test["mpap"]
     sweep = metadata.get("prior_sweep", {})
     lines.append("")
-    lines.append(f"{metadata['n_train']} training runs, {test['n_test']} test runs. MPA "
+    kind = ("Multi-fidelity (the linear model plus a PCE of solver - linear): "
+            if metadata.get("low_fidelity") else "")
+    lines.append(f"{kind}{metadata['n_train']} training runs, {test['n_test']} test runs. MPA "
                  f"cycle-mean pressure: worst error {100 * mp['worst_relative']:.1f} %, within "
                  f"5 % at {100 * mp['within_5_percent']:.1f} % of the test runs (range "
                  f"{mp['range_mmhg'][0]:.1f}-{mp['range_mmhg'][1]:.1f} mmHg). All outputs inside "

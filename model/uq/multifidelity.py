@@ -49,12 +49,15 @@ def _linear_model(spec: Mapping[str, Any]):
 
 def low_fidelity_records(spec: Mapping[str, Any], names: Sequence[str], X: NDArray,
                          *, workers: int | None = None, chunk: int = 32,
-                         progress: Callable[[int, int], None] | None = None
+                         progress: Callable[[int, int], None] | None = None,
+                         trees: Sequence[int] | None = None
                          ) -> dict[str, NDArray[np.float32]]:
     """The linear model's records at the rows of X (n, d), stacked: group -> (n, ...).
 
     ``workers`` > 1 evaluates them in that many processes (each builds its own model once
     per chunk of ``chunk`` rows); ``progress(done, n)`` is called after each chunk.
+    ``trees``: march only these trees (``()``: no distal profiles, NaN; e.g. for proximal
+    outputs only).
     """
     X = np.asarray(X, dtype=np.float64)
     n = len(X)
@@ -75,15 +78,15 @@ def low_fidelity_records(spec: Mapping[str, Any], names: Sequence[str], X: NDArr
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(workers) as ex:
-            for i, recs in enumerate(ex.map(_chunk_records, [(spec, tuple(names), c)
-                                                             for c in chunks])):
+            tasks = [(spec, tuple(names), c, trees) for c in chunks]
+            for i, recs in enumerate(ex.map(_chunk_records, tasks)):
                 put(i * chunk, recs)
                 done += len(recs)
                 if progress:
                     progress(done, n)
     else:
         for i, c in enumerate(chunks):
-            recs = _chunk_records((spec, tuple(names), c))
+            recs = _chunk_records((spec, tuple(names), c, trees))
             put(i * chunk, recs)
             done += len(recs)
             if progress:
@@ -94,9 +97,9 @@ def low_fidelity_records(spec: Mapping[str, Any], names: Sequence[str], X: NDArr
 
 
 def _chunk_records(args: tuple) -> list[dict[str, np.ndarray]]:
-    spec, names, X = args
+    spec, names, X, trees = args
     model = _linear_model(spec)
-    return [model.record(dict(zip(names, (float(v) for v in x), strict=True)),
+    return [model.record(dict(zip(names, (float(v) for v in x), strict=True)), trees=trees,
                          allow_outside_prior=True) for x in X]
 
 
