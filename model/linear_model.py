@@ -65,80 +65,75 @@ def tree_admittances(inputs, n_harmonics: int = N_HARMONICS, *,
     return out
 
 
-class _Stamps:
-    """Where the linear network's equations put their coefficients (one network).
+class _Nodes:
+    """The linear network as nodal analysis (one network; the harmonics solve it at once).
 
-    The unknowns are (p0, q0) of every vessel (columns 2 v, 2 v + 1); the rows are those of
-    :func:`model.linear_network._harmonic_solve`. Each entry is (row, column, kind, vessel,
-    tree term): kind 0 a constant +-1, 1 cosh(gamma L), 2 -Zc sinh(gamma L), 3
-    -sinh(gamma L)/Zc of the vessel, times minus the tree admittance term (t, c) where given.
+    Each vessel is a symmetric two-port between the node at its x = 0 end and the node at
+    its x = L end: the currents leaving them into the vessel are
+    ``[q(0); -q(L)] = (1 / (Zc sinh gL)) [[cosh gL, -1], [-1, cosh gL]] [p(0); p(L)]``
+    (the transmission line of :mod:`model.linear_network`); each tree a two-port between its
+    artery's and its vein's x = L nodes (``[Q_art; Q_ven] = Y [P_art; P_ven]``). A junction
+    is one node (the parent's x = L end and its daughters' x = 0 ends), the MPA inflow is a
+    current into the MPA's x = 0 node, and the four large veins' x = 0 nodes are held at
+    the left-atrial pressure. That leaves 28 unknown node pressures per harmonic instead of
+    the 54 (p0, q0) of the per-vessel form.
     """
 
     def __init__(self, net) -> None:
         V = net.n_vessels
-        rows, cols, kind, vessel, term, sign = [], [], [], [], [], []
-
-        def add(r, c, k, v=0, t=-1, s=1.0):
-            rows.append(r), cols.append(c), kind.append(k), vessel.append(v)
-            term.append(t), sign.append(s)
-
-        def p_end(r, v, t=-1):  # p(L) = ch p0 - Zc sh q0
-            add(r, 2 * v, 1, v, t), add(r, 2 * v + 1, 2, v, t)
-
-        def q_end(r, v):  # q(L) = -sh/Zc p0 + ch q0
-            add(r, 2 * v, 3, v), add(r, 2 * v + 1, 1, v)
-
-        row = 0
-        add(row, 2 * net.inflow + 1, 0)
-        self.inflow_row = row
-        row += 1
-        self.la_rows = []
-        for v in net.la_outlets:
-            add(row, 2 * v, 0)
-            self.la_rows.append(row)
-            row += 1
-        for p in net.junction_parents:
-            d1, d2 = net.daughters[p]
-            for d in (d1, d2):
-                p_end(row, p)
-                add(row, 2 * d, 0, s=-1.0)
-                row += 1
-            q_end(row, p)
-            add(row, 2 * d1 + 1, 0, s=-1.0)
-            add(row, 2 * d2 + 1, 0, s=-1.0)
-            row += 1
+        end = np.arange(V)  # node of vessel v's x = L end: v
+        start = np.empty(V, dtype=np.int64)
+        nid = V
+        for v in range(V):
+            if net.parent[v] >= 0:
+                start[v] = net.parent[v]
+            else:
+                start[v] = nid
+                nid += 1
+        self.start, self.end = start, end
+        self.inlet = int(start[net.inflow])
+        fixed = np.array([start[v] for v in net.la_outlets], dtype=np.int64)
+        free = np.setdiff1d(np.arange(nid), fixed)
+        self.fixed, self.free = fixed, free
+        self.n = nid
         ta = net.terminal_arteries
-        for t, a in enumerate(ta):
-            v = net.paired_vein[a]
-            for c0, side in ((0, a), (2, v)):
-                q_end(row, side)
-                p_end(row, a, 4 * t + c0)      # - y_{side, a} p(L) of the artery
-                p_end(row, v, 4 * t + c0 + 1)  # - y_{side, v} p(L) of the vein
-                row += 1
-        if row != 2 * V:
-            raise ValueError(f"network gives {row} equations for {2 * V} unknowns")
-        self.n = 2 * V
-        flat = np.asarray(rows) * self.n + np.asarray(cols)
-        # entries that share a row and a column add up: scatter them through a 0/1 matrix
-        # from the distinct positions
-        self.cells, where = np.unique(flat, return_inverse=True)
-        self.scatter = np.zeros((self.cells.size, flat.size))
-        self.scatter[where, np.arange(flat.size)] = 1.0
-        self.kind = np.asarray(kind)
-        self.vessel = np.asarray(vessel)
-        self.term = np.asarray(term)
-        self.tree = self.term >= 0
-        self.sign = np.asarray(sign)
+        tv = net.paired_vein[ta]
+        # entries (row node, column node) of the vessels (kind 0: diagonal ch, 1: off -1) and
+        # of the trees (term 4 t + c)
+        rows = np.concatenate([start, end, start, end])
+        cols = np.concatenate([start, end, end, start])
+        self.vessel_rows, self.vessel_cols = rows, cols
+        self.vessel_index = np.concatenate([np.arange(V)] * 4)
+        self.vessel_diag = np.concatenate([np.ones(2 * V, bool), np.zeros(2 * V, bool)])
+        t_rows, t_cols, t_terms = [], [], []
+        for t, (a, v) in enumerate(zip(ta, tv, strict=True)):
+            for c, (r, q) in enumerate(((a, a), (a, v), (v, a), (v, v))):
+                t_rows.append(end[r]), t_cols.append(end[q]), t_terms.append(4 * t + c)
+        self.tree_rows = np.asarray(t_rows)
+        self.tree_cols = np.asarray(t_cols)
+        self.tree_terms = np.asarray(t_terms)
 
-    def matrices(self, ch, mzs, msz, Y) -> np.ndarray:
-        """The (K, 2V, 2V) system from the line constants (V, K) and admittances (T, 4, K)."""
+    def solve(self, ch: np.ndarray, y_line: np.ndarray, Y: np.ndarray, q_in: np.ndarray,
+              p_la: np.ndarray) -> np.ndarray:
+        """Node pressures (K, n) from ch = cosh gL and y_line = 1/(Zc sinh gL), (V, K), the
+        trees' admittances (T, 4, K) and the inflow and left-atrial harmonics (K,)."""
         K = ch.shape[1]
-        table = np.stack([np.ones_like(ch), ch, mzs, msz])  # (4, V, K)
-        vals = table[self.kind, self.vessel] * self.sign[:, None]  # (E, K)
-        vals[self.tree] *= -Y.reshape(-1, K)[self.term[self.tree]]
-        M = np.zeros((K, self.n * self.n), dtype=complex)
-        M[:, self.cells] = (self.scatter @ vals).T
-        return M.reshape(K, self.n, self.n)
+        G = np.zeros((K, self.n, self.n), dtype=complex)
+        vals = np.where(self.vessel_diag[:, None], ch[self.vessel_index], -1.0) \
+            * y_line[self.vessel_index]  # (4V, K)
+        np.add.at(G, (slice(None), self.vessel_rows, self.vessel_cols), vals.T)
+        np.add.at(G, (slice(None), self.tree_rows, self.tree_cols),
+                  Y.reshape(-1, K)[self.tree_terms].T)
+        rhs = np.zeros((K, self.n), dtype=complex)
+        rhs[:, self.inlet] = q_in
+        # the left-atrial nodes are known: their currents move to the right-hand side
+        rhs_f = rhs[:, self.free] - np.einsum("kij,k->ki", G[:, self.free][:, :, self.fixed],
+                                              p_la)
+        p_free = np.linalg.solve(G[:, self.free][:, :, self.free], rhs_f[..., None])[..., 0]
+        p = np.empty((K, self.n), dtype=complex)
+        p[:, self.free] = p_free
+        p[:, self.fixed] = p_la[:, None]
+        return p
 
 
 class LinearModel:
@@ -173,7 +168,7 @@ class LinearModel:
                    else _io.load_la_pressure(la))
         self.K = min(int(n_harmonics), SAMPLES_PER_PERIOD // 2 - 1)
         self.blood, self.period_s = blood, period_s
-        self.stamps = _Stamps(self.network)
+        self.nodes = _Nodes(self.network)
         #: the last few points' tree admittances (read-only once stored)
         self._trees: dict[tuple, tuple] = {}
         self._lock = threading.Lock()
@@ -204,12 +199,12 @@ class LinearModel:
         Zc = Z / gamma
         gL = gamma * (m.N * m.hv)[:, None]
         ch, sh = np.cosh(gL), np.sinh(gL)
-        M = self.stamps.matrices(ch, -Zc * sh, -sh / Zc, Yt[..., 1:])
-        rhs = np.zeros((K, self.stamps.n), dtype=complex)
-        rhs[:, self.stamps.inflow_row] = _harmonics(q_in, K)
-        rhs[:, self.stamps.la_rows] = _harmonics(p_la, K)[:, None]
-        sol = np.linalg.solve(M, rhs[..., None])[..., 0]
-        return m, ends, flows, gamma, Zc, sol[:, 0::2].T, sol[:, 1::2].T
+        y_line = 1.0 / (Zc * sh)
+        p = self.nodes.solve(ch, y_line, Yt[..., 1:], _harmonics(q_in, K), _harmonics(p_la, K))
+        p0 = p[:, self.nodes.start].T  # (V, K)
+        pL = p[:, self.nodes.end].T
+        q0 = (ch * p0 - pL) * y_line
+        return m, ends, flows, gamma, Zc, p0, q0
 
     def solution(self, params=None, **kwargs) -> Solution:
         """The linear model's :class:`~model.solver.Solution` at a point (as

@@ -526,6 +526,8 @@ class ForwardMap:
     where the data needs it) and the surrogate's own 1-sigma error of each."""
 
     def __init__(self, surrogate, data: Measurements, period: float = PERIOD_S):
+        # a multi-fidelity surrogate's linear model is too slow for MCMC: its direct part
+        surrogate = getattr(surrogate, "direct", surrogate)
         # only what the likelihood needs (small, so a Posterior pickles cheaply)
         self.basis = _PrefixBasis(surrogate.basis)
         self.bounds = dict(surrogate.bounds)

@@ -95,6 +95,7 @@ def toy_ten_input_surrogate(n: int = 32, seed: int = 0):
     from model.uq.surrogate import build_surrogate
 
     base = get_surrogate(available_models()[0])
+    base = getattr(base, "direct", base)  # many points: the direct path
     names8 = [k for k in base.names if k not in BOUNDARY_SPECS]
     bounds = {**{k: base.bounds[k] for k in names8},
               **{k: (s.lower, s.upper) for k, s in BOUNDARY_SPECS.items()}}

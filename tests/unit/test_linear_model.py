@@ -70,3 +70,30 @@ def test_linear_solution_is_close_to_the_solver_at_nominal(preset, tol):
 def test_linear_solution_validates_like_simulate():
     with pytest.raises(model.ParameterError, match="alpha"):
         linear_solution({"alpha": 2.0})
+
+
+@pytest.mark.parametrize("preset", ["corrected", "reference"])
+def test_nodal_solve_equals_the_per_vessel_system(preset):
+    # The linear model solves the network by nodal analysis (28 node pressures a harmonic);
+    # the solver's periodic start by the per-vessel system (54 unknowns p0, q0). Same
+    # equations: the same inlet harmonics to round-off.
+    from model.linear_model import LinearModel
+    from model.linear_network import _harmonic_solve, _harmonics
+    from model.solver import Coefficients
+    from model.units import DYN_PER_MMHG
+
+    lm = LinearModel(preset)
+    inp = lm.inputs({"alpha": 0.9, "r_min": 0.004, "cardiac_output": 8.0})
+    Yt = tree_admittances(inp, 64)
+    m, ends, _flows, _gamma, _Zc, p0, q0 = lm._harmonic_state(inp, Yt)
+    nt, sc = inp.settings.steps_per_period, inp.scales
+    k = sc.period_nd(inp.period_s) / nt
+    coef = Coefficients.of(inp, k)
+    q_in = inp.inflow_ml_s[:nt] / sc.flow
+    p_la = inp.la_pressure_mmhg[:nt] * DYN_PER_MMHG / sc.pressure
+    omega = 2 * np.pi * np.arange(1, 65) / (nt * k)
+    *_, p0_ref, q0_ref = _harmonic_solve(inp.network, m.N, m.hv, m.A0v, m.frv, Yt[..., 1:],
+                                         coef.fric, coef.fr2, omega, _harmonics(q_in, 64),
+                                         _harmonics(p_la, 64), ends)
+    np.testing.assert_allclose(p0, p0_ref, rtol=0, atol=1e-12 * np.abs(p0_ref).max())
+    np.testing.assert_allclose(q0, q0_ref, rtol=0, atol=1e-12 * np.abs(q0_ref).max())

@@ -26,7 +26,7 @@ from model.uq.surrogate import load_surrogate
 
 @pytest.fixture(scope="module")
 def sur():
-    return load_surrogate("corrected")
+    return load_surrogate("corrected", fidelity="direct")
 
 
 def _write_csv(path, header, rows):
