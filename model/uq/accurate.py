@@ -162,7 +162,7 @@ def build_accurate(
     output_transforms: Mapping[str, OutputTransform] | None = None,
     q_norms: Sequence[float] = (1.0, 0.75),
     max_degree: int = 8,
-    pod_tol: float = 1e-2,
+    pod_tol: float | Mapping[str, float] = 1e-2,
     pod_fraction: float | None = None,
     metadata: Mapping[str, Any] | None = None,
     log: Callable[[str], None] | None = None,
@@ -180,7 +180,8 @@ def build_accurate(
     q_norms : hyperbolic truncations tried; each group keeps the q with the least total
         leave-one-out error, each mode its own degree within it.
     max_degree : highest degree tried (sets larger than half the runs are never tried).
-    pod_tol : relative RMS POD truncation error per group (in transformed units).
+    pod_tol : relative RMS POD truncation error per group (in transformed units); a
+        mapping gives each group its own (default 1e-2 for the groups it leaves out).
     pod_fraction : if given, a group whose modal leave-one-out error e (relative) exceeds
         ``pod_tol / pod_fraction`` keeps only the modes that leave a POD error of at most
         ``pod_fraction * e``: the dropped modes add ``pod_fraction^2`` to its relative
@@ -218,7 +219,8 @@ def build_accurate(
         transform = transforms.get(name, OutputTransform())
         base = X[:, list(bounds).index(transform.base)] if transform.base else None
         y = transform.forward(np.asarray(arr, dtype=np.float64).reshape(n, -1), base)
-        mu, modes, pod_err = _pod(y, pod_tol, None)
+        tol = float(pod_tol.get(name, 1e-2) if isinstance(pod_tol, Mapping) else pod_tol)
+        mu, modes, pod_err = _pod(y, tol, None)
         if modes.shape[0] == 0:
             modes = np.zeros((1, y.shape[1]))
         z = (y - mu) @ modes.T
@@ -232,13 +234,13 @@ def build_accurate(
         assert best is not None and best_q is not None
         _, choice, loo, mse = best
         alpha, sizes, degrees, q_mat, r_mat = chains[best_q]
-        pod_used = pod_tol
+        pod_used = tol
         if pod_fraction is not None:
             # a group the regression fits to within e (relative) needs no modes below
             # pod_fraction * e: they add (pod_fraction)^2 to its squared error, and size
             loo_all = np.sqrt(np.sum(np.min(mse, axis=0))
                               / max(float(np.sum(np.var(z, axis=0))), 1e-300))
-            if pod_fraction * loo_all > pod_tol and z.shape[1] > 1:
+            if pod_fraction * loo_all > tol and z.shape[1] > 1:
                 pod_used = float(pod_fraction * loo_all)
                 dev2 = float(np.sum((y - mu) ** 2))
                 left = dev2 - np.cumsum(np.sum(z * z, axis=0))
@@ -296,6 +298,11 @@ def build_accurate(
     return Surrogate(union, bounds, groups, layout, meta, input_maps=maps)
 
 
+#: POD truncation of a multi-fidelity delta, relative to the output's own deviation over the
+#: training runs: adds at most 0.003 to a group's (a), a tenth of the tightest goal.
+DELTA_POD_TOL = 3e-3
+
+
 def build_delta(X: ArrayLike, records: Mapping[str, ArrayLike],
                 low_fidelity: Mapping[str, ArrayLike], spec: Mapping[str, Any], *,
                 bounds: Mapping[str, Sequence[float]] | None = None,
@@ -304,13 +311,22 @@ def build_delta(X: ArrayLike, records: Mapping[str, ArrayLike],
     """The delta surrogate of a multi-fidelity one (:mod:`model.uq.multifidelity`):
     :func:`build_accurate` on ``solver - linear`` (no output transforms: the differences
     are small and of either sign), with ``metadata['low_fidelity'] = spec``."""
-    delta = {k: np.asarray(records[k], dtype=np.float64)
-             - np.asarray(low_fidelity[k], dtype=np.float64) for k in records}
+    delta, tol = {}, {}
+    for k in records:
+        y = np.asarray(records[k], dtype=np.float64).reshape(len(records[k]), -1)
+        d = y - np.asarray(low_fidelity[k], dtype=np.float64).reshape(y.shape)
+        delta[k] = d.reshape(np.shape(records[k]))
+        # the delta's POD error is an error of the output: keep it below DELTA_POD_TOL of
+        # the output's own deviation (a tenth of the tightest goal), not of the delta's
+        dev_y = float(np.sum((y - y.mean(axis=0)) ** 2))
+        dev_d = float(np.sum((d - d.mean(axis=0)) ** 2))
+        tol[k] = min(max(DELTA_POD_TOL * np.sqrt(dev_y / max(dev_d, 1e-300)), 1e-2), 0.5)
     meta = dict(metadata or {})
     meta["low_fidelity"] = dict(spec)
     meta["kind"] = "multifidelity-delta"
+    meta["delta_pod_tolerance_of_output"] = DELTA_POD_TOL
     return build_accurate(X, delta, bounds=bounds, output_transforms={}, metadata=meta,
-                          log=log, pod_fraction=POD_FRACTION)
+                          log=log, pod_fraction=POD_FRACTION, pod_tol=tol)
 
 
 # --------------------------------------------------------------------------- test measures
