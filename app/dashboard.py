@@ -730,7 +730,9 @@ class Dashboard(pn.viewable.Viewer):
         self._model_widget = pn.widgets.RadioButtonGroup.from_param(
             self.param.model, options={st.MODEL_LABELS.get(m, m): m for m in self._models},
             color="primary", variant="outline", sizing_mode="stretch_width",
-            margin=(2, 5))
+            margin=(2, 5),
+            # four labels side by side overflow a phone: stack them when there are more than 2
+            orientation="vertical" if len(self._models) > 2 else "horizontal")
         missing = [m for m in st.MODELS if m not in self._models]
         self._model_note = _html("", sizing_mode="stretch_width")
         self._model_help = _html(f"<div class='note'>{PRESETS_TEXT}</div>",

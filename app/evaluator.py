@@ -15,6 +15,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from model.uq.multifidelity import BAND_QUANTILES, BAND_SAMPLES, BAND_SEED
+
 __all__ = ["FastPredictor"]
 
 
@@ -115,10 +117,35 @@ BAND_GROUPS = ("pressure", "flow", "wss", "distal_pressure", "distal_flow", "dis
                "distal_cs")
 
 
-def prior_bands(surrogate, groups=BAND_GROUPS, n: int = 1024, seed: int = 20261215,
-                quantiles: tuple[float, float] = (0.05, 0.95)
+def _clip(group: str, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    if group in POSITIVE_GROUPS:
+        lo, hi = np.maximum(lo, 0.0), np.maximum(hi, 0.0)
+    return lo.astype(np.float64), hi.astype(np.float64)
+
+
+def _shipped_bands(surrogate, groups, n, seed, quantiles):
+    """The bands a multi-fidelity surrogate ships (sampled with the same n, seed and
+    quantiles by :func:`model.uq.multifidelity.save_prior_bands`), or None."""
+    from model.uq.multifidelity import LOW_FIDELITY_DIR, PRIOR_BANDS_FILE
+
+    path = getattr(surrogate, "path", None)
+    if path is None or not (path / LOW_FIDELITY_DIR / PRIOR_BANDS_FILE).exists():
+        return None
+    with np.load(path / LOW_FIDELITY_DIR / PRIOR_BANDS_FILE, allow_pickle=False) as f:
+        if (int(f["n"]) != n or int(f["seed"]) != seed
+                or not np.allclose(f["quantiles"], quantiles)
+                or not set(groups) <= set(f["groups"].tolist())):
+            return None
+        return {g: _clip(g, f[f"{g}__lo"], f[f"{g}__hi"]) for g in groups}
+
+
+def prior_bands(surrogate, groups=BAND_GROUPS, n: int = BAND_SAMPLES, seed: int = BAND_SEED,
+                quantiles: tuple[float, float] = BAND_QUANTILES
                 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """5-95 % prior quantiles of outputs, by sampling the surrogate over its whole prior.
+
+    A multi-fidelity surrogate ships them (sampled once with its linear model); otherwise
+    they are sampled here (from a multi-fidelity surrogate's direct part).
 
     Parameters
     ----------
@@ -143,8 +170,11 @@ def prior_bands(surrogate, groups=BAND_GROUPS, n: int = 1024, seed: int = 202612
     """
     from scipy.stats import qmc
 
-    # a multi-fidelity surrogate's linear model costs tens of ms a point: the bands are prior
-    # statistics, sampled from its direct surrogate (microseconds a point)
+    shipped = _shipped_bands(surrogate, groups, n, seed, quantiles)
+    if shipped is not None:
+        return shipped
+    # a multi-fidelity surrogate's linear model costs tens of ms a point: without its shipped
+    # bands, sample its direct surrogate (microseconds a point)
     surrogate = getattr(surrogate, "direct", surrogate)
     lower = np.array([surrogate.bounds[k][0] for k in surrogate.names])
     upper = np.array([surrogate.bounds[k][1] for k in surrogate.names])
@@ -155,7 +185,5 @@ def prior_bands(surrogate, groups=BAND_GROUPS, n: int = 1024, seed: int = 202612
         y = np.asarray(surrogate.predict(x, check=False, groups=[group])[group],
                        dtype=np.float32)
         lo, hi = np.quantile(y, quantiles, axis=0)
-        if group in POSITIVE_GROUPS:
-            lo, hi = np.maximum(lo, 0.0), np.maximum(hi, 0.0)
-        out[group] = (lo.astype(np.float64), hi.astype(np.float64))
+        out[group] = _clip(group, lo, hi)
     return out

@@ -323,12 +323,14 @@ SCENARIOS: dict[str, Scenario] = {
     "exercise": Scenario(
         "Exercise (raised cardiac output)",
         "Cardiac output raised to 8.5 L/min, the top of the prior (mild exercise). Mean PA "
-        "pressure rises, but less than in proportion to the flow: the vessels distend, so PVR "
-        "falls, and the rise of mean PA pressure per L/min stays below the 3 mmHg·min/L of "
-        "exercise pulmonary hypertension.",
+        "pressure rises with the flow, by less than the 3 mmHg·min/L of exercise pulmonary "
+        "hypertension, and PVR stays the same: in this model the small vessels' resistance "
+        "does not depend on their pressure (the structured trees are linear), so nothing "
+        "recruits or distends them. In a real lung that recruitment lowers PVR during "
+        "exercise: one of the model's limitations.",
         {"cardiac_output": 8.5},
-        (_c("d_co", ">", 1.0), _c("d_mpap", ">", 0.0), _c("d_pvr", "<", 0.0),
-         _c("slope", "<", 3.0))),
+        (_c("d_co", ">", 1.0), _c("d_mpap", ">", 0.0), _c("d_pvr", "<", 0.05),
+         _c("d_pvr", ">", -0.05), _c("slope", "<", 3.0))),
     "post_capillary": Scenario(
         "Post-capillary PH (left-heart disease)",
         "Left-atrial (wedge) pressure raised to 20 mmHg, as in left-heart disease; the lung "
@@ -1246,8 +1248,9 @@ TOUR: tuple[TourStep, ...] = (
              {"scenario": "nominal", "vessel": "MPA", "location": "proximal",
               "sensitivity": "pressure"}),
     TourStep("5. Exercise",
-             "Cardiac output raised to 8.5 L/min. Mean PA pressure rises, but PVR falls: the "
-             "vessels distend and carry the extra flow with less resistance.",
+             "Cardiac output raised to 8.5 L/min. Mean PA pressure rises with the flow and PVR "
+             "stays the same: this model's small vessels do not distend or recruit, as a real "
+             "lung's do during exercise.",
              {"scenario": "exercise"}, pin=True, needs_boundary=True),
     TourStep("6. Left-heart disease",
              "The wedge (left-atrial) pressure is raised to 20 mmHg with healthy lung "

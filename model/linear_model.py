@@ -81,15 +81,7 @@ class _Nodes:
 
     def __init__(self, net) -> None:
         V = net.n_vessels
-        end = np.arange(V)  # node of vessel v's x = L end: v
-        start = np.empty(V, dtype=np.int64)
-        nid = V
-        for v in range(V):
-            if net.parent[v] >= 0:
-                start[v] = net.parent[v]
-            else:
-                start[v] = nid
-                nid += 1
+        start, end, nid = net.end_nodes()
         self.start, self.end = start, end
         self.inlet = int(start[net.inflow])
         fixed = np.array([start[v] for v in net.la_outlets], dtype=np.int64)

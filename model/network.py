@@ -73,6 +73,24 @@ class Network:
         """Indices of the arteries joined to a vein through a structured tree."""
         return np.flatnonzero(self.paired_vein >= 0)
 
+    def end_nodes(self) -> tuple[np.ndarray, np.ndarray, int]:
+        """Graph nodes of the vessels' ends: (start (V,), end (V,), node count).
+
+        Vessel v's x = L end is node v; its x = 0 end is its parent's x = L node (a junction
+        is one node), or a node of its own (numbered from V) for the MPA and the large veins.
+        """
+        V = self.n_vessels
+        end = np.arange(V, dtype=np.int64)
+        start = np.empty(V, dtype=np.int64)
+        nid = V
+        for v in range(V):
+            if self.parent[v] >= 0:
+                start[v] = self.parent[v]
+            else:
+                start[v] = nid
+                nid += 1
+        return start, end, nid
+
     def index(self, name: str) -> int:
         try:
             return self.names.index(name)

@@ -278,16 +278,7 @@ def steady_state(net: Network, m: _Model, y: np.ndarray | None, k: float, fric: 
     toward increasing x."""
     V = net.n_vessels
     # graph nodes: 2 per vessel end, merged through the topology
-    start = -np.ones(V, dtype=np.int64)
-    end = np.arange(V, dtype=np.int64)  # node id of vessel v's x = L end is v
-    nid = V
-    for v in range(V):
-        if net.parent[v] >= 0:
-            start[v] = net.parent[v]
-        else:
-            start[v] = nid
-            nid += 1
-    n_nodes = nid
+    start, end, n_nodes = net.end_nodes()
     Lmat = np.zeros((n_nodes, n_nodes))
     rhs = np.zeros(n_nodes)
     length = m.N * m.hv

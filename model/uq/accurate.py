@@ -600,7 +600,12 @@ def _build_multifidelity(preset, X, rec, Xt, rect, idt, bounds, meta, output, wo
     import os
 
     from ..linear_model import N_HARMONICS
-    from .multifidelity import LOW_FIDELITY_DIR, low_fidelity_records
+    from .multifidelity import (
+        LOW_FIDELITY_DIR,
+        low_fidelity_records,
+        prior_band_settings,
+        save_prior_bands,
+    )
     from .surrogate import load_surrogate
 
     spec = {"model": "linear", "preset": preset, "n_harmonics": N_HARMONICS,
@@ -631,6 +636,9 @@ def _build_multifidelity(preset, X, rec, Xt, rect, idt, bounds, meta, output, wo
     delta.metadata["prior_sweep"] = sweep
     delta.metadata["build"] = {"timings_s": dict(timings), "status": status}
     delta.save(path)
+    t0 = time.perf_counter()  # the dashboard's prior bands, sampled with the linear model
+    save_prior_bands(output, workers=procs, **prior_band_settings())
+    timings["multifidelity_prior_bands_s"] = round(time.perf_counter() - t0, 1)
     say(f"multi-fidelity, test set ({len(Xt)} runs): " + ", ".join(
         f"{g} a={m['a']:.3f}" for g, m in report["groups"].items()))
     return {"test": report, "prior_sweep": sweep}

@@ -23,28 +23,32 @@ On disk: the direct surrogate's directory holds the delta surrogate in
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .surrogate import Prediction, Surrogate
+from .surrogate import LOW_FIDELITY_DIR, MultiFidelitySurrogate, _linear_model
 
-__all__ = ["LOW_FIDELITY_DIR", "MultiFidelitySurrogate", "low_fidelity_records"]
+__all__ = ["LOW_FIDELITY_DIR", "MultiFidelitySurrogate", "low_fidelity_records",
+           "prior_quantile_bands", "PRIOR_BANDS_FILE"]
 
-#: Subdirectory of a surrogate directory that holds the delta surrogate.
-LOW_FIDELITY_DIR = "multifidelity"
+#: The shipped prior quantile bands of a multi-fidelity surrogate (in its ``multifidelity/``).
+PRIOR_BANDS_FILE = "prior_bands.npz"
+
+#: How prior bands are sampled (the dashboard's ``app.evaluator.prior_bands`` defaults):
+#: scrambled-Sobol' points, their seed, the quantiles.
+BAND_SAMPLES, BAND_SEED, BAND_QUANTILES = 1024, 20261215, (0.05, 0.95)
 
 
-def _linear_model(spec: Mapping[str, Any]):
-    from ..linear_model import LinearModel
+def prior_band_settings() -> dict[str, Any]:
+    """What shipped prior bands are sampled with: every output group at the defaults."""
+    from .surrogate import record_output_layout
 
-    if spec.get("model") != "linear":
-        raise ValueError(f"unknown low-fidelity model {spec.get('model')!r}")
-    return LinearModel(spec["preset"], n_harmonics=int(spec["n_harmonics"]),
-                       inflow=spec.get("inflow", "reconstructed"))
+    return {"groups": tuple(record_output_layout()), "n": BAND_SAMPLES, "seed": BAND_SEED,
+            "quantiles": BAND_QUANTILES}
 
 
 def low_fidelity_records(spec: Mapping[str, Any], names: Sequence[str], X: NDArray,
@@ -103,171 +107,38 @@ def _chunk_records(args: tuple) -> list[dict[str, np.ndarray]]:
                          allow_outside_prior=True) for x in X]
 
 
-class MultiFidelitySurrogate:
-    """The linear model plus a POD + PCE of ``solver - linear`` (module docstring).
+def prior_quantile_bands(mf: MultiFidelitySurrogate, groups: Sequence[str], *, n: int,
+                         seed: int, quantiles: tuple[float, float],
+                         workers: int | None = None) -> dict[str, NDArray[np.float64]]:
+    """Prior quantiles of a multi-fidelity surrogate's outputs by sampling it: n scrambled
+    Sobol' points over its bounds, the linear model at them in ``workers`` processes.
+    Returns ``{f"{group}__lo": ..., f"{group}__hi": ...}`` (the group's shape)."""
+    from scipy.stats import qmc
 
-    Parameters
-    ----------
-    delta : Surrogate
-        Fitted to ``solver - linear`` (identity output transforms), with
-        ``metadata['low_fidelity']`` naming the linear model's set-up.
-    direct : Surrogate
-        The direct surrogate of the same inputs and groups: prior statistics and Sobol'
-        indices, and the fast path for sampling many points.
-    """
+    lower = np.array([mf.bounds[k][0] for k in mf.names])
+    upper = np.array([mf.bounds[k][1] for k in mf.names])
+    x = lower + qmc.Sobol(len(lower), scramble=True, seed=seed).random(n) * (upper - lower)
+    lf = low_fidelity_records(mf.low_fidelity, mf.names, x, workers=workers)
+    pred = mf.predict(x, check=False, groups=list(groups), low_fidelity=lf)
+    out = {}
+    for g in groups:
+        lo, hi = np.quantile(np.asarray(pred[g], dtype=np.float64), quantiles, axis=0)
+        out[f"{g}__lo"], out[f"{g}__hi"] = lo, hi
+    return out
 
-    def __init__(self, delta: Surrogate, direct: Surrogate) -> None:
-        if tuple(delta.names) != tuple(direct.names):
-            raise ValueError(f"delta inputs {delta.names} differ from direct {direct.names}")
-        spec = delta.metadata.get("low_fidelity")
-        if not spec:
-            raise ValueError("the delta surrogate names no low-fidelity model")
-        self.delta = delta
-        self.direct = direct
-        self.low_fidelity = dict(spec)
-        self._model = None
-        self.names = delta.names
-        self.bounds = delta.bounds
-        self.layout = delta.layout
-        self.input_maps = delta.input_maps
-        #: metadata of the delta (its test-set accuracy under ``test``), with the direct
-        #: surrogate's under ``direct``
-        self.metadata = {**delta.metadata, "direct": direct.metadata}
 
-    # --- what the direct surrogate answers ------------------------------------------
+def save_prior_bands(directory: str | Path, groups: Sequence[str], *, n: int, seed: int,
+                     quantiles: tuple[float, float], workers: int | None = None) -> Path:
+    """Compute :func:`prior_quantile_bands` of the multi-fidelity surrogate in
+    ``directory`` and store them in its ``multifidelity/`` (``PRIOR_BANDS_FILE``)."""
+    from .surrogate import load_surrogate
 
-    @property
-    def preset(self) -> str | None:
-        return self.delta.preset
-
-    @property
-    def groups(self) -> tuple[str, ...]:
-        return self.delta.groups
-
-    @property
-    def has_error_model(self) -> bool:
-        return self.delta.has_error_model
-
-    @property
-    def degree(self) -> int:
-        return self.delta.degree
-
-    @property
-    def ranks(self) -> dict[str, int]:
-        return self.delta.ranks
-
-    def nominal(self) -> dict[str, float]:
-        return self.delta.nominal()
-
-    def index(self, dim: str, label: Any, group: str = "pressure") -> int:
-        return self.delta.index(dim, label, group)
-
-    def transform(self, group: str):
-        return self.direct.transform(group)
-
-    @property
-    def mean(self) -> Prediction:
-        """Prior mean of every output (the direct surrogate's)."""
-        return self.direct.mean
-
-    @property
-    def sd(self) -> Prediction:
-        """Prior standard deviation of every output (the direct surrogate's)."""
-        return self.direct.sd
-
-    def sobol(self, group: str, **selection: Any):
-        """First-order and total Sobol' indices (the direct surrogate's)."""
-        return self.direct.sobol(group, **selection)
-
-    def generalized(self, group: str, axis: str = "time", **selection: Any):
-        """Generalized Sobol' indices (the direct surrogate's)."""
-        return self.direct.generalized(group, axis=axis, **selection)
-
-    def pce(self, group: str, **selection: Any):
-        """The direct surrogate's PCE of a group (statistics; :meth:`predict` for values)."""
-        return self.direct.pce(group, **selection)
-
-    def __repr__(self) -> str:
-        return (f"MultiFidelitySurrogate(preset={self.preset!r}, low_fidelity="
-                f"{self.low_fidelity.get('model')!r}, delta={self.delta!r})")
-
-    # --- predictions ----------------------------------------------------------------
-
-    @property
-    def model(self):
-        """The low-fidelity (linear) model, built on first use."""
-        if self._model is None:
-            self._model = _linear_model(self.low_fidelity)
-        return self._model
-
-    def low_fidelity_record(self, x: Iterable[float], trees: Sequence[int] | None = None
-                            ) -> dict[str, np.ndarray]:
-        """The linear model's record at one point (in the order ``names``); ``trees``: only
-        these trees' distal profiles (the others NaN)."""
-        point = dict(zip(self.names, (float(v) for v in x), strict=True))
-        return self.model.record(point, trees=trees, allow_outside_prior=True)
-
-    def predict(self, params: Any, *, check: bool = True,
-                groups: Sequence[str] | None = None, error: bool = False,
-                low_fidelity: Mapping[str, NDArray] | None = None) -> Prediction:
-        """All outputs at one or several points (as :meth:`Surrogate.predict`).
-
-        ``low_fidelity``: the linear model's records at the points, when already computed
-        (group -> (k, ...), e.g. by :func:`low_fidelity_records` in parallel); otherwise
-        they are computed here, one point after the other (tens of ms each).
-        """
-        x, single = self.delta._points(params, check)
-        pred = self.delta.predict(x, check=False, groups=groups, error=error)
-        names = list(pred)
-        if low_fidelity is None:
-            recs = [self.low_fidelity_record(row) for row in x]
-            lf = {k: np.stack([r[k] for r in recs]) for k in names}
-        else:
-            lf = {k: np.asarray(low_fidelity[k]).reshape((len(x),) + pred[k].shape[1:])
-                  for k in names}
-        values = {k: pred[k] + lf[k].astype(np.float64) for k in names}
-        errors = None if pred.error is None else dict(pred.error)
-        if single:
-            values = {k: v[0] for k, v in values.items()}
-            if errors is not None:
-                errors = {k: v[0] for k, v in errors.items()}
-        return Prediction(values, {k: self.layout[k] for k in names}, errors)
-
-    def predict_columns(self, x: NDArray[np.float64],
-                        columns: Mapping[str, Sequence[tuple[int, int]]], *,
-                        error: bool = False):
-        """Some outputs at one point (as :meth:`Surrogate.predict_columns`)."""
-        values, errors = self.delta.predict_columns(x, columns, error=error)
-        # march only the trees whose distal profiles are asked for (a dashboard shows one)
-        trees: set[int] = set()
-        for name, ranges in columns.items():
-            shape = self.layout[name]["shape"]
-            if self.layout[name]["dims"][0] == "tree":
-                per_tree = int(np.prod(shape[1:]))
-                for a, b in ranges:
-                    trees.update(range(a // per_tree, (b - 1) // per_tree + 1))
-        lf = self.low_fidelity_record(np.asarray(x, dtype=np.float64).ravel(),
-                                      trees=sorted(trees))
-        for name, ranges in columns.items():
-            flat = lf[name].reshape(-1).astype(np.float64)
-            values[name] = values[name] + np.concatenate([flat[a:b] for a, b in ranges])
-        return values, errors
-
-    # --- persistence ----------------------------------------------------------------
-
-    def save(self, directory: str | Path) -> Path:
-        """Save the direct surrogate to ``directory`` and the delta to its
-        ``multifidelity/`` subdirectory."""
-        directory = Path(directory)
-        self.direct.save(directory)
-        self.delta.save(directory / LOW_FIDELITY_DIR)
-        return directory
-
-    @staticmethod
-    def load(directory: str | Path) -> MultiFidelitySurrogate:
-        from .surrogate import load_surrogate
-
-        directory = Path(directory)
-        return MultiFidelitySurrogate(load_surrogate(directory / LOW_FIDELITY_DIR,
-                                                     fidelity="direct"),
-                                      load_surrogate(directory, fidelity="direct"))
+    directory = Path(directory)
+    mf = load_surrogate(directory, fidelity="multi")
+    bands = prior_quantile_bands(mf, groups, n=n, seed=seed, quantiles=quantiles,
+                                 workers=workers)
+    path = directory / LOW_FIDELITY_DIR / PRIOR_BANDS_FILE
+    np.savez_compressed(path, n=n, seed=seed, quantiles=np.asarray(quantiles),
+                        groups=np.asarray(list(groups)),
+                        **{k: v.astype(np.float32) for k, v in bands.items()})
+    return path

@@ -41,7 +41,7 @@ import datetime as _dt
 import functools
 import json
 import math
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -870,8 +870,6 @@ def load_surrogate(preset: str | Path = "corrected", *, fidelity: str = "auto"):
         raise FileNotFoundError(f"no surrogate {preset!r}: {path} has no {_METADATA}; shipped "
                                 f"surrogates: {', '.join(shipped) or 'none'}")
     if fidelity != "direct":
-        from .multifidelity import LOW_FIDELITY_DIR, MultiFidelitySurrogate
-
         if (path / LOW_FIDELITY_DIR / _METADATA).exists():
             return MultiFidelitySurrogate.load(path)
         if fidelity == "multi":
@@ -1055,3 +1053,188 @@ def group_errors(surrogate: Surrogate, X: ArrayLike, records: Mapping[str, Array
                      "relative": sq / dev if dev > 0 else float("nan"),
                      "relative_rms": math.sqrt(sq / ms) if ms > 0 else float("nan")}
     return out
+
+
+# --------------------------------------------------------------------------- multi-fidelity
+
+#: Subdirectory of a surrogate directory that holds a multi-fidelity surrogate's delta
+#: (:mod:`model.uq.multifidelity`).
+LOW_FIDELITY_DIR = "multifidelity"
+
+
+def _linear_model(spec: Mapping[str, Any]):
+    from ..linear_model import LinearModel
+
+    if spec.get("model") != "linear":
+        raise ValueError(f"unknown low-fidelity model {spec.get('model')!r}")
+    return LinearModel(spec["preset"], n_harmonics=int(spec["n_harmonics"]),
+                       inflow=spec.get("inflow", "reconstructed"))
+
+
+class MultiFidelitySurrogate:
+    """The linear model plus a POD + PCE of ``solver - linear`` (module docstring).
+
+    Parameters
+    ----------
+    delta : Surrogate
+        Fitted to ``solver - linear`` (identity output transforms), with
+        ``metadata['low_fidelity']`` naming the linear model's set-up.
+    direct : Surrogate
+        The direct surrogate of the same inputs and groups: prior statistics and Sobol'
+        indices, and the fast path for sampling many points.
+    """
+
+    def __init__(self, delta: Surrogate, direct: Surrogate) -> None:
+        if tuple(delta.names) != tuple(direct.names):
+            raise ValueError(f"delta inputs {delta.names} differ from direct {direct.names}")
+        spec = delta.metadata.get("low_fidelity")
+        if not spec:
+            raise ValueError("the delta surrogate names no low-fidelity model")
+        self.delta = delta
+        self.direct = direct
+        self.low_fidelity = dict(spec)
+        self._model = None
+        #: the directory it was loaded from (None if built in memory)
+        self.path: Path | None = None
+        self.names = delta.names
+        self.bounds = delta.bounds
+        self.layout = delta.layout
+        self.input_maps = delta.input_maps
+        #: metadata of the delta (its test-set accuracy under ``test``), with the direct
+        #: surrogate's under ``direct``
+        self.metadata = {**delta.metadata, "direct": direct.metadata}
+
+    # --- what the direct surrogate answers ------------------------------------------
+
+    @property
+    def preset(self) -> str | None:
+        return self.delta.preset
+
+    @property
+    def groups(self) -> tuple[str, ...]:
+        return self.delta.groups
+
+    @property
+    def has_error_model(self) -> bool:
+        return self.delta.has_error_model
+
+    @property
+    def degree(self) -> int:
+        return self.delta.degree
+
+    @property
+    def ranks(self) -> dict[str, int]:
+        return self.delta.ranks
+
+    def nominal(self) -> dict[str, float]:
+        return self.delta.nominal()
+
+    def index(self, dim: str, label: Any, group: str = "pressure") -> int:
+        return self.delta.index(dim, label, group)
+
+    @property
+    def mean(self) -> Prediction:
+        """Prior mean of every output (the direct surrogate's)."""
+        return self.direct.mean
+
+    @property
+    def sd(self) -> Prediction:
+        """Prior standard deviation of every output (the direct surrogate's)."""
+        return self.direct.sd
+
+    def sobol(self, group: str, **selection: Any):
+        """First-order and total Sobol' indices (the direct surrogate's)."""
+        return self.direct.sobol(group, **selection)
+
+    def generalized(self, group: str, axis: str = "time", **selection: Any):
+        """Generalized Sobol' indices (the direct surrogate's)."""
+        return self.direct.generalized(group, axis=axis, **selection)
+
+    def pce(self, group: str, **selection: Any):
+        """The direct surrogate's PCE of a group (statistics; :meth:`predict` for values)."""
+        return self.direct.pce(group, **selection)
+
+    def __repr__(self) -> str:
+        return (f"MultiFidelitySurrogate(preset={self.preset!r}, low_fidelity="
+                f"{self.low_fidelity.get('model')!r}, delta={self.delta!r})")
+
+    # --- predictions ----------------------------------------------------------------
+
+    @property
+    def model(self):
+        """The low-fidelity (linear) model, built on first use."""
+        if self._model is None:
+            self._model = _linear_model(self.low_fidelity)
+        return self._model
+
+    def low_fidelity_record(self, x: Iterable[float], trees: Sequence[int] | None = None
+                            ) -> dict[str, np.ndarray]:
+        """The linear model's record at one point (in the order ``names``); ``trees``: only
+        these trees' distal profiles (the others NaN)."""
+        point = dict(zip(self.names, (float(v) for v in x), strict=True))
+        return self.model.record(point, trees=trees, allow_outside_prior=True)
+
+    def predict(self, params: Any, *, check: bool = True,
+                groups: Sequence[str] | None = None, error: bool = False,
+                low_fidelity: Mapping[str, NDArray] | None = None) -> Prediction:
+        """All outputs at one or several points (as :meth:`Surrogate.predict`).
+
+        ``low_fidelity``: the linear model's records at the points, when already computed
+        (group -> (k, ...), e.g. by :func:`low_fidelity_records` in parallel); otherwise
+        they are computed here, one point after the other (tens of ms each).
+        """
+        x, single = self.delta._points(params, check)
+        pred = self.delta.predict(x, check=False, groups=groups, error=error)
+        names = list(pred)
+        if low_fidelity is None:
+            recs = [self.low_fidelity_record(row) for row in x]
+            lf = {k: np.stack([r[k] for r in recs]) for k in names}
+        else:
+            lf = {k: np.asarray(low_fidelity[k]).reshape((len(x),) + pred[k].shape[1:])
+                  for k in names}
+        values = {k: pred[k] + lf[k].astype(np.float64) for k in names}
+        errors = None if pred.error is None else dict(pred.error)
+        if single:
+            values = {k: v[0] for k, v in values.items()}
+            if errors is not None:
+                errors = {k: v[0] for k, v in errors.items()}
+        return Prediction(values, {k: self.layout[k] for k in names}, errors)
+
+    def predict_columns(self, x: NDArray[np.float64],
+                        columns: Mapping[str, Sequence[tuple[int, int]]], *,
+                        error: bool = False):
+        """Some outputs at one point (as :meth:`Surrogate.predict_columns`)."""
+        values, errors = self.delta.predict_columns(x, columns, error=error)
+        # march only the trees whose distal profiles are asked for (a dashboard shows one)
+        trees: set[int] = set()
+        for name, ranges in columns.items():
+            shape = self.layout[name]["shape"]
+            if self.layout[name]["dims"][0] == "tree":
+                per_tree = int(np.prod(shape[1:]))
+                for a, b in ranges:
+                    trees.update(range(a // per_tree, (b - 1) // per_tree + 1))
+        lf = self.low_fidelity_record(np.asarray(x, dtype=np.float64).ravel(),
+                                      trees=sorted(trees))
+        for name, ranges in columns.items():
+            flat = lf[name].reshape(-1).astype(np.float64)
+            values[name] = values[name] + np.concatenate([flat[a:b] for a, b in ranges])
+        return values, errors
+
+    # --- persistence ----------------------------------------------------------------
+
+    def save(self, directory: str | Path) -> Path:
+        """Save the direct surrogate to ``directory`` and the delta to its
+        ``multifidelity/`` subdirectory."""
+        directory = Path(directory)
+        self.direct.save(directory)
+        self.delta.save(directory / LOW_FIDELITY_DIR)
+        return directory
+
+    @staticmethod
+    def load(directory: str | Path) -> MultiFidelitySurrogate:
+        directory = Path(directory)
+        mf = MultiFidelitySurrogate(load_surrogate(directory / LOW_FIDELITY_DIR,
+                                                     fidelity="direct"),
+                                      load_surrogate(directory, fidelity="direct"))
+        mf.path = directory
+        return mf

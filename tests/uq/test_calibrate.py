@@ -293,10 +293,12 @@ def test_measured_boundary_values_pick_the_ten_input_surrogate(tmp_path):
     assert [b[0] for b in post.boundary] == [sur.names.index("la_mean_pressure")]
     p.write_text(json.dumps({"MPA": {"mean_mmHg": 19}}))
     assert choose_surrogate(read_measurements(p), "corrected") == "corrected"
-    # no ten-input reference surrogate is shipped: the eight-input one (Posterior then refuses
-    # the cardiac output by name, test_boundary_data_needs_a_ten_input_surrogate)
+    # the reference preset's ten-input surrogate too
     p.write_text(json.dumps({"MPA": {"mean_mmHg": 19}, "cardiac_output_l_min": 5.0}))
-    assert choose_surrogate(read_measurements(p), "reference") == "reference"
+    assert choose_surrogate(read_measurements(p), "reference") == "boundary-reference"
+    sur = load_surrogate("boundary-reference")
+    post = Posterior(ForwardMap(sur, read_measurements(p)))  # its direct part
+    assert [b[0] for b in post.boundary] == [sur.names.index("cardiac_output")]
 
 
 # ------------------------------------------------------------------ a case made by the solver
