@@ -324,8 +324,7 @@ def test_calibration_on_solver_data_fits_within_the_noise(sur, solver_case, tmp_
 
     truth, data = solver_case
     res = calibrate(data, sur, noise_sd={"pressure": 1.0}, samples=500, seed=2,
-                    # steps, not seconds, end the chains: the same result on a busy machine
-                    max_steps=600, mcmc_seconds=float("inf"), profile_points=5, verify_draws=1,
+                    max_steps=600, mcmc_seconds=60, profile_points=5, verify_draws=1,
                     workers=1)
     # the MAP survives the real model: solver-vs-data RMS at the noise level
     rms = res.verify["pressure_rms_mmHg"]
