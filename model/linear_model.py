@@ -30,7 +30,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from .boundary import ML_S_PER_L_MIN, period_mean
-from .linear_network import N_HARMONICS, _harmonics
+from .linear_network import N_HARMONICS, _harmonics, line_constants
 from .params import ModelParameters
 from .solver import Coefficients, Solution, _compile, prepare_inputs, steady_state
 from .structured_tree import grand_admittance
@@ -184,13 +184,8 @@ class LinearModel:
         ends, flows = steady_state(net, m, None, k, coef.fric, coef.fr2, float(q_in.mean()),
                                    float(p_la.mean()), conductance=Yt[:, 0, 0].real)
         omega = 2.0 * np.pi * np.arange(1, K + 1) / (nt * k)
-        A_s = m.A0v * (1.0 + ends.mean(axis=1) / m.frv) ** 2
-        C = 2.0 * np.sqrt(A_s * m.A0v) / m.frv
-        Z = (coef.fr2 / A_s)[:, None] * (1j * omega[None, :] - (coef.fric / A_s)[:, None])
-        gamma = np.sqrt(Z * (1j * omega[None, :] * C[:, None]))
-        Zc = Z / gamma
-        gL = gamma * (m.N * m.hv)[:, None]
-        ch, sh = np.cosh(gL), np.sinh(gL)
+        gamma, Zc, ch, sh = line_constants(m.N, m.hv, m.A0v, m.frv, coef.fric, coef.fr2,
+                                           omega, ends)
         y_line = 1.0 / (Zc * sh)
         p = self.nodes.solve(ch, y_line, Yt[..., 1:], _harmonics(q_in, K), _harmonics(p_la, K))
         p0 = p[:, self.nodes.start].T  # (V, K)

@@ -60,6 +60,18 @@ def _harmonics(series: np.ndarray, K: int) -> np.ndarray:
     return np.fft.rfft(series)[1:K + 1] / series.size
 
 
+def line_constants(N: np.ndarray, h: np.ndarray, A0: np.ndarray, fr: np.ndarray, fric: float,
+                   fr2: float, omega: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Each vessel's transmission line about its mean steady pressure (module docstring):
+    (gamma, Zc, cosh(gamma L), sinh(gamma L)), each (V, K)."""
+    A_s = A0 * (1.0 + ends.mean(axis=1) / fr) ** 2
+    C = 2.0 * np.sqrt(A_s * A0) / fr
+    Z = (fr2 / A_s)[:, None] * (1j * omega[None, :] - (fric / A_s)[:, None])  # (V, K)
+    gamma = np.sqrt(Z * (1j * omega[None, :] * C[:, None]))
+    gL = gamma * (N * h)[:, None]
+    return gamma, Z / gamma, np.cosh(gL), np.sinh(gL)
+
+
 def _harmonic_solve(net: Network, N: np.ndarray, h: np.ndarray, A0: np.ndarray,
                     fr: np.ndarray, Yt: np.ndarray, fric: float, fr2: float, omega: np.ndarray,
                     q_in_h: np.ndarray, p_la_h: np.ndarray, ends: np.ndarray
@@ -71,15 +83,7 @@ def _harmonic_solve(net: Network, N: np.ndarray, h: np.ndarray, A0: np.ndarray,
     Returns (gamma, Zc, ch, sh, p0, q0), each (V, K)."""
     K = omega.size
     V = net.n_vessels
-    p_mean = ends.mean(axis=1)
-    A_s = A0 * (1.0 + p_mean / fr) ** 2
-    C = 2.0 * np.sqrt(A_s * A0) / fr
-    Z = (fr2 / A_s)[:, None] * (1j * omega[None, :] - (fric / A_s)[:, None])  # (V, K)
-    Y = 1j * omega[None, :] * C[:, None]
-    gamma = np.sqrt(Z * Y)
-    Zc = Z / gamma
-    gL = gamma * (N * h)[:, None]
-    ch, sh = np.cosh(gL), np.sinh(gL)
+    gamma, Zc, ch, sh = line_constants(N, h, A0, fr, fric, fr2, omega, ends)
 
     # rows of pL and qL in terms of the unknowns (p0, q0) of the vessel
     def p_end(v):
