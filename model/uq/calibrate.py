@@ -113,6 +113,8 @@ MODAL_ERROR_MODES = 12
 #: points x terms x inputs).
 CHUNK = 256
 CHI2_1_95 = 3.841458820694124
+#: L-BFGS-B iterations of each start at a profile's grid point.
+PROFILE_MAXITER = 60
 #: The kept half of each chain must be this many integrated autocorrelation times long.
 STEPS_PER_TAU = 50.0
 #: Default wall-time bound of each MCMC ensemble (the command's budget is 60 s in all). [s]
@@ -872,24 +874,44 @@ def _physical(post: Posterior, theta: NDArray) -> NDArray[np.float64]:
     return out
 
 
-def _profile(post: Posterior, map_theta: NDArray, ll_max: float, n_grid: int
+def _profile(post: Posterior, map_theta: NDArray, ll_max: float, n_grid: int,
+             draws: NDArray | None = None, maxiter: int = PROFILE_MAXITER
              ) -> dict[str, dict[str, Any]]:
-    """Profile log-likelihood of each input over its prior (others re-optimised)."""
+    """Profile log-likelihood of each input over its prior (others re-optimised).
+
+    The profile is a maximum, and a local optimiser can stop short of it: each grid point
+    is optimised from several starts, and the best is kept, namely the previous grid
+    point's optimum (a warm start along the profile), the MAP with the input moved there,
+    and the posterior draw (``draws``, theta) with the highest likelihood in that grid
+    cell. A profile from one start moved by a whole grid step for data that differed in
+    the 13th digit."""
     out = {}
     box = post.box()
+    ll_draws = post.log_likelihood(draws) if draws is not None and len(draws) else None
     for i, name in enumerate(post.names):
         # the grid and the MAP's own value, where the profile is the maximum: a profile
         # narrower than the grid's spacing then still holds the MAP, never a grid point
         # beside it
         grid = np.union1d(np.linspace(0.0, 1.0, n_grid), [float(map_theta[i])])
+        half = 0.5 / max(1, n_grid - 1)
         prof = np.full(len(grid), -np.inf)
         start_idx = int(np.searchsorted(grid, map_theta[i]))
         prof[start_idx] = ll_max
         for direction in (range(start_idx + 1, len(grid)), range(start_idx - 1, -1, -1)):
-            theta = map_theta.copy()
+            warm = map_theta.copy()
             for j in direction:
-                theta, val = _maximise(post.log_likelihood, theta, box, {i: grid[j]}, maxiter=40)
-                prof[j] = val
+                starts = [warm, map_theta]
+                if ll_draws is not None:
+                    near = np.flatnonzero(np.abs(draws[:, i] - grid[j]) <= half)
+                    if near.size:
+                        starts.append(draws[near[np.argmax(ll_draws[near])]])
+                best_theta, best = warm, -np.inf
+                for s in starts:
+                    theta, val = _maximise(post.log_likelihood, s, box, {i: grid[j]},
+                                           maxiter=maxiter)
+                    if val > best:
+                        best_theta, best = theta, val
+                warm, prof[j] = best_theta, best
         ll_top = max(ll_max, float(np.max(prof)))
         inside = 2.0 * (ll_top - prof) <= CHI2_1_95
         lo_u, hi_u = _interval(grid, 2.0 * (ll_top - prof), inside)
@@ -1159,7 +1181,8 @@ def _calibrate(data, surrogate, *, noise_sd, samples, seed, n_starts, max_steps,
     pick = rng.choice(len(flat), size=min(samples, len(flat)), replace=len(flat) < samples)
     kept = _physical(post, flat[pick])
     t2 = time.perf_counter()
-    profiles = _profile(post, best_theta, best, profile_points)
+    profiles = _profile(post, best_theta, best, profile_points,
+                        draws=flat[:: max(1, len(flat) // 2000)])
     timings["profiles_s"] = round(time.perf_counter() - t2, 2)
     map_x = _physical(post, best_theta)[0]
     params = {}

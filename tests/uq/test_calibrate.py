@@ -359,6 +359,34 @@ def test_calibration_on_solver_data_fits_within_the_noise(sur, solver_case, tmp_
                                                    "identifiable"}
 
 
+def test_profile_is_the_maximum_over_starts(sur, solver_case):
+    # The profile at each grid point is a maximum over the other inputs: no start of the
+    # optimiser (random points of the box, the input held at the grid value) does better.
+    # A profile from one warm start missed it by enough to move the lrr_A interval's end
+    # across the true value when the data changed in their 13th digit.
+    from model.uq.calibrate import CHI2_1_95, _maximise, _profile
+
+    truth, data = solver_case
+    post = Posterior(ForwardMap(sur, data), {"pressure": 1.0})
+    box = post.box()
+    x = np.array([truth[k] for k in post.names])
+    start = (x - post.lower) / (post.upper - post.lower)
+    map_theta, ll_max = _maximise(post.log_likelihood, start, box)
+    rng = np.random.default_rng(3)
+    draws = rng.random((400, post.dim))
+    prof = _profile(post, map_theta, ll_max, 5, draws=draws)
+    for name in ("alpha", "lrr_A"):
+        i = post.names.index(name)
+        lo, hi = post.lower[i], post.upper[i]
+        for g, val in zip(prof[name]["grid"], prof[name]["log_likelihood"], strict=True):
+            u = (g - lo) / (hi - lo)
+            for s in rng.random((4, post.dim)):
+                _, other = _maximise(post.log_likelihood, s, box, {i: u}, maxiter=200)
+                # where the interval is decided: deviance up to three times the threshold
+                if 2.0 * (ll_max - max(other, val)) <= 3 * CHI2_1_95:
+                    assert other <= val + 0.2, (name, g, other, val)
+
+
 @pytest.mark.slow
 def test_posterior_intervals_cover_the_truth_at_the_calibrated_rate(sur):
     # A batch of solver-made cases at random prior points (catheter summaries with 1 mmHg
