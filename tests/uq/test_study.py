@@ -1,5 +1,9 @@
 """``python -m model study --quick``: real ensembles, PCE fits, the nine figures, the table and
-the surrogate, end to end (reference preset, a local Dask cluster of two workers)."""
+the surrogate, end to end (reference preset, a local Dask cluster of two workers).
+
+Slow (about 150 s on 2 cores: 80 solves, the fits and nine figures), so run with ``-m slow``;
+the default suite covers its parts: the ensemble engine (test_ensemble), the fits
+(test_pce, test_surrogate) and the figures from the shipped surrogates (test_figures)."""
 
 import json
 import subprocess
@@ -12,6 +16,8 @@ from model.uq.study import QUICK
 from model.uq.surrogate import load_surrogate
 
 FIGURES = [f"fig{n:02d}" for n in range(2, 11)]
+
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
