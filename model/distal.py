@@ -27,9 +27,11 @@ References
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from .params import ModelParameters, ParameterError
@@ -94,7 +96,15 @@ def normalised_profile(values: ArrayLike, n_points: int = PROFILE_POINTS) -> NDA
     v = np.asarray(values, dtype=float)
     if v.ndim != 1 or v.size < 2:
         raise ValueError("a profile needs at least two nodes")
-    return np.interp(np.linspace(0.0, 1.0, n_points), np.linspace(0.0, 1.0, v.size), v)
+    return np.interp(_unit_grid(n_points), _unit_grid(v.size), v)
+
+
+@functools.lru_cache(maxsize=256)
+def _unit_grid(n: int) -> NDArray[np.float64]:
+    """``linspace(0, 1, n)``, made once per ``n`` (read-only)."""
+    g = np.linspace(0.0, 1.0, n)
+    g.flags.writeable = False
+    return g
 
 
 @dataclass(frozen=True, slots=True)
@@ -242,6 +252,31 @@ def _radius_series(p_dyn: np.ndarray, r0: np.ndarray, k43: float, law: str) -> n
     return r0[:, None] * np.abs(scale)
 
 
+@njit(cache=True, error_model="numpy")
+def _march_kernel(node, arterial, venous, pos, pa_hat, pv_hat, spectra):
+    """March the pressure spectra down a pathway (numerics §6.2): at each node (``pos``,
+    root first) the flows into its subtree from its admittance, and the pressures at its
+    daughters' inlets from its own segments. Fills ``spectra[:, step]`` with
+    (p_art, p_ven, q_art, q_ven) at that node."""
+    nf = pa_hat.size
+    p_a = pa_hat.copy()
+    p_v = pv_hat.copy()
+    for step in range(pos.size):
+        i = pos[step]
+        for j in range(nf):
+            y = node[i, j]
+            q_a = y[0, 0] * p_a[j] + y[0, 1] * p_v[j]
+            q_v = y[1, 0] * p_a[j] + y[1, 1] * p_v[j]
+            spectra[0, step, j] = p_a[j]
+            spectra[1, step, j] = p_v[j]
+            spectra[2, step, j] = q_a
+            spectra[3, step, j] = q_v
+            ya = arterial[i, j]
+            yv = venous[i, j]
+            p_a[j] = (q_a - ya[0, 0] * p_a[j]) / ya[0, 1]
+            p_v[j] = (q_v - yv[1, 1] * p_v[j]) / yv[1, 0]
+
+
 def march_pathways(
     p_art_mmhg: ArrayLike,
     p_ven_mmhg: ArrayLike,
@@ -330,14 +365,8 @@ def march_pathways(
         idx = tree.nodes.pathway(name)
         p_a, p_v = pa_hat, pv_hat
         spectra = np.empty((4, idx.size, pa_hat.size), dtype=complex)
-        for step, i in enumerate(tree.position(idx)):
-            y = tree.node[i]  # (F, 2, 2)
-            q_a = y[:, 0, 0] * p_a + y[:, 0, 1] * p_v
-            q_v = y[:, 1, 0] * p_a + y[:, 1, 1] * p_v
-            spectra[:, step] = p_a, p_v, q_a, q_v
-            ya, yv = tree.arterial[i], tree.venous[i]
-            p_a = (q_a - ya[:, 0, 0] * p_a) / ya[:, 0, 1]
-            p_v = (q_v - yv[:, 1, 1] * p_v) / yv[:, 1, 0]
+        _march_kernel(tree.node, tree.arterial, tree.venous, tree.position(idx), p_a, p_v,
+                      spectra)
         series = n * np.fft.irfft(spectra, n=n, axis=-1)
         p_art, p_ven = series[0] / DYN_PER_MMHG, series[1] / DYN_PER_MMHG
         q_art, q_ven = series[2], series[3]

@@ -800,30 +800,34 @@ def tree_nodes(root_radius: float, alpha: float, beta: float, r_min: float) -> T
     (185, 25, 12)
     """
     _check_tree_inputs(root_radius, alpha, beta, r_min)
-    interior: set[tuple[int, int]] = set()
-    m = 0
-    while root_radius * beta**m >= r_min:
-        n = 0
-        while root_radius * alpha**n * beta**m >= r_min:
-            interior.add((n, m))
-            n += 1
-        m += 1
-    nodes = set(interior)
-    for n, m in interior:
-        nodes.add((n + 1, m))
-        nodes.add((n, m + 1))
-    if not interior:
-        nodes = {(0, 0)}
-    order = sorted(nodes, key=lambda nm: (nm[0] + nm[1], nm[0]))
-    index = {nm: i for i, nm in enumerate(order)}
-    nn = np.array([nm[0] for nm in order], dtype=np.int64)
-    mm = np.array([nm[1] for nm in order], dtype=np.int64)
+    # interior[n, m]: the same test, evaluated as written, root_radius * alpha**n * beta**m
+    # (left to right; numpy's power is C's pow, as Python's float ** int is)
+    m_max = 0
+    while root_radius * beta ** (m_max + 1) >= r_min:
+        m_max += 1
+    n_max = 0
+    while root_radius * alpha ** (n_max + 1) >= r_min:
+        n_max += 1
+    nn_grid = np.arange(n_max + 2, dtype=np.float64)
+    mm_grid = np.arange(m_max + 2, dtype=np.float64)
+    interior = (root_radius * np.power(alpha, nn_grid))[:, None] * np.power(beta, mm_grid)[
+        None, :] >= r_min
+    nodes = interior.copy()
+    nodes[1:, :] |= interior[:-1, :]
+    nodes[:, 1:] |= interior[:, :-1]
+    if not interior.any():
+        nodes[0, 0] = True
+    nn, mm = np.nonzero(nodes)
+    order = np.lexsort((nn, nn + mm))  # by generation n + m, then n
+    nn = nn[order].astype(np.int64)
+    mm = mm[order].astype(np.int64)
+    index = np.full(nodes.shape, -1, dtype=np.int64)
+    index[nn, mm] = np.arange(nn.size)
+    inner = interior[nn, mm]
     ca = np.full(nn.size, -1, dtype=np.int64)
     cb = np.full(nn.size, -1, dtype=np.int64)
-    for nm in interior:
-        i = index[nm]
-        ca[i] = index[(nm[0] + 1, nm[1])]
-        cb[i] = index[(nm[0], nm[1] + 1)]
+    ca[inner] = index[nn[inner] + 1, mm[inner]]
+    cb[inner] = index[nn[inner], mm[inner] + 1]
     radius = root_radius * np.power(alpha, nn.astype(float)) * np.power(beta, mm.astype(float))
     return TreeNodes(nn, mm, radius, ca, cb)
 

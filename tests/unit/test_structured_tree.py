@@ -491,3 +491,37 @@ def test_kernels_without_jit_agree(tmp_path):
                        check=True)
         results.append(np.load(path))
     np.testing.assert_allclose(results[0], results[1], rtol=1e-13, atol=0)
+
+
+def _nodes_by_enumeration(r0, alpha, beta, r_min):
+    # The definition, node by node: (n, m) is interior iff r0 alpha^n beta^m >= r_min; the
+    # tree is the interior nodes and their children, ordered by generation n + m, then n.
+    interior = {(n, m) for m in range(200) for n in range(200)
+                if r0 * alpha**n * beta**m >= r_min}
+    nodes = interior | {(n + 1, m) for n, m in interior} | {(n, m + 1) for n, m in interior}
+    order = sorted(nodes, key=lambda nm: (nm[0] + nm[1], nm[0]))
+    index = {nm: i for i, nm in enumerate(order)}
+    ca = [index[(n + 1, m)] if (n, m) in interior else -1 for n, m in order]
+    cb = [index[(n, m + 1)] if (n, m) in interior else -1 for n, m in order]
+    return order, ca, cb
+
+
+def test_tree_nodes_equal_the_enumeration_of_the_definition():
+    from model.structured_tree import tree_nodes
+
+    rng = np.random.default_rng(5)
+    cases = [(0.829, 0.83, 0.67, 0.0085)]
+    for _ in range(40):
+        cases.append((10 ** rng.uniform(-1.3, -0.3), rng.uniform(0.75, 0.92),
+                      rng.uniform(0.5, 0.75), 10 ** rng.uniform(-2.7, -2.0)))
+    for _ in range(20):  # r_min exactly at a node's radius: that node is interior
+        r0, a, b = 10 ** rng.uniform(-1.0, -0.3), rng.uniform(0.75, 0.92), rng.uniform(0.5, 0.75)
+        n, m = int(rng.integers(1, 10)), int(rng.integers(0, 4))
+        cases.append((r0, a, b, r0 * a**n * b**m))
+    for case in cases:
+        t = tree_nodes(*case)
+        order, ca, cb = _nodes_by_enumeration(*case)
+        assert list(zip(t.n.tolist(), t.m.tolist(), strict=True)) == order, case
+        assert t.child_alpha.tolist() == ca and t.child_beta.tolist() == cb, case
+        np.testing.assert_allclose(t.radius, case[0] * case[1] ** t.n * case[2] ** t.m,
+                                   rtol=1e-14)
