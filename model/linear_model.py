@@ -104,18 +104,24 @@ class _Nodes:
         self.tree_rows = np.asarray(t_rows)
         self.tree_cols = np.asarray(t_cols)
         self.tree_terms = np.asarray(t_terms)
+        # the assembly as one scatter: entries (vessels', then trees') sorted by their flat
+        # position in the n x n matrix, summed where they share one (np.add.reduceat)
+        flat = np.concatenate([rows * nid + cols, self.tree_rows * nid + self.tree_cols])
+        self._order = np.argsort(flat, kind="stable")
+        uniq, starts = np.unique(flat[self._order], return_index=True)
+        self._flat_unique, self._starts = uniq, starts
 
     def solve(self, ch: np.ndarray, y_line: np.ndarray, Y: np.ndarray, q_in: np.ndarray,
               p_la: np.ndarray) -> np.ndarray:
         """Node pressures (K, n) from ch = cosh gL and y_line = 1/(Zc sinh gL), (V, K), the
         trees' admittances (T, 4, K) and the inflow and left-atrial harmonics (K,)."""
         K = ch.shape[1]
-        G = np.zeros((K, self.n, self.n), dtype=complex)
+        G = np.zeros((K, self.n * self.n), dtype=complex)
         vals = np.where(self.vessel_diag[:, None], ch[self.vessel_index], -1.0) \
             * y_line[self.vessel_index]  # (4V, K)
-        np.add.at(G, (slice(None), self.vessel_rows, self.vessel_cols), vals.T)
-        np.add.at(G, (slice(None), self.tree_rows, self.tree_cols),
-                  Y.reshape(-1, K)[self.tree_terms].T)
+        entries = np.concatenate([vals, Y.reshape(-1, K)[self.tree_terms]])[self._order]
+        G[:, self._flat_unique] = np.add.reduceat(entries, self._starts, axis=0).T
+        G = G.reshape(K, self.n, self.n)
         rhs = np.zeros((K, self.n), dtype=complex)
         rhs[:, self.inlet] = q_in
         # the left-atrial nodes are known: their currents move to the right-hand side
