@@ -19,6 +19,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--address", default="127.0.0.1",
                         help="address to listen on (default 127.0.0.1: this machine only)")
     parser.add_argument("--no-show", action="store_true", help="do not open a browser tab")
+    parser.add_argument("--procs", type=int, default=1,
+                        help="server processes (default 1; 2 on a 2-core machine serves a "
+                             "classroom on both cores: each process has its own sessions and "
+                             "its own Verify queue; POSIX only)")
     parser.add_argument("--workers", type=int, default=None,
                         help="full-solver runs at once for the Verify button (default 1, or "
                              "PULMO_VERIFY_WORKERS)")
@@ -29,6 +33,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.port <= 0 or args.port > 65535:
         print(f"error: --port must be in 1..65535, got {args.port}", file=sys.stderr)
+        return 2
+    if args.procs < 1:
+        print(f"error: --procs must be at least 1, got {args.procs}", file=sys.stderr)
         return 2
     if args.workers is not None:
         os.environ["PULMO_VERIFY_WORKERS"] = str(max(1, args.workers))
@@ -54,7 +61,14 @@ def main(argv: list[str] | None = None) -> int:
     if not models:
         print("warning: no surrogate in assets/surrogates/; the page will say so",
               file=sys.stderr)
-    QUEUE.submit(warm_up)  # start a solver process now, not on the first Verify
+    if args.procs == 1:
+        QUEUE.submit(warm_up)  # start a solver process now, not on the first Verify
+    else:
+        # the server forks its processes below: each starts its own solver queue on its
+        # first Verify (a process pool must not be inherited through a fork), and each
+        # stops when this one does (a server process outliving its parent would keep the
+        # port)
+        os.register_at_fork(after_in_child=_die_with_parent)
 
     def stop(signum, frame):
         QUEUE.shutdown()
@@ -74,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         pn.serve({"/": Dashboard}, port=args.port, address=args.address,
                  show=not args.no_show, title=TITLE, websocket_origin=origins,
-                 liveness=True, threaded=False,
+                 liveness=True, threaded=False, num_procs=args.procs,
                  # free a closed tab's session (and cancel its queued solve) within about
                  # 2 s, not Bokeh's default of 15-30 s
                  check_unused_sessions=1000, unused_session_lifetime=1000)
@@ -83,6 +97,18 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         QUEUE.shutdown()
     return 0
+
+
+def _die_with_parent() -> None:
+    """In a forked server process: SIGTERM when the parent exits (Linux), so that stopping
+    the server stops all its processes."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
 
 if __name__ == "__main__":

@@ -191,6 +191,15 @@ def percentile(values: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(values, dtype=float), q)) if values else float("nan")
 
 
+def _is_spawned(proc) -> bool:
+    import psutil
+
+    try:
+        return any("multiprocessing" in part for part in proc.cmdline())
+    except (psutil.Error, OSError):  # a process that just ended
+        return False
+
+
 def load_test(url: str, server_pid: int, server_log: Path, *, sessions: int = 20,
               verifying: int = 4, moves: int = 30, mover_period_ms: int = 1000,
               deadline_s: float = 900.0, clients: str = "protocol") -> dict:
@@ -245,10 +254,18 @@ def load_test(url: str, server_pid: int, server_log: Path, *, sessions: int = 20
         procs = [server, *server.children(recursive=True)]
         return sum(p.memory_info().rss for p in procs if p.is_running()) / 2**20
 
+    def server_procs() -> tuple[list, list]:
+        """The server's processes (``--procs`` > 1 forks copies of it) and its solver
+        workers (spawned by multiprocessing)."""
+        kids = server.children(recursive=True)
+        workers = [p for p in kids if _is_spawned(p)]
+        return [server, *[p for p in kids if p not in workers]], workers
+
     def cpu() -> dict[str, float]:
         mine = me.children(recursive=True)
-        return {"server": _cpu_s([server]),
-                "solver workers": _cpu_s(server.children(recursive=True)),
+        serving, workers = server_procs()
+        return {"server": _cpu_s(serving),
+                "solver workers": _cpu_s(workers),
                 "protocol clients": _cpu_s([p for p in mine if helper is not None
                                             and p.pid == helper.pid]),
                 "chromium": _cpu_s([p for p in mine if "chrom" in p.name().lower()]),
@@ -391,13 +408,14 @@ def main() -> int:
     parser.add_argument("--verifying", type=int, default=4)
     parser.add_argument("--moves", type=int, default=30)
     parser.add_argument("--clients", choices=("protocol", "browser"), default="protocol")
+    parser.add_argument("--procs", type=int, default=1, help="server processes (--procs)")
     args = parser.parse_args()
     root = Path(__file__).resolve().parents[1]
     sys.path.insert(0, str(root / "tests" / "app"))
     from conftest import free_port, start_server, stop_server  # the tests' server helpers
 
     port = free_port()
-    proc = start_server(port, log_name="bench-load-server.log")
+    proc = start_server(port, log_name="bench-load-server.log", procs=args.procs)
     try:
         figures = load_test(f"http://127.0.0.1:{port}/", proc.pid, proc.log,
                             sessions=args.sessions, verifying=args.verifying,

@@ -23,15 +23,17 @@ def free_port() -> int:
 
 
 def start_server(port: int, timeout: float = 120.0,
-                 log_name: str = "app-server.log") -> subprocess.Popen:
-    """Start ``python -m app`` on ``port`` and wait for its liveness endpoint."""
+                 log_name: str = "app-server.log", procs: int = 1) -> subprocess.Popen:
+    """Start ``python -m app`` on ``port`` (``--procs procs``) and wait for its liveness
+    endpoint."""
     env = {**os.environ, "PULMO_VERIFY_WORKERS": "1", "PYTHONWARNINGS": "ignore",
            "PULMO_FIT_MCMC_SECONDS": "5"}  # the fit panel: a short MCMC in tests
     SHOTS.mkdir(exist_ok=True)
     log = SHOTS / log_name
     with log.open("w") as out:  # a file, not a pipe: a full pipe would block the server
         proc = subprocess.Popen([sys.executable, "-m", "app", "--port", str(port),
-                                 "--no-show"], cwd=ROOT, env=env, stdout=out,
+                                 "--no-show", "--procs", str(procs)], cwd=ROOT, env=env,
+                                stdout=out,
                                 stderr=subprocess.STDOUT, text=True)
     proc.log = log
     deadline = time.monotonic() + timeout
@@ -145,16 +147,16 @@ def ten_input_dashboard(monkeypatch, ten_input_surrogate):
 
 @pytest.fixture
 def served_app():
-    """``served_app(log_name) -> (url, process)``: a fresh ``python -m app`` of the test's
-    own (stopped at the end), for tests that read its log or memory."""
-    procs = []
+    """``served_app(log_name, procs=1) -> (url, process)``: a fresh ``python -m app`` of the
+    test's own (stopped at the end), for tests that read its log or memory."""
+    started = []
 
-    def serve(log_name: str = "app-server-own.log"):
+    def serve(log_name: str = "app-server-own.log", procs: int = 1):
         port = free_port()
-        proc = start_server(port, log_name=log_name)
-        procs.append(proc)
+        proc = start_server(port, log_name=log_name, procs=procs)
+        started.append(proc)
         return f"http://127.0.0.1:{port}/", proc
 
     yield serve
-    for proc in procs:
+    for proc in started:
         stop_server(proc)

@@ -398,3 +398,27 @@ def test_fit_panel_fits_typed_pressures(page, app_url):
     page.get_by_role("button", name="Fit typed pressures").click()
     page.locator(".fit-table").get_by_text("MAP").first.wait_for(timeout=120_000)
     assert page.evaluate(f"() => Array.from(({_FIND})('cds-fit-data').data.y)") == [24, 8, 14]
+
+
+def test_two_server_processes_serve_sessions_and_stop_together(page, served_app):
+    # ``python -m app --procs 2`` (a classroom on both cores): pages open and redraw
+    # whichever process their connection lands on, and stopping the server stops them all
+    import psutil
+    from conftest import stop_server
+
+    url, proc = served_app("app-server-procs.log", procs=2)
+    server = psutil.Process(proc.pid)
+    children = [c for c in server.children() if "python" in c.name().lower()]
+    assert len(children) >= 2, [c.cmdline() for c in children]
+    for _ in range(3):  # fresh sessions, each on one of the processes
+        open_app(page, url)
+        before = column(page, "cds-pressure-current", "proximal")
+        handle = page.locator(".slider-K_A .noUi-handle")
+        handle.focus()
+        handle.press("ArrowRight")
+        page.wait_for_function(
+            f"(v) => Array.from(({_FIND})('cds-pressure-current').data.ys[0])[40] != v",
+            arg=before[40], timeout=20_000)
+    stop_server(proc)
+    gone, alive = psutil.wait_procs(children, timeout=20)
+    assert not alive, [c.pid for c in alive]

@@ -36,7 +36,7 @@ def _bench():
 
 def test_twenty_sessions_four_verifying(served_app):
     bench = _bench()
-    url, proc = served_app("load-test-server.log")
+    url, proc = served_app("load-test-server.log", procs=2)  # both cores (README)
     figures = bench.load_test(url, proc.pid, proc.log, sessions=SESSIONS, verifying=VERIFYING,
                               moves=30, deadline_s=900.0)
     print(bench.report(figures, SESSIONS, VERIFYING))
