@@ -875,54 +875,80 @@ def _physical(post: Posterior, theta: NDArray) -> NDArray[np.float64]:
 
 
 def _profile(post: Posterior, map_theta: NDArray, ll_max: float, n_grid: int,
-             draws: NDArray | None = None, maxiter: int = PROFILE_MAXITER
+             draws: NDArray | None = None, maxiter: int = PROFILE_MAXITER, workers: int = 1
              ) -> dict[str, dict[str, Any]]:
-    """Profile log-likelihood of each input over its prior (others re-optimised).
+    """Profile log-likelihood of each input over its prior (others re-optimised), the
+    inputs in ``workers`` processes.
 
     The profile is a maximum, and a local optimiser can stop short of it: each grid point
-    is optimised from several starts, and the best is kept, namely the previous grid
-    point's optimum (a warm start along the profile), the MAP with the input moved there,
-    and the posterior draw (``draws``, theta) with the highest likelihood in that grid
-    cell. A profile from one start moved by a whole grid step for data that differed in
-    the 13th digit."""
-    out = {}
-    box = post.box()
+    is optimised from two starts, and the better kept: the previous grid point's optimum (a
+    warm start along the profile) and the posterior draw (``draws``, theta) with the highest
+    likelihood in that grid cell, or the MAP with the input moved there where the cell has
+    no draw. A profile from the warm start alone moved by a whole grid step for data that
+    differed in the 13th digit."""
     ll_draws = post.log_likelihood(draws) if draws is not None and len(draws) else None
-    for i, name in enumerate(post.names):
-        # the grid and the MAP's own value, where the profile is the maximum: a profile
-        # narrower than the grid's spacing then still holds the MAP, never a grid point
-        # beside it
-        grid = np.union1d(np.linspace(0.0, 1.0, n_grid), [float(map_theta[i])])
-        half = 0.5 / max(1, n_grid - 1)
-        prof = np.full(len(grid), -np.inf)
-        start_idx = int(np.searchsorted(grid, map_theta[i]))
-        prof[start_idx] = ll_max
-        for direction in (range(start_idx + 1, len(grid)), range(start_idx - 1, -1, -1)):
-            warm = map_theta.copy()
-            for j in direction:
-                starts = [warm, map_theta]
-                if ll_draws is not None:
-                    near = np.flatnonzero(np.abs(draws[:, i] - grid[j]) <= half)
-                    if near.size:
-                        starts.append(draws[near[np.argmax(ll_draws[near])]])
-                best_theta, best = warm, -np.inf
-                for s in starts:
-                    theta, val = _maximise(post.log_likelihood, s, box, {i: grid[j]},
-                                           maxiter=maxiter)
-                    if val > best:
-                        best_theta, best = theta, val
-                warm, prof[j] = best_theta, best
-        ll_top = max(ll_max, float(np.max(prof)))
-        inside = 2.0 * (ll_top - prof) <= CHI2_1_95
-        lo_u, hi_u = _interval(grid, 2.0 * (ll_top - prof), inside)
-        closed = bool(not inside[0] and not inside[-1])
-        lo_b, hi_b = post.lower[i], post.upper[i]
-        out[name] = {"grid": lo_b + grid * (hi_b - lo_b), "log_likelihood": prof,
-                     "ci95": [float(lo_b + lo_u * (hi_b - lo_b)),
-                              float(lo_b + hi_u * (hi_b - lo_b))],
-                     "verdict": "identifiable" if closed else "practically non-identifiable",
-                     "reaches": [bool(inside[0]), bool(inside[-1])]}
-    return out
+    args = [(post, i, map_theta, ll_max, n_grid, draws, ll_draws, maxiter)
+            for i in range(len(post.names))]
+    if workers > 1 and len(args) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(min(workers, len(args)),
+                                 mp_context=mp.get_context("spawn")) as pool:
+            entries = list(pool.map(_profile_worker, args))
+    else:
+        entries = [_profile_input(*a) for a in args]
+    return dict(zip(post.names, entries, strict=True))
+
+
+def _profile_worker(args: tuple) -> dict[str, Any]:
+    """:func:`_profile_input` in a worker process, on one BLAS thread (small products, many
+    times: a threaded BLAS only stalls beside another process)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1, user_api="blas"):
+        return _profile_input(*args)
+
+
+def _profile_input(post: Posterior, i: int, map_theta: NDArray, ll_max: float, n_grid: int,
+                   draws: NDArray | None, ll_draws: NDArray | None, maxiter: int
+                   ) -> dict[str, Any]:
+    """The profile of input ``i`` (:func:`_profile`)."""
+    box = post.box()
+    # the grid and the MAP's own value, where the profile is the maximum: a profile
+    # narrower than the grid's spacing then still holds the MAP, never a grid point
+    # beside it
+    grid = np.union1d(np.linspace(0.0, 1.0, n_grid), [float(map_theta[i])])
+    half = 0.5 / max(1, n_grid - 1)
+    prof = np.full(len(grid), -np.inf)
+    start_idx = int(np.searchsorted(grid, map_theta[i]))
+    prof[start_idx] = ll_max
+    for direction in (range(start_idx + 1, len(grid)), range(start_idx - 1, -1, -1)):
+        warm = map_theta.copy()
+        for j in direction:
+            # the best draw of the cell, or where the cell has none (the posterior's tail)
+            # the MAP moved there
+            near = (np.flatnonzero(np.abs(draws[:, i] - grid[j]) <= half)
+                    if draws is not None and ll_draws is not None
+                    else np.empty(0, dtype=np.int64))
+            starts = [warm, draws[near[np.argmax(ll_draws[near])]] if near.size
+                      else map_theta]
+            best_theta, best = warm, -np.inf
+            for s in starts:
+                theta, val = _maximise(post.log_likelihood, s, box, {i: grid[j]},
+                                       maxiter=maxiter)
+                if val > best:
+                    best_theta, best = theta, val
+            warm, prof[j] = best_theta, best
+    ll_top = max(ll_max, float(np.max(prof)))
+    inside = 2.0 * (ll_top - prof) <= CHI2_1_95
+    lo_u, hi_u = _interval(grid, 2.0 * (ll_top - prof), inside)
+    closed = bool(not inside[0] and not inside[-1])
+    lo_b, hi_b = post.lower[i], post.upper[i]
+    return {"grid": lo_b + grid * (hi_b - lo_b), "log_likelihood": prof,
+            "ci95": [float(lo_b + lo_u * (hi_b - lo_b)), float(lo_b + hi_u * (hi_b - lo_b))],
+            "verdict": "identifiable" if closed else "practically non-identifiable",
+            "reaches": [bool(inside[0]), bool(inside[-1])]}
 
 
 def _interval(grid: NDArray, dev: NDArray, inside: NDArray) -> tuple[float, float]:
@@ -1182,7 +1208,7 @@ def _calibrate(data, surrogate, *, noise_sd, samples, seed, n_starts, max_steps,
     kept = _physical(post, flat[pick])
     t2 = time.perf_counter()
     profiles = _profile(post, best_theta, best, profile_points,
-                        draws=flat[:: max(1, len(flat) // 2000)])
+                        draws=flat[:: max(1, len(flat) // 2000)], workers=workers)
     timings["profiles_s"] = round(time.perf_counter() - t2, 2)
     map_x = _physical(post, best_theta)[0]
     params = {}
