@@ -128,10 +128,11 @@ def _shipped_bands(surrogate, groups, n, seed, quantiles):
     quantiles by :func:`model.uq.multifidelity.save_prior_bands`), or None."""
     from model.uq.multifidelity import LOW_FIDELITY_DIR, PRIOR_BANDS_FILE
 
-    path = getattr(surrogate, "path", None)
-    if path is None or not (path / LOW_FIDELITY_DIR / PRIOR_BANDS_FILE).exists():
+    root = getattr(surrogate, "path", None)
+    path = None if root is None else root / LOW_FIDELITY_DIR / PRIOR_BANDS_FILE
+    if path is None or not path.exists():
         return None
-    with np.load(path / LOW_FIDELITY_DIR / PRIOR_BANDS_FILE, allow_pickle=False) as f:
+    with np.load(path, allow_pickle=False) as f:
         if (int(f["n"]) != n or int(f["seed"]) != seed
                 or not np.allclose(f["quantiles"], quantiles)
                 or not set(groups) <= set(f["groups"].tolist())):

@@ -363,9 +363,8 @@ def march_pathways(
     out = {}
     for name in ("alpha", "beta"):
         idx = tree.nodes.pathway(name)
-        p_a, p_v = pa_hat, pv_hat
         spectra = np.empty((4, idx.size, pa_hat.size), dtype=complex)
-        _march_kernel(tree.node, tree.arterial, tree.venous, tree.position(idx), p_a, p_v,
+        _march_kernel(tree.node, tree.arterial, tree.venous, tree.position(idx), pa_hat, pv_hat,
                       spectra)
         series = n * np.fft.irfft(spectra, n=n, axis=-1)
         p_art, p_ven = series[0] / DYN_PER_MMHG, series[1] / DYN_PER_MMHG

@@ -94,19 +94,16 @@ class _Nodes:
         # of the trees (term 4 t + c)
         rows = np.concatenate([start, end, start, end])
         cols = np.concatenate([start, end, end, start])
-        self.vessel_rows, self.vessel_cols = rows, cols
         self.vessel_index = np.concatenate([np.arange(V)] * 4)
         self.vessel_diag = np.concatenate([np.ones(2 * V, bool), np.zeros(2 * V, bool)])
         t_rows, t_cols, t_terms = [], [], []
         for t, (a, v) in enumerate(zip(ta, tv, strict=True)):
             for c, (r, q) in enumerate(((a, a), (a, v), (v, a), (v, v))):
                 t_rows.append(end[r]), t_cols.append(end[q]), t_terms.append(4 * t + c)
-        self.tree_rows = np.asarray(t_rows)
-        self.tree_cols = np.asarray(t_cols)
         self.tree_terms = np.asarray(t_terms)
         # the assembly as one scatter: entries (vessels', then trees') sorted by their flat
         # position in the n x n matrix, summed where they share one (np.add.reduceat)
-        flat = np.concatenate([rows * nid + cols, self.tree_rows * nid + self.tree_cols])
+        flat = np.concatenate([rows * nid + cols, np.asarray(t_rows) * nid + np.asarray(t_cols)])
         self._order = np.argsort(flat, kind="stable")
         uniq, starts = np.unique(flat[self._order], return_index=True)
         self._flat_unique, self._starts = uniq, starts

@@ -929,8 +929,7 @@ def _profile_input(post: Posterior, i: int, map_theta: NDArray, ll_max: float, n
             # the best draw of the cell, or where the cell has none (the posterior's tail)
             # the MAP moved there
             near = (np.flatnonzero(np.abs(draws[:, i] - grid[j]) <= half)
-                    if draws is not None and ll_draws is not None
-                    else np.empty(0, dtype=np.int64))
+                    if ll_draws is not None else np.empty(0, dtype=np.int64))
             starts = [warm, draws[near[np.argmax(ll_draws[near])]] if near.size
                       else map_theta]
             best_theta, best = warm, -np.inf

@@ -1132,6 +1132,9 @@ class MultiFidelitySurrogate:
     def index(self, dim: str, label: Any, group: str = "pressure") -> int:
         return self.delta.index(dim, label, group)
 
+    def transform(self, group: str):
+        return self.direct.transform(group)
+
     @property
     def mean(self) -> Prediction:
         """Prior mean of every output (the direct surrogate's)."""
