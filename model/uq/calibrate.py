@@ -69,6 +69,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..units import PERIOD_S
+from .kernels import gaussian_low_rank, orthonormal_tables, prefix_products
 
 __all__ = [
     "CalibrationError",
@@ -399,6 +400,10 @@ class _PrefixBasis:
             parent = inverse
         self._cols = np.empty(p, dtype=np.int64)
         self._cols[order] = parent  # basis column -> leaf of the last level
+        # the levels flattened for the kernel
+        self._parents = np.concatenate([lv[0] for lv in self._levels]).astype(np.int64)
+        self._tcols = np.concatenate([lv[1] for lv in self._levels]).astype(np.int64)
+        self._starts = np.cumsum([0] + [len(lv[0]) for lv in self._levels]).astype(np.int64)
 
     def tables(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """(k, (degree + 1) * d): p_n(x_i) at column ``n * d + i``."""
@@ -410,12 +415,7 @@ class _PrefixBasis:
         s = (s - self._centre) / self._half
         k, d = s.shape
         out = np.empty((k, self.degree + 1, d))
-        out[:, 0] = 1.0
-        if self.degree >= 1:
-            out[:, 1] = (s - self._a[0]) / self._sb[1]
-        for n in range(1, self.degree):
-            out[:, n + 1] = ((s - self._a[n]) * out[:, n]
-                             - self._sb[n] * out[:, n - 1]) / self._sb[n + 1]
+        orthonormal_tables(s, self._a, self._sb, out)
         return out.reshape(k, -1)
 
     def shares_tables(self, other: _PrefixBasis) -> bool:
@@ -437,9 +437,8 @@ class _PrefixBasis:
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         if table is None:
             table = self.tables(x)
-        q = np.ones((len(x), 1))
-        for parent, col in self._levels:
-            q = q[:, parent] * table[:, col]
+        q = np.empty((len(x), len(self._cols)))
+        prefix_products(np.ascontiguousarray(table), self._parents, self._tcols, self._starts, q)
         return q
 
     def rows(self, coef: NDArray) -> NDArray:
@@ -725,26 +724,13 @@ class Posterior:
         pred = self.fmap.observe_correlated(x)
         out = np.zeros(len(th))
         for s, obs, (y, e, f) in zip(self.fmap.data.series, self._obs, pred, strict=True):
+            # covariance s^2 I + diag(d) + F^T F: the modal part, and the rest of the
+            # error's variance e^2 as independent (module docstring); Woodbury in the modes
             r = obs[None, :] - y
-            s2 = noise[s.group][:, None] ** 2
+            s2 = noise[s.group] ** 2
             if not surrogate_error:
                 e, f = np.zeros_like(e), f[:, :0]
-            # covariance s^2 I + diag(d) + F^T F: the modal part, and the rest of the
-            # error's variance e^2 as independent (module docstring); Woodbury in r modes
-            dvar = s2 + np.maximum(e ** 2 - np.sum(f * f, axis=1), 0.0)
-            di = 1.0 / dvar
-            ri = r * di
-            quad = np.sum(r * ri, axis=1)
-            logdet = np.sum(np.log(dvar), axis=1)
-            if f.shape[1]:
-                ftr = np.einsum("krn,kn->kr", f, ri)
-                cap = np.einsum("krn,kn,ksn->krs", f, di, f)
-                cap[:, np.arange(f.shape[1]), np.arange(f.shape[1])] += 1.0
-                chol = np.linalg.cholesky(cap)
-                sol = np.linalg.solve(chol, ftr[:, :, None])[:, :, 0]
-                quad -= np.sum(sol * sol, axis=1)
-                logdet += 2.0 * np.sum(np.log(np.diagonal(chol, axis1=1, axis2=2)), axis=1)
-            out += -0.5 * (quad + logdet + r.shape[1] * math.log(2 * math.pi))
+            gaussian_low_rank(r, e * e, s2, np.ascontiguousarray(f), out)
         for j, value, sd in self.boundary:
             z = (x[:, j] - value) / sd
             out += -0.5 * (z * z + math.log(2 * math.pi * sd * sd))
@@ -886,19 +872,21 @@ def _profile(post: Posterior, map_theta: NDArray, ll_max: float, n_grid: int,
     likelihood in that grid cell, or the MAP with the input moved there where the cell has
     no draw. A profile from the warm start alone moved by a whole grid step for data that
     differed in the 13th digit."""
-    ll_draws = post.log_likelihood(draws) if draws is not None and len(draws) else None
-    args = [(post, i, map_theta, ll_max, n_grid, draws, ll_draws, maxiter)
-            for i in range(len(post.names))]
+    args = _profile_args(post, map_theta, ll_max, n_grid, draws, maxiter)
     if workers > 1 and len(args) > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(min(workers, len(args)),
-                                 mp_context=mp.get_context("spawn")) as pool:
+        with _pool_or(None, min(workers, len(args))) as pool:
             entries = list(pool.map(_profile_worker, args))
     else:
         entries = [_profile_input(*a) for a in args]
     return dict(zip(post.names, entries, strict=True))
+
+
+def _profile_args(post: Posterior, map_theta: NDArray, ll_max: float, n_grid: int,
+                  draws: NDArray | None = None, maxiter: int = PROFILE_MAXITER) -> list[tuple]:
+    """The arguments of :func:`_profile_input` for each input (:func:`_profile`)."""
+    ll_draws = post.log_likelihood(draws) if draws is not None and len(draws) else None
+    return [(post, i, map_theta, ll_max, n_grid, draws, ll_draws, maxiter)
+            for i in range(len(post.names))]
 
 
 def _profile_worker(args: tuple) -> dict[str, Any]:
@@ -996,10 +984,23 @@ def _laplace_scale(post: Posterior, z0: NDArray) -> NDArray[np.float64]:
     return evecs * np.sqrt(var)[None, :]
 
 
-#: Mixture of emcee moves of the sampler: differential evolution, with snooker updates
-#: for curved ridges (ter Braak & Vrugt 2008). On the MPA-waveform posterior they gave half
-#: the autocorrelation time of the stretch move, per step, in the parameters' own box.
-MOVES: tuple[tuple[str, float], ...] = (("DEMove", 0.8), ("DESnookerMove", 0.2))
+#: Mixture of moves of the sampler: emcee's differential evolution, with snooker updates
+#: for curved ridges (ter Braak & Vrugt 2008; :class:`model.uq.moves.SnookerMove`, not
+#: emcee 3.1.6's DESnookerMove, whose stationary law is not the target). On the
+#: MPA-waveform posterior they gave half the autocorrelation time of the stretch move, per
+#: step, in the parameters' own box.
+MOVES: tuple[tuple[str, float], ...] = (("DEMove", 0.8), ("SnookerMove", 0.2))
+
+
+def make_moves(moves: Sequence[tuple[str, float]] = MOVES) -> list[tuple[Any, float]]:
+    """emcee move objects of a :data:`MOVES`-like table (names of emcee moves, or of
+    :mod:`model.uq.moves`)."""
+    import emcee
+
+    from . import moves as own
+
+    return [((getattr(own, name) if hasattr(own, name) else getattr(emcee.moves, name))(), w)
+            for name, w in moves]
 #: Burn-in: at least this many autocorrelation times, and at least this fraction, of the
 #: chain are discarded before the kept draws (at most half of it: a chain too short for
 #: that is also too short for the STEPS_PER_TAU criterion).
@@ -1016,6 +1017,35 @@ MIN_WALKERS, WALKERS_PER_DIM = 24, 3
 #: An ensemble stops when its kept draws are this many times STEPS_PER_TAU autocorrelation
 #: times long (by its own estimate), so that the ensembles' draws together pass it.
 STOP_MARGIN = 1.1
+
+
+class _pool_or:
+    """``with _pool_or(pool, n) as ex``: ``pool`` itself (left running), or a new pool of
+    ``n`` spawned processes, shut down on exit."""
+
+    def __init__(self, pool, n: int):
+        self._given, self._n, self._own = pool, n, None
+
+    def __enter__(self):
+        if self._given is not None:
+            return self._given
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        self._own = ProcessPoolExecutor(self._n, mp_context=mp.get_context("spawn"))
+        return self._own
+
+    def __exit__(self, *exc):
+        if self._own is not None:
+            self._own.shutdown(wait=True, cancel_futures=True)
+        return False
+
+
+def _warm_worker() -> None:
+    """A worker's imports, done while the parent finds the MAP (a spawned process starts
+    bare: the first task would otherwise pay them)."""
+    import emcee  # noqa: F401
+    import threadpoolctl  # noqa: F401
 
 
 def _burn_in(steps: int, tau: float) -> int:
@@ -1039,7 +1069,7 @@ def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int,
 
     rng = np.random.default_rng(seed)
     p0 = post.from_z(z0[None, :] + rng.standard_normal((nwalkers, post.dim)) @ start_scale.T)
-    moves = [(getattr(emcee.moves, name)(), w) for name, w in MOVES]
+    moves = make_moves(MOVES)
     sampler = emcee.EnsembleSampler(nwalkers, post.dim, post.log_posterior, vectorize=True,
                                     moves=moves)
     sampler.random_state = np.random.RandomState(int(rng.integers(2**31))).get_state()
@@ -1075,9 +1105,10 @@ def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int,
 
 
 def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: int,
-          workers: int, seconds: float, progress: Callable[[str], None]
+          workers: int, seconds: float, progress: Callable[[str], None], pool=None
           ) -> tuple[NDArray, dict[str, Any]]:
-    """Independent ensembles (one per worker process) from the MAP; chains in theta."""
+    """Independent ensembles (one per worker process, in ``pool`` when given) from the MAP;
+    chains in theta."""
     n_ens = max(1, int(workers))
     nwalkers = max(MIN_WALKERS, WALKERS_PER_DIM * post.dim)
     z0 = post.to_z(start)[0]
@@ -1087,13 +1118,10 @@ def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: 
     if n_ens == 1:
         runs = [_ensemble(post, z0, seed=seeds[0], log=progress, **args)]
     else:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
         progress(f"MCMC: {n_ens} independent ensembles of {nwalkers} walkers in parallel ...")
-        with ProcessPoolExecutor(n_ens, mp_context=mp.get_context("spawn")) as pool:
-            futures = [pool.submit(_ensemble, post, z0, seed=sd, verbose=progress is not None
-                                   and progress is not _quiet, **args) for sd in seeds]
+        with _pool_or(pool, n_ens) as ex:
+            futures = [ex.submit(_ensemble, post, z0, seed=sd, verbose=progress is not None
+                                 and progress is not _quiet, **args) for sd in seeds]
             runs = [f.result() for f in futures]
     import emcee
 
@@ -1164,9 +1192,27 @@ def _quiet(_message: str) -> None:
     pass
 
 
-def _calibrate(data, surrogate, *, noise_sd, samples, seed, n_starts, max_steps, mcmc_seconds,
-               profile_points, verify, verify_draws, workers, progress,
-               first_answer=None) -> Calibration:
+def _calibrate(data, surrogate, *, workers, **kwargs) -> Calibration:
+    """:func:`_calibrate_in` with one pool of ``workers`` spawned processes for all its
+    parallel stages (the MCMC ensembles, the profiles and the solver check), started
+    before the MAP so that its processes' imports overlap with it."""
+    if workers <= 1:
+        return _calibrate_in(data, surrogate, workers=workers, pool=None, **kwargs)
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
+    try:
+        for _ in range(workers):  # processes start on demand: one per task
+            pool.submit(_warm_worker)
+        return _calibrate_in(data, surrogate, workers=workers, pool=pool, **kwargs)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _calibrate_in(data, surrogate, *, noise_sd, samples, seed, n_starts, max_steps,
+                  mcmc_seconds, profile_points, verify, verify_draws, workers, progress,
+                  pool, first_answer=None) -> Calibration:
     say = progress or _quiet
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -1192,7 +1238,7 @@ def _calibrate(data, surrogate, *, noise_sd, samples, seed, n_starts, max_steps,
         first_answer(laplace_answer(post, best_theta, best, seed))
     t1 = time.perf_counter()
     chains, mc = _mcmc(post, best_theta, seed=seed, max_steps=max_steps, chunk=250,
-                       workers=workers, seconds=mcmc_seconds, progress=say)
+                       workers=workers, seconds=mcmc_seconds, progress=say, pool=pool)
     # the chains may find a better point than the optimiser
     flat = chains.reshape(-1, post.dim)
     lp_flat = post.log_posterior(flat[:: max(1, len(flat) // 4000)])
@@ -1201,13 +1247,28 @@ def _calibrate(data, surrogate, *, noise_sd, samples, seed, n_starts, max_steps,
         best_theta, best = _maximise(post.log_posterior,
                                      flat[:: max(1, len(flat) // 4000)][j], box)
     timings["mcmc_s"] = round(time.perf_counter() - t1, 2)
-    diag = _diagnostics(post, chains, mc)
     rng = np.random.default_rng(seed + 1)
     pick = rng.choice(len(flat), size=min(samples, len(flat)), replace=len(flat) < samples)
     kept = _physical(post, flat[pick])
     t2 = time.perf_counter()
-    profiles = _profile(post, best_theta, best, profile_points,
-                        draws=flat[:: max(1, len(flat) // 2000)], workers=workers)
+    preset = str(surrogate.metadata.get("preset", "corrected"))
+    draws = flat[pick[:verify_draws]] if verify_draws else np.empty((0, post.dim))
+    verify_points = _verify_points(post, best_theta, draws) if verify else None
+    prof_args = _profile_args(post, best_theta, best, profile_points,
+                              draws=flat[:: max(1, len(flat) // 2000)])
+    if pool is not None:
+        # the solver check first (its runs are the longest tasks), then the profiles; the
+        # diagnostics and the predictive band meanwhile here
+        if verify_points is not None:
+            say(f"verifying with the full solver at {len(verify_points[1])} point(s) ...")
+            solves = [pool.submit(_solve_point, p, preset) for p in verify_points[1]]
+        prof_futures = [pool.submit(_profile_worker, a) for a in prof_args]
+    diag = _diagnostics(post, chains, mc)
+    predictive = _predictive(post, best_theta, flat[pick[:400]])
+    if pool is not None:
+        profiles = dict(zip(post.names, [f.result() for f in prof_futures], strict=True))
+    else:
+        profiles = dict(zip(post.names, [_profile_input(*a) for a in prof_args], strict=True))
     timings["profiles_s"] = round(time.perf_counter() - t2, 2)
     map_x = _physical(post, best_theta)[0]
     params = {}
@@ -1228,11 +1289,14 @@ def _calibrate(data, surrogate, *, noise_sd, samples, seed, n_starts, max_steps,
                                                                       strict=True)},
         map_log_likelihood=float(best), parameters=params, diagnostics=diag, profiles=profiles,
         data=data, timings=timings, surrogate=str(surrogate.metadata.get("preset", "")))
-    result.predictive = _predictive(post, best_theta, flat[pick[:400]])
-    if verify:
+    result.predictive = predictive
+    if verify_points is not None:
         t3 = time.perf_counter()
-        draws = flat[pick[:verify_draws]] if verify_draws else np.empty((0, post.dim))
-        result.verify = _verify(post, best_theta, draws, surrogate, workers, say)
+        if pool is not None:
+            sols = [f.result() for f in solves]
+            result.verify = _verify_report(post, *verify_points, sols, preset)
+        else:
+            result.verify = _verify(post, best_theta, draws, surrogate, workers, say)
         timings["verify_s"] = round(time.perf_counter() - t3, 2)
     timings["total_s"] = round(time.perf_counter() - t0, 2)
     return result
@@ -1349,22 +1413,30 @@ def _solver_observe(series: Sequence[Series], sol: dict[str, Any], period: float
 
 
 def _verify(post: Posterior, map_theta: NDArray, draws: NDArray, surrogate, workers: int,
-            say: Callable[[str], None]) -> dict[str, Any]:
-    """The full solver at the MAP and at posterior draws, against the data and the surrogate."""
-    from concurrent.futures import ProcessPoolExecutor
-
+            say: Callable[[str], None], pool=None) -> dict[str, Any]:
+    """The full solver at the MAP and at posterior draws, against the data and the surrogate
+    (in ``workers`` processes, or in ``pool``)."""
+    xs, points = _verify_points(post, map_theta, draws)
     preset = str(surrogate.metadata.get("preset", "corrected"))
+    say(f"verifying with the full solver at {len(points)} point(s) ...")
+    with _pool_or(pool, max(1, min(workers, len(points)))) as ex:
+        sols = list(ex.map(_solve_point, points, [preset] * len(points)))
+    return _verify_report(post, xs, points, sols, preset)
+
+
+def _verify_points(post: Posterior, map_theta: NDArray, draws: NDArray
+                   ) -> tuple[NDArray[np.float64], list[dict[str, float]]]:
+    """The inputs of the solver check: the MAP, then the draws (theta)."""
     thetas = np.vstack([map_theta[None, :], draws])
     # inside the prior box exactly: lower + u (upper - lower) at u = 1 can pass the upper
     # bound by a rounding error, which the solver's input check refuses
     xs = np.clip(post.to_x(thetas), post.lower, post.upper)
-    points = [{k: float(v) for k, v in zip(post.names, x, strict=True)} for x in xs]
-    say(f"verifying with the full solver at {len(points)} point(s) ...")
-    import multiprocessing as mp
+    return xs, [{k: float(v) for k, v in zip(post.names, x, strict=True)} for x in xs]
 
-    with ProcessPoolExecutor(max_workers=max(1, min(workers, len(points))),
-                             mp_context=mp.get_context("spawn")) as pool:
-        sols = list(pool.map(_solve_point, points, [preset] * len(points)))
+
+def _verify_report(post: Posterior, xs: NDArray, points: list[dict[str, float]],
+                   sols: list[dict[str, Any]], preset: str) -> dict[str, Any]:
+    """Solver-vs-data, surrogate-vs-data and solver-vs-surrogate RMS errors per run."""
     series = post.fmap.data.series
     sur_obs = post.fmap.observe(xs)
     runs = []
@@ -1454,8 +1526,9 @@ def _write_netcdf(result: Calibration, path: Path) -> Path:
     return path
 
 
-def _save(plt, fig, path: Path) -> Path:
-    fig.tight_layout()
+def _save(plt, fig, path: Path, tight: bool = True) -> Path:
+    if tight:
+        fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -1463,6 +1536,7 @@ def _save(plt, fig, path: Path) -> Path:
 
 def _figures(result: Calibration, d: Path) -> list[Path]:
     import matplotlib
+    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -1470,25 +1544,43 @@ def _figures(result: Calibration, d: Path) -> list[Path]:
     files = []
     names = result.labels
     k = len(names)
-    fig, axes = plt.subplots(k, k, figsize=(1.6 * k + 1, 1.6 * k + 1), squeeze=False)
+    # the lower triangle only, tick labels on the outer axes only, no tight layout: a
+    # corner of 8-10 inputs otherwise takes seconds of text layout
+    fig = plt.figure(figsize=(1.6 * k + 1, 1.6 * k + 1))
+    grid = fig.add_gridspec(k, k, left=0.09, right=0.98, bottom=0.08, top=0.95,
+                            wspace=0.08, hspace=0.08)
+    fmt = matplotlib.ticker.FormatStrFormatter("%.3g")
+    lims = [(float(np.min(c)), float(np.max(c))) for c in result.samples.T]
+    lims = [(lo, hi) if hi > lo else (lo - 0.5, hi + 0.5) for lo, hi in lims]
     for i in range(k):
-        for j in range(k):
-            ax = axes[i, j]
-            if j > i:
-                ax.axis("off")
-                continue
+        for j in range(i + 1):
+            ax = fig.add_subplot(grid[i, j])
             if i == j:
-                ax.hist(result.samples[:, i], bins=30, color="0.4")
+                ax.hist(result.samples[:, i], bins=30, range=lims[i], color="0.4")
                 ax.axvline(result.map_values[names[i]], color="C3", lw=1)
+                ax.set_yticks([])
             else:
-                ax.hist2d(result.samples[:, j], result.samples[:, i], bins=25, cmap="Greys")
+                h, _, _ = np.histogram2d(result.samples[:, j], result.samples[:, i], bins=25,
+                                         range=[lims[j], lims[i]])
+                ax.imshow(h.T, origin="lower", aspect="auto", cmap="Greys",
+                          extent=(*lims[j], *lims[i]), interpolation="nearest")
+            ax.set_xlim(lims[j])
             ax.tick_params(labelsize=5)
+            ax.xaxis.set_major_locator(plt.MaxNLocator(3))
+            ax.xaxis.set_major_formatter(fmt)
+            if i != j:
+                ax.yaxis.set_major_locator(plt.MaxNLocator(3))
+                ax.yaxis.set_major_formatter(fmt)
             if i == k - 1:
                 ax.set_xlabel(names[j], fontsize=7)
+            else:
+                ax.set_xticklabels([])
             if j == 0 and i > 0:
                 ax.set_ylabel(names[i], fontsize=7)
+            elif i != j:
+                ax.set_yticklabels([])
     fig.suptitle("Posterior (red: MAP)", fontsize=9)
-    files.append(_save(plt, fig, d / "corner.png"))
+    files.append(_save(plt, fig, d / "corner.png", tight=False))
 
     series = result.data.series
     fig, axes = plt.subplots(len(series), 1, figsize=(6.5, 2.6 * max(1, len(series))),

@@ -1,0 +1,113 @@
+"""Numba kernels of the calibration's likelihood (:mod:`model.uq.calibrate`).
+
+The MCMC evaluates the likelihood hundreds of thousands of times in batches of 6-24 points,
+where numpy's per-call overhead (the prefix tree's levels, a 3-operand einsum, batched
+Cholesky factors of 5 x 5 matrices) costs more than the arithmetic. These kernels do the same
+arithmetic in one pass per point. They take arrays and scalars only and write into ``out``.
+The polynomial tables and the prefix products are the same floating-point operations in the
+same order as the numpy forms (equal to the last bit); the Gaussian's sums run in a different
+order (equal to rounding).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def orthonormal_tables(s, a, sb, out):
+    """Three-term recurrence of orthonormal polynomials at mapped inputs ``s`` (k, d):
+    ``out[:, n, i] = p_n(s_i)``, ``p_{n+1} = ((s - a_n) p_n - sb_n p_{n-1}) / sb_{n+1}``;
+    ``a`` (degree + 1, d), ``sb`` (degree + 2, d), ``out`` (k, degree + 1, d)."""
+    k, d = s.shape
+    deg = out.shape[1] - 1
+    for p in range(k):
+        for i in range(d):
+            out[p, 0, i] = 1.0
+            if deg >= 1:
+                out[p, 1, i] = (s[p, i] - a[0, i]) / sb[1, i]
+            for n in range(1, deg):
+                out[p, n + 1, i] = ((s[p, i] - a[n, i]) * out[p, n, i]
+                                    - sb[n, i] * out[p, n - 1, i]) / sb[n + 1, i]
+
+
+@njit(cache=True)
+def prefix_products(table, parents, cols, starts, out):
+    """The leaves of a tree of prefix products, per point: level ``l`` holds
+    ``q_l[j] = q_{l-1}[parents[j]] * table[cols[j]]`` for ``j`` in ``starts[l]:starts[l+1]``
+    (indices within the level; ``q_{-1} = [1]``); ``out`` (k, leaves of the last level)."""
+    k = table.shape[0]
+    nlev = starts.shape[0] - 1
+    width = 1
+    for lev in range(nlev):
+        width = max(width, starts[lev + 1] - starts[lev])
+    prev = np.empty(width)
+    cur = np.empty(width)
+    for p in range(k):
+        prev[0] = 1.0
+        for lev in range(nlev):
+            a = starts[lev]
+            for j in range(starts[lev + 1] - a):
+                cur[j] = prev[parents[a + j]] * table[p, cols[a + j]]
+            prev, cur = cur, prev
+        for j in range(out.shape[1]):
+            out[p, j] = prev[j]
+
+
+@njit(cache=True)
+def gaussian_low_rank(r, e2, s2, f, out):
+    """``out[p] += log N(r_p; 0, C_p)`` with ``C = s2 I + F^T F + diag(max(e2 - diag F^T F,
+    0))`` per point: residuals ``r`` (k, n), the surrogate's error variance ``e2`` (k, n),
+    the noise variance ``s2`` (k,), correlated factors ``f`` (k, m, n); by Woodbury in the m
+    factors (a Cholesky factor of the m x m capacitance matrix)."""
+    k, n = r.shape
+    m = f.shape[1]
+    di = np.empty(n)
+    cap = np.empty((m, m))
+    y = np.empty(m)
+    log2pi = math.log(2.0 * math.pi)
+    for p in range(k):
+        quad = 0.0
+        logdet = 0.0
+        for t in range(n):
+            ff = 0.0
+            for j in range(m):
+                ff += f[p, j, t] * f[p, j, t]
+            dv = s2[p] + max(e2[p, t] - ff, 0.0)
+            di[t] = 1.0 / dv
+            quad += r[p, t] * r[p, t] * di[t]
+            logdet += math.log(dv)
+        for j in range(m):
+            acc = 0.0
+            for t in range(n):
+                acc += f[p, j, t] * r[p, t] * di[t]
+            y[j] = acc
+            for i in range(j + 1):
+                acc = 0.0
+                for t in range(n):
+                    acc += f[p, j, t] * f[p, i, t] * di[t]
+                cap[j, i] = acc
+            cap[j, j] += 1.0
+        # Cholesky factor (lower, in place), then the forward solve L z = F^T D^-1 r
+        for j in range(m):
+            acc = cap[j, j]
+            for q in range(j):
+                acc -= cap[j, q] * cap[j, q]
+            ljj = math.sqrt(acc)
+            cap[j, j] = ljj
+            logdet += 2.0 * math.log(ljj)
+            for i in range(j + 1, m):
+                acc = cap[i, j]
+                for q in range(j):
+                    acc -= cap[i, q] * cap[j, q]
+                cap[i, j] = acc / ljj
+        for j in range(m):
+            acc = y[j]
+            for q in range(j):
+                acc -= cap[j, q] * y[q]
+            y[j] = acc / cap[j, j]
+            quad -= y[j] * y[j]
+        out[p] += -0.5 * (quad + logdet + n * log2pi)
