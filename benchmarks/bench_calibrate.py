@@ -9,6 +9,11 @@ true value falls inside its 90 % interval.
 Usage::
 
     .venv/bin/python benchmarks/bench_calibrate.py [--case waveform|summary] [--seed 3]
+    .venv/bin/python benchmarks/bench_calibrate.py --coverage 8 [--points 64] [--seed S]
+
+``--coverage N`` instead calibrates (in-process, no solver check) N cases at random prior
+points, the MPA pressure waveform at ``--points`` times with 1 mmHg noise, and prints how
+many true values fell inside their 90 % posterior intervals and 95 % profile intervals.
 """
 
 from __future__ import annotations
@@ -50,11 +55,49 @@ def make_data(case: str, root: Path, seed: int) -> Path:
     return path
 
 
+def coverage(n_cases: int, points: int, seed: int) -> None:
+    from model.solver import simulate
+    from model.uq.calibrate import Measurements, Series, calibrate
+    from model.uq.surrogate import load_surrogate
+
+    sur = load_surrogate("corrected", fidelity="direct")
+    rng = np.random.default_rng(seed)
+    hits, prof_hits = [], []
+    for case in range(n_cases):
+        truth = {k: float(lo + (hi - lo) * rng.random()) for k, (lo, hi) in sur.bounds.items()}
+        sol = simulate(truth, preset="corrected")
+        stride = len(sol.time_in_cycle_s) // points
+        t = sol.time_in_cycle_s[::stride]
+        p = sol.pressure_mmhg[::stride, 0, 0] + rng.normal(0.0, 1.0, len(t))
+        data = Measurements((Series("pressure", "MPA", "proximal", p, times=t),))
+        t0 = time.perf_counter()
+        res = calibrate(data, sur, noise_sd={"pressure": 1.0}, seed=case, verify=False)
+        inside = {k: res.parameters[k]["q05"] <= v <= res.parameters[k]["q95"]
+                  for k, v in truth.items()}
+        in_prof = {k: res.parameters[k]["ci95_profile"][0] <= v
+                   <= res.parameters[k]["ci95_profile"][1] for k, v in truth.items()}
+        hits += list(inside.values())
+        prof_hits += list(in_prof.values())
+        missed = [k for k, v in inside.items() if not v]
+        print(f"case {case}: {time.perf_counter() - t0:.0f} s, 90 % intervals hold "
+              f"{sum(inside.values())}/8 (missed {missed}), 95 % profile intervals "
+              f"{sum(in_prof.values())}/8, converged {res.diagnostics['converged']}",
+              flush=True)
+    print(f"{n_cases} cases, {points} points, 1 mmHg noise, seed {seed}: 90 % intervals "
+          f"held {sum(hits)}/{len(hits)} ({np.mean(hits):.0%}), 95 % profile intervals "
+          f"{sum(prof_hits)}/{len(prof_hits)} ({np.mean(prof_hits):.0%})")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--case", choices=["waveform", "summary"], default="waveform")
     parser.add_argument("--seed", type=int, default=3)
+    parser.add_argument("--coverage", type=int, default=0, metavar="N")
+    parser.add_argument("--points", type=int, default=64)
     args = parser.parse_args()
+    if args.coverage:
+        coverage(args.coverage, args.points, args.seed)
+        return
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         data = make_data(args.case, root, args.seed)

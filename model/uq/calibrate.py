@@ -69,7 +69,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..units import PERIOD_S
-from .kernels import gaussian_low_rank, orthonormal_tables, prefix_products
+from .kernels import (
+    gaussian_low_rank,
+    gaussian_low_rank_separable,
+    orthonormal_tables,
+    prefix_products,
+)
 
 __all__ = [
     "CalibrationError",
@@ -116,6 +121,9 @@ CHUNK = 256
 CHI2_1_95 = 3.841458820694124
 #: L-BFGS-B iterations of each start at a profile's grid point.
 PROFILE_MAXITER = 60
+#: Bisection steps locating each end of a 95 % profile interval between two grid points
+#: (the end to 1/16 of a grid step).
+PROFILE_BISECTIONS = 4
 #: The kept half of each chain must be this many integrated autocorrelation times long.
 STEPS_PER_TAU = 50.0
 #: Default wall-time bound of each MCMC ensemble (the command's budget is 60 s in all). [s]
@@ -505,8 +513,18 @@ class _Block:
                       if g.error is not None else None)
         # the input the output transform subtracts (e.g. the mean left-atrial pressure)
         self.base = surrogate.names.index(g.transform.base) if g.transform.base else None
-        self.modal = (modal_error_factors(g.modes, g.error.sigma, columns)
-                      if g.error is not None else np.zeros((0, len(columns))))
+        # the error's correlation over the columns: the error modes fitted to held-out
+        # residuals where the surrogate has them (model.uq.error_modes), else the per-mode
+        # model fitted to the leave-one-out variances
+        modes = getattr(surrogate, "error_modes", {}).get(group) if g.error else None
+        self.error_modes = modes is not None
+        if modes is not None:
+            self.modal = modes.factors(columns)
+            self.sd = np.sqrt(modes.variance(columns))
+            self.rest = np.asarray(modes.rest[columns], dtype=np.float64)
+        else:
+            self.modal = (modal_error_factors(g.modes, g.error.sigma, columns)
+                          if g.error is not None else np.zeros((0, len(columns))))
 
     def __call__(self, psi: NDArray, psi_err: NDArray | None, x: NDArray[np.float64]
                  ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -518,7 +536,10 @@ class _Block:
         if self.error is None or psi_err is None:
             return y, np.zeros_like(y), np.zeros(len(y))
         w = np.exp(np.clip(psi_err @ self.err_coef, -20.0, 20.0))
-        hw = self.error.z90 * w[:, None] * self.sigma[None, :] * self.transform.slope(y, base)
+        slope = self.transform.slope(y, base)
+        if self.error_modes:  # covariance w^2 (E^T E + diag(rest)), 1-sigma directly
+            return y, w[:, None] * self.sd[None, :] * slope, w
+        hw = self.error.z90 * w[:, None] * self.sigma[None, :] * slope
         return y, hw / Z90, self.error.z90 * w / Z90
 
 
@@ -576,6 +597,20 @@ class ForwardMap:
         # (r, n_fine); the transform's slope is applied at the data, point by point
         self._modal_t = [self.blocks[g].modal[:, first:first + self._nt[g]] @ op_t
                          for (g, first), op_t in zip(self._where, self._ops_t, strict=True)]
+        # with error modes, the marginal variance at the data is that of the modes carried
+        # there plus the remainder's, independent at the grid points and interpolated
+        # (variances through the squared weights): consistent with the factors, where an
+        # interpolated sd would count a spurious independent part between the grid points
+        self._ff0_t, self._rest_t = [], []
+        for (g, first), op_t, modal_t in zip(self._where, self._ops_t, self._modal_t,
+                                             strict=True):
+            b = self.blocks[g]
+            if b.error_modes:
+                self._ff0_t.append(np.sum(modal_t ** 2, axis=0))
+                self._rest_t.append(b.rest[first:first + self._nt[g]] @ op_t ** 2)
+            else:
+                self._ff0_t.append(None)
+                self._rest_t.append(None)
         self._shared = {k: b.shares_tables(self.basis) for k, b in self._err_bases.items()}
         self.names = surrogate.names
 
@@ -619,15 +654,25 @@ class ForwardMap:
         # thousands of draws needs values and errors alone
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         res = []
-        for s, op_t, abs_t, modal, (y, e, scale), block in zip(
-                self.data.series, self._ops_t, self._abs_ops_t, self._modal_t,
-                self._series(x), (self.blocks[g] for g, _ in self._where), strict=True):
+        for s, op_t, abs_t, modal, ff0, rest, (y, e, scale), block in zip(
+                self.data.series, self._ops_t, self._abs_ops_t, self._modal_t, self._ff0_t,
+                self._rest_t, self._series(x), (self.blocks[g] for g, _ in self._where),
+                strict=True):
             fine = y @ op_t
-            efine = e @ abs_t
+            base = None if block.base is None else x[:, block.base]
+            independent = None
+            if block.error_modes:
+                amp2 = (scale[:, None] * block.transform.slope(fine, base)) ** 2
+                independent = amp2 * rest[None, :]
+                efine = np.sqrt(amp2 * ff0[None, :] + independent)
+            else:
+                efine = e @ abs_t
             factor = None
             if correlated:  # the modal error in output units: the transform's slope at the data
-                base = None if block.base is None else x[:, block.base]
                 slope = block.transform.slope(fine, base)
+                if correlated == "separable" and s.times is not None:
+                    res.append((fine, efine, (scale, slope, modal, independent)))
+                    continue
                 factor = scale[:, None, None] * slope[:, None, :] * modal[None, :, :]
             if s.times is not None:
                 res.append((fine, efine, factor))
@@ -721,13 +766,24 @@ class Posterior:
         th = theta[ok]
         x = self.to_x(th)
         noise = self.noise(th)
-        pred = self.fmap.observe_correlated(x)
+        # a waveform's factors as (scale, slope, modal), formed inside the kernel
+        pred = self.fmap._observe(x, correlated="separable")
         out = np.zeros(len(th))
         for s, obs, (y, e, f) in zip(self.fmap.data.series, self._obs, pred, strict=True):
             # covariance s^2 I + diag(d) + F^T F: the modal part, and the rest of the
             # error's variance e^2 as independent (module docstring); Woodbury in the modes
             r = obs[None, :] - y
             s2 = noise[s.group] ** 2
+            if isinstance(f, tuple):
+                scale, slope, modal, independent = f
+                if not surrogate_error:
+                    e, modal, independent = np.zeros_like(e), modal[:0], None
+                if independent is None:  # the error's total variance: the rest independent
+                    gaussian_low_rank_separable(r, e * e, s2, scale, slope, modal, False, out)
+                else:
+                    gaussian_low_rank_separable(r, independent, s2, scale, slope, modal, True,
+                                                out)
+                continue
             if not surrogate_error:
                 e, f = np.zeros_like(e), f[:, :0]
             gaussian_low_rank(r, e * e, s2, np.ascontiguousarray(f), out)
@@ -909,24 +965,65 @@ def _profile_input(post: Posterior, i: int, map_theta: NDArray, ll_max: float, n
     grid = np.union1d(np.linspace(0.0, 1.0, n_grid), [float(map_theta[i])])
     half = 0.5 / max(1, n_grid - 1)
     prof = np.full(len(grid), -np.inf)
+    thetas = np.tile(map_theta, (len(grid), 1))
     start_idx = int(np.searchsorted(grid, map_theta[i]))
     prof[start_idx] = ll_max
+
+    # the posterior's conditional mean of the others given this input (linear in the
+    # draws): a start on a ridge where the others move with it, which neither the MAP nor a
+    # neighbour's optimum is when the ridge is narrow (alpha with beta)
+    lo_box, hi_box = np.array(box).T
+    if ll_draws is not None and len(draws) > post.dim + 1:
+        mu = draws.mean(axis=0)
+        cov = np.cov(draws, rowvar=False)
+        slope = cov[:, i] / cov[i, i] if cov[i, i] > 0 else np.zeros(post.dim)
+    else:
+        mu = slope = None
+
+    def optimum(value, warm, lo, hi):
+        # from the warm start, the conditional mean, and the best draw with the input in
+        # [lo, hi] (or where there is none, the posterior's tail, the MAP moved there)
+        near = (np.flatnonzero((draws[:, i] >= lo) & (draws[:, i] <= hi))
+                if ll_draws is not None else np.empty(0, dtype=np.int64))
+        starts = [warm, draws[near[np.argmax(ll_draws[near])]] if near.size else map_theta]
+        if mu is not None:
+            starts.append(np.clip(mu + slope * (value - mu[i]), lo_box, hi_box))
+        best_theta, best = warm, -np.inf
+        for s in starts:
+            theta, val = _maximise(post.log_likelihood, s, box, {i: value}, maxiter=maxiter)
+            if val > best:
+                best_theta, best = theta, val
+        return best_theta, best
+
     for direction in (range(start_idx + 1, len(grid)), range(start_idx - 1, -1, -1)):
         warm = map_theta.copy()
         for j in direction:
-            # the best draw of the cell, or where the cell has none (the posterior's tail)
-            # the MAP moved there
-            near = (np.flatnonzero(np.abs(draws[:, i] - grid[j]) <= half)
-                    if ll_draws is not None else np.empty(0, dtype=np.int64))
-            starts = [warm, draws[near[np.argmax(ll_draws[near])]] if near.size
-                      else map_theta]
-            best_theta, best = warm, -np.inf
-            for s in starts:
-                theta, val = _maximise(post.log_likelihood, s, box, {i: grid[j]},
-                                       maxiter=maxiter)
-                if val > best:
-                    best_theta, best = theta, val
-            warm, prof[j] = best_theta, best
+            warm, prof[j] = optimum(grid[j], warm, grid[j] - half, grid[j] + half)
+            thetas[j] = warm
+    # each end of the interval located by bisection between the grid points around it:
+    # a profile can fall off a cliff between two grid points, where interpolating the
+    # deviance linearly would move the end by most of a grid step
+    ll_top = max(ll_max, float(np.max(prof)))
+    inside = 2.0 * (ll_top - prof) <= CHI2_1_95
+    extra_u, extra_l = [], []
+    idx = np.flatnonzero(inside)
+    for j_in, j_out in ((idx[0], idx[0] - 1), (idx[-1], idx[-1] + 1)) if idx.size else ():
+        if not 0 <= j_out < len(grid):
+            continue
+        u_in, u_out, warm = grid[j_in], grid[j_out], thetas[j_in]
+        for _ in range(PROFILE_BISECTIONS):
+            mid = 0.5 * (u_in + u_out)
+            theta, val = optimum(mid, warm, min(u_in, u_out), max(u_in, u_out))
+            extra_u.append(mid)
+            extra_l.append(val)
+            if 2.0 * (ll_top - val) <= CHI2_1_95:
+                u_in, warm = mid, theta
+            else:
+                u_out = mid
+    if extra_u:
+        order = np.argsort(np.concatenate([grid, extra_u]), kind="stable")
+        grid = np.concatenate([grid, extra_u])[order]
+        prof = np.concatenate([prof, extra_l])[order]
     ll_top = max(ll_max, float(np.max(prof)))
     inside = 2.0 * (ll_top - prof) <= CHI2_1_95
     lo_u, hi_u = _interval(grid, 2.0 * (ll_top - prof), inside)

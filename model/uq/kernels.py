@@ -5,8 +5,8 @@ where numpy's per-call overhead (the prefix tree's levels, a 3-operand einsum, b
 Cholesky factors of 5 x 5 matrices) costs more than the arithmetic. These kernels do the same
 arithmetic in one pass per point. They take arrays and scalars only and write into ``out``.
 The polynomial tables and the prefix products are the same floating-point operations in the
-same order as the numpy forms (equal to the last bit); the Gaussian's sums run in a different
-order (equal to rounding).
+same order as the numpy forms (equal to the last bit); the Gaussian's sums run in an order of
+the compiler's (:data:`SUMS`; equal to rounding).
 """
 
 from __future__ import annotations
@@ -57,7 +57,12 @@ def prefix_products(table, parents, cols, starts, out):
             out[p, j] = prev[j]
 
 
-@njit(cache=True)
+#: Reassociation lets the Gaussian's sums over the data points vectorise (their order, and
+#: so their last bits, are the compiler's); no NaN or inf assumptions.
+SUMS = {"reassoc", "contract"}
+
+
+@njit(cache=True, fastmath=SUMS)
 def gaussian_low_rank(r, e2, s2, f, out):
     """``out[p] += log N(r_p; 0, C_p)`` with ``C = s2 I + F^T F + diag(max(e2 - diag F^T F,
     0))`` per point: residuals ``r`` (k, n), the surrogate's error variance ``e2`` (k, n),
@@ -92,6 +97,74 @@ def gaussian_low_rank(r, e2, s2, f, out):
                 cap[j, i] = acc
             cap[j, j] += 1.0
         # Cholesky factor (lower, in place), then the forward solve L z = F^T D^-1 r
+        for j in range(m):
+            acc = cap[j, j]
+            for q in range(j):
+                acc -= cap[j, q] * cap[j, q]
+            ljj = math.sqrt(acc)
+            cap[j, j] = ljj
+            logdet += 2.0 * math.log(ljj)
+            for i in range(j + 1, m):
+                acc = cap[i, j]
+                for q in range(j):
+                    acc -= cap[i, q] * cap[j, q]
+                cap[i, j] = acc / ljj
+        for j in range(m):
+            acc = y[j]
+            for q in range(j):
+                acc -= cap[j, q] * y[q]
+            y[j] = acc / cap[j, j]
+            quad -= y[j] * y[j]
+        out[p] += -0.5 * (quad + logdet + n * log2pi)
+
+
+@njit(cache=True, fastmath=SUMS)
+def gaussian_low_rank_separable(r, e2, s2, scale, slope, modal, independent, out):
+    """:func:`gaussian_low_rank` with factors ``f[p, j, t] = scale[p] slope[p, t]
+    modal[j, t]`` (a waveform's correlated error), formed on the fly: ``scale`` (k,),
+    ``slope`` (k, n), ``modal`` (m, n). With ``independent``, ``e2`` is the independent
+    part of the error's variance itself (``C = s2 I + F^T F + diag(e2)``)."""
+    k, n = r.shape
+    m = modal.shape[0]
+    g = np.empty((m, n))
+    amp = np.empty(n)
+    ff = np.empty(n)
+    rw = np.empty(n)
+    cap = np.empty((m, m))
+    y = np.empty(m)
+    log2pi = math.log(2.0 * math.pi)
+    for p in range(k):
+        for t in range(n):
+            amp[t] = scale[p] * slope[p, t]
+            ff[t] = 0.0
+        for j in range(m):
+            for t in range(n):
+                v = amp[t] * modal[j, t]
+                g[j, t] = v
+                ff[t] += v * v
+        quad = 0.0
+        logdet = 0.0
+        for t in range(n):
+            dv = s2[p] + (e2[p, t] if independent else max(e2[p, t] - ff[t], 0.0))
+            sq = 1.0 / math.sqrt(dv)
+            amp[t] = sq  # reused: D^-1/2
+            rw[t] = r[p, t] * sq
+            quad += rw[t] * rw[t]
+            logdet += math.log(dv)
+        # g <- F D^-1/2: the capacitance matrix is g g^T + I, the projection g r_w
+        for j in range(m):
+            acc = 0.0
+            for t in range(n):
+                g[j, t] *= amp[t]
+                acc += g[j, t] * rw[t]
+            y[j] = acc
+        for j in range(m):
+            for i in range(j + 1):
+                acc = 0.0
+                for t in range(n):
+                    acc += g[j, t] * g[i, t]
+                cap[j, i] = acc
+            cap[j, j] += 1.0
         for j in range(m):
             acc = cap[j, j]
             for q in range(j):

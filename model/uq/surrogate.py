@@ -298,6 +298,10 @@ class Surrogate:
         self._splits = splits
         self._modes32 = {k: np.ascontiguousarray(g.modes, dtype=np.float32)
                          for k, g in groups.items()}
+        #: group -> ErrorModes: the error's correlation over the group's outputs, where
+        #: the directory holds them (model.uq.error_modes; used by the calibration)
+        self.error_modes: dict[str, Any] = {}
+        self.error_modes_info: dict[str, Any] = {}
         self._mean: Prediction | None = None
         self._sd: Prediction | None = None
         #: prior mean and sd of the groups with an output transform (sampled at build time)
@@ -906,6 +910,9 @@ def load_surrogate(preset: str | Path = "corrected", *, fidelity: str = "auto"):
         )
     sur = Surrogate(arrays["multi_indices"].astype(np.int64), bounds, groups, meta["layout"],
                     meta, input_maps=maps, statistics=stats)
+    from .error_modes import load_error_modes
+
+    sur.error_modes, sur.error_modes_info = load_error_modes(path)
     from .sensitivity import GeneralizedIndices
 
     for name in transforms:

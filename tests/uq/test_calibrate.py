@@ -222,8 +222,11 @@ def test_forward_map_matches_the_surrogates_prediction(sur):
     pred = sur.predict(sur.nominal(), error=True)
     i, j = sur.index("vessel", "LPA"), 1
     np.testing.assert_allclose(y1[0], pred["pressure"][i, j], rtol=1e-5)
-    np.testing.assert_allclose(e1[0] * 1.6448536269514722, pred.error["pressure"][i, j],
-                               rtol=1e-5)
+    # the 1-sigma error is the error modes' (fitted to the test runs' residuals), and the
+    # surrogate's 90 % band (leave-one-out residuals) says the same within 25 %
+    assert sur.error_modes, "the shipped surrogate carries its error modes"
+    np.testing.assert_allclose(e1[0] * 1.6448536269514722 / pred.error["pressure"][i, j],
+                               1.0, atol=0.25)
     mpa = pred["pressure"][sur.index("vessel", "MPA"), 0]
     assert y2[0, 0] >= mpa.max() - 1e-6 and y2[0, 1] <= mpa.min() + 1e-6
     assert y2[0, 2] == pytest.approx(mpa.mean(), abs=0.05)

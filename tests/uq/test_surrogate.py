@@ -158,8 +158,8 @@ def test_shipped_surrogate(preset):
     assert meta["n_validation"] == 100 and meta["degree"] == 4
     for group, v in meta["validation"].items():
         assert {"mse", "relative"} <= set(v), group
-    total = sum(f.stat().st_size for p in ALL_SHIPPED if surrogate_dir(p).exists()
-                for f in surrogate_dir(p).iterdir())
+    # every file of every shipped surrogate (boundary-* too), subfolders included
+    total = sum(f.stat().st_size for f in surrogate_dir("").rglob("*") if f.is_file())
     assert total <= 60e6
     out = sur.predict(sur.nominal())
     mpa = out["pressure"][sur.index("vessel", "MPA"), 0]
