@@ -568,6 +568,10 @@ def run_build(
         sur.metadata["build"] = {"timings_s": timings, "status": {
             "training": ensemble_status(train_store), "test": ensemble_status(test_store)}}
         sur.save(output)
+        # the error's correlation over each group, for the calibration's likelihood
+        from .error_modes import build_error_modes
+
+        build_error_modes(sur, Xt, rect, output, {"test_store": test_store.name})
         say(f"test set ({len(Xt)} runs): " + ", ".join(
             f"{g} a={m['a']:.3f}" for g, m in report["groups"].items()))
     mf_report = None

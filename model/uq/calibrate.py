@@ -20,13 +20,21 @@
    (:class:`_Block`), in double precision.
 
 3. **Likelihood.** Gaussian. Within each measured series the covariance is
-   ``s^2 I + F^T F + diag(e^2 - diag(F^T F))``: ``s`` the measurement noise (given, or
-   estimated with the parameters under a log-uniform prior), ``e`` the surrogate's own
-   1-sigma error (its calibrated 90 % band / 1.645) at that point, and ``F`` its part that
-   is correlated along the group's POD modes (:func:`modal_error_factors`): a surrogate's
-   error is a smooth error of the whole waveform (its level and first harmonics), which
-   512 samples cannot average away, so a surrogate that is unsure widens the posterior
-   instead of biasing it.
+   ``s^2 I + F^T F + diag(d)``: ``s`` the measurement noise (given, or estimated with the
+   parameters under a log-uniform prior), ``F`` the surrogate's own error, correlated over
+   the series, and ``d`` the part of its variance that is not. A surrogate's error is a
+   smooth error of the whole waveform (its level, its first harmonics, the shapes of its
+   truncated POD modes), which 512 samples cannot average away, so a surrogate that is
+   unsure widens the posterior instead of biasing it. ``F = w(x) slope (E S)``: ``E`` the
+   group's error modes on the series' grid columns (principal components of the normalised
+   residuals on held-out runs, :mod:`model.uq.error_modes`), ``S`` the spline to the data's
+   times, ``w(x)`` the error model's scale and ``slope`` the output transform's; ``d`` the
+   modes' remainder carried to the data by the squared spline weights. A surrogate without
+   error modes uses the per-mode model (:func:`modal_error_factors`, ``d = e^2 -
+   diag(F^T F)`` with ``e`` its 90 % band / 1.645), which on 8 solver-made MPA waveforms of
+   512 points put the truth at deviances 2.5-99 (7 of 8 above the median of chi-square with
+   8 degrees of freedom, 7 above its 90 % point); the error modes at 1.2-15.8 (4 above the
+   median, 1 above the 90 % point: as a calibrated likelihood should).
    Measured cardiac output and wedge pressure inform the two boundary inputs of a ten-input
    surrogate directly (Gaussian, default sd 10 % and 2 mmHg). Priors: uniform over the
    surrogate's training box (Table 2 and the boundary priors).
@@ -121,6 +129,8 @@ CHUNK = 256
 CHI2_1_95 = 3.841458820694124
 #: L-BFGS-B iterations of each start at a profile's grid point.
 PROFILE_MAXITER = 60
+#: Share of a series' error-mode variance kept as correlated factors (ForwardMap).
+ERROR_MODES_ENERGY = 0.999
 #: Bisection steps locating each end of a 95 % profile interval between two grid points
 #: (the end to 1/16 of a grid step).
 PROFILE_BISECTIONS = 4
@@ -601,16 +611,27 @@ class ForwardMap:
         # there plus the remainder's, independent at the grid points and interpolated
         # (variances through the squared weights): consistent with the factors, where an
         # interpolated sd would count a spurious independent part between the grid points
+        # The group's error modes restricted to one series span fewer directions than
+        # there are modes: rotated to the series' own principal components, those carrying
+        # ERROR_MODES_ENERGY of the variance are kept and the rest joins the remainder (16
+        # modes -> 10-11 on the MPA pressure; the likelihood's cost goes with their square).
         self._ff0_t, self._rest_t = [], []
-        for (g, first), op_t, modal_t in zip(self._where, self._ops_t, self._modal_t,
-                                             strict=True):
+        for k, ((g, first), op_t) in enumerate(zip(self._where, self._ops_t, strict=True)):
             b = self.blocks[g]
-            if b.error_modes:
-                self._ff0_t.append(np.sum(modal_t ** 2, axis=0))
-                self._rest_t.append(b.rest[first:first + self._nt[g]] @ op_t ** 2)
-            else:
+            if not b.error_modes:
                 self._ff0_t.append(None)
                 self._rest_t.append(None)
+                continue
+            fc = b.modal[:, first:first + self._nt[g]]
+            _u, sv, vt = np.linalg.svd(fc, full_matrices=False)
+            share = np.cumsum(sv ** 2) / max(float(np.sum(sv ** 2)), 1e-300)
+            r = min(len(sv), int(np.searchsorted(share, ERROR_MODES_ENERGY)) + 1)
+            fr = sv[:r, None] * vt[:r]
+            rest = (b.rest[first:first + self._nt[g]]
+                    + np.maximum(np.sum(fc * fc, axis=0) - np.sum(fr * fr, axis=0), 0.0))
+            self._modal_t[k] = fr @ op_t
+            self._ff0_t.append(np.sum(self._modal_t[k] ** 2, axis=0))
+            self._rest_t.append(rest @ op_t ** 2)
         self._shared = {k: b.shares_tables(self.basis) for k, b in self._err_bases.items()}
         self.names = surrogate.names
 
@@ -1008,7 +1029,9 @@ def _profile_input(post: Posterior, i: int, map_theta: NDArray, ll_max: float, n
     extra_u, extra_l = [], []
     idx = np.flatnonzero(inside)
     for j_in, j_out in ((idx[0], idx[0] - 1), (idx[-1], idx[-1] + 1)) if idx.size else ():
-        if not 0 <= j_out < len(grid):
+        # only where the deviance jumps past twice the threshold in one grid step; below
+        # that the profile is smooth enough there for the linear interpolation
+        if not 0 <= j_out < len(grid) or 2.0 * (ll_top - prof[j_out]) <= 2 * CHI2_1_95:
             continue
         u_in, u_out, warm = grid[j_in], grid[j_out], thetas[j_in]
         for _ in range(PROFILE_BISECTIONS):
@@ -1145,6 +1168,17 @@ def _warm_worker() -> None:
     import threadpoolctl  # noqa: F401
 
 
+def _integrated_time(chain: NDArray) -> NDArray[np.float64]:
+    """emcee's integrated autocorrelation time of a (steps, walkers, dim) chain, infinite
+    for a parameter where some walker did not move at all (its autocorrelation is 0 / 0:
+    not a chain that has mixed, and never a converged one)."""
+    import emcee
+
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tau = emcee.autocorr.integrated_time(chain, tol=0)
+    return np.where(np.isfinite(tau), tau, np.inf)
+
+
 def _burn_in(steps: int, tau: float) -> int:
     tau = float(tau) if np.isfinite(tau) else steps
     return int(min(steps // 2, max(BURN_FRACTION * steps, BURN_TAUS * tau)))
@@ -1183,7 +1217,7 @@ def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int,
             # burn-in from the previous estimate of tau, then tau of what is kept: the
             # convergence test and the kept draws use the same two numbers
             burn = _burn_in(len(chain), float(np.max(tau)))
-            tau = emcee.autocorr.integrated_time(chain[burn:], tol=0)
+            tau = _integrated_time(chain[burn:])
             if log is not None:
                 log(f"MCMC {sampler.iteration} steps x {nwalkers} walkers, max "
                     f"autocorrelation time {float(np.max(tau)):.0f} steps")
@@ -1220,14 +1254,13 @@ def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: 
             futures = [ex.submit(_ensemble, post, z0, seed=sd, verbose=progress is not None
                                  and progress is not _quiet, **args) for sd in seeds]
             runs = [f.result() for f in futures]
-    import emcee
 
     draws = min(r[0].shape[1] for r in runs)
     chains = np.concatenate([r[0][:, -draws:] for r in runs], axis=0)  # (walkers, draws, dim)
     n = chains.shape[1]
     # tau of the kept draws of all walkers together (emcee's estimator averages the
     # autocorrelation over walkers: more walkers, a steadier estimate), judged as one sample
-    taus = emcee.autocorr.integrated_time(np.swapaxes(chains, 0, 1), tol=0)
+    taus = _integrated_time(np.swapaxes(chains, 0, 1))
     info = {"ensembles": n_ens, "walkers": nwalkers * n_ens,
             "moves": {name: w for name, w in MOVES}, "space": "theta (the prior box)",
             "steps": max(r[1]["steps"] for r in runs),

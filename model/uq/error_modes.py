@@ -43,8 +43,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ERROR_MODES_FILE", "ErrorModes", "fit_error_modes", "group_residuals",
-           "load_error_modes", "save_error_modes"]
+__all__ = ["ERROR_MODES_FILE", "ErrorModes", "build_error_modes", "fit_error_modes",
+           "group_residuals", "half_split_check", "load_error_modes", "save_error_modes"]
 
 ERROR_MODES_FILE = "error_modes.npz"
 #: Principal components kept per group (the cross-validated check above: 0.64, 0.77, 0.88,
@@ -52,6 +52,8 @@ ERROR_MODES_FILE = "error_modes.npz"
 DEFAULT_COMPONENTS = 16
 #: The groups a calibration can measure.
 SERIES_GROUPS = ("pressure", "flow", "wss")
+#: Seed of the half split of the held-out runs (:func:`half_split_check`).
+SPLIT_SEED = 0
 
 
 @dataclass(frozen=True)
@@ -132,3 +134,62 @@ def load_error_modes(directory: str | Path, groups: Iterable[str] | None = None
             out[name] = ErrorModes(bits.view(np.float16).astype(np.float32),
                                    data[f"{name}__rest"].astype(np.float32))
     return out, info
+
+
+def half_split_check(surrogate, X: NDArray[np.float64], y: NDArray[np.float64],
+                     k: int = DEFAULT_COMPONENTS, vessel: int = 0, location: int = 0,
+                     seed: int = SPLIT_SEED) -> dict[str, float]:
+    """How well error modes fitted to half of the held-out runs describe the other half.
+
+    For one pressure series (default: the MPA, proximal), the mean over the check runs of
+    ``r^T (s^2 I + C)^-1 r`` (``r`` the surrogate's error, ``C`` the modes' covariance there,
+    in mmHg) against the mean of its expectation under the model, ``tr((s^2 I + C)^-1 C)``:
+    1 is calibrated, above 1 over-confident. ``s^2 = 0.25`` on the 128-point grid stands for
+    1 mmHg of noise at 512 times, ``2.0`` for 64 times. ``y``: the solver's pressure group
+    (n, m)."""
+    g = surrogate._groups["pressure"]
+    nl, nt = surrogate.layout["pressure"]["shape"][1:]
+    perm = np.random.default_rng(seed).permutation(len(X))
+    fit, check = perm[: len(X) // 2], perm[len(X) // 2:]
+    y = np.asarray(y, dtype=np.float64).reshape(len(X), -1)
+    modes = fit_error_modes(group_residuals(surrogate, "pressure", X[fit], y[fit]), k)
+    cols = np.arange((vessel * nl + location) * nt, (vessel * nl + location + 1) * nt)
+    f = modes.factors(cols)
+    rest = np.asarray(modes.rest[cols], dtype=np.float64)
+    xc = np.asarray(X[check], dtype=np.float64)
+    w = np.exp(np.clip(g.error.basis.evaluate(xc) @ g.error.coef, -20.0, 20.0))
+    t = (surrogate.basis.evaluate(xc) @ np.asarray(g.coef, dtype=np.float64)
+         @ np.asarray(g.modes, dtype=np.float64)[:, cols] + g.offset[cols])
+    base = xc[:, surrogate.names.index(g.transform.base)] if g.transform.base else None
+    y_sur = g.transform.inverse(t, base)
+    amp = w[:, None] * g.transform.slope(y_sur, base)
+    out = {}
+    for s2, label in ((0.25, "512"), (2.0, "64")):
+        m, e = [], []
+        for i in range(len(check)):
+            fo = amp[i][None, :] * f
+            c = fo.T @ fo + np.diag(amp[i] ** 2 * rest)
+            a = np.linalg.inv(s2 * np.eye(nt) + c)
+            r = y[check[i], cols] - y_sur[i]
+            m.append(r @ a @ r)
+            e.append(np.trace(a @ c))
+        out[f"mpa_waveform_{label}_points"] = round(float(np.mean(m) / np.mean(e)), 3)
+    return out
+
+
+def build_error_modes(surrogate, X: NDArray[np.float64], records: Mapping[str, NDArray],
+                      directory: str | Path, info: Mapping[str, Any] | None = None,
+                      k: int = DEFAULT_COMPONENTS) -> Path:
+    """Fit the error modes of the measurable groups to held-out runs (inputs ``X`` in
+    ``surrogate.names`` order, the solver's ``records``), check them by a half split, and
+    write them into ``directory`` (the surrogate's)."""
+    modes = {g: fit_error_modes(group_residuals(surrogate, g, X, records[g]), k)
+             for g in SERIES_GROUPS if g in records}
+    meta = {"runs": int(len(X)), "components": int(k), "groups": sorted(modes),
+            **dict(info or {}),
+            "half_split_check": {"seed": SPLIT_SEED, "fit_runs": int(len(X) // 2),
+                                 "check_runs": int(len(X) - len(X) // 2),
+                                 "noise_sd_mmHg": 1.0,
+                                 "mean_mahalanobis_over_expectation": half_split_check(
+                                     surrogate, X, records["pressure"], k)}}
+    return save_error_modes(directory, modes, meta)

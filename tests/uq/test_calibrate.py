@@ -202,6 +202,19 @@ def test_mcmc_moves_sample_a_correlated_gaussian(moves):
     np.testing.assert_allclose(np.var(draws, axis=0) / np.diag(cov), 1.0, atol=0.1)
 
 
+def test_a_walker_that_never_moved_makes_the_autocorrelation_time_infinite():
+    # emcee divides by a zero autocorrelation there (a warning, and NaN); a chain with a
+    # stuck walker has not mixed, so the convergence test must fail, not pass on NaN
+    from model.uq.calibrate import _integrated_time
+
+    rng = np.random.default_rng(0)
+    chain = rng.normal(size=(400, 6, 2))
+    assert np.all(np.isfinite(_integrated_time(chain)))
+    chain[:, 3, 1] = 0.5
+    tau = _integrated_time(chain)
+    assert np.isfinite(tau[0]) and tau[1] == np.inf
+
+
 def test_burn_in_follows_the_autocorrelation_time_and_keeps_half_at_least():
     from model.uq.calibrate import _burn_in
 

@@ -67,3 +67,24 @@ def test_shipped_surrogates_carry_checked_error_modes(name):
     for g, m in sur.error_modes.items():
         assert m.components.shape == (info["components"], int(np.prod(sur.layout[g]["shape"])))
         assert np.all(m.rest >= 0)
+
+
+def test_residuals_are_normalised_transformed_errors():
+    # the solver's outputs replaced by the surrogate's own prediction shifted by 0.01 w(x)
+    # in the transformed units: the normalised residuals are 0.01 everywhere
+    from model.uq.error_modes import group_residuals
+
+    sur = load_surrogate("corrected", fidelity="direct")
+    rng = np.random.default_rng(2)
+    lo = np.array([b[0] for b in sur.bounds.values()])
+    hi = np.array([b[1] for b in sur.bounds.values()])
+    x = lo + rng.random((6, len(lo))) * (hi - lo)
+    g = sur._groups["pressure"]
+    assert not g.transform.identity  # the log transform is exercised
+    t = (sur.basis.evaluate(x) @ g.coef.astype(np.float64) @ g.modes.astype(np.float64)
+         + g.offset)
+    w = np.exp(g.error.basis.evaluate(x) @ g.error.coef)
+    y = g.transform.inverse(t + 0.01 * w[:, None])
+    np.testing.assert_allclose(group_residuals(sur, "pressure", x, y), 0.01, atol=1e-6)
+    pred = sur.predict(x)["pressure"].reshape(len(x), -1)
+    assert np.max(np.abs(group_residuals(sur, "pressure", x, pred))) < 1e-3 * np.max(np.abs(t))
