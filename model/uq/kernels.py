@@ -62,6 +62,33 @@ def prefix_products(table, parents, cols, starts, out):
 SUMS = {"reassoc", "contract"}
 
 
+@njit(cache=True, inline="always")
+def _cholesky_solve(cap, y, m):
+    """In place: ``cap`` (m, m, lower triangle filled) <- its lower Cholesky factor ``L``,
+    ``y <- L^-1 y``. Returns ``(|L^-1 y|^2, log det cap)``."""
+    logdet = 0.0
+    for j in range(m):
+        acc = cap[j, j]
+        for q in range(j):
+            acc -= cap[j, q] * cap[j, q]
+        ljj = math.sqrt(acc)
+        cap[j, j] = ljj
+        logdet += 2.0 * math.log(ljj)
+        for i in range(j + 1, m):
+            acc = cap[i, j]
+            for q in range(j):
+                acc -= cap[i, q] * cap[j, q]
+            cap[i, j] = acc / ljj
+    yy = 0.0
+    for j in range(m):
+        acc = y[j]
+        for q in range(j):
+            acc -= cap[j, q] * y[q]
+        y[j] = acc / cap[j, j]
+        yy += y[j] * y[j]
+    return yy, logdet
+
+
 @njit(cache=True, fastmath=SUMS)
 def gaussian_low_rank(r, e2, s2, f, out):
     """``out[p] += log N(r_p; 0, C_p)`` with ``C = s2 I + F^T F + diag(max(e2 - diag F^T F,
@@ -96,26 +123,9 @@ def gaussian_low_rank(r, e2, s2, f, out):
                     acc += f[p, j, t] * f[p, i, t] * di[t]
                 cap[j, i] = acc
             cap[j, j] += 1.0
-        # Cholesky factor (lower, in place), then the forward solve L z = F^T D^-1 r
-        for j in range(m):
-            acc = cap[j, j]
-            for q in range(j):
-                acc -= cap[j, q] * cap[j, q]
-            ljj = math.sqrt(acc)
-            cap[j, j] = ljj
-            logdet += 2.0 * math.log(ljj)
-            for i in range(j + 1, m):
-                acc = cap[i, j]
-                for q in range(j):
-                    acc -= cap[i, q] * cap[j, q]
-                cap[i, j] = acc / ljj
-        for j in range(m):
-            acc = y[j]
-            for q in range(j):
-                acc -= cap[j, q] * y[q]
-            y[j] = acc / cap[j, j]
-            quad -= y[j] * y[j]
-        out[p] += -0.5 * (quad + logdet + n * log2pi)
+        # the capacitance matrix's Cholesky factor, then the forward solve L z = F^T D^-1 r
+        yy, ld = _cholesky_solve(cap, y, m)
+        out[p] += -0.5 * (quad - yy + logdet + ld + n * log2pi)
 
 
 @njit(cache=True, fastmath=SUMS)
@@ -165,22 +175,6 @@ def gaussian_low_rank_separable(r, e2, s2, scale, slope, modal, independent, out
                     acc += g[j, t] * g[i, t]
                 cap[j, i] = acc
             cap[j, j] += 1.0
-        for j in range(m):
-            acc = cap[j, j]
-            for q in range(j):
-                acc -= cap[j, q] * cap[j, q]
-            ljj = math.sqrt(acc)
-            cap[j, j] = ljj
-            logdet += 2.0 * math.log(ljj)
-            for i in range(j + 1, m):
-                acc = cap[i, j]
-                for q in range(j):
-                    acc -= cap[i, q] * cap[j, q]
-                cap[i, j] = acc / ljj
-        for j in range(m):
-            acc = y[j]
-            for q in range(j):
-                acc -= cap[j, q] * y[q]
-            y[j] = acc / cap[j, j]
-            quad -= y[j] * y[j]
-        out[p] += -0.5 * (quad + logdet + n * log2pi)
+        # the capacitance matrix's Cholesky factor, then the forward solve L z = F^T D^-1 r
+        yy, ld = _cholesky_solve(cap, y, m)
+        out[p] += -0.5 * (quad - yy + logdet + ld + n * log2pi)
