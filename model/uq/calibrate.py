@@ -607,12 +607,12 @@ class ForwardMap:
         # (r, n_fine); the transform's slope is applied at the data, point by point
         self._modal_t = [self.blocks[g].modal[:, first:first + self._nt[g]] @ op_t
                          for (g, first), op_t in zip(self._where, self._ops_t, strict=True)]
-        # with error modes, the marginal variance at the data is that of the modes carried
+        # With error modes, the marginal variance at the data is that of the modes carried
         # there plus the remainder's, independent at the grid points and interpolated
         # (variances through the squared weights): consistent with the factors, where an
-        # interpolated sd would count a spurious independent part between the grid points
-        # The group's error modes restricted to one series span fewer directions than
-        # there are modes: rotated to the series' own principal components, those carrying
+        # interpolated sd would count a spurious independent part between the grid points.
+        # Restricted to one series, the group's modes span fewer directions than there are
+        # modes: rotated to the series' own principal components, those carrying
         # ERROR_MODES_ENERGY of the variance are kept and the rest joins the remainder (16
         # modes -> 10-11 on the MPA pressure; the likelihood's cost goes with their square).
         self._ff0_t, self._rest_t = [], []
@@ -670,7 +670,9 @@ class ForwardMap:
         the group's POD modes (:func:`modal_error_factors`)."""
         return self._observe(x, correlated=True)
 
-    def _observe(self, x: NDArray[np.float64], correlated: bool) -> list[tuple]:
+    def _observe(self, x: NDArray[np.float64], correlated: bool | str) -> list[tuple]:
+        # correlated: False, True (factors (k, r, n_s)), or "separable" (a waveform's
+        # factors as (scale, slope, modal, independent), formed in the likelihood's kernel)
         # the factors (k, r, n_s) are made only for the likelihood: a predictive band over
         # thousands of draws needs values and errors alone
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
@@ -681,16 +683,17 @@ class ForwardMap:
                 strict=True):
             fine = y @ op_t
             base = None if block.base is None else x[:, block.base]
+            # the modal error in output units: the transform's slope at the data
+            slope = block.transform.slope(fine, base)
             independent = None
             if block.error_modes:
-                amp2 = (scale[:, None] * block.transform.slope(fine, base)) ** 2
+                amp2 = (scale[:, None] * slope) ** 2
                 independent = amp2 * rest[None, :]
                 efine = np.sqrt(amp2 * ff0[None, :] + independent)
             else:
                 efine = e @ abs_t
             factor = None
-            if correlated:  # the modal error in output units: the transform's slope at the data
-                slope = block.transform.slope(fine, base)
+            if correlated:
                 if correlated == "separable" and s.times is not None:
                     res.append((fine, efine, (scale, slope, modal, independent)))
                     continue
@@ -1121,6 +1124,8 @@ def make_moves(moves: Sequence[tuple[str, float]] = MOVES) -> list[tuple[Any, fl
 
     return [((getattr(own, name) if hasattr(own, name) else getattr(emcee.moves, name))(), w)
             for name, w in moves]
+
+
 #: Burn-in: at least this many autocorrelation times, and at least this fraction, of the
 #: chain are discarded before the kept draws (at most half of it: a chain too short for
 #: that is also too short for the STEPS_PER_TAU criterion).
