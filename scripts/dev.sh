@@ -7,6 +7,7 @@
 #                                   study figures), then python -m model ARGS (default: demo)
 #   scripts/dev.sh test [PYTEST ARGS...]  create/update .venv with test extras, install
 #                                   Debian's chromium when missing, lint, run the test suite
+#                                   on 2 workers (PYTEST_WORKERS=N to change, 0 for none)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -50,7 +51,9 @@ case "$cmd" in
             else sudo apt-get update -qq && sudo apt-get install -y -qq chromium >/dev/null; fi
         fi
         .venv/bin/ruff check model app tests benchmarks
-        exec .venv/bin/python -m pytest "$@"
+        # one test module per worker (module fixtures are built once); PYTEST_WORKERS=0
+        # (or -n 0 among the arguments) runs in this process, one test at a time
+        exec .venv/bin/python -m pytest -n "${PYTEST_WORKERS:-2}" --dist loadfile "$@"
         ;;
     *)
         echo "usage: scripts/dev.sh run|model|test [ARGS...]" >&2; exit 2

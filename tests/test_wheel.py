@@ -2,10 +2,10 @@
 
 The project is built into a wheel (from a copy of the source, so that nothing is written
 into the checkout) and installed, non-editable, into a new virtual environment. Then, from
-an unrelated working directory, ``python -m model simulate`` runs the solver on the shipped
-network and waveforms, and ``python -m app`` serves the dashboard on the shipped
-surrogates: both find their data as package data (``model/assets`` in site-packages), not
-in the checkout.
+an unrelated working directory, the installed package reads the shipped network, waveforms
+and surrogates, and ``python -m app`` serves the dashboard on them: both find their data as
+package data (``model/assets`` in site-packages), not in the checkout. The full
+``python -m model simulate`` there (numba compiling the solver afresh) is a ``slow`` test.
 
 Offline by design: the wheel is built with ``--no-build-isolation`` and installed with
 ``--no-deps --no-index``; the fresh environment sees the dependencies already installed for
@@ -86,10 +86,13 @@ def test_the_wheel_holds_the_package_data(installed):
 
 def test_the_installed_package_is_used_with_its_data(installed):
     python, work, _ = installed
+    # the solver's inputs (what ``simulate`` reads) as sums, to compare with the checkout's
     code = ("import json, model, app, model.io as io, model.uq.surrogate as s; "
+            "net = io.load_network(); "
             "print(json.dumps([model.__file__, app.__file__, str(io.ASSETS), "
-            "str(io.PROJECT_ROOT), s.load_surrogate('corrected').names]))")
-    model_file, app_file, assets, project_root, names = json.loads(
+            "str(io.PROJECT_ROOT), s.load_surrogate('corrected').names, list(net.names), "
+            "float(io.load_inflow().sum()), float(io.load_la_pressure().sum())]))")
+    model_file, app_file, assets, project_root, names, vessels, inflow, la = json.loads(
         _run(str(python), "-c", code, cwd=work, env=_env()).stdout)
     venv = python.parent.parent
     for path in (model_file, app_file, assets):
@@ -97,8 +100,13 @@ def test_the_installed_package_is_used_with_its_data(installed):
     assert Path(assets) == Path(model_file).parent / "assets"
     assert Path(project_root) == work  # runs/ and out/ go to the working directory
     assert len(names) == 8
+    from model import io
+
+    assert vessels == list(io.load_network().names) and len(vessels) == 27
+    assert inflow == float(io.load_inflow().sum()) and la == float(io.load_la_pressure().sum())
 
 
+@pytest.mark.slow  # numba compiles the solver afresh in the new environment (about 40-65 s)
 def test_python_m_model_simulate_runs_from_any_directory(installed):
     python, work, _ = installed
     out = _run(str(python), "-m", "model", "simulate", "alpha=0.85", "--output", "run.csv",

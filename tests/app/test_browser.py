@@ -189,23 +189,45 @@ _INJECTED = """() => { const found = [];
   walk(document); return found; }"""
 
 
+#: Fields of a link whose value is user text the app reports when it cannot use it.
+_TEXT_FIELDS = ("vessel", "model", "alpha", "tree", "scenario", "location", "sensitivity",
+                "pins")
+
+
+def _payload_links(where: str) -> list[list[str]]:
+    """Payloads per page load: every payload in at least one load.
+
+    As values, each load puts one payload in every field of :data:`_TEXT_FIELDS` (the
+    second load shifts them), so each payload is read as two different fields' values. As
+    keys, at most four per load (the notice names up to five unknown keys).
+    """
+    n = len(XSS_PAYLOADS)
+    if where == "value":
+        return [[XSS_PAYLOADS[(j + shift) % n] for j in range(len(_TEXT_FIELDS))]
+                for shift in (0, 4)]
+    return [XSS_PAYLOADS[:4], XSS_PAYLOADS[4:]]
+
+
 @pytest.mark.parametrize("where", ["value", "key"])
 def test_link_payloads_never_run_or_render_as_markup(page, app_url, where):
     dialogs = []
     page.on("dialog", lambda d: (dialogs.append(d.message), d.dismiss()))
-    for payload in XSS_PAYLOADS:
-        q = urllib.parse.quote(payload, safe="")
-        search = (f"?vessel={q}&model={q}&alpha={q}&tree={q}&scenario={q}" if where == "value"
-                  else f"?{q}=1&K_A=8e5")
-        open_app(page, app_url + search)
+    loads = _payload_links(where)
+    assert {p for load in loads for p in load} == set(XSS_PAYLOADS)
+    for payloads in loads:
+        quoted = [urllib.parse.quote(p, safe="") for p in payloads]
+        fields = (zip(_TEXT_FIELDS, quoted) if where == "value"
+                  else [(q, "1") for q in quoted] + [("K_A", "8e5")])
+        open_app(page, app_url + "?" + "&".join(f"{k}={v}" for k, v in fields))
         alert = page.locator(".url-alert")
         alert.get_by_text("could not be used").wait_for()
         text = text_of(alert)
-        assert payload[:20] in text  # shown literally, as text
+        for payload in payloads:
+            assert payload[:20] in text, payload  # shown literally, as text
         tags = alert.evaluate("el => Array.from((el.shadowRoot || el).querySelectorAll("
                               "'.notice *')).map(e => e.tagName.toLowerCase())")
-        assert set(tags) <= {"b", "ul", "li"}, (payload, tags)
-        assert page.evaluate(_INJECTED) == [], payload
+        assert set(tags) <= {"b", "ul", "li"}, (payloads, tags)
+        assert page.evaluate(_INJECTED) == [], payloads
         page.wait_for_timeout(200)
     assert dialogs == []
 
