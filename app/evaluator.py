@@ -11,6 +11,8 @@ BLAS threads competing with other sessions or a running solve.
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from collections.abc import Mapping
 
 import numpy as np
@@ -18,6 +20,13 @@ import numpy as np
 from model.uq.multifidelity import BAND_QUANTILES, BAND_SAMPLES, BAND_SEED
 
 __all__ = ["FastPredictor"]
+
+#: View predictions a :class:`FastPredictor` keeps (the least recently used goes first).
+#: Every session of a server process shares one predictor per surrogate, and a room moves
+#: the same sliders over the same steps from the same scenarios, so a point comes back
+#: often; an entry holds only the view's values (about 56 kB with its error band, 14 MB for
+#: the whole cache), not the groups' full arrays.
+VIEW_CACHE = 256
 
 
 class FastPredictor:
@@ -29,10 +38,16 @@ class FastPredictor:
         A loaded surrogate (:func:`model.uq.surrogate.load_surrogate`).
     """
 
-    def __init__(self, surrogate):
+    def __init__(self, surrogate, view_cache: int = VIEW_CACHE):
         self.surrogate = surrogate
         self.names = tuple(surrogate.names)
         self._column_cache: dict[tuple, dict[str, tuple]] = {}
+        self._view_cache: OrderedDict[tuple, tuple] = OrderedDict()
+        self._view_cache_size = int(view_cache)
+        self._lock = threading.Lock()
+        #: view predictions served from the cache, and computed
+        self.view_hits = 0
+        self.view_misses = 0
 
     @property
     def has_error(self) -> bool:
@@ -66,8 +81,23 @@ class FastPredictor:
         x = np.array([float(point[k]) for k in self.names])
         key = tuple(sorted((d, tuple(int(i) for i in v)) for d, v in view.items()))
         columns = self._columns(key)
-        values, errors = self.surrogate.predict_columns(
-            x, {g: r for g, (_, r, _) in columns.items()}, error=self.has_error)
+        # the same point and view give the same numbers: the key is the exact inputs
+        entry_key = (tuple(x.tolist()), key)
+        with self._lock:
+            entry = self._view_cache.get(entry_key)
+            if entry is not None:
+                self._view_cache.move_to_end(entry_key)
+                self.view_hits += 1
+        if entry is None:
+            entry = self.surrogate.predict_columns(
+                x, {g: r for g, (_, r, _) in columns.items()}, error=self.has_error)
+            with self._lock:
+                self.view_misses += 1
+                if self._view_cache_size > 0:
+                    self._view_cache[entry_key] = entry
+                    while len(self._view_cache) > self._view_cache_size:
+                        self._view_cache.popitem(last=False)
+        values, errors = entry
 
         def full(group: str, flat: np.ndarray) -> np.ndarray:
             cols, _, shape = columns[group]

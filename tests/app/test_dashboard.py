@@ -90,6 +90,32 @@ def test_fast_predictor_matches_the_surrogate():
                                    atol=1e-5 * np.abs(batch[group][0]).max())
 
 
+def test_view_predictions_come_back_from_the_cache_unchanged():
+    sur = get_surrogate(MODEL)
+    view = {"vessel": (3,), "tree": (1,)}
+    a = dict(sur.nominal(), alpha=0.85, r_min=0.004)
+    b = dict(sur.nominal(), alpha=0.80, K_A=9.0e5)
+    cached, fresh = FastPredictor(sur, view_cache=2), FastPredictor(sur, view_cache=0)
+    first = cached.predict_view(a, view)
+    first[0]["pressure"][...] = -1.0  # a caller's change to its arrays is its own
+    cached.predict_view(b, view)
+    again = cached.predict_view(a, view)
+    assert (cached.view_hits, cached.view_misses) == (1, 2)
+    for got, want in zip(again, fresh.predict_view(a, view), strict=True):
+        assert set(got) == set(want)
+        for group in want:  # the same numbers, NaN outside the view
+            np.testing.assert_array_equal(got[group], want[group])
+    assert np.isfinite(again[0]["pressure"][3]).all()
+    assert np.isnan(again[0]["pressure"][0]).all()
+    # bounded: the least recently used point (b, as a was just read) goes first
+    cached.predict_view(dict(a, K_V=9.0e5), view)
+    cached.predict_view(a, view)
+    assert (cached.view_hits, cached.view_misses) == (2, 3)
+    cached.predict_view(b, view)
+    assert (cached.view_hits, cached.view_misses) == (2, 4)
+    assert fresh.view_hits == 0
+
+
 # --------------------------------------------------------------------------- controls
 
 
