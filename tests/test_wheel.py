@@ -29,6 +29,8 @@ from pathlib import Path
 
 import pytest
 
+from model import io
+
 ROOT = Path(__file__).resolve().parents[1]
 SOURCES = ("pyproject.toml", "README.md", "LICENSE", "model", "app", "assets")
 
@@ -100,8 +102,6 @@ def test_the_installed_package_is_used_with_its_data(installed):
     assert Path(assets) == Path(model_file).parent / "assets"
     assert Path(project_root) == work  # runs/ and out/ go to the working directory
     assert len(names) == 8
-    from model import io
-
     assert vessels == list(io.load_network().names) and len(vessels) == 27
     assert inflow == float(io.load_inflow().sum()) and la == float(io.load_la_pressure().sum())
 
