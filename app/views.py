@@ -23,7 +23,6 @@ import numpy as np
 from bokeh.models import (
     BasicTicker,
     ColumnDataSource,
-    DataRange1d,
     FactorRange,
     FixedTicker,
     HoverTool,
@@ -265,6 +264,19 @@ def update_source(source: ColumnDataSource, data: dict[str, Any]) -> None:
         source.data.update(changed)
 
 
+#: Smallest share of the y range the curves fill before the axis is refitted.
+Y_FILL = 0.6
+
+#: Padding of a refitted y range on each side, as a share of the curves' span.
+Y_PADDING = 0.05
+
+
+def _set_range(rng: Range1d, start: float, end: float) -> None:
+    """Set a range and the values its Reset tool returns to, sending only changes."""
+    if rng.start != start or rng.end != end:
+        rng.update(start=start, end=end, reset_start=start, reset_end=end)
+
+
 class CurveFigure:
     """A figure with four layers of the same curves: prior band, pinned, solver, current.
 
@@ -309,9 +321,15 @@ class CurveFigure:
         self._labels = [labels[k] for k in self.keys]
         dashes = dict(dashes or {})
         self._dashes = [dashes.get(k, "solid") for k in self.keys]
+        # Ranges are fitted here, on the server (:meth:`fit_ranges`), not by a DataRange1d in
+        # the browser: a browser-side range is recomputed on every paint and each new value
+        # is sent back to the server, for every plot and every slider move.
+        self._log = y_axis_type == "log"
+        self._fit_x = True
         fig = figure(name=f"fig-{name}", height=height, sizing_mode="stretch_width",
                      tools="pan,wheel_zoom,box_zoom,reset,save", active_scroll=None,
-                     y_axis_type=y_axis_type, title="")
+                     y_axis_type=y_axis_type, title="", x_range=Range1d(0.0, 1.0),
+                     y_range=Range1d(1.0, 10.0) if self._log else Range1d(0.0, 1.0))
         _style(fig, x_label, y_label)
         self.band = None
         band_renderers = []
@@ -337,10 +355,6 @@ class CurveFigure:
         self._solver_lines = fig.multi_line("xs", "ys", source=self.solver,
                                             line_color=SOLVER_COLOR, line_width=1.6,
                                             line_dash="dashed", visible=False)
-        if band_renderers:
-            fig.y_range = DataRange1d(renderers=[lines, self._error_patches,
-                                                 self._pinned_lines, self._solver_lines],
-                                      range_padding=0.08)
         fig.add_tools(HoverTool(renderers=[lines], tooltips=[
             ("", "@label"), ("x", "$x{0.000}"), ("y", "$y{0.000}")]))
         if legend:
@@ -389,6 +403,7 @@ class CurveFigure:
 
     def set_current(self, data: Mapping[str, np.ndarray] | None) -> None:
         update_source(self.current, self._lines(data))
+        self.fit_ranges()
 
     def set_band(self, data: Mapping[str, np.ndarray] | None) -> None:
         if self.band is None:
@@ -408,6 +423,7 @@ class CurveFigure:
             if len(self.error.data["xs"]):
                 self.error.data = self._empty_band()
             self._error_patches.visible = False
+            self.fit_ranges()
             return
         x = np.asarray(data["x"])
         xs = [np.concatenate([x, x[::-1]])] * len(self.keys)
@@ -416,6 +432,7 @@ class CurveFigure:
         update_source(self.error, {"xs": xs, "ys": ys, "color": self._colors})
         if not self._error_patches.visible:
             self._error_patches.visible = True
+        self.fit_ranges()
 
     def set_pinned(self, data: Mapping[str, np.ndarray] | Sequence[Mapping[str, np.ndarray]]
                    | None) -> None:
@@ -435,6 +452,7 @@ class CurveFigure:
             out["dash"] += [PIN_DASHES[i % len(PIN_DASHES)]] * n
         self.pinned.data = out
         self._pinned_lines.visible = True
+        self.fit_ranges()
 
     def set_solver(self, data: Mapping[str, np.ndarray] | None) -> None:
         self._set_layer(self.solver, self._solver_lines, data)
@@ -445,6 +463,45 @@ class CurveFigure:
             source.data = self._lines(data)
         if renderer.visible != (data is not None):
             renderer.visible = data is not None
+        self.fit_ranges()
+
+    def fit_ranges(self) -> None:
+        """Fit the axes to the visible curves and error band (the prior band is left out:
+        it cannot squash the curves).
+
+        The y axis keeps its range while the curves stay inside it and fill at least
+        :data:`Y_FILL` of it (on a log axis, of its decades), so that a small slider move
+        shows the curve moving against fixed axes; otherwise it is refitted with
+        :data:`Y_PADDING` of the span on each side. The x axis spans the curves' x values.
+        """
+        ys, xs = [], []
+        for source, renderer in ((self.current, None), (self.error, self._error_patches),
+                                 (self.pinned, self._pinned_lines),
+                                 (self.solver, self._solver_lines)):
+            if renderer is not None and not renderer.visible:
+                continue
+            ys += [np.asarray(v, dtype=float).ravel() for v in source.data["ys"]]
+            xs += [np.asarray(v, dtype=float).ravel() for v in source.data["xs"]]
+        if self._fit_x:
+            x = np.concatenate(xs) if xs else np.zeros(0)
+            x = x[np.isfinite(x)]
+            if x.size and x.max() > x.min():
+                _set_range(self.figure.x_range, float(x.min()), float(x.max()))
+        y = np.concatenate(ys) if ys else np.zeros(0)
+        y = y[np.isfinite(y) & (y > 0)] if self._log else y[np.isfinite(y)]
+        if not y.size:
+            return
+        to = np.log10 if self._log else (lambda v: v)
+        lo, hi = float(to(y.min())), float(to(y.max()))
+        rng = self.figure.y_range
+        start, end = (to(rng.start), to(rng.end)) if (
+            not self._log or min(rng.start, rng.end) > 0) else (np.nan, np.nan)
+        if start <= lo and hi <= end and hi - lo >= Y_FILL * (end - start):
+            return
+        span = hi - lo if hi > lo else max(abs(hi) * 0.1, 1e-12 if not self._log else 0.05)
+        lo, hi = lo - Y_PADDING * span, hi + Y_PADDING * span
+        back = (lambda v: 10.0 ** v) if self._log else (lambda v: v)
+        _set_range(rng, float(back(lo)), float(back(hi)))
 
 
 class DistalFigure(CurveFigure):
@@ -460,6 +517,7 @@ class DistalFigure(CurveFigure):
                          {"alpha": "alpha pathway", "beta": "beta pathway"}, "", y_label,
                          legend=legend, y_axis_type=y_axis_type, height=height)
         fig = self.figure
+        self._fit_x = False
         fig.x_range = Range1d(0.0, 2.0)
         fig.xaxis.ticker = FixedTicker(ticks=[0.0, 0.5, 1.0, 1.5, 2.0])
         fig.xaxis.major_label_overrides = {0: "artery root", 0.5: "arteries",

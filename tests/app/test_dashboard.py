@@ -235,9 +235,12 @@ def test_prior_band_is_the_5_95_quantile_range_never_below_zero(dash):
             if key.endswith("_lo") and fig is not dash._figs["flow"] and \
                     fig is not dash._figs["wss"]:
                 assert np.all(arr >= 0.0), key
-    # the band is left out of the y range: it cannot squash the curves
-    y_range = dash._figs["pressure"].figure.y_range
-    assert all(r.data_source.name != "cds-pressure-band" for r in y_range.renderers)
+    # the axes fit the current curves (the band is left out: tests/app/test_views.py)
+    for fig in (*dash._figs.values(), *dash._distal.values()):
+        y = np.concatenate([np.asarray(v, dtype=float) for v in fig.current.data["ys"]])
+        y = y[np.isfinite(y) & (y > 0 if fig.figure.y_scale.__class__.__name__ ==
+                                "LogScale" else True)]
+        assert fig.figure.y_range.start <= y.min() and y.max() <= fig.figure.y_range.end
 
 
 def test_pin_keeps_curves_and_follows_the_vessel(dash):
