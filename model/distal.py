@@ -253,28 +253,74 @@ def _radius_series(p_dyn: np.ndarray, r0: np.ndarray, k43: float, law: str) -> n
 
 
 @njit(cache=True, error_model="numpy")
-def _march_kernel(node, arterial, venous, pos, pa_hat, pv_hat, spectra):
+def _march_kernel(node, seg, pos, pa_hat, pv_hat, spectra):
     """March the pressure spectra down a pathway (numerics §6.2): at each node (``pos``,
     root first) the flows into its subtree from its admittance, and the pressures at its
-    daughters' inlets from its own segments. Fills ``spectra[:, step]`` with
-    (p_art, p_ven, q_art, q_ven) at that node."""
+    daughters' inlets from its own segments. ``node`` (K, F, 3) and ``seg`` (K, F, 4) are
+    the packed admittances of :class:`~model.structured_tree.NodeAdmittances`. Fills
+    ``spectra[:, step]`` with (p_art, p_ven, q_art, q_ven) at that node."""
     nf = pa_hat.size
     p_a = pa_hat.copy()
     p_v = pv_hat.copy()
     for step in range(pos.size):
         i = pos[step]
         for j in range(nf):
-            y = node[i, j]
-            q_a = y[0, 0] * p_a[j] + y[0, 1] * p_v[j]
-            q_v = y[1, 0] * p_a[j] + y[1, 1] * p_v[j]
+            y11 = node[i, j, 0]
+            y12 = node[i, j, 1]
+            q_a = y11 * p_a[j] + y12 * p_v[j]
+            q_v = y12 * p_a[j] + node[i, j, 2] * p_v[j]
             spectra[0, step, j] = p_a[j]
             spectra[1, step, j] = p_v[j]
             spectra[2, step, j] = q_a
             spectra[3, step, j] = q_v
-            ya = arterial[i, j]
-            yv = venous[i, j]
-            p_a[j] = (q_a - ya[0, 0] * p_a[j]) / ya[0, 1]
-            p_v[j] = (q_v - yv[1, 1] * p_v[j]) / yv[1, 0]
+            p_a[j] = (q_a - seg[i, j, 0] * p_a[j]) / seg[i, j, 1]
+            p_v[j] = (q_v - seg[i, j, 2] * p_v[j]) / seg[i, j, 3]
+
+
+def _march_tree(tree: NodeAdmittances, pa_hat: np.ndarray, pv_hat: np.ndarray
+                ) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Spectra (4, J_alpha + J_beta, F) of both pathways of one tree, and the pathways'
+    node indices (alpha, beta)."""
+    paths = [tree.nodes.pathway(name) for name in ("alpha", "beta")]
+    spectra = np.empty((4, paths[0].size + paths[1].size, pa_hat.size), dtype=complex)
+    start = 0
+    for idx in paths:
+        block = np.empty((4, idx.size, pa_hat.size), dtype=complex)
+        _march_kernel(tree.packed_node, tree.packed_segments, tree.position(idx), pa_hat,
+                      pv_hat, block)
+        spectra[:, start:start + idx.size] = block
+        start += idx.size
+    return spectra, paths
+
+
+def _node_series(spectra: np.ndarray, r0: np.ndarray, mu0: np.ndarray, k: float, law: str,
+                 n: int) -> dict[str, np.ndarray]:
+    """Time series and per-node quantities of marched nodes (any number, any trees of the
+    same stiffness and law): spectra (4, J, F) -> series (J, n) and per-node values (J,)."""
+    series = n * np.fft.irfft(spectra, n=n, axis=-1)
+    out = {"p_art_mmhg": series[0] / DYN_PER_MMHG, "p_ven_mmhg": series[1] / DYN_PER_MMHG,
+           "q_art": series[2], "q_ven": series[3]}
+    k43 = 4.0 / 3.0 * k
+    for side, p_mmhg, q in (("art", out["p_art_mmhg"], out["q_art"]),
+                            ("ven", out["p_ven_mmhg"], -out["q_ven"])):
+        r = _radius_series(p_mmhg * DYN_PER_MMHG, r0, k43, law)
+        out[f"cs_{side}_pct"] = 100.0 * (r.max(axis=1) - r.min(axis=1)) / r.min(axis=1)
+        q_mean = np.trapezoid(q, axis=1) / (n - 1)
+        out[f"wss_{side}"] = 4.0 * mu0 * q_mean / (np.pi * r.mean(axis=1) ** 3)
+    out["mean_p_art_mmhg"] = out["p_art_mmhg"].mean(axis=1)
+    out["mean_p_ven_mmhg"] = out["p_ven_mmhg"].mean(axis=1)
+    out["mean_q_art"] = out["q_art"].mean(axis=1)
+    out["mean_q_ven"] = -out["q_ven"].mean(axis=1)
+    return out
+
+
+def _check_finite(values: dict[str, np.ndarray], root_radius: float,
+                  params: ModelParameters) -> None:
+    if not all(np.all(np.isfinite(values[f])) for f in ("p_art_mmhg", "p_ven_mmhg", "q_art",
+                                                         "q_ven")):
+        raise ParameterError(
+            f"non-finite pathway pressures or flows for root radius {root_radius:g} cm and "
+            f"parameters {params.as_dict()}")
 
 
 def march_pathways(
@@ -359,33 +405,17 @@ def march_pathways(
                          f"{n} samples (needs {n // 2 + 1})")
     pa_hat = np.fft.rfft(pa * DYN_PER_MMHG) / n
     pv_hat = np.fft.rfft(pv * DYN_PER_MMHG) / n
-    k43 = 4.0 / 3.0 * k
+    spectra, paths = _march_tree(tree, pa_hat, pv_hat)
+    idx_all = np.concatenate(paths)
+    radius = tree.nodes.radius[idx_all]
+    values = _node_series(spectra, radius, settings_viscosity(radius, settings, blood), k,
+                          law, n)
+    _check_finite(values, float(root_radius), params)
     out = {}
-    for name in ("alpha", "beta"):
-        idx = tree.nodes.pathway(name)
-        spectra = np.empty((4, idx.size, pa_hat.size), dtype=complex)
-        _march_kernel(tree.node, tree.arterial, tree.venous, tree.position(idx), pa_hat, pv_hat,
-                      spectra)
-        series = n * np.fft.irfft(spectra, n=n, axis=-1)
-        p_art, p_ven = series[0] / DYN_PER_MMHG, series[1] / DYN_PER_MMHG
-        q_art, q_ven = series[2], series[3]
-        r0 = tree.nodes.radius[idx]
-        mu0 = settings_viscosity(r0, settings, blood)
-        cs, wss = [], []
-        for p_mmhg, q in ((p_art, q_art), (p_ven, -q_ven)):
-            r = _radius_series(p_mmhg * DYN_PER_MMHG, r0, k43, law)
-            cs.append(100.0 * (r.max(axis=1) - r.min(axis=1)) / r.min(axis=1))
-            q_mean = np.trapezoid(q, axis=1) / (n - 1)
-            wss.append(4.0 * mu0 * q_mean / (np.pi * r.mean(axis=1) ** 3))
-        out[name] = Pathway(
-            name=name, n=tree.nodes.n[idx].copy(), m=tree.nodes.m[idx].copy(), radius=r0,
-            p_art_mmhg=p_art, p_ven_mmhg=p_ven, q_art=q_art, q_ven=q_ven,
-            mean_p_art_mmhg=p_art.mean(axis=1), mean_p_ven_mmhg=p_ven.mean(axis=1),
-            mean_q_art=q_art.mean(axis=1), mean_q_ven=-q_ven.mean(axis=1),
-            cs_art_pct=cs[0], cs_ven_pct=cs[1], wss_art=wss[0], wss_ven=wss[1])
-    if not all(np.all(np.isfinite(getattr(out[w], f))) for w in out
-               for f in ("p_art_mmhg", "p_ven_mmhg", "q_art", "q_ven")):
-        raise ParameterError(
-            f"non-finite pathway pressures or flows for root radius {root_radius:g} cm and "
-            f"parameters {params.as_dict()}")
+    first = 0
+    for name, idx in zip(("alpha", "beta"), paths, strict=True):
+        part = slice(first, first + idx.size)
+        first += idx.size
+        out[name] = Pathway(name=name, n=tree.nodes.n[idx].copy(), m=tree.nodes.m[idx].copy(),
+                            radius=radius[part], **{f: v[part] for f, v in values.items()})
     return DistalResult(out["alpha"], out["beta"], tree.omega, k, law)

@@ -33,7 +33,7 @@ from .boundary import ML_S_PER_L_MIN, period_mean
 from .linear_network import N_HARMONICS, _harmonics, line_constants
 from .params import ModelParameters
 from .solver import Coefficients, Solution, _compile, prepare_inputs, steady_state
-from .structured_tree import grand_admittance
+from .structured_tree import _as_matrix, grand_admittance
 from .units import DYN_PER_MMHG, PERIOD_S, SAMPLES_PER_PERIOD
 
 #: Points whose tree admittances a :class:`LinearModel` keeps (the trees depend on six of
@@ -228,7 +228,7 @@ class LinearModel:
                                             blood=inp.blood, store="pathways",
                                             period_s=inp.period_s) for t in trees}
             if k_micro == float(pt.K_ST):  # the network's trees are the marched ones
-                Yt = tree_admittances(inp, K, known={t: tr.node[0]
+                Yt = tree_admittances(inp, K, known={t: _as_matrix(tr.packed_node[0])
                                                      for t, tr in pathways.items()})
             else:
                 Yt = tree_admittances(inp, K)

@@ -1219,18 +1219,41 @@ class NodeAdmittances:
     stored : ndarray of int, (K,)
         Indices into ``nodes`` of the stored nodes, ascending (all N nodes, or those of the
         alpha and beta pathways).
-    node : ndarray of complex, (K, F, 2, 2)
-        Grand admittance of the subtree rooted at each stored node. [cm^3/s per dyn/cm^2]
-    arterial, venous : ndarray of complex, (K, F, 2, 2)
-        Admittance of the node's own arterial / venous segment. [cm^3/s per dyn/cm^2]
+    packed_node : ndarray of complex, (K, F, 3)
+        ``(Y11, Y12, Y22)`` of the subtree rooted at each stored node (symmetric, Y21 = Y12),
+        as the tree kernel writes them. [cm^3/s per dyn/cm^2]
+    packed_segments : ndarray of complex, (K, F, 4)
+        ``(YA11, YA12, YV11, YV12)`` of the node's own arterial and venous segments
+        (each symmetric with equal diagonal). [cm^3/s per dyn/cm^2]
+
+    Notes
+    -----
+    :attr:`node`, :attr:`arterial` and :attr:`venous` give the same values as full 2 x 2
+    matrices, built on each access; the distal march reads the packed arrays.
     """
 
     nodes: TreeNodes
     omega: np.ndarray
     stored: np.ndarray
-    node: np.ndarray
-    arterial: np.ndarray
-    venous: np.ndarray
+    packed_node: np.ndarray
+    packed_segments: np.ndarray
+
+    @property
+    def node(self) -> np.ndarray:
+        """(K, F, 2, 2) grand admittance of the subtree rooted at each stored node."""
+        return _as_matrix(self.packed_node)
+
+    @property
+    def arterial(self) -> np.ndarray:
+        """(K, F, 2, 2) admittance of each stored node's arterial segment."""
+        seg = self.packed_segments
+        return _as_matrix(np.stack([seg[..., 0], seg[..., 1], seg[..., 0]], axis=-1))
+
+    @property
+    def venous(self) -> np.ndarray:
+        """(K, F, 2, 2) admittance of each stored node's venous segment."""
+        seg = self.packed_segments
+        return _as_matrix(np.stack([seg[..., 2], seg[..., 3], seg[..., 2]], axis=-1))
 
     def position(self, indices: ArrayLike) -> np.ndarray:
         """Positions in the stored arrays of the given node indices (KeyError if absent)."""
@@ -1270,10 +1293,7 @@ def node_admittances(
     omega = tree_frequencies(settings, n_samples, period_s)
     nodes, stored, out_node, out_seg = _evaluate(root_radius, params, settings, omega,
                                                  stiffness, store, blood)
-    seg_a = np.stack([out_seg[..., 0], out_seg[..., 1], out_seg[..., 0]], axis=-1)
-    seg_v = np.stack([out_seg[..., 2], out_seg[..., 3], out_seg[..., 2]], axis=-1)
-    return NodeAdmittances(nodes, omega, stored, _as_matrix(out_node), _as_matrix(seg_a),
-                           _as_matrix(seg_v))
+    return NodeAdmittances(nodes, omega, stored, out_node, out_seg)
 
 
 def impulse_response(
