@@ -240,18 +240,6 @@ def _series(p: ArrayLike, name: str) -> np.ndarray:
     return arr
 
 
-def _radius_series(p_dyn: np.ndarray, r0: np.ndarray, k43: float, law: str) -> np.ndarray:
-    ratio = p_dyn / k43
-    if law == "legacy":
-        if np.any(ratio >= 1.0):
-            raise ValueError("pressure reaches (4/3) K: the legacy area law is singular")
-        scale = 1.0 / (1.0 - ratio)
-    else:
-        scale = 1.0 + ratio
-    # A = A0 scale^2 and r = sqrt(A/pi) = r0 |scale|.
-    return r0[:, None] * np.abs(scale)
-
-
 @njit(cache=True, error_model="numpy")
 def _march_kernel(node, seg, pos, pa_hat, pv_hat, spectra):
     """March the pressure spectra down a pathway (numerics §6.2): at each node (``pos``,
@@ -293,25 +281,62 @@ def _march_tree(tree: NodeAdmittances, pa_hat: np.ndarray, pv_hat: np.ndarray
     return spectra, paths
 
 
+@njit(cache=True, error_model="numpy")
+def _stats_kernel(series, r0, mu0, k43, legacy, stats):
+    """Per-node values from the time series (4, J, N) of (p_art, p_ven, q_art, q_ven) in
+    dyn/cm^2 and mL/s: ``stats[side]``, side 0 arterial (p_art, q_art) and 1 venous
+    (p_ven, -q_ven), holds (cyclic stretch [%], WSS [dyn/cm^2], mean pressure [dyn/cm^2],
+    mean flow [mL/s]) per node. The radius is ``r0 |1 + p/k43|`` (linear law) or
+    ``r0 / |1 - p/k43|`` (legacy law). Returns False, with ``stats`` incomplete, where the
+    legacy law is singular (p >= k43)."""
+    n = series.shape[2]
+    for side in range(2):
+        sign = 1.0 if side == 0 else -1.0
+        for i in range(series.shape[1]):
+            r_max = -np.inf
+            r_min = np.inf
+            r_sum = 0.0
+            p_sum = 0.0
+            q_sum = 0.0
+            for t in range(n):
+                p = series[side, i, t]
+                ratio = p / k43
+                if legacy:
+                    if ratio >= 1.0:
+                        return False
+                    r = r0[i] * abs(1.0 / (1.0 - ratio))
+                else:
+                    r = r0[i] * abs(1.0 + ratio)
+                r_max = max(r_max, r)
+                r_min = min(r_min, r)
+                r_sum += r
+                p_sum += p
+                q_sum += sign * series[side + 2, i, t]
+            q_ends = sign * (series[side + 2, i, 0] + series[side + 2, i, n - 1])
+            q_trapz = (q_sum - 0.5 * q_ends) / (n - 1)
+            r_mean = r_sum / n
+            stats[side, 0, i] = 100.0 * (r_max - r_min) / r_min
+            stats[side, 1, i] = 4.0 * mu0[i] * q_trapz / (np.pi * r_mean ** 3)
+            stats[side, 2, i] = p_sum / n
+            stats[side, 3, i] = q_sum / n
+    return True
+
+
 def _node_series(spectra: np.ndarray, r0: np.ndarray, mu0: np.ndarray, k: float, law: str,
                  n: int) -> dict[str, np.ndarray]:
-    """Time series and per-node quantities of marched nodes (any number, any trees of the
-    same stiffness and law): spectra (4, J, F) -> series (J, n) and per-node values (J,)."""
+    """Time series and per-node quantities of marched nodes: spectra (4, J, F) -> series
+    (J, n) and per-node values (J,)."""
     series = n * np.fft.irfft(spectra, n=n, axis=-1)
-    out = {"p_art_mmhg": series[0] / DYN_PER_MMHG, "p_ven_mmhg": series[1] / DYN_PER_MMHG,
-           "q_art": series[2], "q_ven": series[3]}
-    k43 = 4.0 / 3.0 * k
-    for side, p_mmhg, q in (("art", out["p_art_mmhg"], out["q_art"]),
-                            ("ven", out["p_ven_mmhg"], -out["q_ven"])):
-        r = _radius_series(p_mmhg * DYN_PER_MMHG, r0, k43, law)
-        out[f"cs_{side}_pct"] = 100.0 * (r.max(axis=1) - r.min(axis=1)) / r.min(axis=1)
-        q_mean = np.trapezoid(q, axis=1) / (n - 1)
-        out[f"wss_{side}"] = 4.0 * mu0 * q_mean / (np.pi * r.mean(axis=1) ** 3)
-    out["mean_p_art_mmhg"] = out["p_art_mmhg"].mean(axis=1)
-    out["mean_p_ven_mmhg"] = out["p_ven_mmhg"].mean(axis=1)
-    out["mean_q_art"] = out["q_art"].mean(axis=1)
-    out["mean_q_ven"] = -out["q_ven"].mean(axis=1)
-    return out
+    stats = np.empty((2, 4, r0.size))
+    if not _stats_kernel(series, r0, mu0, 4.0 / 3.0 * k, law == "legacy", stats):
+        raise ValueError("pressure reaches (4/3) K: the legacy area law is singular")
+    return {"p_art_mmhg": series[0] / DYN_PER_MMHG, "p_ven_mmhg": series[1] / DYN_PER_MMHG,
+            "q_art": series[2], "q_ven": series[3],
+            "cs_art_pct": stats[0, 0], "cs_ven_pct": stats[1, 0],
+            "wss_art": stats[0, 1], "wss_ven": stats[1, 1],
+            "mean_p_art_mmhg": stats[0, 2] / DYN_PER_MMHG,
+            "mean_p_ven_mmhg": stats[1, 2] / DYN_PER_MMHG,
+            "mean_q_art": stats[0, 3], "mean_q_ven": stats[1, 3]}
 
 
 def _check_finite(values: dict[str, np.ndarray], root_radius: float,

@@ -1139,6 +1139,18 @@ BURN_TAUS, BURN_FRACTION = 5.0, 0.1
 MIN_WALKERS, WALKERS_PER_DIM = 24, 3
 
 
+#: Each ensemble stores one draw per THIN steps. The posteriors' autocorrelation times are
+#: tens to hundreds of steps, so the stored draws lose next to nothing, and the chain the
+#: convergence test transforms is THIN times shorter. Autocorrelation times, burn-in and
+#: steps are reported in steps; ``draws_kept`` counts stored draws.
+THIN = 5
+
+
+#: An ensemble tests convergence after growing by this share of its steps (its
+#: autocorrelation time over the whole chain costs O(steps log steps) each time).
+CHECK_GROWTH = 0.1
+
+
 #: An ensemble stops when its kept draws are this many times STEPS_PER_TAU autocorrelation
 #: times long (by its own estimate), so that the ensembles' draws together pass it.
 STOP_MARGIN = 1.1
@@ -1173,14 +1185,32 @@ def _warm_worker() -> None:
     import threadpoolctl  # noqa: F401
 
 
-def _integrated_time(chain: NDArray) -> NDArray[np.float64]:
-    """emcee's integrated autocorrelation time of a (steps, walkers, dim) chain, infinite
-    for a parameter where some walker did not move at all (its autocorrelation is 0 / 0:
-    not a chain that has mixed, and never a converged one)."""
-    import emcee
+def _integrated_time(chain: NDArray, c: float = 5.0) -> NDArray[np.float64]:
+    """Integrated autocorrelation time of a (steps, walkers, dim) chain: emcee's estimator
+    (``emcee.autocorr.integrated_time(chain, c=5, tol=0)``: per parameter, the walkers'
+    normalised autocorrelation functions averaged, summed up to Sokal's automatic window
+    ``M >= c tau``), computed with real transforms of all walkers at once, zero-padded to
+    a fast length >= 2 steps instead of emcee's power of two (the same correlations, 2-4x
+    less time). Infinite for a parameter where some walker did not move at all (its
+    autocorrelation is 0 / 0: not a chain that has mixed, and never a converged one)."""
+    from scipy import fft
 
-    with np.errstate(invalid="ignore", divide="ignore"):
-        tau = emcee.autocorr.integrated_time(chain, tol=0)
+    n_t, _, n_d = chain.shape
+    n_fft = fft.next_fast_len(2 * n_t, real=True)
+    lags = np.arange(n_t)
+    tau = np.empty(n_d)
+    for d in range(n_d):
+        x = chain[:, :, d]
+        if np.any(np.all(x == x[:1], axis=0)):  # a walker that never moved
+            tau[d] = np.inf
+            continue
+        x = x - x.mean(axis=0)
+        f = fft.rfft(x, n=n_fft, axis=0)
+        acf = fft.irfft(f.real ** 2 + f.imag ** 2, n=n_fft, axis=0)[:n_t]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            taus = 2.0 * np.cumsum((acf / acf[0]).mean(axis=1)) - 1.0
+        inside = lags < c * taus
+        tau[d] = taus[int(np.argmin(inside)) if inside.any() else n_t - 1]
     return np.where(np.isfinite(tau), tau, np.inf)
 
 
@@ -1214,18 +1244,32 @@ def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int,
     if log is None and verbose:
         def log(m):
             print(f"[ensemble {seed % 1000}] {m}", flush=True)
+    thin = THIN
     with threadpool_limits(1, user_api="blas"):
-        while sampler.iteration == 0 or (sampler.iteration < max_steps
+        # sampler.iteration counts stored draws, one per ``thin`` steps; tau and the burn-in
+        # are in stored draws until reported
+        while sampler.iteration == 0 or (sampler.iteration * thin < max_steps
                                          and time.perf_counter() - t0 < seconds):
-            state = sampler.run_mcmc(state, chunk, progress=False)
+            # the test costs as much as ~200 steps per 10,000 steps of chain: made after
+            # every CHECK_GROWTH share of growth (at least ``chunk`` steps), and never
+            # planned past the time left at the rate so far
+            done = sampler.iteration * thin
+            steps = max(chunk, int(CHECK_GROWTH * done))
+            if done:
+                rate = done / (time.perf_counter() - t0)
+                left = seconds - (time.perf_counter() - t0)
+                steps = min(steps, max(chunk, int(rate * left)))
+            steps = min(steps, max_steps - done)
+            state = sampler.run_mcmc(state, max(1, steps // thin), progress=False,
+                                     thin_by=thin)
             chain = sampler.get_chain()
             # burn-in from the previous estimate of tau, then tau of what is kept: the
             # convergence test and the kept draws use the same two numbers
             burn = _burn_in(len(chain), float(np.max(tau)))
             tau = _integrated_time(chain[burn:])
             if log is not None:
-                log(f"MCMC {sampler.iteration} steps x {nwalkers} walkers, max "
-                    f"autocorrelation time {float(np.max(tau)):.0f} steps")
+                log(f"MCMC {sampler.iteration * thin} steps x {nwalkers} walkers, max "
+                    f"autocorrelation time {thin * float(np.max(tau)):.0f} steps")
             # a margin over the criterion: the draws of all ensembles are judged together
             # (see _mcmc), and another ensemble's tau may come out a little longer
             if len(chain) - burn >= STOP_MARGIN * steps_per_tau * np.max(tau):
@@ -1233,8 +1277,8 @@ def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int,
                 break
     kept = sampler.get_chain()[burn:]
     return np.swapaxes(kept, 0, 1), {
-        "steps": int(sampler.iteration), "burn_in": int(burn),
-        "autocorrelation_time": [float(t) for t in tau],
+        "steps": int(sampler.iteration) * thin, "burn_in": int(burn) * thin, "thin": thin,
+        "autocorrelation_time": [thin * float(t) for t in tau],
         "acceptance_fraction": float(np.mean(sampler.acceptance_fraction)),
         "autocorrelation_converged": bool(converged),
         "seconds": round(time.perf_counter() - t0, 2)}
@@ -1269,8 +1313,8 @@ def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: 
     info = {"ensembles": n_ens, "walkers": nwalkers * n_ens,
             "moves": {name: w for name, w in MOVES}, "space": "theta (the prior box)",
             "steps": max(r[1]["steps"] for r in runs),
-            "burn_in": max(r[1]["burn_in"] for r in runs), "draws_kept": int(n),
-            "autocorrelation_time": [float(t) for t in taus],
+            "burn_in": max(r[1]["burn_in"] for r in runs), "thin": THIN, "draws_kept": int(n),
+            "autocorrelation_time": [THIN * float(t) for t in taus],
             "autocorrelation_time_per_ensemble": [r[1]["autocorrelation_time"] for r in runs],
             "steps_per_autocorrelation_time": float(n / np.max(taus)),
             "acceptance_fraction": float(np.mean([r[1]["acceptance_fraction"] for r in runs])),
@@ -1279,12 +1323,12 @@ def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: 
             # estimate passed it with STOP_MARGIN, or until its time was up)
             "autocorrelation_converged": bool(n >= STEPS_PER_TAU * np.max(taus))}
     progress(f"MCMC: {info['steps']} steps, max autocorrelation time "
-             f"{float(np.max(taus)):.0f} steps")
+             f"{THIN * float(np.max(taus)):.0f} steps")
     return chains, info
 
 
 def calibrate(data: Measurements, surrogate, *, noise_sd: Mapping[str, float] | None = None,
-              samples: int = 4000, seed: int = 0, n_starts: int = 8, max_steps: int = 50000,
+              samples: int = 4000, seed: int = 0, n_starts: int = 8, max_steps: int = 200000,
               mcmc_seconds: float = MCMC_SECONDS, profile_points: int = 9, verify: bool = True,
               verify_draws: int = 3, workers: int = 2,
               progress: Callable[[str], None] | None = None,

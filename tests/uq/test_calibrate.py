@@ -215,6 +215,83 @@ def test_a_walker_that_never_moved_makes_the_autocorrelation_time_infinite():
     assert np.isfinite(tau[0]) and tau[1] == np.inf
 
 
+@pytest.mark.parametrize("steps", [999, 4096, 6001])
+def test_autocorrelation_time_is_emcees_estimator_and_the_ar1_value(steps):
+    # AR(1) chains x_t = phi x_{t-1} + e_t have tau = (1 + phi)/(1 - phi) = 19 for phi 0.9
+    import emcee
+
+    from model.uq.calibrate import _integrated_time
+
+    rng = np.random.default_rng(steps)
+    phi = np.array([0.0, 0.5, 0.9])
+    e = rng.normal(size=(steps, 12, 3))
+    chain = np.empty_like(e)
+    chain[0] = e[0] / np.sqrt(1 - phi**2)
+    for t in range(1, steps):
+        chain[t] = phi * chain[t - 1] + e[t]
+    tau = _integrated_time(chain)
+    np.testing.assert_allclose(tau, emcee.autocorr.integrated_time(chain, tol=0), rtol=1e-10)
+    if steps > 100 * 19:  # long enough for the estimator to be within 15 %
+        np.testing.assert_allclose(tau, (1 + phi) / (1 - phi), rtol=0.15)
+
+
+class _BoxGaussian:
+    """A posterior-like target for ``_ensemble``: a Gaussian of sd ``sd`` at the centre of
+    the unit box, with correlation ``rho`` between its first two axes."""
+
+    def __init__(self, dim=3, sd=0.05, rho=0.0):
+        self.dim, self.sd = dim, sd
+        cov = np.eye(dim)
+        cov[0, 1] = cov[1, 0] = rho
+        self.prec = np.linalg.inv(cov)
+
+    def from_z(self, z):
+        return 0.5 + self.sd * np.asarray(z)
+
+    def log_posterior(self, theta):
+        theta = np.atleast_2d(theta)
+        z = (theta - 0.5) / self.sd
+        ok = np.all((theta > 0) & (theta < 1), axis=1)
+        return np.where(ok, -0.5 * np.einsum("ki,ij,kj->k", z, self.prec, z), -np.inf)
+
+
+class _BoxRidge(_BoxGaussian):
+    """A thin parabolic ridge across the unit box, ``theta_1 = theta_0^2``: hard for
+    differential-evolution moves (autocorrelation times of thousands of steps)."""
+
+    def __init__(self):
+        super().__init__(dim=2)
+
+    def log_posterior(self, theta):
+        theta = np.atleast_2d(theta)
+        ok = np.all((theta > 0) & (theta < 1), axis=1)
+        z = (theta[:, 1] - theta[:, 0] ** 2) / 1e-4
+        return np.where(ok, -0.5 * z * z, -np.inf)
+
+
+def test_ensemble_tests_convergence_as_its_chain_grows_and_keeps_to_its_time(monkeypatch):
+    import math
+
+    from model.uq import calibrate as cal
+
+    sizes = []
+    real = cal._integrated_time
+    monkeypatch.setattr(cal, "_integrated_time", lambda ch: sizes.append(len(ch)) or real(ch))
+    kept, info = cal._ensemble(_BoxGaussian(), np.zeros(3), np.eye(3), 12, 1, max_steps=10**6,
+                               chunk=250, steps_per_tau=50.0, seconds=120.0)
+    assert info["autocorrelation_converged"]
+    assert kept.shape[1] * info["thin"] >= 50.0 * max(info["autocorrelation_time"])
+    # tested after each 10 % of growth, not every 250 steps
+    steps = info["steps"]
+    assert len(sizes) <= 2 + math.log(steps / 250) / math.log(1 + cal.CHECK_GROWTH)
+    # a target it cannot converge on in the time given: stopped on time, reported as such
+    sizes.clear()
+    _, info = cal._ensemble(_BoxRidge(), np.zeros(2), np.eye(2), 12, 2, max_steps=10**7,
+                            chunk=250, steps_per_tau=50.0, seconds=2.0)
+    assert not info["autocorrelation_converged"]
+    assert 2.0 <= info["seconds"] < 3.0
+
+
 def test_burn_in_follows_the_autocorrelation_time_and_keeps_half_at_least():
     from model.uq.calibrate import _burn_in
 
