@@ -1284,6 +1284,44 @@ def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int,
         "seconds": round(time.perf_counter() - t0, 2)}
 
 
+def _joined(parts: Sequence[NDArray]) -> NDArray:
+    """The ensembles' kept draws side by side, (walkers, draws, dim), each cut to the
+    shortest's last draws."""
+    draws = min(p.shape[1] for p in parts)
+    return np.concatenate([p[:, p.shape[1] - draws:] for p in parts], axis=0)
+
+
+def _missing_draws(chains: NDArray) -> int:
+    """Stored draws the joined chains lack for STOP_MARGIN times the convergence criterion
+    (kept draws >= STEPS_PER_TAU autocorrelation times of all walkers together)."""
+    tau = float(np.max(_integrated_time(np.swapaxes(chains, 0, 1))))
+    if not np.isfinite(tau):
+        return 0  # a walker that never moved: more of the same does not help
+    return max(0, math.ceil(STOP_MARGIN * STEPS_PER_TAU * tau) - chains.shape[1])
+
+
+def _extend(post: Posterior, positions: NDArray, seed: int, draws: int, seconds: float
+            ) -> NDArray:
+    """``draws`` more stored draws (one per THIN steps) of an ensemble that stopped at
+    ``positions`` (walkers, dim): the same chains, continued (fewer if ``seconds`` run
+    out). Returns (walkers, n, dim)."""
+    import emcee
+    from threadpoolctl import threadpool_limits
+
+    nwalkers = positions.shape[0]
+    sampler = emcee.EnsembleSampler(nwalkers, post.dim, post.log_posterior, vectorize=True,
+                                    moves=make_moves(MOVES))
+    sampler.random_state = np.random.RandomState(seed % 2**31).get_state()
+    state = positions
+    t0 = time.perf_counter()
+    with threadpool_limits(1, user_api="blas"):
+        while sampler.iteration < draws and time.perf_counter() - t0 < seconds:
+            state = sampler.run_mcmc(state, min(draws - sampler.iteration,
+                                                max(50, draws // 10)),
+                                     progress=False, thin_by=THIN)
+    return np.swapaxes(sampler.get_chain(), 0, 1)
+
+
 def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: int,
           workers: int, seconds: float, progress: Callable[[str], None], pool=None
           ) -> tuple[NDArray, dict[str, Any]]:
@@ -1294,25 +1332,44 @@ def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: 
     z0 = post.to_z(start)[0]
     args = dict(start_scale=_laplace_scale(post, z0), nwalkers=nwalkers,
                 max_steps=max_steps, chunk=chunk, steps_per_tau=STEPS_PER_TAU, seconds=seconds)
-    seeds = [int(s) for s in np.random.SeedSequence(seed).generate_state(n_ens)]
+    seeds = [int(s) for s in np.random.SeedSequence(seed).generate_state(2 * n_ens)]
+    t0 = time.perf_counter()
+    extended = 0
     if n_ens == 1:
         runs = [_ensemble(post, z0, seed=seeds[0], log=progress, **args)]
+        chains = runs[0][0]
     else:
         progress(f"MCMC: {n_ens} independent ensembles of {nwalkers} walkers in parallel ...")
         with _pool_or(pool, n_ens) as ex:
             futures = [ex.submit(_ensemble, post, z0, seed=sd, verbose=progress is not None
-                                 and progress is not _quiet, **args) for sd in seeds]
+                                 and progress is not _quiet, **args) for sd in seeds[:n_ens]]
             runs = [f.result() for f in futures]
+            parts = [r[0] for r in runs]
+            chains = _joined(parts)
+            # Each ensemble stopped on its own estimate of tau; that of all walkers together
+            # can come out longer. Where every ensemble stopped converged and time is left,
+            # all of them go on from where they stopped until the joined draws pass.
+            need = _missing_draws(chains)
+            left = seconds - (time.perf_counter() - t0)
+            if need > 0 and all(r[1]["autocorrelation_converged"] for r in runs) and left > 1.0:
+                progress(f"MCMC: the ensembles together need {THIN * need} more steps ...")
+                futures = [ex.submit(_extend, post, part[:, -1], seed=sd, draws=need,
+                                     seconds=left) for part, sd in zip(parts, seeds[n_ens:],
+                                                                       strict=True)]
+                more = [f.result() for f in futures]
+                parts = [np.concatenate([part, m], axis=1)
+                         for part, m in zip(parts, more, strict=True)]
+                extended = THIN * min(m.shape[1] for m in more)
+                chains = _joined(parts)
 
-    draws = min(r[0].shape[1] for r in runs)
-    chains = np.concatenate([r[0][:, -draws:] for r in runs], axis=0)  # (walkers, draws, dim)
     n = chains.shape[1]
     # tau of the kept draws of all walkers together (emcee's estimator averages the
     # autocorrelation over walkers: more walkers, a steadier estimate), judged as one sample
     taus = _integrated_time(np.swapaxes(chains, 0, 1))
     info = {"ensembles": n_ens, "walkers": nwalkers * n_ens,
             "moves": {name: w for name, w in MOVES}, "space": "theta (the prior box)",
-            "steps": max(r[1]["steps"] for r in runs),
+            "steps": max(r[1]["steps"] for r in runs) + extended,
+            "steps_joined_after_stop": extended,
             "burn_in": max(r[1]["burn_in"] for r in runs), "thin": THIN, "draws_kept": int(n),
             "autocorrelation_time": [THIN * float(t) for t in taus],
             "autocorrelation_time_per_ensemble": [r[1]["autocorrelation_time"] for r in runs],

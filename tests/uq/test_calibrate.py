@@ -292,6 +292,34 @@ def test_ensemble_tests_convergence_as_its_chain_grows_and_keeps_to_its_time(mon
     assert 2.0 <= info["seconds"] < 3.0
 
 
+def test_ensembles_that_stopped_apart_are_joined_and_continued_to_the_joint_criterion():
+    from model.uq import calibrate as cal
+
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(size=(4, 700, 2)), rng.normal(size=(4, 500, 2))
+    joined = cal._joined([a, b])
+    assert joined.shape == (8, 500, 2)
+    np.testing.assert_array_equal(joined[:4], a[:, 200:])  # the last draws of the longer
+    # AR(1) draws of tau 19: 1.1 x 50 x 19 = 1045 draws are needed
+    e = rng.normal(size=(1200, 8, 1))
+    x = np.empty_like(e)
+    x[0] = e[0] / np.sqrt(1 - 0.81)
+    for t in range(1, len(e)):
+        x[t] = 0.9 * x[t - 1] + e[t]
+    chains = np.swapaxes(x, 0, 1)
+    tau = float(cal._integrated_time(x)[0])
+    assert cal._missing_draws(chains[:, :400]) == pytest.approx(
+        math.ceil(55 * float(cal._integrated_time(x[:400])[0])) - 400, abs=0)
+    assert cal._missing_draws(chains) == max(0, math.ceil(55 * tau) - 1200)
+    # the continuation: the same walkers, from where they stopped, for the draws asked
+    target = _BoxGaussian()
+    start = target.from_z(rng.normal(size=(12, 3)))
+    more = cal._extend(target, start, seed=1, draws=300, seconds=60.0)
+    assert more.shape == (12, 300, 3)
+    assert np.max(np.abs(more[:, 0] - start)) < 0.5  # one THIN-step block from the start
+    np.testing.assert_allclose(more.reshape(-1, 3).std(axis=0), 0.05, rtol=0.15)
+
+
 def test_burn_in_follows_the_autocorrelation_time_and_keeps_half_at_least():
     from model.uq.calibrate import _burn_in
 
