@@ -81,8 +81,9 @@ def coverage(n_cases: int, points: int, seed: int) -> None:
         missed = [k for k, v in inside.items() if not v]
         print(f"case {case}: {time.perf_counter() - t0:.0f} s, 90 % intervals hold "
               f"{sum(inside.values())}/8 (missed {missed}), 95 % profile intervals "
-              f"{sum(in_prof.values())}/8, converged {res.diagnostics['converged']}",
-              flush=True)
+              f"{sum(in_prof.values())}/8, converged {res.diagnostics['converged']} "
+              f"({res.diagnostics['steps']} steps, max autocorrelation time "
+              f"{max(res.diagnostics['autocorrelation_time']):.0f} steps)", flush=True)
     print(f"{n_cases} cases, {points} points, 1 mmHg noise, seed {seed}: 90 % intervals "
           f"held {sum(hits)}/{len(hits)} ({np.mean(hits):.0%}), 95 % profile intervals "
           f"{sum(prof_hits)}/{len(prof_hits)} ({np.mean(prof_hits):.0%})")

@@ -1190,7 +1190,7 @@ def _integrated_time(chain: NDArray, c: float = 5.0) -> NDArray[np.float64]:
     (``emcee.autocorr.integrated_time(chain, c=5, tol=0)``: per parameter, the walkers'
     normalised autocorrelation functions averaged, summed up to Sokal's automatic window
     ``M >= c tau``), computed with real transforms of all walkers at once, zero-padded to
-    a fast length >= 2 steps instead of emcee's power of two (the same correlations, 2-4x
+    a fast length >= 2 steps instead of emcee's power of two (the same correlations, 2-3x
     less time). Infinite for a parameter where some walker did not move at all (its
     autocorrelation is 0 / 0: not a chain that has mixed, and never a converged one)."""
     from scipy import fft
@@ -1250,9 +1250,10 @@ def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int,
         # are in stored draws until reported
         while sampler.iteration == 0 or (sampler.iteration * thin < max_steps
                                          and time.perf_counter() - t0 < seconds):
-            # the test costs as much as ~200 steps per 10,000 steps of chain: made after
-            # every CHECK_GROWTH share of growth (at least ``chunk`` steps), and never
-            # planned past the time left at the rate so far
+            # the test transforms the whole chain (every 250 steps it took half the time
+            # budget by 24,000 steps): made after every CHECK_GROWTH share of growth (at
+            # least ``chunk`` steps), and never planned past the time left at the rate
+            # so far
             done = sampler.iteration * thin
             steps = max(chunk, int(CHECK_GROWTH * done))
             if done:
