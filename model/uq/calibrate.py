@@ -64,10 +64,12 @@ doi:10.1093/bioinformatics/btp358
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
 import time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -1109,10 +1111,15 @@ def _laplace_scale(post: Posterior, z0: NDArray) -> NDArray[np.float64]:
 
 #: Mixture of moves of the sampler: emcee's differential evolution, with snooker updates
 #: for curved ridges (ter Braak & Vrugt 2008; :class:`model.uq.moves.SnookerMove`, not
-#: emcee 3.1.6's DESnookerMove, whose stationary law is not the target). On the
-#: MPA-waveform posterior they gave half the autocorrelation time of the stretch move, per
-#: step, in the parameters' own box.
-MOVES: tuple[tuple[str, float], ...] = (("DEMove", 0.8), ("SnookerMove", 0.2))
+#: emcee 3.1.6's DESnookerMove, whose stationary law is not the target), and emcee's
+#: KDEMove, proposals drawn from a Gaussian kernel density estimate of the other half of the
+#: ensemble (an independence proposal: it jumps across a broad posterior at once, where the
+#: others random-walk). On the MPA-waveform posterior DE and snooker gave half the
+#: autocorrelation time of the stretch move, per step, in the parameters' own box; with
+#: MIN_WALKERS walkers the KDE moves cut the time per autocorrelation time of a broad
+#: posterior by 30 % (1.15 -> 0.82 s, 24 -> 96 walkers; more walkers without them did not).
+MOVES: tuple[tuple[str, float], ...] = (("DEMove", 0.3), ("SnookerMove", 0.2),
+                                        ("KDEMove", 0.5))
 
 
 def make_moves(moves: Sequence[tuple[str, float]] = MOVES) -> list[tuple[Any, float]]:
@@ -1134,9 +1141,11 @@ BURN_TAUS, BURN_FRACTION = 5.0, 0.1
 
 #: Walkers of each ensemble: at least MIN_WALKERS, and WALKERS_PER_DIM per dimension (each
 #: half of the ensemble, from which the moves draw their pairs, must span all d directions,
-#: so at least d + 1 walkers; more cost time per step while the likelihood's fixed cost per
-#: call dominates, and the kept chain must be 50 autocorrelation times long in steps).
-MIN_WALKERS, WALKERS_PER_DIM = 24, 3
+#: so at least d + 1 walkers). The likelihood's cost per call is mostly fixed (12 points
+#: 0.33 ms, 48 points 0.9 ms), and the KDE moves' density estimate needs many walkers: 96
+#: cost 3 ms a step against 24's 1.2 ms, for an autocorrelation time (in steps) 3.5 times
+#: shorter on a broad posterior.
+MIN_WALKERS, WALKERS_PER_DIM = 96, 3
 
 
 #: Each ensemble stores one draw per THIN steps. The posteriors' autocorrelation times are
@@ -1570,10 +1579,11 @@ def _physical_chains(post: Posterior, chains: NDArray) -> NDArray:
 def _diagnostics(post: Posterior, chains: NDArray, mc: dict[str, Any]) -> dict[str, Any]:
     import arviz as az
 
-    idata = az.from_dict({"posterior": {name: chains[:, :, j]
-                                        for j, name in enumerate(post.labels)}})
-    rhat = az.rhat(idata)
-    ess = az.ess(idata)
+    with _walkers_as_chains():
+        idata = az.from_dict({"posterior": {name: chains[:, :, j]
+                                            for j, name in enumerate(post.labels)}})
+        rhat = az.rhat(idata)
+        ess = az.ess(idata)
     rh = _per_var(rhat, post.labels)
     es = _per_var(ess, post.labels)
     ok_rhat = max(rh.values()) < 1.05
@@ -1752,11 +1762,22 @@ def _jsonable(obj):
     return obj
 
 
+@contextlib.contextmanager
+def _walkers_as_chains():
+    """Silence arviz's guess that more chains than draws means misnamed dimensions: the
+    walkers are the chains (192 of them), and a short run keeps fewer draws than that."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore",
+                                message="Found chain dimension to be longer than draw")
+        yield
+
+
 def _write_netcdf(result: Calibration, path: Path) -> Path:
     import arviz as az
 
-    idata = az.from_dict({"posterior": {name: result.chains[:, :, j]
-                                        for j, name in enumerate(result.labels)}})
+    with _walkers_as_chains():
+        idata = az.from_dict({"posterior": {name: result.chains[:, :, j]
+                                            for j, name in enumerate(result.labels)}})
     idata.attrs["map"] = json.dumps(result.map_values)
     idata.attrs["surrogate"] = result.surrogate
     idata.to_netcdf(path)

@@ -174,14 +174,15 @@ def test_prefix_tree_basis_equals_the_tensor_basis(sur):
                                atol=1e-13)
 
 
-@pytest.mark.parametrize("moves", [(("SnookerMove", 1.0),), None], ids=["snooker", "mixture"])
+@pytest.mark.parametrize("moves", [(("SnookerMove", 1.0),), (("KDEMove", 1.0),), None],
+                         ids=["snooker", "kde", "mixture"])
 def test_mcmc_moves_sample_a_correlated_gaussian(moves):
     # The sampler's moves must leave the target invariant: on an 8-d Gaussian with unequal,
     # correlated axes the draws' covariance is the target's. (emcee 3.1.6's own
     # DESnookerMove fails this: variances 0.64 of the target's, <r^2> 5.2 instead of 8.)
     import emcee
 
-    from model.uq.calibrate import MOVES, make_moves
+    from model.uq.calibrate import MIN_WALKERS, MOVES, make_moves
 
     d = 8
     rng = np.random.default_rng(5)
@@ -192,10 +193,11 @@ def test_mcmc_moves_sample_a_correlated_gaussian(moves):
     def log_prob(x):
         return -0.5 * np.einsum("ki,ij,kj->k", x, prec, x)
 
-    sampler = emcee.EnsembleSampler(24, d, log_prob, vectorize=True,
+    walkers = MIN_WALKERS  # as the calibration runs them
+    sampler = emcee.EnsembleSampler(walkers, d, log_prob, vectorize=True,
                                     moves=make_moves(moves or MOVES))
     sampler.random_state = np.random.RandomState(11).get_state()
-    sampler.run_mcmc(rng.multivariate_normal(np.zeros(d), cov, 24), 4000, progress=False)
+    sampler.run_mcmc(rng.multivariate_normal(np.zeros(d), cov, walkers), 4000, progress=False)
     draws = sampler.get_chain(discard=500, flat=True)
     r2 = np.einsum("ki,ij,kj->k", draws, prec, draws)
     assert np.mean(r2) == pytest.approx(d, rel=0.04)
