@@ -277,6 +277,13 @@ def _set_range(rng: Range1d, start: float, end: float) -> None:
         rng.update(start=start, end=end, reset_start=start, reset_end=end)
 
 
+def _user_moved(rng: Range1d) -> bool:
+    """Whether the user has zoomed or panned the range away from its last fitted values
+    (Reset brings it back to them)."""
+    return rng.reset_start is not None and (rng.start, rng.end) != (rng.reset_start,
+                                                                     rng.reset_end)
+
+
 class CurveFigure:
     """A figure with four layers of the same curves: prior band, pinned, solver, current.
 
@@ -473,6 +480,7 @@ class CurveFigure:
         :data:`Y_FILL` of it (on a log axis, of its decades), so that a small slider move
         shows the curve moving against fixed axes; otherwise it is refitted with
         :data:`Y_PADDING` of the span on each side. The x axis spans the curves' x values.
+        An axis the user has zoomed or panned is left alone until Reset.
         """
         ys, xs = [], []
         for source, renderer in ((self.current, None), (self.error, self._error_patches),
@@ -482,11 +490,13 @@ class CurveFigure:
                 continue
             ys += [np.asarray(v, dtype=float).ravel() for v in source.data["ys"]]
             xs += [np.asarray(v, dtype=float).ravel() for v in source.data["xs"]]
-        if self._fit_x:
+        if self._fit_x and not _user_moved(self.figure.x_range):
             x = np.concatenate(xs) if xs else np.zeros(0)
             x = x[np.isfinite(x)]
             if x.size and x.max() > x.min():
                 _set_range(self.figure.x_range, float(x.min()), float(x.max()))
+        if _user_moved(self.figure.y_range):
+            return
         y = np.concatenate(ys) if ys else np.zeros(0)
         y = y[np.isfinite(y) & (y > 0)] if self._log else y[np.isfinite(y)]
         if not y.size:

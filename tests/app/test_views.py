@@ -80,3 +80,19 @@ def test_a_log_axis_is_fitted_in_decades_and_ignores_values_below_zero():
     pad = 10.0 ** (views.Y_PADDING * 4)
     assert lo == pytest.approx(1e-3 / pad) and hi == pytest.approx(10.0 * pad)
     assert lo > 0.0
+
+
+def test_an_axis_the_user_zoomed_stays_until_reset():
+    fig = make()
+    fig.set_current(curves())
+    fitted = y_range(fig)
+    rng, xr = fig.figure.y_range, fig.figure.x_range
+    rng.update(start=9.0, end=9.5)  # a box zoom in the browser
+    xr.update(start=0.2, end=0.3)
+    fig.set_current(curves(offset=40.0))  # far outside the zoomed window
+    assert y_range(fig) == (9.0, 9.5) and (xr.start, xr.end) == (0.2, 0.3)
+    rng.update(start=rng.reset_start, end=rng.reset_end)  # Reset
+    xr.update(start=xr.reset_start, end=xr.reset_end)
+    assert y_range(fig) == fitted
+    fig.set_current(curves(offset=40.0))
+    assert y_range(fig)[0] > 30.0
