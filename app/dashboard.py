@@ -1593,13 +1593,14 @@ class Dashboard(pn.viewable.Viewer):
     def _draw_current(self) -> None:
         k, t, pred, err = self._k(), self._time, self._pred, self._err
         for group in ("pressure", "flow", "wss"):
-            self._figs[group].set_current(views.series_data(pred, group, k, t))
+            self._figs[group].set_current(views.series_data(pred, group, k, t), fit=False)
             self._figs[group].set_error(views.error_band_data(pred, err, group, k, t)
                                         if err is not None else None)
         self._figs["wave"].set_current(views.wave_data(pred, k, self._loc(), t))
         j = self._tree_index()
         for group, fig in self._distal.items():
-            fig.set_current(views.profile_data(pred, group, j, self._floor(group)))
+            fig.set_current(views.profile_data(pred, group, j, self._floor(group)),
+                            fit=False)
             fig.set_error(views.profile_error_data(pred, err, group, j, self._floor(group))
                           if err is not None else None)
 

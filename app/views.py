@@ -408,9 +408,11 @@ class CurveFigure:
     def set_title(self, text: str) -> None:
         self.figure.title.text = text
 
-    def set_current(self, data: Mapping[str, np.ndarray] | None) -> None:
+    def set_current(self, data: Mapping[str, np.ndarray] | None, *, fit: bool = True) -> None:
+        """The current curves; ``fit=False`` when :meth:`set_error` follows (it fits)."""
         update_source(self.current, self._lines(data))
-        self.fit_ranges()
+        if fit:
+            self.fit_ranges()
 
     def set_band(self, data: Mapping[str, np.ndarray] | None) -> None:
         if self.band is None:

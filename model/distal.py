@@ -241,12 +241,12 @@ def _series(p: ArrayLike, name: str) -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy")
-def _march_kernel(node, seg, pos, pa_hat, pv_hat, spectra):
+def _march_kernel(node, seg, pos, pa_hat, pv_hat, spectra, first):
     """March the pressure spectra down a pathway (numerics §6.2): at each node (``pos``,
     root first) the flows into its subtree from its admittance, and the pressures at its
     daughters' inlets from its own segments. ``node`` (K, F, 3) and ``seg`` (K, F, 4) are
     the packed admittances of :class:`~model.structured_tree.NodeAdmittances`. Fills
-    ``spectra[:, step]`` with (p_art, p_ven, q_art, q_ven) at that node."""
+    ``spectra[:, first + step]`` with (p_art, p_ven, q_art, q_ven) at that node."""
     nf = pa_hat.size
     p_a = pa_hat.copy()
     p_v = pv_hat.copy()
@@ -257,10 +257,10 @@ def _march_kernel(node, seg, pos, pa_hat, pv_hat, spectra):
             y12 = node[i, j, 1]
             q_a = y11 * p_a[j] + y12 * p_v[j]
             q_v = y12 * p_a[j] + node[i, j, 2] * p_v[j]
-            spectra[0, step, j] = p_a[j]
-            spectra[1, step, j] = p_v[j]
-            spectra[2, step, j] = q_a
-            spectra[3, step, j] = q_v
+            spectra[0, first + step, j] = p_a[j]
+            spectra[1, first + step, j] = p_v[j]
+            spectra[2, first + step, j] = q_a
+            spectra[3, first + step, j] = q_v
             p_a[j] = (q_a - seg[i, j, 0] * p_a[j]) / seg[i, j, 1]
             p_v[j] = (q_v - seg[i, j, 2] * p_v[j]) / seg[i, j, 3]
 
@@ -271,13 +271,10 @@ def _march_tree(tree: NodeAdmittances, pa_hat: np.ndarray, pv_hat: np.ndarray
     node indices (alpha, beta)."""
     paths = [tree.nodes.pathway(name) for name in ("alpha", "beta")]
     spectra = np.empty((4, paths[0].size + paths[1].size, pa_hat.size), dtype=complex)
-    start = 0
-    for idx in paths:
-        block = np.empty((4, idx.size, pa_hat.size), dtype=complex)
-        _march_kernel(tree.packed_node, tree.packed_segments, tree.position(idx), pa_hat,
-                      pv_hat, block)
-        spectra[:, start:start + idx.size] = block
-        start += idx.size
+    _march_kernel(tree.packed_node, tree.packed_segments, tree.position(paths[0]), pa_hat,
+                  pv_hat, spectra, 0)
+    _march_kernel(tree.packed_node, tree.packed_segments, tree.position(paths[1]), pa_hat,
+                  pv_hat, spectra, paths[0].size)
     return spectra, paths
 
 

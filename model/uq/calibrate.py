@@ -1223,6 +1223,17 @@ def _integrated_time(chain: NDArray, c: float = 5.0) -> NDArray[np.float64]:
     return np.where(np.isfinite(tau), tau, np.inf)
 
 
+def _sampler(post: Posterior, nwalkers: int, seed: int):
+    """An emcee ensemble of ``nwalkers`` on the posterior, with :data:`MOVES` and its random
+    state from ``seed``."""
+    import emcee
+
+    sampler = emcee.EnsembleSampler(nwalkers, post.dim, post.log_posterior, vectorize=True,
+                                    moves=make_moves(MOVES))
+    sampler.random_state = np.random.RandomState(seed % 2**31).get_state()
+    return sampler
+
+
 def _burn_in(steps: int, tau: float) -> int:
     tau = float(tau) if np.isfinite(tau) else steps
     return int(min(steps // 2, max(BURN_FRACTION * steps, BURN_TAUS * tau)))
@@ -1239,15 +1250,11 @@ def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int,
     (:data:`MOVES`). Run in chunks until the draws after burn-in (:func:`_burn_in`) are
     ``steps_per_tau`` integrated autocorrelation times long (or ``max_steps``, or
     ``seconds`` of wall time: then it is reported as not converged)."""
-    import emcee
     from threadpoolctl import threadpool_limits
 
     rng = np.random.default_rng(seed)
     p0 = post.from_z(z0[None, :] + rng.standard_normal((nwalkers, post.dim)) @ start_scale.T)
-    moves = make_moves(MOVES)
-    sampler = emcee.EnsembleSampler(nwalkers, post.dim, post.log_posterior, vectorize=True,
-                                    moves=moves)
-    sampler.random_state = np.random.RandomState(int(rng.integers(2**31))).get_state()
+    sampler = _sampler(post, nwalkers, int(rng.integers(2**31)))
     state, tau, converged, burn = p0, np.full(post.dim, np.inf), False, 0
     t0 = time.perf_counter()
     if log is None and verbose:
@@ -1301,10 +1308,13 @@ def _joined(parts: Sequence[NDArray]) -> NDArray:
     return np.concatenate([p[:, p.shape[1] - draws:] for p in parts], axis=0)
 
 
-def _missing_draws(chains: NDArray) -> int:
+def _missing_draws(chains: NDArray, taus: NDArray | None = None) -> int:
     """Stored draws the joined chains lack for STOP_MARGIN times the convergence criterion
-    (kept draws >= STEPS_PER_TAU autocorrelation times of all walkers together)."""
-    tau = float(np.max(_integrated_time(np.swapaxes(chains, 0, 1))))
+    (kept draws >= STEPS_PER_TAU autocorrelation times of all walkers together); ``taus``:
+    those times (in stored draws), when already estimated."""
+    if taus is None:
+        taus = _integrated_time(np.swapaxes(chains, 0, 1))
+    tau = float(np.max(taus))
     if not np.isfinite(tau):
         return 0  # a walker that never moved: more of the same does not help
     return max(0, math.ceil(STOP_MARGIN * STEPS_PER_TAU * tau) - chains.shape[1])
@@ -1315,13 +1325,9 @@ def _extend(post: Posterior, positions: NDArray, seed: int, draws: int, seconds:
     """``draws`` more stored draws (one per THIN steps) of an ensemble that stopped at
     ``positions`` (walkers, dim): the same chains, continued (fewer if ``seconds`` run
     out). Returns (walkers, n, dim)."""
-    import emcee
     from threadpoolctl import threadpool_limits
 
-    nwalkers = positions.shape[0]
-    sampler = emcee.EnsembleSampler(nwalkers, post.dim, post.log_posterior, vectorize=True,
-                                    moves=make_moves(MOVES))
-    sampler.random_state = np.random.RandomState(seed % 2**31).get_state()
+    sampler = _sampler(post, positions.shape[0], seed)
     state = positions
     t0 = time.perf_counter()
     with threadpool_limits(1, user_api="blas"):
@@ -1344,7 +1350,7 @@ def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: 
                 max_steps=max_steps, chunk=chunk, steps_per_tau=STEPS_PER_TAU, seconds=seconds)
     seeds = [int(s) for s in np.random.SeedSequence(seed).generate_state(2 * n_ens)]
     t0 = time.perf_counter()
-    extended = 0
+    extended, taus = 0, None
     if n_ens == 1:
         runs = [_ensemble(post, z0, seed=seeds[0], log=progress, **args)]
         chains = runs[0][0]
@@ -1356,10 +1362,11 @@ def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: 
             runs = [f.result() for f in futures]
             parts = [r[0] for r in runs]
             chains = _joined(parts)
+            taus = _integrated_time(np.swapaxes(chains, 0, 1))
             # Each ensemble stopped on its own estimate of tau; that of all walkers together
             # can come out longer. Where every ensemble stopped converged and time is left,
             # all of them go on from where they stopped until the joined draws pass.
-            need = _missing_draws(chains)
+            need = _missing_draws(chains, taus)
             left = seconds - (time.perf_counter() - t0)
             if need > 0 and all(r[1]["autocorrelation_converged"] for r in runs) and left > 1.0:
                 progress(f"MCMC: the ensembles together need {THIN * need} more steps ...")
@@ -1371,11 +1378,13 @@ def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: 
                          for part, m in zip(parts, more, strict=True)]
                 extended = THIN * min(m.shape[1] for m in more)
                 chains = _joined(parts)
+                taus = None
 
     n = chains.shape[1]
     # tau of the kept draws of all walkers together (emcee's estimator averages the
     # autocorrelation over walkers: more walkers, a steadier estimate), judged as one sample
-    taus = _integrated_time(np.swapaxes(chains, 0, 1))
+    if taus is None:
+        taus = _integrated_time(np.swapaxes(chains, 0, 1))
     info = {"ensembles": n_ens, "walkers": nwalkers * n_ens,
             "moves": {name: w for name, w in MOVES}, "space": "theta (the prior box)",
             "steps": max(r[1]["steps"] for r in runs) + extended,
