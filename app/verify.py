@@ -27,7 +27,7 @@ import os
 import threading
 import time
 from collections.abc import Callable, Mapping
-from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from concurrent.futures import BrokenExecutor, Executor, Future, ProcessPoolExecutor
 from typing import Any
 
 __all__ = ["QUEUE", "QueueFull", "SolverQueue", "solve", "warm_up"]
@@ -119,13 +119,6 @@ class SolverQueue:
         self._pending: list[Future] = []  # submission order
 
     @property
-    def executor(self) -> Executor:
-        with self._lock:
-            if self._executor is None:
-                self._executor = self._factory(self.max_workers)
-            return self._executor
-
-    @property
     def pending(self) -> int:
         """Runs accepted and not finished (running plus waiting)."""
         with self._lock:
@@ -145,13 +138,26 @@ class SolverQueue:
         return self.pending >= self.max_workers
 
     def submit(self, fn: Callable, /, *args: Any) -> Future:
-        """Queue ``fn(*args)``. Raises :class:`QueueFull` when ``max_pending`` runs are queued."""
-        executor = self.executor
+        """Queue ``fn(*args)``. Raises :class:`QueueFull` when ``max_pending`` runs are queued.
+
+        A pool whose worker died (killed, out of memory) refuses every later run; it is
+        replaced by a fresh one here, so one lost worker does not end Verify for every user
+        of the server. The runs that were in the dead pool have already failed with
+        ``BrokenProcessPool``, which their pages report.
+        """
         with self._lock:
             if len(self._pending) >= self.max_pending:
                 raise QueueFull(f"the solver is busy: {len(self._pending)} runs are queued "
                                 f"(at most {self.max_pending}); try again in a minute")
-            future = executor.submit(fn, *args)
+            if self._executor is None:
+                self._executor = self._factory(self.max_workers)
+            try:
+                future = self._executor.submit(fn, *args)
+            except BrokenExecutor:
+                broken, self._executor = self._executor, self._factory(self.max_workers)
+                broken.shutdown(wait=False, cancel_futures=True)
+                self._pending = [f for f in self._pending if not f.done()]
+                future = self._executor.submit(fn, *args)
             self._pending.append(future)
         future.add_done_callback(self._finished)
         return future

@@ -60,6 +60,24 @@ def stop_server(proc: subprocess.Popen) -> None:
             proc.wait(timeout=10)
 
 
+#: Lines of the app server's log shown under a failed browser test.
+LOG_TAIL = 60
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A failed test that used a served app shows the tail of the servers' logs (their
+    tracebacks would otherwise stay in test-results/ of a CI machine nobody can open)."""
+    report = yield
+    if (report.failed and call.when == "call"
+            and {"app_url", "served_app"} & set(item.fixturenames)):
+        for path in sorted(SHOTS.glob("app-server*.log")):
+            tail = path.read_text(errors="replace").splitlines()[-LOG_TAIL:]
+            report.sections.append((f"server log {path.name} (last {LOG_TAIL} lines)",
+                                    "\n".join(tail)))
+    return report
+
+
 @pytest.fixture(scope="session")
 def app_url():
     """URL of a dashboard served by ``python -m app`` for the whole test session."""

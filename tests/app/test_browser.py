@@ -147,7 +147,10 @@ def test_bad_url_values_are_reported_not_fatal(page, app_url, shot):
 def test_verify_runs_the_solver_and_reports_rms(page, app_url, shot):
     open_app(page, app_url)
     page.get_by_role("button", name="Verify with the full solver").click()
-    page.get_by_role("button", name="Cancel").wait_for(timeout=10_000)
+    # the solve runs for seconds, so Cancel stays up long enough to be seen; the wait is
+    # long because on a loaded CI machine (both cores busy with other tests) Cancel once
+    # did not show within 10 s (a failure shows the server's log, see conftest)
+    page.get_by_role("button", name="Cancel").wait_for(timeout=60_000)
     # the page stays responsive while the solver runs in its own process
     page.locator(".vessel-select select").select_option("RPA")
     page.wait_for_function(f"() => ({_FIND})('fig-pressure').title.text === 'Pressure at RPA'",

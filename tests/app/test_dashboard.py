@@ -5,10 +5,12 @@ callbacks, and assert on the state of the Bokeh sources and panes.
 """
 
 import asyncio
+import os
 import re
 import threading
 import urllib.parse
 from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 import panel as pn
@@ -392,6 +394,19 @@ def test_solver_queue_bounds_and_positions():
     queue.shutdown()
     with pytest.raises(ValueError):
         SolverQueue(2, 1)
+
+
+def test_solver_queue_replaces_a_pool_whose_worker_died():
+    queue = SolverQueue(1, 2)  # the server's own kind: spawned worker processes
+    try:
+        first = queue.submit(os.getpid).result(timeout=60)
+        with pytest.raises(BrokenProcessPool):
+            queue.submit(os._exit, 1).result(timeout=60)  # the worker dies mid-run
+        assert queue.pending == 0
+        second = queue.submit(os.getpid).result(timeout=60)  # a fresh pool, not refused
+        assert second != first
+    finally:
+        queue.shutdown()
 
 
 def test_solve_refuses_invalid_parameters_before_running():
