@@ -81,9 +81,12 @@ from numpy.typing import ArrayLike, NDArray
 from ..units import PERIOD_S
 from .kernels import (
     gaussian_low_rank,
+    gaussian_low_rank_gemm,
     gaussian_low_rank_separable,
+    modal_pairs,
     orthonormal_tables,
     prefix_products,
+    prefix_products_t,
 )
 
 __all__ = [
@@ -138,6 +141,13 @@ ERROR_MODES_ENERGY = 0.999
 PROFILE_BISECTIONS = 4
 #: The kept half of each chain must be this many integrated autocorrelation times long.
 STEPS_PER_TAU = 50.0
+#: From this many points on, the likelihood's capacitance matrices are made by matrix
+#: products over all points (48 points, 512 data, 11 modes: 460 -> 240 us), below per point.
+GEMM_POINTS = 8
+#: From this many points on, the basis' prefix products run over blocks of points
+#: (:func:`~model.uq.kernels.prefix_products_t`; 48 points: 255 -> 135 us), below point by
+#: point (one point: 7 against 17 us).
+PREFIX_POINTS = 8
 #: Default wall-time bound of each MCMC ensemble (the command's budget is 60 s in all). [s]
 MCMC_SECONDS = 45.0
 #: Spread of a uniform prior in z = logit(u) (the logistic distribution's sd, pi/sqrt(3)).
@@ -457,6 +467,11 @@ class _PrefixBasis:
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         if table is None:
             table = self.tables(x)
+        if len(x) >= PREFIX_POINTS:  # points last (the result is its transposed view)
+            q_t = np.empty((len(self._cols), len(x)))
+            prefix_products_t(np.ascontiguousarray(table.T), self._parents, self._tcols,
+                              self._starts, q_t)
+            return q_t.T
         q = np.empty((len(x), len(self._cols)))
         prefix_products(np.ascontiguousarray(table), self._parents, self._tcols, self._starts, q)
         return q
@@ -538,6 +553,10 @@ class _Block:
             self.modal = (modal_error_factors(g.modes, g.error.sigma, columns)
                           if g.error is not None else np.zeros((0, len(columns))))
 
+    def scale(self, psi_err: NDArray) -> NDArray[np.float64]:
+        """(k,) the error's scale ``w(x)`` at k points (``psi_err``: its basis there)."""
+        return np.exp(np.clip(psi_err @ self.err_coef, -20.0, 20.0))
+
     def __call__(self, psi: NDArray, psi_err: NDArray | None, x: NDArray[np.float64]
                  ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """Outputs (k, m), their 1-sigma errors (k, m) and the errors' scale (k,): the
@@ -547,7 +566,7 @@ class _Block:
         y = self.transform.inverse(t, base)
         if self.error is None or psi_err is None:
             return y, np.zeros_like(y), np.zeros(len(y))
-        w = np.exp(np.clip(psi_err @ self.err_coef, -20.0, 20.0))
+        w = self.scale(psi_err)
         slope = self.transform.slope(y, base)
         if self.error_modes:  # covariance w^2 (E^T E + diag(rest)), 1-sigma directly
             return y, w[:, None] * self.sd[None, :] * slope, w
@@ -618,6 +637,9 @@ class ForwardMap:
         # ERROR_MODES_ENERGY of the variance are kept and the rest joins the remainder (16
         # modes -> 10-11 on the MPA pressure; the likelihood's cost goes with their square).
         self._ff0_t, self._rest_t = [], []
+        # the factors' pairwise products at the data (n_s, r (r + 1) / 2): the likelihood's
+        # capacitance matrices of all points in one matrix product
+        self._pairs_t: list[NDArray[np.float64] | None] = [None] * len(self._where)
         for k, ((g, first), op_t) in enumerate(zip(self._where, self._ops_t, strict=True)):
             b = self.blocks[g]
             if not b.error_modes:
@@ -632,9 +654,21 @@ class ForwardMap:
             rest = (b.rest[first:first + self._nt[g]]
                     + np.maximum(np.sum(fc * fc, axis=0) - np.sum(fr * fr, axis=0), 0.0))
             self._modal_t[k] = fr @ op_t
+            self._pairs_t[k] = modal_pairs(self._modal_t[k])
             self._ff0_t.append(np.sum(self._modal_t[k] ** 2, axis=0))
             self._rest_t.append(rest @ op_t ** 2)
         self._shared = {k: b.shares_tables(self.basis) for k, b in self._err_bases.items()}
+        # A waveform of a group with error modes is carried to the data's times in the
+        # transformed space, where the fit and its error modes live: the POD modes and the
+        # offset interpolated once, (modes, n_s) and (n_s,), so that each point costs a
+        # (modes x n_s) product instead of a (128 x n_s) one (8 modes on the pressure). The
+        # error's factors are carried there the same way (above).
+        self._fine: list[tuple[NDArray[np.float64], NDArray[np.float64]] | None] = []
+        for (g, first), op_t in zip(self._where, self._ops_t, strict=True):
+            b = self.blocks[g]
+            cut = slice(first, first + self._nt[g])
+            self._fine.append((np.ascontiguousarray(b.modes[:, cut] @ op_t),
+                               b.offset[cut] @ op_t) if b.error_modes else None)
         self.names = surrogate.names
 
     def series_values(self, x: NDArray[np.float64]
@@ -674,30 +708,50 @@ class ForwardMap:
 
     def _observe(self, x: NDArray[np.float64], correlated: bool | str) -> list[tuple]:
         # correlated: False, True (factors (k, r, n_s)), or "separable" (a waveform's
-        # factors as (scale, slope, modal, independent), formed in the likelihood's kernel)
+        # factors as (scale, slope, modal, independent, pairs), formed in the likelihood's
+        # kernel; independent and pairs None without error modes, and then the error None
+        # where they are given)
         # the factors (k, r, n_s) are made only for the likelihood: a predictive band over
         # thousands of draws needs values and errors alone
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         res = []
-        for s, op_t, abs_t, modal, ff0, rest, (y, e, scale), block in zip(
+        table = self.basis.tables(x)
+        psi = self.basis.leaves(x, table)
+        psi_err = {k: b.leaves(x, table if self._shared[k] else None)
+                   for k, b in self._err_bases.items()}
+        coefs: dict[str, NDArray[np.float64]] = {}  # per group: fits at the points
+        grids: dict[str, tuple] = {}  # per group: outputs on the grid, errors and scale
+        for s, op_t, abs_t, modal, ff0, rest, fine_map, pairs, (group, first) in zip(
                 self.data.series, self._ops_t, self._abs_ops_t, self._modal_t, self._ff0_t,
-                self._rest_t, self._series(x), (self.blocks[g] for g, _ in self._where),
-                strict=True):
-            fine = y @ op_t
+                self._rest_t, self._fine, self._pairs_t, self._where, strict=True):
+            block = self.blocks[group]
             base = None if block.base is None else x[:, block.base]
+            if fine_map is not None:  # error modes: the fast path in transformed space
+                if group not in coefs:
+                    coefs[group] = psi @ block.coef
+                modes_fine, offset_fine = fine_map
+                fine = block.transform.inverse(coefs[group] @ modes_fine + offset_fine, base)
+                scale = block.scale(psi_err[self._err_key[group]])
+            else:
+                if group not in grids:
+                    grids[group] = block(psi, psi_err.get(self._err_key[group]), x)
+                y, e, scale = grids[group]
+                fine = y[:, first:first + self._nt[group]] @ op_t
             # the modal error in output units: the transform's slope at the data
             slope = block.transform.slope(fine, base)
             independent = None
+            separable = correlated == "separable" and s.times is not None
             if block.error_modes:
                 amp2 = (scale[:, None] * slope) ** 2
                 independent = amp2 * rest[None, :]
-                efine = np.sqrt(amp2 * ff0[None, :] + independent)
+                # the likelihood takes the independent part and the factors, not the sum
+                efine = None if separable else np.sqrt(amp2 * ff0[None, :] + independent)
             else:
-                efine = e @ abs_t
+                efine = e[:, first:first + self._nt[group]] @ abs_t
             factor = None
             if correlated:
-                if correlated == "separable" and s.times is not None:
-                    res.append((fine, efine, (scale, slope, modal, independent)))
+                if separable:
+                    res.append((fine, efine, (scale, slope, modal, independent, pairs)))
                     continue
                 factor = scale[:, None, None] * slope[:, None, :] * modal[None, :, :]
             if s.times is not None:
@@ -801,11 +855,13 @@ class Posterior:
             r = obs[None, :] - y
             s2 = noise[s.group] ** 2
             if isinstance(f, tuple):
-                scale, slope, modal, independent = f
+                scale, slope, modal, independent, pairs = f
                 if not surrogate_error:
-                    e, modal, independent = np.zeros_like(e), modal[:0], None
+                    e, modal, independent = np.zeros_like(r), modal[:0], None
                 if independent is None:  # the error's total variance: the rest independent
                     gaussian_low_rank_separable(r, e * e, s2, scale, slope, modal, False, out)
+                elif len(r) >= GEMM_POINTS:
+                    gaussian_low_rank_gemm(r, independent, s2, scale, slope, modal, pairs, out)
                 else:
                     gaussian_low_rank_separable(r, independent, s2, scale, slope, modal, True,
                                                 out)

@@ -57,6 +57,41 @@ def prefix_products(table, parents, cols, starts, out):
             out[p, j] = prev[j]
 
 
+#: Points per block of :func:`prefix_products_t` (its two level buffers, widest level x
+#: block, stay in the core's cache: 1451 x 16 doubles each for the shipped basis).
+PREFIX_BLOCK = 16
+
+
+@njit(cache=True)
+def prefix_products_t(table_t, parents, cols, starts, out_t):
+    """:func:`prefix_products` with points last: ``table_t`` (table columns, k), ``out_t``
+    (leaves, k). Each product runs over a block of points at once instead of gathering
+    point by point (twice as fast from a few tens of points on, slower for a few): the same
+    products in the same order, so the same values, bit for bit."""
+    k = table_t.shape[1]
+    nlev = starts.shape[0] - 1
+    width = 1
+    for lev in range(nlev):
+        width = max(width, starts[lev + 1] - starts[lev])
+    prev = np.empty((width, PREFIX_BLOCK))
+    cur = np.empty((width, PREFIX_BLOCK))
+    for p0 in range(0, k, PREFIX_BLOCK):
+        b = min(PREFIX_BLOCK, k - p0)
+        for i in range(b):
+            prev[0, i] = 1.0
+        for lev in range(nlev):
+            a = starts[lev]
+            for j in range(starts[lev + 1] - a):
+                pj = parents[a + j]
+                cj = cols[a + j]
+                for i in range(b):
+                    cur[j, i] = prev[pj, i] * table_t[cj, p0 + i]
+            prev, cur = cur, prev
+        for j in range(out_t.shape[0]):
+            for i in range(b):
+                out_t[j, p0 + i] = prev[j, i]
+
+
 #: Reassociation lets the Gaussian's sums over the data points vectorise (their order, and
 #: so their last bits, are the compiler's); no NaN or inf assumptions.
 SUMS = {"reassoc", "contract"}
@@ -178,3 +213,90 @@ def gaussian_low_rank_separable(r, e2, s2, scale, slope, modal, independent, out
         # the capacitance matrix's Cholesky factor, then the forward solve L z = F^T D^-1 r
         yy, ld = _cholesky_solve(cap, y, m)
         out[p] += -0.5 * (quad - yy + logdet + ld + n * log2pi)
+
+
+#: Consecutive variances multiplied before one logarithm in :func:`gaussian_weights`: a
+#: product of 4 stays finite and normal for variances in [1e-75, 1e75] (the check in the
+#: kernel takes the logarithms one by one outside that).
+LOG_BLOCK = 4
+
+
+@njit(cache=True, fastmath=SUMS)
+def gaussian_weights(r, independent, s2, scale, slope, wgt, z, quad, logdet):
+    """The per-datum part of :func:`gaussian_low_rank_separable` (with ``independent``),
+    for the capacitance matrix made by a matrix product over all points at once: with
+    ``a = scale[p] slope[p, t]`` and ``dv = s2[p] + independent[p, t]``, writes
+    ``wgt = a^2 / dv`` and ``z = a r / dv`` (k, n), ``quad[p] = sum r^2 / dv`` and
+    ``logdet[p] = sum log dv``."""
+    k, n = r.shape
+    nb = n - n % LOG_BLOCK
+    for p in range(k):
+        q = 0.0
+        ld = 0.0
+        for t0 in range(0, nb, LOG_BLOCK):
+            prod = 1.0
+            for t in range(t0, t0 + LOG_BLOCK):
+                dv = s2[p] + independent[p, t]
+                inv = 1.0 / dv
+                a = scale[p] * slope[p, t]
+                wgt[p, t] = a * a * inv
+                z[p, t] = a * r[p, t] * inv
+                q += r[p, t] * r[p, t] * inv
+                prod *= dv
+            if 1e-300 < prod < 1e300:
+                ld += math.log(prod)
+            else:
+                for t in range(t0, t0 + LOG_BLOCK):
+                    ld += math.log(s2[p] + independent[p, t])
+        for t in range(nb, n):
+            dv = s2[p] + independent[p, t]
+            inv = 1.0 / dv
+            a = scale[p] * slope[p, t]
+            wgt[p, t] = a * a * inv
+            z[p, t] = a * r[p, t] * inv
+            q += r[p, t] * r[p, t] * inv
+            ld += math.log(dv)
+        quad[p] = q
+        logdet[p] = ld
+
+
+@njit(cache=True)
+def gaussian_capacitance(gram, y, m, quad, logdet, n, out):
+    """The rest of :func:`gaussian_low_rank_separable`: ``gram`` (k, m (m + 1) / 2) holds
+    the capacitance matrices' lower triangles less the identity, row by row, ``y`` (k, m)
+    the projections ``F D^-1 r``; ``out[p] += log N``."""
+    k = gram.shape[0]
+    cap = np.empty((m, m))
+    v = np.empty(m)
+    log2pi = math.log(2.0 * math.pi)
+    for p in range(k):
+        c = 0
+        for j in range(m):
+            for i in range(j + 1):
+                cap[j, i] = gram[p, c]
+                c += 1
+            cap[j, j] += 1.0
+            v[j] = y[p, j]
+        yy, ld = _cholesky_solve(cap, v, m)
+        out[p] += -0.5 * (quad[p] - yy + logdet[p] + ld + n * log2pi)
+
+
+def modal_pairs(modal):
+    """(n, m (m + 1) / 2): the products ``modal[j, t] modal[i, t]`` for ``i <= j``, row by
+    row (the layout :func:`gaussian_capacitance` reads)."""
+    m = modal.shape[0]
+    rows, cols = np.tril_indices(m)
+    return np.ascontiguousarray((modal[rows] * modal[cols]).T)
+
+
+def gaussian_low_rank_gemm(r, independent, s2, scale, slope, modal, pairs, out):
+    """:func:`gaussian_low_rank_separable` with ``independent``, the capacitance matrices
+    and projections of all k points made by two matrix products (BLAS) instead of per-point
+    loops: ``pairs`` is :func:`modal_pairs` of ``modal`` (m, n). Same value to rounding."""
+    k, n = r.shape
+    wgt = np.empty((k, n))
+    z = np.empty((k, n))
+    quad = np.empty(k)
+    logdet = np.empty(k)
+    gaussian_weights(r, independent, s2, scale, slope, wgt, z, quad, logdet)
+    gaussian_capacitance(wgt @ pairs, z @ modal.T, modal.shape[0], quad, logdet, n, out)

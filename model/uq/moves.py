@@ -8,6 +8,16 @@ Jacobian exponent: the chain's stationary law is then not the target. On an 8-di
 standard normal that move alone gives variances of 0.64 instead of 1 (fixed upstream after
 that release, emcee pull request 531); this one gives 1.00 (``tests/uq/test_calibrate.py``).
 
+:class:`KDEMove` is emcee's kernel-density independence move (a Gaussian KDE of the other
+half, Scott's bandwidth), with the density and the draws computed directly instead of
+through ``scipy.stats.gaussian_kde`` (whose input checks cost more than the arithmetic at
+tens of walkers). :class:`DEMove` is emcee's own. All three accept or reject a half-ensemble
+in one vectorised comparison (:class:`VectorisedAcceptance`) where emcee loops over the
+walkers in Python; the random numbers drawn, and so the chains, are the same.
+
+Together these take about a third off each step of the calibration's 96-walker ensembles,
+whose likelihood costs about 1 ms per half.
+
 Reference: C. J. F. ter Braak, J. A. Vrugt, "Differential Evolution Markov Chain with snooker
 updater and fewer chains", Statistics and Computing 18 (2008) 435-446, section 3.
 """
@@ -15,12 +25,86 @@ updater and fewer chains", Statistics and Computing 18 (2008) 435-446, section 3
 from __future__ import annotations
 
 import numpy as np
+from emcee.moves import DEMove as _EmceeDEMove
 from emcee.moves.red_blue import RedBlueMove
+from emcee.state import State
+from scipy.linalg import solve_triangular
+from scipy.special import logsumexp
 
-__all__ = ["SnookerMove"]
+__all__ = ["DEMove", "KDEMove", "SnookerMove", "VectorisedAcceptance"]
 
 
-class SnookerMove(RedBlueMove):
+class VectorisedAcceptance:
+    """Mixin for a :class:`~emcee.moves.red_blue.RedBlueMove`: ``propose`` as emcee's, with
+    the Metropolis test of each half made on all its walkers at once. ``rand(n)`` yields
+    the numbers that ``n`` calls of ``rand()`` would, in the same order, so a chain is the
+    same as with emcee's loop."""
+
+    def propose(self, model, state):
+        nwalkers, ndim = state.coords.shape
+        if nwalkers < 2 * ndim and not self.live_dangerously:
+            raise RuntimeError("It is unadvisable to use a red-blue move with fewer walkers "
+                               "than twice the number of dimensions.")
+        self.setup(state.coords)
+        accepted = np.zeros(nwalkers, dtype=bool)
+        inds = np.arange(nwalkers) % self.nsplits
+        if self.randomize_split:
+            model.random.shuffle(inds)
+        for split in range(self.nsplits):
+            here = inds == split
+            sets = [state.coords[inds == j] for j in range(self.nsplits)]
+            q, factors = self.get_proposal(sets[split], sets[:split] + sets[split + 1:],
+                                           model.random)
+            new_log_probs, new_blobs = model.compute_log_prob_fn(q)
+            diff = factors + new_log_probs - state.log_prob[here]
+            accepted[here] = diff > np.log(model.random.rand(len(q)))
+            state = self.update(state, State(q, log_prob=new_log_probs, blobs=new_blobs),
+                                accepted, here)
+        return state, accepted
+
+
+class DEMove(VectorisedAcceptance, _EmceeDEMove):
+    """emcee's differential-evolution move (ter Braak 2006; Nelson et al. 2013)."""
+
+
+class KDEMove(VectorisedAcceptance, RedBlueMove):
+    """Independence proposals from a Gaussian kernel density estimate of the other half of
+    the ensemble: kernels at its ``n`` walkers with covariance ``h^2 cov`` (``cov`` their
+    sample covariance, ``h = n^(-1/(d + 4))``, Scott's rule, as emcee's ``KDEMove`` with
+    scipy's default bandwidth), accepted with the ratio of the KDE's densities at the old
+    and new points.
+
+    Parameters
+    ----------
+    bandwidth : float, optional
+        ``h`` itself instead of Scott's rule.
+    """
+
+    def __init__(self, bandwidth: float | None = None, **kwargs):
+        self.bandwidth = bandwidth
+        super().__init__(**kwargs)
+
+    def get_proposal(self, s, c, random):
+        c = np.concatenate(c, axis=0)
+        n, d = c.shape
+        h = self.bandwidth if self.bandwidth is not None else n ** (-1.0 / (d + 4))
+        chol = np.linalg.cholesky(np.atleast_2d(np.cov(c.T)) * h * h)
+        pick = random.randint(n, size=len(s))
+        q = c[pick] + random.standard_normal((len(s), d)) @ chol.T
+        # the densities' common constants cancel in the ratio
+        white = solve_triangular(chol, c.T, lower=True).T
+        return q, self._log_kernel_sum(s, white, chol) - self._log_kernel_sum(q, white, chol)
+
+    @staticmethod
+    def _log_kernel_sum(x, white, chol):
+        """log sum_i exp(-|L^-1 (x - c_i)|^2 / 2) at each row of x."""
+        xw = solve_triangular(chol, x.T, lower=True).T
+        d2 = (np.sum(xw * xw, axis=1)[:, None] + np.sum(white * white, axis=1)[None, :]
+              - 2.0 * xw @ white.T)
+        return logsumexp(-0.5 * np.maximum(d2, 0.0), axis=1)
+
+
+class SnookerMove(VectorisedAcceptance, RedBlueMove):
     """Snooker update: for walker ``x`` pick three distinct walkers ``z, z1, z2`` of the other
     half; propose ``x' = x + gamma e (e . (z1 - z2))`` with ``e = (x - z) / |x - z|`` and
     ``gamma ~ U(gammas)``; accept with the extra factor ``(|x' - z| / |x - z|)^(d - 1)``.

@@ -166,6 +166,12 @@ def test_prefix_tree_basis_equals_the_tensor_basis(sur):
     coef = rng.normal(size=(len(sur.basis.multi_indices), 3))
     np.testing.assert_allclose(fast.leaves(x) @ fast.rows(coef), sur.basis.evaluate(x) @ coef,
                                rtol=1e-11, atol=1e-11)
+    # 37 points run in blocks (a partial one last), one point alone point by point: the
+    # same products, bit for bit
+    from model.uq.calibrate import PREFIX_POINTS
+
+    assert 1 < PREFIX_POINTS <= 37
+    np.testing.assert_array_equal(fast.leaves(x), np.vstack([fast.leaves(v) for v in x]))
     small = TensorBasis.from_maps({"a": "log", "b": "reciprocal"},
                                   {"a": (1.0, 5.0), "b": (0.5, 2.0), "c": (-1.0, 3.0)},
                                   hyperbolic_indices(3, 5, 0.8))
@@ -202,6 +208,46 @@ def test_mcmc_moves_sample_a_correlated_gaussian(moves):
     r2 = np.einsum("ki,ij,kj->k", draws, prec, draws)
     assert np.mean(r2) == pytest.approx(d, rel=0.04)
     np.testing.assert_allclose(np.var(draws, axis=0) / np.diag(cov), 1.0, atol=0.1)
+
+
+def test_vectorised_acceptance_gives_emcees_chains():
+    # the one-comparison Metropolis test draws the same numbers as emcee's loop over the
+    # walkers: the same chain, bit for bit, from the same seed
+    import emcee
+
+    from model.uq.moves import DEMove
+
+    def log_prob(x):
+        return -0.5 * np.sum(x * x * np.arange(1.0, 5.0), axis=1)
+
+    chains = []
+    for move in (emcee.moves.DEMove(), DEMove()):
+        sampler = emcee.EnsembleSampler(16, 4, log_prob, vectorize=True, moves=[(move, 1.0)])
+        sampler.random_state = np.random.RandomState(3).get_state()
+        sampler.run_mcmc(np.random.default_rng(0).normal(size=(16, 4)), 300, progress=False)
+        chains.append(sampler.get_chain())
+    assert 0.1 < np.mean(chains[0][1:] != chains[0][:-1]) < 0.9  # moves and rejections
+    np.testing.assert_array_equal(chains[1], chains[0])
+
+
+def test_kde_move_is_scipys_kernel_density_with_scotts_bandwidth():
+    # the proposal's density ratio is that of scipy.stats.gaussian_kde (as emcee's KDEMove)
+    from scipy.stats import gaussian_kde
+
+    from model.uq.moves import KDEMove
+
+    rng = np.random.default_rng(2)
+    c = rng.normal(size=(48, 8)) @ rng.normal(size=(8, 8))
+    s = rng.normal(size=(48, 8))
+    q, factor = KDEMove().get_proposal(s, [c], np.random.RandomState(0))
+    kde = gaussian_kde(c.T)
+    np.testing.assert_allclose(factor, kde.logpdf(s.T) - kde.logpdf(q.T), rtol=1e-9,
+                               atol=1e-9)
+    # and its draws come from that density: mean and covariance of many draws
+    q, _ = KDEMove().get_proposal(np.zeros((20000, 8)), [c], np.random.RandomState(1))
+    np.testing.assert_allclose(q.mean(axis=0), c.mean(axis=0), atol=0.1 * c.std())
+    np.testing.assert_allclose(np.cov(q.T), kde.covariance + np.cov(c.T, bias=True),
+                               atol=0.05 * np.abs(np.cov(c.T)).max())
 
 
 def test_a_walker_that_never_moved_makes_the_autocorrelation_time_infinite():
@@ -352,9 +398,13 @@ def test_forward_map_matches_the_surrogates_prediction(sur):
     assert y2[0, 2] == pytest.approx(mpa.mean(), abs=0.05)
 
 
-def test_likelihood_equals_the_dense_gaussian(sur):
+@pytest.mark.parametrize("points", [3, 12])  # per-point kernel; matrix products
+def test_likelihood_equals_the_dense_gaussian(sur, points):
     # The Woodbury form against log N(obs; y, s^2 I + F^T F + diag(e^2 - diag F^T F)) done
     # densely, for a waveform and for summaries.
+    from model.uq.calibrate import GEMM_POINTS
+
+    assert (points >= GEMM_POINTS) == (points == 12)
     rng = np.random.default_rng(1)
     t = np.sort(rng.uniform(0, PERIOD_S, 20))
     obs = 20 + rng.normal(size=20)
@@ -362,11 +412,11 @@ def test_likelihood_equals_the_dense_gaussian(sur):
                          Series("pressure", "LPA", "proximal", np.array([30.0, 9.0, 17.0]),
                                 stats=("max", "min", "mean"))))
     post = Posterior(ForwardMap(sur, data), {"pressure": 0.7})
-    theta = rng.uniform(0.1, 0.9, size=(3, post.dim))
+    theta = rng.uniform(0.1, 0.9, size=(points, post.dim))
     ll = post.log_likelihood(theta)
     pred = post.fmap.observe_correlated(post.to_x(theta))
     assert pred[0][2].shape[1] >= 2  # several correlated modes
-    for k in range(3):
+    for k in range(points):
         dense = 0.0
         for (y, e, f), o in zip(pred, (obs, data.series[1].values), strict=True):
             fk = f[k]
@@ -378,6 +428,29 @@ def test_likelihood_equals_the_dense_gaussian(sur):
                              + len(o) * math.log(2 * math.pi))
         assert ll[k] == pytest.approx(dense, rel=1e-10)
     assert np.all(post.log_likelihood(np.full((1, post.dim), 1.2)) == -np.inf)
+
+
+@pytest.mark.parametrize("n, s2", [(512, 1.0), (37, 1.0), (37, 1e80), (16, 1e-90)])
+def test_likelihood_kernels_agree(n, s2):
+    # the matrix-product kernel against the per-point one, at data counts that are and are
+    # not multiples of its log block, and at variances whose block products over- or
+    # underflow (then it takes the logarithms one by one)
+    from model.uq.kernels import gaussian_low_rank_gemm as gemm_kernel
+    from model.uq.kernels import gaussian_low_rank_separable as per_point_kernel
+    from model.uq.kernels import modal_pairs
+
+    rng = np.random.default_rng(5)
+    k, m = 10, 7
+    r = rng.normal(size=(k, n)) * math.sqrt(s2)
+    ind = rng.uniform(0.01, 0.5, (k, n)) * s2
+    s2v = rng.uniform(0.5, 2.0, k) * s2
+    scale, slope = rng.uniform(0.5, 2.0, k), rng.uniform(10.0, 40.0, (k, n))
+    modal = rng.normal(size=(m, n)) * 0.02 * math.sqrt(s2)
+    per_point, gemm = np.zeros(k), np.zeros(k)
+    per_point_kernel(r, ind, s2v, scale, slope, modal, True, per_point)
+    gemm_kernel(r, ind, s2v, scale, slope, modal, modal_pairs(modal), gemm)
+    assert np.all(np.isfinite(gemm))
+    np.testing.assert_allclose(gemm, per_point, rtol=1e-11)
 
 
 def test_modal_error_factors_recover_mode_variances_and_the_marginal_sd():
