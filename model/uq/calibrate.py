@@ -17,7 +17,10 @@
    the data's times by a periodic cubic spline (a fixed linear map, so the data is never
    resampled), and summaries (systolic, diastolic, mean) are taken over the spline at the
    solver's own 512 samples. Only the POD-mode columns of the measured series are evaluated
-   (:class:`_Block`), in double precision.
+   (:class:`_Block`), in double precision. Where the group has error modes (the shipped
+   surrogates), the spline is taken in the transformed space (the logarithm of pressure
+   above its shift), where the fit, its POD modes and its error modes live: the modes are
+   carried to the data's times once, and the output transform is undone there.
 
 3. **Likelihood.** Gaussian. Within each measured series the covariance is
    ``s^2 I + F^T F + diag(d)``: ``s`` the measurement noise (given, or estimated with the
@@ -40,9 +43,10 @@
    surrogate's training box (Table 2 and the boundary priors).
 
 4. **Inference.** MAP by L-BFGS-B from the best points of a Sobol' screen; the posterior by
-   ``emcee`` (ensembles of differential-evolution and snooker moves, :data:`MOVES`, in the
-   prior box itself), run until the draws after burn-in are 50 integrated autocorrelation
-   times long, with R-hat and bulk ESS from ``arviz`` (walkers as chains);
+   ``emcee`` (ensembles of differential-evolution, snooker and kernel-density moves,
+   :data:`MOVES` and :mod:`model.uq.moves`, in the prior box itself), run until the draws
+   after burn-in are 50 integrated autocorrelation times long, with R-hat and bulk ESS from
+   ``arviz`` (walkers as chains);
    profile likelihoods per input (the others re-optimised along a grid) give the
    identifiability verdict: "identifiable" when the 95 % profile interval
    (``2 (l_max - l_p) <= 3.84``) closes inside the prior on both sides, "practically
@@ -81,8 +85,8 @@ from numpy.typing import ArrayLike, NDArray
 from ..units import PERIOD_S
 from .kernels import (
     gaussian_low_rank,
-    gaussian_low_rank_gemm,
     gaussian_low_rank_separable,
+    gaussian_low_rank_transformed,
     modal_pairs,
     orthonormal_tables,
     prefix_products,
@@ -574,6 +578,25 @@ class _Block:
         return y, hw / Z90, self.error.z90 * w / Z90
 
 
+class _Transformed:
+    """A waveform's likelihood terms at k points, its prediction still in the transformed
+    space (``t`` (k, n) at the data's times): :meth:`log_density` undoes the transform and
+    forms the error's variance inside the kernel
+    (:func:`~model.uq.kernels.gaussian_low_rank_transformed`)."""
+
+    __slots__ = ("t", "sb", "is_log", "scale", "modal", "rest", "pairs")
+
+    def __init__(self, t, transform, base, scale, modal, rest, pairs):
+        self.t, self.scale, self.modal, self.rest, self.pairs = t, scale, modal, rest, pairs
+        self.is_log = not transform.identity
+        b = np.zeros(len(t)) if base is None or not transform.base else base
+        self.sb = transform.shift - b  # y = exp(t) - (shift - base)
+
+    def log_density(self, obs: NDArray, s2: NDArray, out: NDArray) -> None:
+        gaussian_low_rank_transformed(obs, self.t, self.sb, self.is_log, self.scale,
+                                      self.rest, s2, self.modal, self.pairs, out)
+
+
 class ForwardMap:
     """The measured quantities as functions of the inputs (the surrogate, evaluated only
     where the data needs it) and the surrogate's own 1-sigma error of each."""
@@ -707,10 +730,11 @@ class ForwardMap:
         return self._observe(x, correlated=True)
 
     def _observe(self, x: NDArray[np.float64], correlated: bool | str) -> list[tuple]:
-        # correlated: False, True (factors (k, r, n_s)), or "separable" (a waveform's
+        # correlated: False, True (factors (k, r, n_s)), "separable" (a waveform's
         # factors as (scale, slope, modal, independent, pairs), formed in the likelihood's
         # kernel; independent and pairs None without error modes, and then the error None
-        # where they are given)
+        # where they are given), or "likelihood": "separable", but a waveform with error
+        # modes at GEMM_POINTS points or more as its _Transformed terms alone
         # the factors (k, r, n_s) are made only for the likelihood: a predictive band over
         # thousands of draws needs values and errors alone
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
@@ -730,8 +754,14 @@ class ForwardMap:
                 if group not in coefs:
                     coefs[group] = psi @ block.coef
                 modes_fine, offset_fine = fine_map
-                fine = block.transform.inverse(coefs[group] @ modes_fine + offset_fine, base)
+                t_fine = coefs[group] @ modes_fine + offset_fine
                 scale = block.scale(psi_err[self._err_key[group]])
+                if (correlated == "likelihood" and s.times is not None
+                        and len(x) >= GEMM_POINTS):
+                    res.append((None, None, _Transformed(t_fine, block.transform, base, scale,
+                                                         modal, rest, pairs)))
+                    continue
+                fine = block.transform.inverse(t_fine, base)
             else:
                 if group not in grids:
                     grids[group] = block(psi, psi_err.get(self._err_key[group]), x)
@@ -740,7 +770,7 @@ class ForwardMap:
             # the modal error in output units: the transform's slope at the data
             slope = block.transform.slope(fine, base)
             independent = None
-            separable = correlated == "separable" and s.times is not None
+            separable = correlated in ("separable", "likelihood") and s.times is not None
             if block.error_modes:
                 amp2 = (scale[:, None] * slope) ** 2
                 independent = amp2 * rest[None, :]
@@ -847,21 +877,23 @@ class Posterior:
         x = self.to_x(th)
         noise = self.noise(th)
         # a waveform's factors as (scale, slope, modal), formed inside the kernel
-        pred = self.fmap._observe(x, correlated="separable")
+        pred = self.fmap._observe(x, correlated="likelihood" if surrogate_error
+                                  else "separable")
         out = np.zeros(len(th))
         for s, obs, (y, e, f) in zip(self.fmap.data.series, self._obs, pred, strict=True):
             # covariance s^2 I + diag(d) + F^T F: the modal part, and the rest of the
             # error's variance e^2 as independent (module docstring); Woodbury in the modes
-            r = obs[None, :] - y
             s2 = noise[s.group] ** 2
+            if isinstance(f, _Transformed):
+                f.log_density(obs, s2, out)
+                continue
+            r = obs[None, :] - y
             if isinstance(f, tuple):
                 scale, slope, modal, independent, pairs = f
                 if not surrogate_error:
                     e, modal, independent = np.zeros_like(r), modal[:0], None
                 if independent is None:  # the error's total variance: the rest independent
                     gaussian_low_rank_separable(r, e * e, s2, scale, slope, modal, False, out)
-                elif len(r) >= GEMM_POINTS:
-                    gaussian_low_rank_gemm(r, independent, s2, scale, slope, modal, pairs, out)
                 else:
                     gaussian_low_rank_separable(r, independent, s2, scale, slope, modal, True,
                                                 out)
@@ -1198,9 +1230,10 @@ BURN_TAUS, BURN_FRACTION = 5.0, 0.1
 #: Walkers of each ensemble: at least MIN_WALKERS, and WALKERS_PER_DIM per dimension (each
 #: half of the ensemble, from which the moves draw their pairs, must span all d directions,
 #: so at least d + 1 walkers). The likelihood's cost per call is mostly fixed (12 points
-#: 0.33 ms, 48 points 0.9 ms), and the KDE moves' density estimate needs many walkers: 96
-#: cost 3 ms a step against 24's 1.2 ms, for an autocorrelation time (in steps) 3.5 times
-#: shorter on a broad posterior.
+#: 0.30 ms, 48 points 0.82 ms on the 512-point MPA waveform), and the KDE moves' density
+#: estimate needs many walkers: 96 cost 2.3 ms a step (3.3 ms before the matrix-product
+#: kernels and vectorised moves) against 24's 1.2 ms, for an autocorrelation time (in
+#: steps) 3.5 times shorter on a broad posterior.
 MIN_WALKERS, WALKERS_PER_DIM = 96, 3
 
 
@@ -1282,10 +1315,10 @@ def _integrated_time(chain: NDArray, c: float = 5.0) -> NDArray[np.float64]:
 def _sampler(post: Posterior, nwalkers: int, seed: int):
     """An emcee ensemble of ``nwalkers`` on the posterior, with :data:`MOVES` and its random
     state from ``seed``."""
-    import emcee
+    from .moves import VectorisedSampler
 
-    sampler = emcee.EnsembleSampler(nwalkers, post.dim, post.log_posterior, vectorize=True,
-                                    moves=make_moves(MOVES))
+    sampler = VectorisedSampler(nwalkers, post.dim, post.log_posterior, vectorize=True,
+                                moves=make_moves(MOVES))
     sampler.random_state = np.random.RandomState(seed % 2**31).get_state()
     return sampler
 

@@ -221,40 +221,53 @@ def gaussian_low_rank_separable(r, e2, s2, scale, slope, modal, independent, out
 LOG_BLOCK = 4
 
 
+@njit(cache=True, fastmath=SUMS, inline="always")
+def _weights_at(obs, ex, p, t, sbp, is_log, sc, rest, s2p, wgt, z):
+    """One datum of :func:`gaussian_weights`; returns ``(r^2 / dv, dv)``."""
+    if is_log:
+        a = sc * ex[p, t]
+        r = obs[t] - (ex[p, t] - sbp)
+    else:
+        a = sc
+        r = obs[t] - ex[p, t]
+    a2 = a * a
+    dv = s2p + a2 * rest[t]
+    inv = 1.0 / dv
+    wgt[p, t] = a2 * inv
+    z[p, t] = a * r * inv
+    return r * r * inv, dv
+
+
 @njit(cache=True, fastmath=SUMS)
-def gaussian_weights(r, independent, s2, scale, slope, wgt, z, quad, logdet):
-    """The per-datum part of :func:`gaussian_low_rank_separable` (with ``independent``),
-    for the capacitance matrix made by a matrix product over all points at once: with
-    ``a = scale[p] slope[p, t]`` and ``dv = s2[p] + independent[p, t]``, writes
-    ``wgt = a^2 / dv`` and ``z = a r / dv`` (k, n), ``quad[p] = sum r^2 / dv`` and
-    ``logdet[p] = sum log dv``."""
-    k, n = r.shape
+def gaussian_weights(obs, ex, sb, is_log, scale, rest, s2, wgt, z, quad, logdet):
+    """The per-datum part of :func:`gaussian_low_rank_separable` (with ``independent``) for
+    a waveform predicted in the transformed space, for capacitance matrices made by a matrix
+    product over all points at once. The prediction is ``y = ex - sb[p]`` with the slope
+    ``ex`` where ``is_log`` (``ex = exp(t)``, ``sb = shift - base``), else ``y = ex`` with
+    slope 1. With ``a = scale[p] slope``, the residual ``r = obs - y`` and the variance
+    ``dv = s2[p] + a^2 rest[t]``, writes ``wgt = a^2 / dv`` and ``z = a r / dv`` (k, n),
+    ``quad[p] = sum r^2 / dv`` and ``logdet[p] = sum log dv``."""
+    k, n = ex.shape
     nb = n - n % LOG_BLOCK
     for p in range(k):
         q = 0.0
         ld = 0.0
+        sbp, sc, s2p = sb[p], scale[p], s2[p]
         for t0 in range(0, nb, LOG_BLOCK):
             prod = 1.0
             for t in range(t0, t0 + LOG_BLOCK):
-                dv = s2[p] + independent[p, t]
-                inv = 1.0 / dv
-                a = scale[p] * slope[p, t]
-                wgt[p, t] = a * a * inv
-                z[p, t] = a * r[p, t] * inv
-                q += r[p, t] * r[p, t] * inv
+                qt, dv = _weights_at(obs, ex, p, t, sbp, is_log, sc, rest, s2p, wgt, z)
+                q += qt
                 prod *= dv
             if 1e-300 < prod < 1e300:
                 ld += math.log(prod)
-            else:
+            else:  # over- or underflow of the block's product: one by one
                 for t in range(t0, t0 + LOG_BLOCK):
-                    ld += math.log(s2[p] + independent[p, t])
+                    a = sc * (ex[p, t] if is_log else 1.0)
+                    ld += math.log(s2p + a * a * rest[t])
         for t in range(nb, n):
-            dv = s2[p] + independent[p, t]
-            inv = 1.0 / dv
-            a = scale[p] * slope[p, t]
-            wgt[p, t] = a * a * inv
-            z[p, t] = a * r[p, t] * inv
-            q += r[p, t] * r[p, t] * inv
+            qt, dv = _weights_at(obs, ex, p, t, sbp, is_log, sc, rest, s2p, wgt, z)
+            q += qt
             ld += math.log(dv)
         quad[p] = q
         logdet[p] = ld
@@ -289,14 +302,19 @@ def modal_pairs(modal):
     return np.ascontiguousarray((modal[rows] * modal[cols]).T)
 
 
-def gaussian_low_rank_gemm(r, independent, s2, scale, slope, modal, pairs, out):
-    """:func:`gaussian_low_rank_separable` with ``independent``, the capacitance matrices
-    and projections of all k points made by two matrix products (BLAS) instead of per-point
-    loops: ``pairs`` is :func:`modal_pairs` of ``modal`` (m, n). Same value to rounding."""
-    k, n = r.shape
+def gaussian_low_rank_transformed(obs, t, sb, is_log, scale, rest, s2, modal, pairs, out):
+    """``out[p] += log N(obs; y_p, C_p)`` as :func:`gaussian_low_rank_separable` with its
+    independent part, for a waveform predicted in the transformed space: ``t`` (k, n) the
+    prediction there at the data's times, ``y = exp(t) - sb[p]`` with slope ``exp(t)``
+    where ``is_log``, else ``y = t``; the error ``C = s2 I + F^T F + diag(a^2 rest)`` with
+    ``F[p, j, t] = a modal[j, t]``, ``a = scale[p] slope``. The capacitance matrices and
+    projections of all k points are two matrix products (BLAS) instead of per-point loops;
+    ``pairs`` is :func:`modal_pairs` of ``modal`` (m, n)."""
+    k, n = t.shape
+    ex = np.exp(t) if is_log else np.ascontiguousarray(t)  # numpy's vectorised exp
     wgt = np.empty((k, n))
     z = np.empty((k, n))
     quad = np.empty(k)
     logdet = np.empty(k)
-    gaussian_weights(r, independent, s2, scale, slope, wgt, z, quad, logdet)
+    gaussian_weights(obs, ex, sb, is_log, scale, rest, s2, wgt, z, quad, logdet)
     gaussian_capacitance(wgt @ pairs, z @ modal.T, modal.shape[0], quad, logdet, n, out)

@@ -25,13 +25,36 @@ updater and fewer chains", Statistics and Computing 18 (2008) 435-446, section 3
 from __future__ import annotations
 
 import numpy as np
+from emcee import EnsembleSampler
 from emcee.moves import DEMove as _EmceeDEMove
 from emcee.moves.red_blue import RedBlueMove
 from emcee.state import State
 from scipy.linalg import solve_triangular
 from scipy.special import logsumexp
 
-__all__ = ["DEMove", "KDEMove", "SnookerMove", "VectorisedAcceptance"]
+__all__ = ["DEMove", "KDEMove", "SnookerMove", "VectorisedAcceptance", "VectorisedSampler"]
+
+
+class VectorisedSampler(EnsembleSampler):
+    """emcee's ensemble sampler for a vectorised log-probability without blobs
+    (``vectorize=True``): a half-ensemble's log-probabilities are taken as one array, where
+    emcee first tries each as a tuple of blobs and then converts them walker by walker.
+    The same checks (no infinite or NaN coordinates, no NaN log-probability), the same
+    chains."""
+
+    def compute_log_prob(self, coords):
+        p = np.asarray(coords)
+        if np.any(np.isinf(p)):
+            raise ValueError("At least one parameter value was infinite")
+        if np.any(np.isnan(p)):
+            raise ValueError("At least one parameter value was NaN")
+        log_prob = np.asarray(self.log_prob_fn(p), dtype=np.float64)
+        if log_prob.shape != (len(p),):
+            raise ValueError(f"the log-probability gave shape {log_prob.shape} for "
+                             f"{len(p)} walkers; expected one value per walker")
+        if np.any(np.isnan(log_prob)):
+            raise ValueError("Probability function returned NaN")
+        return log_prob, None
 
 
 class VectorisedAcceptance:

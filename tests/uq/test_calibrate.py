@@ -212,22 +212,32 @@ def test_mcmc_moves_sample_a_correlated_gaussian(moves):
 
 def test_vectorised_acceptance_gives_emcees_chains():
     # the one-comparison Metropolis test draws the same numbers as emcee's loop over the
-    # walkers: the same chain, bit for bit, from the same seed
+    # walkers, and the log-probabilities taken as one array are the same: the same chain,
+    # bit for bit, from the same seed
     import emcee
 
-    from model.uq.moves import DEMove
+    from model.uq.moves import DEMove, VectorisedSampler
 
     def log_prob(x):
         return -0.5 * np.sum(x * x * np.arange(1.0, 5.0), axis=1)
 
     chains = []
-    for move in (emcee.moves.DEMove(), DEMove()):
-        sampler = emcee.EnsembleSampler(16, 4, log_prob, vectorize=True, moves=[(move, 1.0)])
+    for move, kind in ((emcee.moves.DEMove(), emcee.EnsembleSampler),
+                       (DEMove(), VectorisedSampler)):
+        sampler = kind(16, 4, log_prob, vectorize=True, moves=[(move, 1.0)])
         sampler.random_state = np.random.RandomState(3).get_state()
         sampler.run_mcmc(np.random.default_rng(0).normal(size=(16, 4)), 300, progress=False)
         chains.append(sampler.get_chain())
     assert 0.1 < np.mean(chains[0][1:] != chains[0][:-1]) < 0.9  # moves and rejections
     np.testing.assert_array_equal(chains[1], chains[0])
+    # and emcee's checks stay
+    start = np.random.default_rng(0).normal(size=(16, 4))
+    with pytest.raises(ValueError, match="returned NaN"):
+        VectorisedSampler(16, 4, lambda x: np.full(len(x), np.nan),
+                          vectorize=True).run_mcmc(start, 2, progress=False)
+    with pytest.raises(ValueError, match="one value per walker"):
+        VectorisedSampler(16, 4, lambda x: np.zeros(3), vectorize=True).run_mcmc(
+            start, 2, progress=False)
 
 
 def test_kde_move_is_scipys_kernel_density_with_scotts_bandwidth():
@@ -430,25 +440,32 @@ def test_likelihood_equals_the_dense_gaussian(sur, points):
     assert np.all(post.log_likelihood(np.full((1, post.dim), 1.2)) == -np.inf)
 
 
+@pytest.mark.parametrize("is_log", [True, False], ids=["log", "identity"])
 @pytest.mark.parametrize("n, s2", [(512, 1.0), (37, 1.0), (37, 1e80), (16, 1e-90)])
-def test_likelihood_kernels_agree(n, s2):
-    # the matrix-product kernel against the per-point one, at data counts that are and are
-    # not multiples of its log block, and at variances whose block products over- or
-    # underflow (then it takes the logarithms one by one)
-    from model.uq.kernels import gaussian_low_rank_gemm as gemm_kernel
+def test_likelihood_kernels_agree(n, s2, is_log):
+    # the matrix-product kernel on a transformed-space prediction against the per-point one
+    # on the prediction and slope in output units, at data counts that are and are not
+    # multiples of its log block, and at variances whose block products over- or underflow
+    # (then it takes the logarithms one by one)
     from model.uq.kernels import gaussian_low_rank_separable as per_point_kernel
+    from model.uq.kernels import gaussian_low_rank_transformed as transformed_kernel
     from model.uq.kernels import modal_pairs
 
     rng = np.random.default_rng(5)
     k, m = 10, 7
-    r = rng.normal(size=(k, n)) * math.sqrt(s2)
-    ind = rng.uniform(0.01, 0.5, (k, n)) * s2
+    t = rng.uniform(2.5, 3.5, (k, n)) if is_log else rng.normal(size=(k, n))
+    sb = rng.uniform(5.0, 10.0, k)
+    y = np.exp(t) - sb[:, None] if is_log else t
+    slope = np.exp(t) if is_log else np.ones((k, n))
+    obs = y[0] + rng.normal(size=n) * math.sqrt(s2)
+    rest = rng.uniform(0.01, 0.5, n) * s2
     s2v = rng.uniform(0.5, 2.0, k) * s2
-    scale, slope = rng.uniform(0.5, 2.0, k), rng.uniform(10.0, 40.0, (k, n))
+    scale = rng.uniform(0.5, 2.0, k)
     modal = rng.normal(size=(m, n)) * 0.02 * math.sqrt(s2)
+    independent = (scale[:, None] * slope) ** 2 * rest[None, :]
     per_point, gemm = np.zeros(k), np.zeros(k)
-    per_point_kernel(r, ind, s2v, scale, slope, modal, True, per_point)
-    gemm_kernel(r, ind, s2v, scale, slope, modal, modal_pairs(modal), gemm)
+    per_point_kernel(obs[None, :] - y, independent, s2v, scale, slope, modal, True, per_point)
+    transformed_kernel(obs, t, sb, is_log, scale, rest, s2v, modal, modal_pairs(modal), gemm)
     assert np.all(np.isfinite(gemm))
     np.testing.assert_allclose(gemm, per_point, rtol=1e-11)
 
