@@ -42,6 +42,7 @@ from . import state as st
 from . import views
 from .evaluator import FastPredictor, prior_bands
 from .history import BrowserHistory
+from .paint import StyleSheetGuard
 from .verify import QUEUE, QueueFull, SolverQueue, record_arrays, solve
 
 __all__ = ["Dashboard", "available_models", "get_predictor", "get_surrogate"]
@@ -388,6 +389,9 @@ class Dashboard(pn.viewable.Viewer):
             url = pn.state.location
             if _served():
                 self._history = BrowserHistory(width=0, height=0, margin=0)
+        #: served: Bokeh's unchanged style-sheet rewrites skipped (see app.paint)
+        self._paint_guard = (StyleSheetGuard(width=0, height=0, margin=0) if _served()
+                             else None)
         self._location = url
         if not self._models:
             super().__init__(**params)
@@ -1225,7 +1229,8 @@ class Dashboard(pn.viewable.Viewer):
                          margin=0, css_classes=["pulmo-dashboard"])
 
     def _page(self, *objects):
-        return [*objects, *([self._history] if self._history is not None else [])]
+        extras = (self._history, self._paint_guard)
+        return [*objects, *(c for c in extras if c is not None)]
 
     def _no_surrogate_layout(self):
         where = "assets/surrogates/<preset>/"

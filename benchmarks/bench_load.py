@@ -91,8 +91,10 @@ def _register_client_models() -> None:
     for info in pkgutil.iter_modules(panel.models.__path__):
         importlib.import_module(f"panel.models.{info.name}")
     from app.history import BrowserHistory
+    from app.paint import StyleSheetGuard
 
-    BrowserHistory().get_root()  # defines the component's model type
+    for component in (BrowserHistory, StyleSheetGuard):
+        component().get_root()  # defines the component's model type
 
 
 def _find(doc, css: str | None = None, name: str | None = None, label: str | None = None):

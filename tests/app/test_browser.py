@@ -76,6 +76,24 @@ def test_slider_moves_redraw_plots_and_readout(page, app_url, shot):
     shot(page, "after-slider-move")
 
 
+def test_style_sheet_guard_skips_only_unchanged_rewrites(page, app_url):
+    # app.paint: Bokeh's inline style sheets skip a rewrite of the same text (which forced
+    # a style recalculation at each paint) and take any other
+    open_app(page, app_url)
+    # the guard's module loads after the first plots
+    page.wait_for_function("() => Bokeh.require('core/dom').InlineStyleSheet.prototype"
+                           ".__unchanged_guard === true", timeout=30_000)
+    result = page.evaluate("""() => {
+        const C = Bokeh.require("core/dom").InlineStyleSheet;
+        const sheet = new C(":host { left: 1px; }");
+        const node = sheet.el.firstChild;
+        sheet.replace(":host { left: 1px; }");
+        const kept = sheet.el.firstChild === node;  // no write: the same text node
+        sheet.replace(":host { left: 2px; }");
+        return {kept: kept, text: sheet.css.trim()}; }""")
+    assert result == {"kept": True, "text": ":host { left: 2px; }"}
+
+
 def test_vessel_pick_on_schematic_and_dropdown(page, app_url, shot):
     open_app(page, app_url)
     network = "Bokeh.index.find_one((" + _FIND + ")('fig-network'))"
