@@ -731,10 +731,10 @@ class ForwardMap:
 
     def _observe(self, x: NDArray[np.float64], correlated: bool | str) -> list[tuple]:
         # correlated: False, True (factors (k, r, n_s)), "separable" (a waveform's
-        # factors as (scale, slope, modal, independent, pairs), formed in the likelihood's
-        # kernel; independent and pairs None without error modes, and then the error None
-        # where they are given), or "likelihood": "separable", but a waveform with error
-        # modes at GEMM_POINTS points or more as its _Transformed terms alone
+        # factors as (scale, slope, modal, independent), formed in the likelihood's kernel;
+        # independent None without error modes, and the error None where it is given), or
+        # "likelihood": "separable", but a waveform with error modes at GEMM_POINTS points
+        # or more as its _Transformed terms alone
         # the factors (k, r, n_s) are made only for the likelihood: a predictive band over
         # thousands of draws needs values and errors alone
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
@@ -781,7 +781,7 @@ class ForwardMap:
             factor = None
             if correlated:
                 if separable:
-                    res.append((fine, efine, (scale, slope, modal, independent, pairs)))
+                    res.append((fine, efine, (scale, slope, modal, independent)))
                     continue
                 factor = scale[:, None, None] * slope[:, None, :] * modal[None, :, :]
             if s.times is not None:
@@ -889,7 +889,7 @@ class Posterior:
                 continue
             r = obs[None, :] - y
             if isinstance(f, tuple):
-                scale, slope, modal, independent, pairs = f
+                scale, slope, modal, independent = f
                 if not surrogate_error:
                     e, modal, independent = np.zeros_like(r), modal[:0], None
                 if independent is None:  # the error's total variance: the rest independent
