@@ -302,6 +302,69 @@ def modal_pairs(modal):
     return np.ascontiguousarray((modal[rows] * modal[cols]).T)
 
 
+#: exp by range reduction to ``r = x - k ln 2``, ``|r| <= ln 2 / 2``, and a Taylor polynomial
+#: of degree 13 there (truncation below 5e-18 relative), scaled by ``2^k`` built in the
+#: exponent bits: plain arithmetic that the compiler vectorises, where numba's and this
+#: numpy's exp call the scalar libm function (5 ns per value on a core without AVX-512).
+_LOG2E = 1.4426950408889634
+_LN2_HI = 0.693145751953125  # ln 2 in 16 bits: k * _LN2_HI is exact for |k| < 2^37
+_LN2_LO = 1.4286068203094173e-06  # ln 2 - _LN2_HI
+_ROUND = 6755399441055744.0  # 1.5 * 2^52: x + _ROUND rounds x to an integer in its low bits
+_TAYLOR = tuple(1.0 / math.factorial(i) for i in range(14))
+#: Arguments beyond this take numpy's exp (2^k must stay a normal number).
+FAST_EXP_LIMIT = 700.0
+
+
+@njit(cache=True, fastmath={"contract"})
+def _exp_parts(x, poly, kbits):
+    """exp(x) = poly * 2^k per element: ``poly`` the polynomial at the reduced argument,
+    ``kbits`` the float ``k + _ROUND`` (its bits carry the integer k)."""
+    c = _TAYLOR
+    for i in range(x.shape[0]):
+        kf = x[i] * _LOG2E + _ROUND
+        k = kf - _ROUND
+        r = (x[i] - k * _LN2_HI) - k * _LN2_LO
+        q = c[13]
+        q = q * r + c[12]
+        q = q * r + c[11]
+        q = q * r + c[10]
+        q = q * r + c[9]
+        q = q * r + c[8]
+        q = q * r + c[7]
+        q = q * r + c[6]
+        q = q * r + c[5]
+        q = q * r + c[4]
+        q = q * r + c[3]
+        q = q * r + c[2]
+        q = q * r + c[1]
+        poly[i] = q * r + c[0]
+        kbits[i] = kf
+
+
+@njit(cache=True)
+def _pow2_bits(kbits, offset):
+    """In place: the int64 view of ``k + _ROUND`` -> the bits of the double 2^k."""
+    for i in range(kbits.shape[0]):
+        kbits[i] = (kbits[i] - offset + 1023) << 52
+
+
+def fast_exp(x):
+    """exp of a float64 array, to about 1 ulp (tested against numpy's), several times
+    faster than ``np.exp`` where that is scalar; arguments beyond +-FAST_EXP_LIMIT (or not
+    finite) take ``np.exp``."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    flat = x.reshape(-1)
+    if flat.size == 0 or not (np.max(np.abs(flat)) < FAST_EXP_LIMIT):
+        return np.exp(x)
+    poly = np.empty_like(flat)
+    kbits = np.empty_like(flat)
+    _exp_parts(flat, poly, kbits)
+    ints = kbits.view(np.int64)
+    _pow2_bits(ints, np.array(_ROUND).view(np.int64).item())
+    poly *= kbits  # the buffer now holds 2^k
+    return poly.reshape(x.shape)
+
+
 def gaussian_low_rank_transformed(obs, t, sb, is_log, scale, rest, s2, modal, pairs, out):
     """``out[p] += log N(obs; y_p, C_p)`` as :func:`gaussian_low_rank_separable` with its
     independent part, for a waveform predicted in the transformed space: ``t`` (k, n) the
@@ -311,7 +374,7 @@ def gaussian_low_rank_transformed(obs, t, sb, is_log, scale, rest, s2, modal, pa
     projections of all k points are two matrix products (BLAS) instead of per-point loops;
     ``pairs`` is :func:`modal_pairs` of ``modal`` (m, n)."""
     k, n = t.shape
-    ex = np.exp(t) if is_log else np.ascontiguousarray(t)  # numpy's vectorised exp
+    ex = fast_exp(t) if is_log else np.ascontiguousarray(t)
     wgt = np.empty((k, n))
     z = np.empty((k, n))
     quad = np.empty(k)

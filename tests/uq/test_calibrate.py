@@ -440,6 +440,21 @@ def test_likelihood_equals_the_dense_gaussian(sur, points):
     assert np.all(post.log_likelihood(np.full((1, post.dim), 1.2)) == -np.inf)
 
 
+def test_fast_exp_is_numpys_to_an_ulp_or_two():
+    from model.uq.kernels import FAST_EXP_LIMIT, fast_exp
+
+    rng = np.random.default_rng(8)
+    x = np.concatenate([rng.uniform(-30.0, 30.0, 20000), rng.uniform(1.0, 7.0, 20000),
+                        [0.0, -0.0, 1e-300, 0.5 * math.log(2.0), -0.5 * math.log(2.0),
+                         math.log(2.0), 699.0, -699.0]])
+    got, want = fast_exp(x), np.exp(x)
+    assert np.max(np.abs(got - want) / want) < 5e-16
+    assert fast_exp(np.zeros((3, 4))).shape == (3, 4) and np.all(fast_exp(np.zeros(3)) == 1.0)
+    # beyond the limit, and non-finite values, numpy's own
+    edge = np.array([FAST_EXP_LIMIT + 5.0, -800.0, np.inf, -np.inf, np.nan])
+    np.testing.assert_array_equal(fast_exp(edge), np.exp(edge))
+
+
 @pytest.mark.parametrize("is_log", [True, False], ids=["log", "identity"])
 @pytest.mark.parametrize("n, s2", [(512, 1.0), (37, 1.0), (37, 1e80), (16, 1e-90)])
 def test_likelihood_kernels_agree(n, s2, is_log):
@@ -447,16 +462,18 @@ def test_likelihood_kernels_agree(n, s2, is_log):
     # on the prediction and slope in output units, at data counts that are and are not
     # multiples of its log block, and at variances whose block products over- or underflow
     # (then it takes the logarithms one by one)
+    # (the same exp on both sides: at a noise of 1e-45 an ulp of the prediction is the
+    # whole residual; fast_exp against numpy's: test_fast_exp_is_numpys_to_an_ulp_or_two)
+    from model.uq.kernels import fast_exp, modal_pairs
     from model.uq.kernels import gaussian_low_rank_separable as per_point_kernel
     from model.uq.kernels import gaussian_low_rank_transformed as transformed_kernel
-    from model.uq.kernels import modal_pairs
 
     rng = np.random.default_rng(5)
     k, m = 10, 7
     t = rng.uniform(2.5, 3.5, (k, n)) if is_log else rng.normal(size=(k, n))
     sb = rng.uniform(5.0, 10.0, k)
-    y = np.exp(t) - sb[:, None] if is_log else t
-    slope = np.exp(t) if is_log else np.ones((k, n))
+    y = fast_exp(t) - sb[:, None] if is_log else t
+    slope = fast_exp(t) if is_log else np.ones((k, n))
     obs = y[0] + rng.normal(size=n) * math.sqrt(s2)
     rest = rng.uniform(0.01, 0.5, n) * s2
     s2v = rng.uniform(0.5, 2.0, k) * s2
