@@ -1230,10 +1230,10 @@ BURN_TAUS, BURN_FRACTION = 5.0, 0.1
 #: Walkers of each ensemble: at least MIN_WALKERS, and WALKERS_PER_DIM per dimension (each
 #: half of the ensemble, from which the moves draw their pairs, must span all d directions,
 #: so at least d + 1 walkers). The likelihood's cost per call is mostly fixed (12 points
-#: 0.30 ms, 48 points 0.82 ms on the 512-point MPA waveform), and the KDE moves' density
-#: estimate needs many walkers: 96 cost 2.3 ms a step (3.3 ms before the matrix-product
-#: kernels and vectorised moves) against 24's 1.2 ms, for an autocorrelation time (in
-#: steps) 3.5 times shorter on a broad posterior.
+#: 0.30 ms, 48 points 0.67-0.77 ms on the 512-point MPA waveform), and the KDE moves'
+#: density estimate needs many walkers: 96 cost 2.1-2.5 ms a step (3.3 ms before the
+#: matrix-product kernels and vectorised moves), for an autocorrelation time (in steps)
+#: 3.5 times shorter on a broad posterior than 24 walkers'.
 MIN_WALKERS, WALKERS_PER_DIM = 96, 3
 
 
