@@ -325,19 +325,9 @@ def _exp_parts(x, poly, kbits):
         k = kf - _ROUND
         r = (x[i] - k * _LN2_HI) - k * _LN2_LO
         q = c[13]
-        q = q * r + c[12]
-        q = q * r + c[11]
-        q = q * r + c[10]
-        q = q * r + c[9]
-        q = q * r + c[8]
-        q = q * r + c[7]
-        q = q * r + c[6]
-        q = q * r + c[5]
-        q = q * r + c[4]
-        q = q * r + c[3]
-        q = q * r + c[2]
-        q = q * r + c[1]
-        poly[i] = q * r + c[0]
+        for j in range(12, -1, -1):  # Horner; a fixed trip count, unrolled
+            q = q * r + c[j]
+        poly[i] = q
         kbits[i] = kf
 
 
