@@ -143,7 +143,7 @@ class SolverQueue:
         A pool whose worker died (killed, out of memory) refuses every later run; it is
         replaced by a fresh one here, so one lost worker does not end Verify for every user
         of the server. The runs that were in the dead pool have already failed with
-        ``BrokenProcessPool``, which their pages report.
+        ``BrokenProcessPool``, which their pages report (and left the pending list).
         """
         with self._lock:
             if len(self._pending) >= self.max_pending:
@@ -156,7 +156,6 @@ class SolverQueue:
             except BrokenExecutor:
                 broken, self._executor = self._executor, self._factory(self.max_workers)
                 broken.shutdown(wait=False, cancel_futures=True)
-                self._pending = [f for f in self._pending if not f.done()]
                 future = self._executor.submit(fn, *args)
             self._pending.append(future)
         future.add_done_callback(self._finished)

@@ -589,8 +589,8 @@ class _Transformed:
     def __init__(self, t, transform, base, scale, modal, rest, pairs):
         self.t, self.scale, self.modal, self.rest, self.pairs = t, scale, modal, rest, pairs
         self.is_log = not transform.identity
-        b = np.zeros(len(t)) if base is None or not transform.base else base
-        self.sb = transform.shift - b  # y = exp(t) - (shift - base)
+        # y = exp(t) - (shift - base); base None: the transform subtracts no input
+        self.sb = transform.shift - (np.zeros(len(t)) if base is None else base)
 
     def log_density(self, obs: NDArray, s2: NDArray, out: NDArray) -> None:
         gaussian_low_rank_transformed(obs, self.t, self.sb, self.is_log, self.scale,
@@ -743,7 +743,7 @@ class ForwardMap:
         psi = self.basis.leaves(x, table)
         psi_err = {k: b.leaves(x, table if self._shared[k] else None)
                    for k, b in self._err_bases.items()}
-        coefs: dict[str, NDArray[np.float64]] = {}  # per group: fits at the points
+        coefs: dict[str, tuple] = {}  # per group: fits and the error's scale at the points
         grids: dict[str, tuple] = {}  # per group: outputs on the grid, errors and scale
         for s, op_t, abs_t, modal, ff0, rest, fine_map, pairs, (group, first) in zip(
                 self.data.series, self._ops_t, self._abs_ops_t, self._modal_t, self._ff0_t,
@@ -752,10 +752,11 @@ class ForwardMap:
             base = None if block.base is None else x[:, block.base]
             if fine_map is not None:  # error modes: the fast path in transformed space
                 if group not in coefs:
-                    coefs[group] = psi @ block.coef
+                    coefs[group] = (psi @ block.coef,
+                                    block.scale(psi_err[self._err_key[group]]))
+                fits, scale = coefs[group]
                 modes_fine, offset_fine = fine_map
-                t_fine = coefs[group] @ modes_fine + offset_fine
-                scale = block.scale(psi_err[self._err_key[group]])
+                t_fine = fits @ modes_fine + offset_fine
                 if (correlated == "likelihood" and s.times is not None
                         and len(x) >= GEMM_POINTS):
                     res.append((None, None, _Transformed(t_fine, block.transform, base, scale,
@@ -1199,13 +1200,14 @@ def _laplace_scale(post: Posterior, z0: NDArray) -> NDArray[np.float64]:
 
 #: Mixture of moves of the sampler: emcee's differential evolution, with snooker updates
 #: for curved ridges (ter Braak & Vrugt 2008; :class:`model.uq.moves.SnookerMove`, not
-#: emcee 3.1.6's DESnookerMove, whose stationary law is not the target), and emcee's
-#: KDEMove, proposals drawn from a Gaussian kernel density estimate of the other half of the
-#: ensemble (an independence proposal: it jumps across a broad posterior at once, where the
-#: others random-walk). On the MPA-waveform posterior DE and snooker gave half the
-#: autocorrelation time of the stretch move, per step, in the parameters' own box; with
-#: MIN_WALKERS walkers the KDE moves cut the time per autocorrelation time of a broad
-#: posterior by 30 % (1.15 -> 0.82 s, 24 -> 96 walkers; more walkers without them did not).
+#: emcee 3.1.6's DESnookerMove, whose stationary law is not the target), and the KDEMove
+#: (emcee's, computed directly in model.uq.moves), proposals drawn from a Gaussian kernel
+#: density estimate of the other half of the ensemble (an independence proposal: it jumps
+#: across a broad posterior at once, where the others random-walk). On the MPA-waveform
+#: posterior DE and snooker gave half the autocorrelation time of the stretch move, per
+#: step, in the parameters' own box; with MIN_WALKERS walkers the KDE moves cut the time per
+#: autocorrelation time of a broad posterior by 30 % (1.15 -> 0.82 s, 24 -> 96 walkers;
+#: more walkers without them did not).
 MOVES: tuple[tuple[str, float], ...] = (("DEMove", 0.3), ("SnookerMove", 0.2),
                                         ("KDEMove", 0.5))
 

@@ -310,6 +310,7 @@ _LOG2E = 1.4426950408889634
 _LN2_HI = 0.693145751953125  # ln 2 in 16 bits: k * _LN2_HI is exact for |k| < 2^37
 _LN2_LO = 1.4286068203094173e-06  # ln 2 - _LN2_HI
 _ROUND = 6755399441055744.0  # 1.5 * 2^52: x + _ROUND rounds x to an integer in its low bits
+_ROUND_BITS = int(np.array(_ROUND).view(np.int64))
 _TAYLOR = tuple(1.0 / math.factorial(i) for i in range(14))
 #: Arguments beyond this take numpy's exp (2^k must stay a normal number).
 FAST_EXP_LIMIT = 700.0
@@ -350,7 +351,7 @@ def fast_exp(x):
     kbits = np.empty_like(flat)
     _exp_parts(flat, poly, kbits)
     ints = kbits.view(np.int64)
-    _pow2_bits(ints, np.array(_ROUND).view(np.int64).item())
+    _pow2_bits(ints, _ROUND_BITS)
     poly *= kbits  # the buffer now holds 2^k
     return poly.reshape(x.shape)
 
