@@ -1246,6 +1246,24 @@ MIN_WALKERS, WALKERS_PER_DIM = 96, 3
 THIN = 5
 
 
+#: An ensemble not converged after PILOT_STEPS steps fits a
+#: :class:`~model.uq.moves.QuadraticShear` to PILOT_DRAWS of its draws after burn-in (at most
+#: SHEARED_DIRECTIONS thin directions, each where a quadratic of the straight ones explains
+#: more than CURVATURE_SHARE of its variance) and, where it finds such a curved ridge, goes
+#: on in those coordinates from walkers restarted at pilot draws (:func:`_ensemble`). On the
+#: hardest of 16 solver-made MPA waveforms (its thinnest direction, sd 0.014 of the box, 82 %
+#: a quadratic of the others; 5 % acceptance) the autocorrelation time fell from 290-370 to
+#: 165-235 steps. A second sheared direction helped there a little and, on a posterior in a
+#: corner of the prior, doubled it (walkers stuck at the curved walls): one is straightened.
+PILOT_STEPS, PILOT_DRAWS, CURVATURE_SHARE, SHEARED_DIRECTIONS = 3000, 8000, 0.25, 1
+
+
+#: The convergence criteria besides STEPS_PER_TAU: rank-normalised split R-hat below
+#: RHAT_MAX (walkers as chains), bulk ESS at least ESS_MIN. An ensemble stops only where
+#: its own R-hat is below RHAT_STOP (a margin: the ensembles are judged together).
+RHAT_MAX, RHAT_STOP, ESS_MIN = 1.05, 1.04, 400
+
+
 #: An ensemble tests convergence after growing by this share of its steps (its
 #: autocorrelation time over the whole chain costs O(steps log steps) each time).
 CHECK_GROWTH = 0.1
@@ -1314,12 +1332,49 @@ def _integrated_time(chain: NDArray, c: float = 5.0) -> NDArray[np.float64]:
     return np.where(np.isfinite(tau), tau, np.inf)
 
 
-def _sampler(post: Posterior, nwalkers: int, seed: int):
-    """An emcee ensemble of ``nwalkers`` on the posterior, with :data:`MOVES` and its random
-    state from ``seed``."""
-    from .moves import VectorisedSampler
+def _rhat(chains: NDArray) -> NDArray[np.float64]:
+    """Rank-normalised split R-hat of (walkers, draws, dim) chains, walkers as chains: per
+    parameter the larger of the bulk and the tail (folded) values (Vehtari et al. 2021;
+    ``arviz.rhat``'s default, equal to it), in numpy for the ensembles' stopping test."""
+    from scipy.special import ndtri
 
-    sampler = VectorisedSampler(nwalkers, post.dim, post.log_posterior, vectorize=True,
+    half = chains.shape[1] // 2
+    split = np.concatenate([chains[:, :half], chains[:, chains.shape[1] - half:]], axis=0)
+
+    def z_scale(a):
+        # ranks 1..n, ties (rejected moves repeat a value) given their average rank
+        flat = a.ravel()
+        order = np.argsort(flat)  # any order: a tie group gets its average rank
+        v = flat[order]
+        first = np.flatnonzero(np.r_[True, v[1:] != v[:-1]])
+        size = np.diff(np.r_[first, v.size])
+        ranks = np.empty(v.size)
+        ranks[order] = np.repeat(first + 0.5 * (size + 1), size)
+        return ndtri((ranks.reshape(a.shape) - 0.375) / (a.size + 0.25))
+
+    def classic(a):
+        n = a.shape[1]
+        between = n * np.var(a.mean(axis=1), ddof=1)
+        within = np.mean(np.var(a, axis=1, ddof=1))
+        return math.sqrt((between / within + n - 1) / n)
+
+    out = np.empty(chains.shape[2])
+    for d in range(chains.shape[2]):
+        a = split[:, :, d]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out[d] = max(classic(z_scale(a)), classic(z_scale(np.abs(a - np.median(a)))))
+    return np.where(np.isfinite(out), out, np.inf)
+
+
+def _sampler(post: Posterior, nwalkers: int, seed: int, shear=None):
+    """An emcee ensemble of ``nwalkers`` on the posterior, with :data:`MOVES` and its random
+    state from ``seed``; in the coordinates of ``shear`` (a
+    :class:`~model.uq.moves.QuadraticShear`) when given."""
+    from .moves import ShearedTarget, VectorisedSampler
+
+    log_prob = post.log_posterior if shear is None else ShearedTarget(post.log_posterior,
+                                                                      shear)
+    sampler = VectorisedSampler(nwalkers, post.dim, log_prob, vectorize=True,
                                 moves=make_moves(MOVES))
     sampler.random_state = np.random.RandomState(seed % 2**31).get_state()
     return sampler
@@ -1333,20 +1388,31 @@ def _burn_in(steps: int, tau: float) -> int:
 def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int, seed: int,
               max_steps: int, chunk: int, steps_per_tau: float, seconds: float,
               log: Callable[[str], None] | None = None, verbose: bool = False
-              ) -> tuple[NDArray, dict[str, Any]]:
+              ) -> tuple[NDArray, dict[str, Any], Any]:
     """One emcee ensemble, started from the Laplace approximation at the MAP (drawn in z and
     mapped into the box), sampling ``theta`` itself (uniform priors: a box with hard walls,
     where a posterior that piles against a prior bound stays a simple shape, while the
     logit map curls it into a long curved tail) with differential-evolution moves
     (:data:`MOVES`). Run in chunks until the draws after burn-in (:func:`_burn_in`) are
     ``steps_per_tau`` integrated autocorrelation times long (or ``max_steps``, or
-    ``seconds`` of wall time: then it is reported as not converged)."""
+    ``seconds`` of wall time: then it is reported as not converged).
+
+    A chain that has not converged after :data:`PILOT_STEPS` becomes a pilot: where its
+    draws after burn-in lie along a curved ridge (:meth:`QuadraticShear.fit
+    <model.uq.moves.QuadraticShear.fit>` with :data:`CURVATURE_SHARE`), the ensemble goes
+    on from where its walkers are in the straightened coordinates, as a new chain (the
+    pilot's draws are discarded, burn-in and convergence judged on the new chain alone, in
+    theta). Returns the kept draws (walkers, draws, dim) in theta, the diagnostics, and
+    the shear (None where none was made)."""
     from threadpoolctl import threadpool_limits
+
+    from .moves import QuadraticShear
 
     rng = np.random.default_rng(seed)
     p0 = post.from_z(z0[None, :] + rng.standard_normal((nwalkers, post.dim)) @ start_scale.T)
     sampler = _sampler(post, nwalkers, int(rng.integers(2**31)))
     state, tau, converged, burn = p0, np.full(post.dim, np.inf), False, 0
+    shear, pilot, piloted = None, 0, False  # pilot: the steps before the shear
     t0 = time.perf_counter()
     if log is None and verbose:
         def log(m):
@@ -1355,7 +1421,7 @@ def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int,
     with threadpool_limits(1, user_api="blas"):
         # sampler.iteration counts stored draws, one per ``thin`` steps; tau and the burn-in
         # are in stored draws until reported
-        while sampler.iteration == 0 or (sampler.iteration * thin < max_steps
+        while sampler.iteration == 0 or (pilot + sampler.iteration * thin < max_steps
                                          and time.perf_counter() - t0 < seconds):
             # the test transforms the whole chain (every 250 steps it took half the time
             # budget by 24,000 steps): made after every CHECK_GROWTH share of growth (at
@@ -1363,33 +1429,56 @@ def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int,
             # so far
             done = sampler.iteration * thin
             steps = max(chunk, int(CHECK_GROWTH * done))
-            if done:
-                rate = done / (time.perf_counter() - t0)
+            if pilot + done:
+                rate = (pilot + done) / (time.perf_counter() - t0)
                 left = seconds - (time.perf_counter() - t0)
                 steps = min(steps, max(chunk, int(rate * left)))
-            steps = min(steps, max_steps - done)
+            steps = min(steps, max_steps - pilot - done)
             state = sampler.run_mcmc(state, max(1, steps // thin), progress=False,
                                      thin_by=thin)
             chain = sampler.get_chain()
+            if shear is not None:
+                chain = shear.to_theta(chain)
             # burn-in from the previous estimate of tau, then tau of what is kept: the
             # convergence test and the kept draws use the same two numbers
             burn = _burn_in(len(chain), float(np.max(tau)))
             tau = _integrated_time(chain[burn:])
             if log is not None:
-                log(f"MCMC {sampler.iteration * thin} steps x {nwalkers} walkers, max "
-                    f"autocorrelation time {thin * float(np.max(tau)):.0f} steps")
+                log(f"MCMC {pilot + sampler.iteration * thin} steps x {nwalkers} walkers, "
+                    f"max autocorrelation time {thin * float(np.max(tau)):.0f} steps")
             # a margin over the criterion: the draws of all ensembles are judged together
             # (see _mcmc), and another ensemble's tau may come out a little longer
-            if len(chain) - burn >= STOP_MARGIN * steps_per_tau * np.max(tau):
+            if (len(chain) - burn >= STOP_MARGIN * steps_per_tau * np.max(tau)
+                    and np.max(_rhat(np.swapaxes(chain[burn:], 0, 1))) < RHAT_STOP):
                 converged = True
                 break
-    kept = sampler.get_chain()[burn:]
+            if not piloted and sampler.iteration * thin >= PILOT_STEPS:
+                piloted = True
+                draws = chain[burn:].reshape(-1, post.dim)
+                draws = draws[rng.permutation(len(draws))[:PILOT_DRAWS]]
+                fitted = QuadraticShear.fit(draws, CURVATURE_SHARE, SHEARED_DIRECTIONS)
+                if fitted is not None and fitted.k:
+                    shear, pilot = fitted, sampler.iteration * thin
+                    if log is not None:
+                        log(f"MCMC: a curved ridge ({shear.k} direction(s)); on in "
+                            "straightened coordinates")
+                    sampler = _sampler(post, nwalkers, int(rng.integers(2**31)), shear)
+                    # the walkers start afresh at pilot draws (one may be far out in a tail
+                    # where, in the new coordinates, it would stick)
+                    state = shear.from_theta(draws[rng.choice(len(draws), nwalkers,
+                                                              replace=False)])
+                    tau, burn = np.full(post.dim, np.inf), 0
+    chain = sampler.get_chain()
+    kept = (chain if shear is None else shear.to_theta(chain))[burn:]
     return np.swapaxes(kept, 0, 1), {
-        "steps": int(sampler.iteration) * thin, "burn_in": int(burn) * thin, "thin": thin,
+        "steps": pilot + int(sampler.iteration) * thin, "burn_in": pilot + int(burn) * thin,
+        "thin": thin, "pilot_steps": pilot,
+        "sheared_directions": 0 if shear is None else shear.k,
+        "sheared_shares": [] if shear is None else [round(v, 3) for v in shear.shares],
         "autocorrelation_time": [thin * float(t) for t in tau],
         "acceptance_fraction": float(np.mean(sampler.acceptance_fraction)),
         "autocorrelation_converged": bool(converged),
-        "seconds": round(time.perf_counter() - t0, 2)}
+        "seconds": round(time.perf_counter() - t0, 2)}, shear
 
 
 def _joined(parts: Sequence[NDArray]) -> NDArray:
@@ -1411,22 +1500,24 @@ def _missing_draws(chains: NDArray, taus: NDArray | None = None) -> int:
     return max(0, math.ceil(STOP_MARGIN * STEPS_PER_TAU * tau) - chains.shape[1])
 
 
-def _extend(post: Posterior, positions: NDArray, seed: int, draws: int, seconds: float
-            ) -> NDArray:
+def _extend(post: Posterior, positions: NDArray, seed: int, draws: int, seconds: float,
+            shear=None) -> NDArray:
     """``draws`` more stored draws (one per THIN steps) of an ensemble that stopped at
-    ``positions`` (walkers, dim): the same chains, continued (fewer if ``seconds`` run
-    out). Returns (walkers, n, dim)."""
+    ``positions`` (walkers, dim, in theta): the same chains, continued (in the coordinates
+    of its ``shear``, where it had one; fewer draws if ``seconds`` run out). Returns
+    (walkers, n, dim) in theta."""
     from threadpoolctl import threadpool_limits
 
-    sampler = _sampler(post, positions.shape[0], seed)
-    state = positions
+    sampler = _sampler(post, positions.shape[0], seed, shear)
+    state = positions if shear is None else shear.from_theta(positions)
     t0 = time.perf_counter()
     with threadpool_limits(1, user_api="blas"):
         while sampler.iteration < draws and time.perf_counter() - t0 < seconds:
             state = sampler.run_mcmc(state, min(draws - sampler.iteration,
                                                 max(50, draws // 10)),
                                      progress=False, thin_by=THIN)
-    return np.swapaxes(sampler.get_chain(), 0, 1)
+    chain = sampler.get_chain()
+    return np.swapaxes(chain if shear is None else shear.to_theta(chain), 0, 1)
 
 
 def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: int,
@@ -1458,12 +1549,14 @@ def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: 
             # can come out longer. Where every ensemble stopped converged and time is left,
             # all of them go on from where they stopped until the joined draws pass.
             need = _missing_draws(chains, taus)
+            if need == 0 and np.max(_rhat(chains)) >= RHAT_MAX:
+                need = max(1, chains.shape[1] // 4)  # the ensembles disagree: a quarter more
             left = seconds - (time.perf_counter() - t0)
             if need > 0 and all(r[1]["autocorrelation_converged"] for r in runs) and left > 1.0:
                 progress(f"MCMC: the ensembles together need {THIN * need} more steps ...")
                 futures = [ex.submit(_extend, post, part[:, -1], seed=sd, draws=need,
-                                     seconds=left) for part, sd in zip(parts, seeds[n_ens:],
-                                                                       strict=True)]
+                                     seconds=left, shear=r[2])
+                           for part, sd, r in zip(parts, seeds[n_ens:], runs, strict=True)]
                 more = [f.result() for f in futures]
                 parts = [np.concatenate([part, m], axis=1)
                          for part, m in zip(parts, more, strict=True)]
@@ -1478,6 +1571,9 @@ def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: 
         taus = _integrated_time(np.swapaxes(chains, 0, 1))
     info = {"ensembles": n_ens, "walkers": nwalkers * n_ens,
             "moves": {name: w for name, w in MOVES}, "space": "theta (the prior box)",
+            "pilot_steps": [r[1]["pilot_steps"] for r in runs],
+            "sheared_directions": [r[1]["sheared_directions"] for r in runs],
+            "sheared_shares": [r[1]["sheared_shares"] for r in runs],
             "steps": max(r[1]["steps"] for r in runs) + extended,
             "steps_joined_after_stop": extended,
             "burn_in": max(r[1]["burn_in"] for r in runs), "thin": THIN, "draws_kept": int(n),
@@ -1686,14 +1782,15 @@ def _diagnostics(post: Posterior, chains: NDArray, mc: dict[str, Any]) -> dict[s
         ess = az.ess(idata)
     rh = _per_var(rhat, post.labels)
     es = _per_var(ess, post.labels)
-    ok_rhat = max(rh.values()) < 1.05
-    ok_ess = min(es.values()) >= 400
+    ok_rhat = max(rh.values()) < RHAT_MAX
+    ok_ess = min(es.values()) >= ESS_MIN
     out = dict(mc)
     out.update({"rhat": rh, "ess_bulk": es, "rhat_max": max(rh.values()),
                 "ess_min": min(es.values()),
                 "converged": bool(mc["autocorrelation_converged"] and ok_rhat and ok_ess),
-                "criteria": "kept draws (after burn-in) >= 50 autocorrelation times, R-hat < "
-                            "1.05 (walkers as chains), bulk ESS >= 400"})
+                "criteria": f"kept draws (after burn-in) >= {STEPS_PER_TAU:g} autocorrelation "
+                            f"times, R-hat < {RHAT_MAX:g} (walkers as chains), bulk ESS >= "
+                            f"{ESS_MIN}"})
     return out
 
 

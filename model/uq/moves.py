@@ -33,7 +33,8 @@ from emcee.state import State
 from scipy.linalg import solve_triangular
 from scipy.special import logsumexp
 
-__all__ = ["DEMove", "KDEMove", "SnookerMove", "VectorisedAcceptance", "VectorisedSampler"]
+__all__ = ["DEMove", "KDEMove", "QuadraticShear", "ShearedTarget", "SnookerMove",
+           "VectorisedAcceptance", "VectorisedSampler"]
 
 
 class VectorisedSampler(EnsembleSampler):
@@ -158,3 +159,110 @@ class SnookerMove(VectorisedAcceptance, RedBlueMove):
         q = s + e * (gamma * np.sum(e * (z1 - z2), axis=1))[:, None]
         norm_q = np.sqrt(np.sum((q - z) ** 2, axis=1))
         return q, (ndim - 1.0) * (np.log(norm_q) - np.log(norm))
+
+
+class QuadraticShear:
+    """Sampler coordinates that straighten a curved ridge, fitted to pilot draws.
+
+    With ``m`` the pilot draws' mean and ``E`` the eigenvectors of their covariance (the
+    bent directions first), ``y = E^T (theta - m)``. The first ``k`` coordinates of ``y``
+    are fitted by least squares as quadratics ``q(z)`` in the others,
+    ``z = y[k:]``, and the sampler moves in ``w = (y[:k] - q(z), z)``. The map is a rotation
+    followed by a shear, so it is one to one for any ``q`` and its Jacobian is 1: the
+    target's density in ``w`` is its density at ``theta(w)``, with nothing to add. Along a
+    ridge that bends (``y_0`` a function of the wider coordinates), ``w`` is a straight,
+    nearly Gaussian cloud, which the affine-invariant moves cross in far fewer steps.
+
+    :meth:`fit` chooses them, one at a time: the principal direction in which a quadratic
+    in the directions still straight explains the largest share of the variance, while
+    that share exceeds ``share`` (none on a Gaussian target, where the map is then only
+    the rotation: the moves are affine-invariant, so the chain mixes as in ``theta``).
+    """
+
+    def __init__(self, mean, axes, k: int, coef):
+        self.mean = np.asarray(mean, dtype=np.float64)
+        self.axes = np.asarray(axes, dtype=np.float64)
+        self.k = int(k)
+        self.coef = np.asarray(coef, dtype=np.float64)  # (features, k)
+        #: the share of each straightened direction's variance its quadratic explained
+        self.shares: list[float] = []
+        self._upper = np.triu_indices(len(self.mean) - self.k)
+
+    @staticmethod
+    def _features(z, upper):
+        pairs = (z[:, :, None] * z[:, None, :])[:, upper[0], upper[1]]
+        return np.concatenate([np.ones((len(z), 1)), z, pairs], axis=1)
+
+    @classmethod
+    def fit(cls, draws, share: float = 0.25, most: int | None = None
+            ) -> QuadraticShear | None:
+        """The shear of pilot ``draws`` (n, d), straightening at most ``most`` directions
+        (default d - 1); None where the draws cannot define one (fewer draws than quadratic
+        terms, or a direction with no spread)."""
+        x = np.asarray(draws, dtype=np.float64)
+        n, d = x.shape
+        if d < 2 or n < 4 * (1 + d + d * (d + 1) // 2):
+            return None
+        mean = x.mean(axis=0)
+        evals, axes = np.linalg.eigh(np.cov((x - mean).T))
+        if not (np.all(np.isfinite(evals)) and evals[0] > 1e-12 * evals[-1] > 0):
+            return None
+        y = (x - mean) @ axes
+        # greedily: the direction that a quadratic in the directions left straight explains
+        # best, while that share exceeds ``share`` (fitted in the straight ones only, so a
+        # direction that merely mixes a little of a bent one is not taken for bent)
+        bent: list[int] = []
+        shares: list[float] = []
+        while len(bent) < min(d - 1, d - 1 if most is None else most):
+            best, best_share = -1, share
+            for i in range(d):
+                if i in bent:
+                    continue
+                z = np.delete(y, bent + [i], axis=1)
+                f = cls._features(z, np.triu_indices(z.shape[1]))
+                resid = y[:, i] - f @ np.linalg.lstsq(f, y[:, i], rcond=None)[0]
+                explained = 1.0 - resid.var() / y[:, i].var()
+                if explained > best_share:
+                    best, best_share = i, explained
+            if best < 0:
+                break
+            bent.append(best)
+            shares.append(best_share)
+        k = len(bent)
+        straight = [i for i in range(d) if i not in bent]
+        axes = axes[:, sorted(bent) + straight]
+        y = (x - mean) @ axes
+        z = y[:, k:]
+        f = cls._features(z, np.triu_indices(d - k))
+        coef = np.linalg.lstsq(f, y[:, :k], rcond=None)[0] if k else np.zeros((f.shape[1], 0))
+        shear = cls(mean, axes, k, coef)
+        shear.shares = [float(v) for v in shares]
+        return shear
+
+    def to_theta(self, w):
+        """theta at sampler coordinates ``w`` (..., d)."""
+        w = np.asarray(w, dtype=np.float64)
+        flat = w.reshape(-1, w.shape[-1])
+        z = flat[:, self.k:]
+        y = np.concatenate([flat[:, :self.k] + self._features(z, self._upper) @ self.coef, z],
+                           axis=1)
+        return (self.mean + y @ self.axes.T).reshape(w.shape)
+
+    def from_theta(self, theta):
+        """Sampler coordinates of ``theta`` (..., d)."""
+        theta = np.asarray(theta, dtype=np.float64)
+        y = (theta.reshape(-1, theta.shape[-1]) - self.mean) @ self.axes
+        z = y[:, self.k:]
+        w = np.concatenate([y[:, :self.k] - self._features(z, self._upper) @ self.coef, z],
+                           axis=1)
+        return w.reshape(theta.shape)
+
+
+class ShearedTarget:
+    """A log-density in the coordinates of a :class:`QuadraticShear` (Jacobian 1)."""
+
+    def __init__(self, log_prob, shear: QuadraticShear):
+        self.log_prob, self.shear = log_prob, shear
+
+    def __call__(self, w):
+        return self.log_prob(self.shear.to_theta(w))

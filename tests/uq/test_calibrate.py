@@ -313,9 +313,31 @@ class _BoxGaussian:
         return np.where(ok, -0.5 * np.einsum("ki,ij,kj->k", z, self.prec, z), -np.inf)
 
 
-class _BoxRidge(_BoxGaussian):
-    """A thin parabolic ridge across the unit box, ``theta_1 = theta_0^2``: hard for
-    differential-evolution moves (autocorrelation times of thousands of steps)."""
+class _BoxBend(_BoxGaussian):
+    """A thin bent ridge across the unit box, ``theta_1 = 0.2 + 0.6 (theta_0 - 0.5)^2`` with
+    a Gaussian spread of 0.001 across it: theta_0 is uniform on (0, 1) and
+    ``theta_1 - f(theta_0)`` is N(0, 0.001^2), exactly."""
+
+    width = 1e-3
+
+    def __init__(self):
+        super().__init__(dim=2)
+
+    @staticmethod
+    def ridge(t):
+        return 0.2 + 0.6 * (t - 0.5) ** 2
+
+    def log_posterior(self, theta):
+        theta = np.atleast_2d(theta)
+        ok = np.all((theta > 0) & (theta < 1), axis=1)
+        z = (theta[:, 1] - self.ridge(theta[:, 0])) / self.width
+        return np.where(ok, -0.5 * z * z, -np.inf)
+
+
+class _BoxWave(_BoxGaussian):
+    """A thin ridge that waves across the unit box, ``theta_1 = 0.5 + 0.3 sin(3 pi
+    theta_0)``: no quadratic straightens it, and differential-evolution moves need far more
+    steps than a test has."""
 
     def __init__(self):
         super().__init__(dim=2)
@@ -323,7 +345,7 @@ class _BoxRidge(_BoxGaussian):
     def log_posterior(self, theta):
         theta = np.atleast_2d(theta)
         ok = np.all((theta > 0) & (theta < 1), axis=1)
-        z = (theta[:, 1] - theta[:, 0] ** 2) / 1e-4
+        z = (theta[:, 1] - 0.5 - 0.3 * np.sin(3 * np.pi * theta[:, 0])) / 1e-4
         return np.where(ok, -0.5 * z * z, -np.inf)
 
 
@@ -335,19 +357,87 @@ def test_ensemble_tests_convergence_as_its_chain_grows_and_keeps_to_its_time(mon
     sizes = []
     real = cal._integrated_time
     monkeypatch.setattr(cal, "_integrated_time", lambda ch: sizes.append(len(ch)) or real(ch))
-    kept, info = cal._ensemble(_BoxGaussian(), np.zeros(3), np.eye(3), 12, 1, max_steps=10**6,
-                               chunk=250, steps_per_tau=50.0, seconds=120.0)
+    kept, info, shear = cal._ensemble(_BoxGaussian(), np.zeros(3), np.eye(3), 12, 1,
+                                      max_steps=10**6, chunk=250, steps_per_tau=50.0,
+                                      seconds=120.0)
     assert info["autocorrelation_converged"]
     assert kept.shape[1] * info["thin"] >= 50.0 * max(info["autocorrelation_time"])
     # tested after each 10 % of growth, not every 250 steps
     steps = info["steps"]
     assert len(sizes) <= 2 + math.log(steps / 250) / math.log(1 + cal.CHECK_GROWTH)
+    # a Gaussian is not a curved ridge: no shear, whether or not the pilot was reached
+    assert shear is None and info["sheared_directions"] == 0 and info["pilot_steps"] == 0
     # a target it cannot converge on in the time given: stopped on time, reported as such
     sizes.clear()
-    _, info = cal._ensemble(_BoxRidge(), np.zeros(2), np.eye(2), 12, 2, max_steps=10**7,
-                            chunk=250, steps_per_tau=50.0, seconds=2.0)
+    _, info, _ = cal._ensemble(_BoxWave(), np.zeros(2), np.eye(2), 12, 2, max_steps=10**7,
+                               chunk=250, steps_per_tau=50.0, seconds=2.0)
     assert not info["autocorrelation_converged"]
     assert 2.0 <= info["seconds"] < 3.0
+
+
+def test_quadratic_shear_is_one_to_one_with_unit_jacobian_and_straightens_a_bent_ridge():
+    from model.uq.moves import QuadraticShear
+
+    rng = np.random.default_rng(4)
+    n, d = 20000, 5
+    x = rng.normal(size=(n, d)) * [1.0, 0.7, 0.5, 0.3, 1.0]
+    x[:, 4] = 0.3 * x[:, 0] ** 2 - 0.2 * x[:, 0] * x[:, 1] + 0.02 * rng.normal(size=n)
+    shear = QuadraticShear.fit(x)
+    assert shear.k == 1  # the bent direction; the others are Gaussian
+    w = shear.from_theta(x)
+    np.testing.assert_allclose(shear.to_theta(w), x, atol=1e-12)
+    # what is left across the ridge is its own width (0.02), not the bend (sd ~0.45)
+    assert np.std(w[:, 0]) == pytest.approx(0.02, rel=0.05)
+    assert np.std(x[:, 4]) > 0.4
+    # Jacobian 1 everywhere (central differences, far from the draws too)
+    for w0 in (w[0], w[1] + 3.0):
+        h = 1e-6
+        jac = np.stack([(shear.to_theta(w0 + h * e) - shear.to_theta(w0 - h * e)) / (2 * h)
+                        for e in np.eye(d)], axis=1)
+        assert np.linalg.det(jac) == pytest.approx(1.0, abs=1e-6)
+    # two bent directions: both straightened, or the most bent one only when asked
+    x2 = x.copy()
+    x2[:, 3] = 0.2 * x[:, 1] ** 2 + 0.01 * rng.normal(size=n)
+    both = QuadraticShear.fit(x2)
+    assert both.k == 2 and min(both.shares) > 0.9
+    one = QuadraticShear.fit(x2, most=1)
+    assert one.k == 1 and one.shares == both.shares[:1]
+    # a Gaussian, however correlated, is left straight (k = 0: the rotation only)
+    g = rng.normal(size=(n, d)) @ rng.normal(size=(d, d))
+    assert QuadraticShear.fit(g).k == 0
+    # too few draws for the quadratic terms, or a direction with no spread: no shear
+    assert QuadraticShear.fit(x[:50]) is None
+    stuck = x.copy()
+    stuck[:, 2] = 0.1
+    assert QuadraticShear.fit(stuck) is None
+
+
+def test_a_bent_ridge_converges_once_the_pilot_straightens_it():
+    # in theta the ensemble's autocorrelation time on the bent ridge is 130-160 steps; after
+    # the pilot it goes on in sheared coordinates, where the ridge is straight, and its kept
+    # draws (mapped back) have the target's exact law
+    from model.uq import calibrate as cal
+
+    target = _BoxBend()
+    kept, info, shear = cal._ensemble(target, np.zeros(2), np.eye(2), 24, 3, max_steps=10**6,
+                                      chunk=250, steps_per_tau=50.0, seconds=60.0)
+    assert shear is not None and info["sheared_directions"] == 1
+    assert info["pilot_steps"] >= cal.PILOT_STEPS
+    assert info["burn_in"] >= info["pilot_steps"]  # the pilot's draws are not kept
+    assert info["autocorrelation_converged"] and max(info["autocorrelation_time"]) < 20
+    flat = kept.reshape(-1, 2)
+    assert np.mean(flat[:, 0]) == pytest.approx(0.5, abs=0.02)
+    assert np.std(flat[:, 0]) == pytest.approx(math.sqrt(1 / 12), rel=0.05)
+    across = flat[:, 1] - target.ridge(flat[:, 0])
+    assert abs(np.mean(across)) < 1e-4
+    assert np.std(across) == pytest.approx(target.width, rel=0.05)
+    # without the shear, the same moves from walkers already on the ridge mix 5x slower
+    rng = np.random.default_rng(0)
+    sampler = cal._sampler(target, 24, 3)
+    start = rng.uniform(0.1, 0.9, 24)
+    sampler.run_mcmc(np.c_[start, target.ridge(start)], 6000, progress=False)
+    tau = cal._integrated_time(sampler.get_chain()[3000:])
+    assert np.max(tau) > 5 * max(info["autocorrelation_time"])
 
 
 def test_ensembles_that_stopped_apart_are_joined_and_continued_to_the_joint_criterion():
@@ -376,6 +466,32 @@ def test_ensembles_that_stopped_apart_are_joined_and_continued_to_the_joint_crit
     assert more.shape == (12, 300, 3)
     assert np.max(np.abs(more[:, 0] - start)) < 0.5  # one THIN-step block from the start
     np.testing.assert_allclose(more.reshape(-1, 3).std(axis=0), 0.05, rtol=0.15)
+    # an ensemble that went on in sheared coordinates is continued in them, its draws
+    # returned in theta
+    from model.uq.moves import QuadraticShear
+
+    shear = QuadraticShear(np.full(3, 0.5), np.eye(3), 1, rng.normal(size=(6, 1)) * 0.01)
+    more = cal._extend(target, start, seed=1, draws=300, seconds=60.0, shear=shear)
+    assert more.shape == (12, 300, 3)
+    np.testing.assert_allclose(more.reshape(-1, 3).std(axis=0), 0.05, rtol=0.15)
+
+
+def test_ensembles_stopping_rhat_is_arviz_rank_normalised_split_rhat():
+    # the ensembles' own stopping test must be the criterion the result is judged by: equal
+    # to arviz.rhat (walkers as chains), with the ties of rejected moves and an odd length
+    import arviz as az
+
+    from model.uq.calibrate import _rhat
+
+    rng = np.random.default_rng(8)
+    for walkers, draws in ((96, 400), (12, 301)):
+        x = np.round(np.cumsum(rng.normal(size=(walkers, draws, 3)), axis=1) * 0.1, 1)
+        x[:, :, 2] = rng.normal(size=(walkers, draws))  # a well-mixed one
+        expected = [float(az.rhat(x[:, :, j])) for j in range(3)]
+        np.testing.assert_allclose(_rhat(x), expected, rtol=1e-12)
+        assert _rhat(x)[2] < 1.02 < _rhat(x)[0]
+    x[3, :, 1] = 0.5  # a walker that never moved: no finite value, never converged
+    assert _rhat(x)[1] > 1.05
 
 
 def test_burn_in_follows_the_autocorrelation_time_and_keeps_half_at_least():
