@@ -23,6 +23,7 @@ Units: nondimensional inside (as :mod:`model.kernels`); the solution in mmHg, mL
 from __future__ import annotations
 
 import dataclasses
+import math
 import threading
 import time
 from collections.abc import Mapping, Sequence
@@ -39,6 +40,11 @@ from .units import DYN_PER_MMHG, PERIOD_S, SAMPLES_PER_PERIOD
 #: Points whose tree admittances a :class:`LinearModel` keeps (the trees depend on six of
 #: the ten inputs: moving another reuses them).
 TREE_CACHE = 8
+
+#: Threads that evaluate a point's trees together (the tree kernel releases the GIL): the
+#: point's trees are split in two groups of about equal work, one evaluated in a helper
+#: thread while the calling thread evaluates the other.
+TREE_THREADS = 2
 
 #: Smallest factor sqrt(A / A0) = 1 + P / fr the linear model's areas take (the linear
 #: pressure can fall below -fr in extreme corners of the prior, where A would vanish).
@@ -146,11 +152,15 @@ class LinearModel:
     n_harmonics : int
         Harmonics kept.
     blood, period_s : as for :func:`model.solver.simulate`.
+    threads : int
+        1: a point's trees one after the other; 2 (default): in two groups, one of them in
+        a helper thread (:data:`TREE_THREADS`).
     """
 
     def __init__(self, preset: str | None = None, *, settings=None,
                  inflow="reconstructed", la=None, n_harmonics: int = N_HARMONICS,
-                 blood=None, period_s: float = PERIOD_S, network=None) -> None:
+                 blood=None, period_s: float = PERIOD_S, network=None,
+                 threads: int = TREE_THREADS) -> None:
         from . import io as _io
         from .settings import resolve
 
@@ -167,12 +177,66 @@ class LinearModel:
         #: the last few points' tree admittances (read-only once stored)
         self._trees: dict[tuple, tuple] = {}
         self._lock = threading.Lock()
+        self.threads = max(1, int(threads))
+        self._pool = None  # the helper thread, started on first use
 
     def inputs(self, params, *, allow_outside_prior: bool = False, **boundary):
         """The validated run inputs of a point (:func:`model.solver.prepare_inputs`)."""
         return prepare_inputs(params, settings=self.settings, inflow=self.inflow, la=self.la,
                               network=self.network, blood=self.blood, period_s=self.period_s,
                               allow_outside_prior=allow_outside_prior, **boundary)
+
+    def _evaluate_trees(self, inp, trees: Sequence[int], k_micro: float, n_d: int):
+        """The network's tree admittances (T, 4, K + 1) and the pathway admittances of
+        ``trees`` (tree -> NodeAdmittances) at ``n_d`` samples: the marched trees once each
+        where they are the network's (stiffness K_ST), in :data:`TREE_THREADS` groups."""
+        from .structured_tree import node_admittances
+
+        net, pt = inp.network, inp.point
+        radius = net.radius[net.terminal_arteries]
+        own = k_micro == float(pt.K_ST)  # the network's trees are the marched ones
+
+        def march(t):
+            return node_admittances(float(radius[t]), pt, inp.settings, stiffness=k_micro,
+                                    n_samples=n_d, blood=inp.blood, store="pathways",
+                                    period_s=inp.period_s)
+
+        def grand(t):
+            return grand_admittance(float(radius[t]), pt, inp.settings, n_samples=n_d,
+                                    blood=inp.blood, period_s=inp.period_s)[1]
+
+        jobs = [(march, t) for t in trees]
+        jobs += [(grand, t) for t in range(radius.size) if not (own and t in trees)]
+        # a tree's nodes grow as log(r0 / r_min)^2: longest first, each to the lighter group
+        work = [math.log(max(float(radius[t]) / pt.r_min, 1.0)) ** 2 + 1.0 for _, t in jobs]
+        groups: list[list[int]] = [[], []]
+        load = [0.0, 0.0]
+        for j in sorted(range(len(jobs)), key=lambda j: -work[j]):
+            g = int(load[1] < load[0])
+            groups[g].append(j)
+            load[g] += work[j]
+        results: dict[int, object] = {}
+
+        def run(group):
+            for j in group:
+                results[j] = jobs[j][0](jobs[j][1])
+
+        if self.threads > 1 and groups[1]:
+            with self._lock:
+                if self._pool is None:
+                    from concurrent.futures import ThreadPoolExecutor
+
+                    self._pool = ThreadPoolExecutor(1, thread_name_prefix="linear-trees")
+            helper = self._pool.submit(run, groups[1])
+            run(groups[0])
+            helper.result()
+        else:
+            run(groups[0] + groups[1])
+        pathways = {t: results[j] for j, (f, t) in enumerate(jobs) if f is march}
+        known = {t: results[j] for j, (f, t) in enumerate(jobs) if f is grand}
+        if own:
+            known.update({t: _as_matrix(tr.packed_node[0]) for t, tr in pathways.items()})
+        return tree_admittances(inp, self.K, known=known), pathways
 
     def _harmonic_state(self, inp, Yt):
         """Steady ends and flows, and the harmonics of every vessel's inlet (V, K)."""
@@ -209,7 +273,6 @@ class LinearModel:
         """The solution, and for the trees ``trees`` (indices in terminal-artery order)
         their distal pressures at 2 (K + 1) samples and pathway admittances."""
         from .distal import micro_stiffness
-        from .structured_tree import node_admittances
 
         net, sc = inp.network, inp.scales
         K = self.K
@@ -223,15 +286,7 @@ class LinearModel:
         if cached is not None:
             Yt, pathways = cached
         else:
-            pathways = {t: node_admittances(float(net.radius[net.terminal_arteries[t]]), pt,
-                                            inp.settings, stiffness=k_micro, n_samples=n_d,
-                                            blood=inp.blood, store="pathways",
-                                            period_s=inp.period_s) for t in trees}
-            if k_micro == float(pt.K_ST):  # the network's trees are the marched ones
-                Yt = tree_admittances(inp, K, known={t: _as_matrix(tr.packed_node[0])
-                                                     for t, tr in pathways.items()})
-            else:
-                Yt = tree_admittances(inp, K)
+            Yt, pathways = self._evaluate_trees(inp, trees, k_micro, n_d)
             with self._lock:  # one model may serve several threads (a server)
                 while len(self._trees) >= TREE_CACHE:
                     self._trees.pop(next(iter(self._trees)))

@@ -886,7 +886,7 @@ def _tree_dc(radius, len_a, len_v, mu, child_a, child_b, slot, out_node, out_seg
                 out_seg[k, j, 3] = -v
 
 
-@njit(cache=True, error_model="numpy", fastmath=FAST)
+@njit(cache=True, error_model="numpy", fastmath=FAST, nogil=True)
 def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, rho, method,
                  tab_re, tab_im, block, slot, out_node, out_seg):
     """Admittances of all nodes (dimensional), children before parents.

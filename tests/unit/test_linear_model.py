@@ -97,3 +97,26 @@ def test_nodal_solve_equals_the_per_vessel_system(preset):
                                          _harmonics(p_la, 64), ends)
     np.testing.assert_allclose(p0, p0_ref, rtol=0, atol=1e-12 * np.abs(p0_ref).max())
     np.testing.assert_allclose(q0, q0_ref, rtol=0, atol=1e-12 * np.abs(q0_ref).max())
+
+
+@pytest.mark.parametrize("preset", ["corrected", "reference"])
+def test_trees_in_two_threads_give_the_same_record(preset):
+    # the trees of a point are split between the calling thread and a helper: the same
+    # evaluations, so the same record bit for bit (distal profiles of some trees or all),
+    # and the trees kept for the next point are the same too
+    from model.linear_model import LinearModel
+
+    point = {"alpha": 0.88, "beta": 0.62, "r_min": 0.004, "lrr_A": 35.0, "K_A": 8.0e5}
+    one, two = LinearModel(preset, threads=1), LinearModel(preset, threads=2)
+    for trees in (None, (2,), ()):
+        a = one.record(point, trees=trees)
+        b = two.record(point, trees=trees)
+        assert a.keys() == b.keys()
+        for k in a:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    assert one._pool is None and two._pool is not None
+    # a K_A move reuses the kept trees in both
+    moved = dict(point, K_A=9.0e5)
+    a, b = one.record(moved, trees=(2,)), two.record(moved, trees=(2,))
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
