@@ -82,7 +82,8 @@ def low_fidelity_records(spec: Mapping[str, Any], names: Sequence[str], X: NDArr
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(workers) as ex:
-            tasks = [(spec, tuple(names), c, trees) for c in chunks]
+            # one thread each: the processes already share the cores
+            tasks = [(spec, tuple(names), c, trees, 1) for c in chunks]
             for i, recs in enumerate(ex.map(_chunk_records, tasks)):
                 put(i * chunk, recs)
                 done += len(recs)
@@ -90,7 +91,7 @@ def low_fidelity_records(spec: Mapping[str, Any], names: Sequence[str], X: NDArr
                     progress(done, n)
     else:
         for i, c in enumerate(chunks):
-            recs = _chunk_records((spec, tuple(names), c, trees))
+            recs = _chunk_records((spec, tuple(names), c, trees, None))
             put(i * chunk, recs)
             done += len(recs)
             if progress:
@@ -101,8 +102,10 @@ def low_fidelity_records(spec: Mapping[str, Any], names: Sequence[str], X: NDArr
 
 
 def _chunk_records(args: tuple) -> list[dict[str, np.ndarray]]:
-    spec, names, X, trees = args
+    spec, names, X, trees, threads = args
     model = _linear_model(spec)
+    if threads is not None:
+        model.threads = threads
     return [model.record(dict(zip(names, (float(v) for v in x), strict=True)), trees=trees,
                          allow_outside_prior=True) for x in X]
 
