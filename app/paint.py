@@ -13,6 +13,12 @@ of unchanged text skipped, 9 remain.
 ``InlineStyleSheet.prototype._update`` of the page's BokehJS once: a write of the text the
 sheet already holds is skipped, any other goes through. A BokehJS without that method is
 left as it is (``active`` then stays False).
+
+Of the 9 left, 8 came from the axes: every tick-label draw and extent reads the plot's
+``base_font_size``, a ``getComputedStyle(el).fontSize`` of the plot's element, after the
+previous plot's paint had written its own styles. The same script keeps that value per plot
+view, read once and again after a window resize (the only change of the page that can
+change it: the layout's media queries); a BokehJS without that getter is left as it is.
 """
 
 from __future__ import annotations
@@ -44,6 +50,27 @@ class StyleSheetGuard(JSComponent):
             sheet.__unchanged_guard = true;
           }
           model.active = true;
+        }
+        const canvas = window.Bokeh.require("models/plots/plot_canvas");
+        const view = canvas.PlotView && canvas.PlotView.prototype;
+        const getter = view && Object.getOwnPropertyDescriptor(view, "base_font_size");
+        if (getter && getter.get && !view.__font_size_cache) {
+          let store = new WeakMap();  // plot view -> its font size
+          window.addEventListener("resize", () => { store = new WeakMap(); });
+          Object.defineProperty(view, "base_font_size", {
+            configurable: true,
+            get() {
+              if (store.has(this)) {
+                return store.get(this);
+              }
+              const size = getter.get.call(this);
+              if (size != null && this.el.isConnected) {  // kept once it is styled
+                store.set(this, size);
+              }
+              return size;
+            },
+          });
+          view.__font_size_cache = true;
         }
       } catch (err) {
         // another BokehJS: leave it as it is

@@ -94,6 +94,35 @@ def test_style_sheet_guard_skips_only_unchanged_rewrites(page, app_url):
     assert result == {"kept": True, "text": ":host { left: 2px; }"}
 
 
+def test_plot_font_size_is_read_once_per_plot_and_again_after_a_resize(page, app_url):
+    # app.paint: a plot's base font size (a getComputedStyle read at every tick label, which
+    # forced a style recalculation after the previous plot's paint) is kept per plot view,
+    # and read afresh after a window resize
+    open_app(page, app_url)
+    page.wait_for_function("() => Bokeh.require('models/plots/plot_canvas').PlotView"
+                           ".prototype.__font_size_cache === true", timeout=30_000)
+    result = page.evaluate(f"""() => {{
+        const view = Bokeh.index.find_one(({_FIND})('fig-pressure'));
+        const real = window.getComputedStyle;
+        let reads = 0;
+        window.getComputedStyle = function (el, ...rest) {{
+            if (el === view.el) reads += 1;
+            return real.call(window, el, ...rest); }};
+        try {{
+            const first = view.base_font_size;
+            const again = [view.base_font_size, view.base_font_size];
+            const before = reads;
+            window.dispatchEvent(new Event("resize"));
+            const after = view.base_font_size;
+            const expected = parseFloat(real.call(window, view.el).fontSize);
+            return {{first, again, before, after, reads, expected}};
+        }} finally {{ window.getComputedStyle = real; }} }}""")
+    assert result["first"] == result["expected"] == result["after"] > 0
+    assert result["again"] == [result["first"]] * 2
+    assert result["before"] == 0  # kept since the plots' first paint
+    assert result["reads"] == 1  # one fresh read after the resize
+
+
 def test_vessel_pick_on_schematic_and_dropdown(page, app_url, shot):
     open_app(page, app_url)
     network = "Bokeh.index.find_one((" + _FIND + ")('fig-network'))"
