@@ -1400,10 +1400,11 @@ def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int,
     A chain that has not converged after :data:`PILOT_STEPS` becomes a pilot: where its
     draws after burn-in lie along a curved ridge (:meth:`QuadraticShear.fit
     <model.uq.moves.QuadraticShear.fit>` with :data:`CURVATURE_SHARE`), the ensemble goes
-    on from where its walkers are in the straightened coordinates, as a new chain (the
-    pilot's draws are discarded, burn-in and convergence judged on the new chain alone, in
-    theta). Returns the kept draws (walkers, draws, dim) in theta, the diagnostics, and
-    the shear (None where none was made)."""
+    on in the straightened coordinates as a new chain, its walkers restarted at pilot draws
+    (the pilot's draws are discarded, burn-in and convergence judged on the new chain
+    alone, in theta). It stops when its kept draws pass the autocorrelation criterion and
+    its own R-hat is below :data:`RHAT_STOP`. Returns the kept draws (walkers, draws, dim)
+    in theta, the diagnostics, and the shear (None where none was made)."""
     from threadpoolctl import threadpool_limits
 
     from .moves import QuadraticShear
@@ -1465,8 +1466,8 @@ def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int,
                     sampler = _sampler(post, nwalkers, int(rng.integers(2**31)), shear)
                     # the walkers start afresh at pilot draws (one may be far out in a tail
                     # where, in the new coordinates, it would stick)
-                    state = shear.from_theta(draws[rng.choice(len(draws), nwalkers,
-                                                              replace=False)])
+                    state = shear.from_theta(draws[rng.choice(
+                        len(draws), nwalkers, replace=len(draws) < nwalkers)])
                     tau, burn = np.full(post.dim, np.inf), 0
     chain = sampler.get_chain()
     kept = (chain if shear is None else shear.to_theta(chain))[burn:]
@@ -1570,7 +1571,9 @@ def _mcmc(post: Posterior, start: NDArray, *, seed: int, max_steps: int, chunk: 
     if taus is None:
         taus = _integrated_time(np.swapaxes(chains, 0, 1))
     info = {"ensembles": n_ens, "walkers": nwalkers * n_ens,
-            "moves": {name: w for name, w in MOVES}, "space": "theta (the prior box)",
+            "moves": {name: w for name, w in MOVES},
+            "space": "theta (the prior box); after a pilot of pilot_steps, where it found a "
+                     "curved ridge, an ensemble in sheared coordinates (sheared_directions)",
             "pilot_steps": [r[1]["pilot_steps"] for r in runs],
             "sheared_directions": [r[1]["sheared_directions"] for r in runs],
             "sheared_shares": [r[1]["sheared_shares"] for r in runs],

@@ -197,8 +197,8 @@ class QuadraticShear:
     def fit(cls, draws, share: float = 0.25, most: int | None = None
             ) -> QuadraticShear | None:
         """The shear of pilot ``draws`` (n, d), straightening at most ``most`` directions
-        (default d - 1); None where the draws cannot define one (fewer draws than quadratic
-        terms, or a direction with no spread)."""
+        (default d - 1); None where the draws cannot define one (fewer than four draws per
+        quadratic term, or a direction with no spread)."""
         x = np.asarray(draws, dtype=np.float64)
         n, d = x.shape
         if d < 2 or n < 4 * (1 + d + d * (d + 1) // 2):
@@ -230,7 +230,7 @@ class QuadraticShear:
             shares.append(best_share)
         k = len(bent)
         straight = [i for i in range(d) if i not in bent]
-        axes = axes[:, sorted(bent) + straight]
+        axes = axes[:, bent + straight]  # the bent ones first, as picked
         y = (x - mean) @ axes
         z = y[:, k:]
         f = cls._features(z, np.triu_indices(d - k))
