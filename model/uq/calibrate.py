@@ -1414,6 +1414,7 @@ def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int,
     sampler = _sampler(post, nwalkers, int(rng.integers(2**31)))
     state, tau, converged, burn = p0, np.full(post.dim, np.inf), False, 0
     shear, pilot, piloted = None, 0, False  # pilot: the steps before the shear
+    mapped = np.empty((0, nwalkers, post.dim))  # the sheared chain's draws in theta
     t0 = time.perf_counter()
     if log is None and verbose:
         def log(m):
@@ -1438,8 +1439,9 @@ def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int,
             state = sampler.run_mcmc(state, max(1, steps // thin), progress=False,
                                      thin_by=thin)
             chain = sampler.get_chain()
-            if shear is not None:
-                chain = shear.to_theta(chain)
+            if shear is not None:  # mapped to theta once per stored draw
+                mapped = np.concatenate([mapped, shear.to_theta(chain[len(mapped):])])
+                chain = mapped
             # burn-in from the previous estimate of tau, then tau of what is kept: the
             # convergence test and the kept draws use the same two numbers
             burn = _burn_in(len(chain), float(np.max(tau)))
@@ -1469,8 +1471,7 @@ def _ensemble(post: Posterior, z0: NDArray, start_scale: NDArray, nwalkers: int,
                     state = shear.from_theta(draws[rng.choice(
                         len(draws), nwalkers, replace=len(draws) < nwalkers)])
                     tau, burn = np.full(post.dim, np.inf), 0
-    chain = sampler.get_chain()
-    kept = (chain if shear is None else shear.to_theta(chain))[burn:]
+    kept = (sampler.get_chain() if shear is None else mapped)[burn:]
     return np.swapaxes(kept, 0, 1), {
         "steps": pilot + int(sampler.iteration) * thin, "burn_in": pilot + int(burn) * thin,
         "thin": thin, "pilot_steps": pilot,
