@@ -3,8 +3,10 @@
 Runs the same small design (default 4 samples) once on a one-worker and once on a two-worker
 LocalCluster, each into a fresh temporary store, and prints: throughput, speed-up, per-sample
 wall and CPU time (CPU well below wall means the cores were shared with other work), peak
-memory per worker, record size on disk, and the projected wall time of the paper's
-2000-run study (1900 training + 100 validation) on this machine.
+memory per worker, record size on disk, the throughput after each worker's first sample
+(which also loads the numba caches) with the time of a 10,000-run design at that rate, and
+the projected wall time of the paper's 2000-run study (1900 training + 100 validation) on
+this machine.
 
 Usage::
 
@@ -31,6 +33,9 @@ NEAR_NOMINAL = {"K_A": (6.5e5, 7.5e5), "alpha": (0.82, 0.86), "beta": (0.65, 0.6
 
 #: Size of the paper's study: 1900 training + 100 validation runs.
 STUDY_RUNS = 2000
+
+#: A large design (issue 13's goal: under an hour on two workers).
+LONG_DESIGN = 10_000
 
 
 def _has_distal() -> bool:
@@ -98,6 +103,13 @@ def main() -> None:
               f"{', '.join(f'{m:.0f}' for m in r['peak_rss_mib'])} MiB; record file "
               f"{r['record_file_kib']:.0f} KiB; load average {r['loadavg_before'][0]:.2f} -> "
               f"{r['loadavg_after'][0]:.2f}")
+        later = r["sample_wall_s"][r["workers"]:]
+        if later:
+            # each worker's first sample also loads the numba caches (about 1 s)
+            steady = 60.0 * r["workers"] / statistics.mean(later)
+            print(f"  after each worker's first sample: {statistics.mean(later):.3f} s wall per "
+                  f"sample -> {steady:.1f} samples/min on {r['workers']} worker(s); a "
+                  f"{LONG_DESIGN}-run design would take {LONG_DESIGN / steady:.0f} min")
         for i, error in r["failures"].items():
             print(f"  sample {i} failed: {error[:160]}")
     best = max(results, key=lambda r: r["throughput_per_min"])

@@ -283,7 +283,25 @@ def distal_profiles(
     """
     distal = LOCATIONS.index("distal")
     return pathway_profiles(solution.network, solution.pressure_mmhg[:, distal], params,
-                            settings, blood=solution.blood, period_s=solution.period_s)
+                            settings, blood=solution.blood, period_s=solution.period_s,
+                            trees=own_pathways(solution, params, settings))
+
+
+def own_pathways(solution, params: ModelParameters, settings: Settings):
+    """The solution's kept pathway admittances (``Solution.pathways``, tree -> admittances)
+    where they are what the march would evaluate: the same point and tree settings, the
+    network's tree stiffness (K_ST, Q19) and the records' harmonics. Else None."""
+    kept = getattr(solution, "pathways", None)
+    if kept is None:
+        return None
+    from .distal import micro_stiffness
+    from .structured_tree import tree_settings
+
+    if (params != solution.params or micro_stiffness(params, settings) != float(params.K_ST)
+            or tree_settings(settings) != tree_settings(solution.settings)
+            or any(t.omega.size != solution.pressure_mmhg.shape[0] // 2 + 1 for t in kept)):
+        return None
+    return dict(enumerate(kept))
 
 
 def pathway_profiles(net, p_distal_mmhg: np.ndarray, params: ModelParameters,

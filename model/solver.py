@@ -113,6 +113,11 @@ class Solution:
     period_s: float = PERIOD_S
     #: Blood properties of the run.
     blood: Blood = field(default_factory=Blood)
+    #: Each tree's pathway admittances at the records' harmonics (terminal-artery order),
+    #: from the run's own tree evaluation, where ``simulate(..., keep_pathways=True)``;
+    #: :func:`model.records.distal_profiles` uses them instead of evaluating the trees
+    #: again. About 1 MB a tree. None otherwise.
+    pathways: tuple | None = None
 
     @property
     def vessel_names(self) -> tuple[str, ...]:
@@ -164,14 +169,16 @@ class Solution:
         structured trees (numerics §6), driven by the distal pressures of each terminal
         artery/vein pair. Returns a list of per-tree results (terminal-artery order)."""
         from .distal import march_pathways
+        from .records import own_pathways
 
+        kept = own_pathways(self, self.params, self.settings) or {}
         out = []
-        for a in self.network.terminal_arteries:
+        for t, a in enumerate(self.network.terminal_arteries):
             v = self.network.paired_vein[a]
             out.append(march_pathways(self.pressure_mmhg[:, 2, a], self.pressure_mmhg[:, 2, v],
                                       float(self.network.radius[a]), self.params,
                                       self.settings, blood=self.blood,
-                                      period_s=self.period_s))
+                                      period_s=self.period_s, tree=kept.get(t)))
         return out
 
     def to_xarray(self):
@@ -329,12 +336,25 @@ def tree_impulse_responses(net: Network, point: ModelParameters, settings: Setti
     """Impulse responses (T, 4, N_t) of the trees at the terminal arteries (numerics §4.7).
 
     The venous tree's root radius is the artery's (Q20)."""
-    from .structured_tree import impulse_response
+    return tree_responses(net, point, settings, blood=blood, period_s=period_s)[0]
+
+
+def tree_responses(net: Network, point: ModelParameters, settings: Settings, *,
+                   blood: Blood | None = None, period_s: float = PERIOD_S,
+                   keep_pathways: bool = False) -> tuple[np.ndarray, tuple | None]:
+    """:func:`tree_impulse_responses` and, with ``keep_pathways``, each tree's pathway
+    admittances at the records' 257 harmonics from the same evaluation
+    (:func:`model.structured_tree.impulse_response_and_pathways`), else None."""
+    from .structured_tree import impulse_response, impulse_response_and_pathways
 
     blood = Blood() if blood is None else blood
-    return np.stack([impulse_response(float(net.radius[a]), point, settings, blood=blood,
-                                      period_s=period_s)
-                     for a in net.terminal_arteries])
+    radii = [float(net.radius[a]) for a in net.terminal_arteries]
+    if not keep_pathways:
+        return np.stack([impulse_response(r, point, settings, blood=blood, period_s=period_s)
+                         for r in radii]), None
+    pairs = [impulse_response_and_pathways(r, point, settings, blood=blood, period_s=period_s)
+             for r in radii]
+    return np.stack([y for y, _ in pairs]), tuple(paths for _, paths in pairs)
 
 
 # --------------------------------------------------------------------------- a run's inputs
@@ -688,16 +708,21 @@ class Simulation:
 
     def __init__(self, params: Mapping[str, float] | ModelParameters | None = None, *,
                  impulse_responses: np.ndarray | None = None,
-                 start: StartState | str | None = None, **kwargs) -> None:
+                 start: StartState | str | None = None, keep_pathways: bool = False,
+                 **kwargs) -> None:
         self._t_start = time.perf_counter()
         self.inputs = inp = prepare_inputs(params, **kwargs)
         net, settings = inp.network, inp.settings
         nt = self.steps_per_period
         self.timings: dict = {}  # seconds, and the periods, extrapolations and initial state
         t0 = time.perf_counter()
+        #: The trees' pathway admittances (:func:`tree_responses`), kept for the distal
+        #: records when asked for.
+        self.pathways: tuple | None = None
         if impulse_responses is None:
-            y = tree_impulse_responses(net, inp.point, settings, blood=inp.blood,
-                                       period_s=inp.period_s)
+            y, self.pathways = tree_responses(net, inp.point, settings, blood=inp.blood,
+                                              period_s=inp.period_s,
+                                              keep_pathways=keep_pathways)
         else:
             y = np.asarray(impulse_responses, dtype=float)
             if y.shape != (net.terminal_arteries.size, 4, nt):
@@ -936,7 +961,8 @@ class Simulation:
         return Solution(inp.point, inp.settings, inp.network, t_cycle, pressure, flow, area,
                         self.grid.x_cm, periods, tuple(sse),
                         time.perf_counter() - self._t_start, self.timings, inp.inflow_ml_s,
-                        inp.la_pressure_mmhg, boundary_used, inp.period_s, inp.blood)
+                        inp.la_pressure_mmhg, boundary_used, inp.period_s, inp.blood,
+                        self.pathways)
 
 
 def simulate(
@@ -953,6 +979,7 @@ def simulate(
     la_mean_pressure: float | None = None,
     blood: Blood | None = None,
     period_s: float = PERIOD_S,
+    keep_pathways: bool = False,
 ) -> Solution:
     """Run the multiscale model to a periodic state and return its last period.
 
@@ -986,6 +1013,10 @@ def simulate(
     period_s : float
         Cardiac period: the waveforms cover one period of this length (default 0.85 s, the
         reference's, numerics Q29). [s]
+    keep_pathways : bool
+        Keep the trees' pathway admittances in ``Solution.pathways`` (about 8 MB), from
+        the run's own tree evaluation, so that its distal records need no second one
+        (the ensembles do this).
 
     Returns
     -------
@@ -1002,4 +1033,4 @@ def simulate(
                       allow_outside_prior=allow_outside_prior, network=network,
                       impulse_responses=impulse_responses, cardiac_output=cardiac_output,
                       la_mean_pressure=la_mean_pressure, blood=blood,
-                      period_s=period_s).run()
+                      period_s=period_s, keep_pathways=keep_pathways).run()

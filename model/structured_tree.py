@@ -30,7 +30,11 @@ branch-free, calls no library function but sqrt (sin/cos and exp are short polyn
 after range reduction, accurate to ~1 ulp) and uses no complex division. The segment
 admittance is formed from ``E = exp(2 i kappa)`` on the half plane where ``|E| <= 1``,
 which cannot overflow for large ``|Im kappa|`` and does not cancel for small ``kappa``;
-``det Y_seg = g^2`` exactly. The exact Womersley factor (``womersley='bessel'``) comes
+``det Y_seg = g^2`` exactly. Nodes whose reflections reach the root damped by more than
+``exp(-TREE_PRUNE_EXPONENT)`` are skipped for the root's admittance (numerics §4.6: a
+rounding-level change; 0-75 % of the work, mean 26 %, at random prior points in the
+corrected preset).
+The exact Womersley factor (``womersley='bessel'``) comes
 from Chebyshev pieces fitted, once per process, to its power series (w < 22) and Hankel
 expansion (w >= 22); both and the pieces agree with scipy's Bessel functions to ~2e-14.
 
@@ -58,7 +62,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .params import MAX_TREE_GENERATIONS, ModelParameters, ParameterError, check_physical
 from .settings import Settings, resolve
-from .units import PERIOD_S, SCALES, Blood, Scales
+from .units import PERIOD_S, SAMPLES_PER_PERIOD, SCALES, Blood, Scales
 
 #: Largest number of distinct (n, m) nodes a tree may have before it is refused. Within the
 #: prior a tree has 10^2 - 10^3 nodes; 10^6 nodes would take minutes per evaluation.
@@ -852,6 +856,19 @@ def tree_nodes(root_radius: float, alpha: float, beta: float, r_min: float) -> T
 #: stay in the L2 cache for trees of a few hundred nodes).
 TREE_BLOCK: int = 64
 
+#: Attenuation exponent beyond which a node's reflections no longer reach the root's
+#: admittance (exp(-32) = 1.3e-14 of the round trip, at most 1e-15 of the root's admittance
+#: where measured; see _block_needs), and the margin on the exponents taken at a block's
+#: lowest harmonic.
+TREE_PRUNE_EXPONENT: float = 32.0
+PRUNE_MARGIN: float = 0.9
+
+#: Harmonics 0..WHOLE_HARMONICS - 1 of an impulse response, those of the 512-sample
+#: records, are evaluated on the whole tree, so that the distal march can take its pathway
+#: admittances from the same evaluation (:func:`impulse_response_and_pathways`); pruning
+#: starts above them.
+WHOLE_HARMONICS: int = SAMPLES_PER_PERIOD // 2 + 1
+
 
 @njit(cache=True, error_model="numpy")
 def _tree_dc(radius, len_a, len_v, mu, child_a, child_b, slot, out_node, out_seg, j):
@@ -898,14 +915,53 @@ def _tree_dc(radius, len_a, len_v, mu, child_a, child_b, slot, out_node, out_seg
                 out_seg[k, j, 3] = -v
 
 
+@njit(cache=True, error_model="numpy", fastmath=FAST)
+def _visible(om, wf, fmin, method, tab_re, tab_im, w1, pr1, pi1):
+    # Attenuation exponent of a node's less damped segment at om: min |Im kappa|.
+    w1[0] = wf * math.sqrt(om)
+    _phi_run(w1, 0, 1, method, _phi_region(max(w1[0], 1e-300), method, tab_re.shape[0] - 1),
+             tab_re, tab_im, pr1, pi1)
+    return om * fmin * abs(pi1[0]) / (pr1[0] * pr1[0] + pi1[0] * pi1[0])
+
+
+@njit(cache=True, error_model="numpy")
+def _block_needs(om0, wfac, fmin, child_a, child_b, prune, method, tab_re, tab_im, need,
+                 depth, own, w1, pr1, pi1):
+    # need[i]: node i is evaluated in the block that starts at om0. Parents first, depth[i]
+    # is the least attenuation exponent sum(|Im kappa|) from the root through node i; a
+    # node's children are skipped where 2 depth exceeds ``prune`` (numerics §4.6: their
+    # reflection reaches the root damped by exp(-2 depth)). The exponents are taken at the
+    # block's lowest harmonic, a lower bound over the block (|Im kappa| grows with omega;
+    # PRUNE_MARGIN covers the blend of the approximate factor, which dips by 0.6 %).
+    nn = need.size
+    for i in range(nn):
+        need[i] = False
+    need[0] = True
+    own[0] = _visible(om0, wfac[0], fmin[0], method, tab_re, tab_im, w1, pr1, pi1)
+    depth[0] = own[0]
+    for i in range(nn):
+        if not need[i] or child_a[i] < 0 or 2.0 * PRUNE_MARGIN * depth[i] >= prune:
+            continue
+        for c in (child_a[i], child_b[i]):
+            if not need[c]:
+                need[c] = True
+                own[c] = _visible(om0, wfac[c], fmin[c], method, tab_re, tab_im, w1, pr1, pi1)
+                depth[c] = depth[i] + own[c]
+            else:
+                depth[c] = min(depth[c], depth[i] + own[c])
+
+
 @njit(cache=True, error_model="numpy", fastmath=FAST, nogil=True)
 def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, rho, method,
-                 tab_re, tab_im, block, slot, out_node, out_seg):
+                 tab_re, tab_im, block, prune, slot, out_node, out_seg):
     """Admittances of all nodes (dimensional), children before parents.
 
     Node i is stored where ``slot[i] = k >= 0``: ``out_node[k, j] = (Y11, Y12, Y22)`` and,
     unless ``out_seg`` is empty, ``out_seg[k, j] = (YA11, YA12, YV11, YV12)`` of its two
     segments. omega must be ascending with omega[j] > 0 for j >= 1 (omega[0] may be 0).
+    ``prune`` (inf: never) skips, block by block, the nodes whose reflections reach the
+    root damped by more than exp(-prune) (see _block_needs); only for the root's values.
+    Returns the number of (node, harmonic) pairs evaluated (the DC harmonic aside).
     """
     nn = radius.size
     nf = omega.size
@@ -926,26 +982,42 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
         fa[i] = len_a[i] / c0
         fv[i] = len_v[i] / c0
         wfac[i] = radius[i] * math.sqrt(rho / mu[i])
+    fmin = np.minimum(fa, fv)
+    pruning = prune < np.inf
+    need = np.ones(nn, dtype=np.bool_)
+    depth = np.empty(nn)
+    own = np.empty(nn)
+    w1 = np.empty(1)
+    pr1 = np.empty(1)
+    pi1 = np.empty(1)
     nb = block
     # Node buffers (real/imaginary parts of Y11, Y12, Y22) for one block of harmonics.
-    b11r = np.empty((nn, nb))
-    b11i = np.empty((nn, nb))
-    b12r = np.empty((nn, nb))
-    b12i = np.empty((nn, nb))
-    b22r = np.empty((nn, nb))
-    b22i = np.empty((nn, nb))
+    # Zeros: a skipped node's parent reads a closed end until its first evaluation.
+    b11r = np.zeros((nn, nb))
+    b11i = np.zeros((nn, nb))
+    b12r = np.zeros((nn, nb))
+    b12i = np.zeros((nn, nb))
+    b22r = np.zeros((nn, nb))
+    b22i = np.zeros((nn, nb))
     sq = np.empty(nb)
     om = np.empty(nb)
     w = np.empty(nb)
     phr = np.empty(nb)
     phi = np.empty(nb)
     want_seg = out_seg.shape[0] > 0
+    evaluated = 0
     for j0 in range(first, nf, nb):
         n = min(nb, nf - j0)
         for jj in range(n):
             om[jj] = omega[j0 + jj]
             sq[jj] = math.sqrt(om[jj])
+        if pruning:
+            _block_needs(om[0], wfac, fmin, child_a, child_b, prune, method, tab_re, tab_im,
+                         need, depth, own, w1, pr1, pi1)
         for i in range(nn - 1, -1, -1):
+            if not need[i]:
+                continue
+            evaluated += n
             wf = wfac[i]
             for jj in range(n):
                 w[jj] = wf * sq[jj]
@@ -1039,6 +1111,7 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
                     out_node[k, j0 + jj, 2] = complex(b22r[i, jj], b22i[i, jj])
                 if want_seg:
                     _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg, k, j0)
+    return evaluated
 
 
 @njit(cache=True, error_model="numpy", fastmath=FAST)
@@ -1112,7 +1185,7 @@ def _stored_nodes(nodes: TreeNodes, store: str) -> np.ndarray:
     raise ValueError(f"store = {store!r} must be 'root', 'pathways' or 'all'")
 
 
-def _evaluate(root_radius, params, settings, omega, stiffness, store, blood):
+def _evaluate(root_radius, params, settings, omega, stiffness, store, blood, prune=True):
     settings = resolve(settings)
     if not isinstance(params, ModelParameters):
         raise TypeError(f"params must be ModelParameters, not {type(params).__name__}")
@@ -1133,15 +1206,17 @@ def _evaluate(root_radius, params, settings, omega, stiffness, store, blood):
     out_node = np.empty((stored.size, nf, 3), dtype=complex)
     out_seg = np.empty((0 if store == "root" else stored.size, nf, 4), dtype=complex)
     tab_re, tab_im = _phi_tables(settings.womersley)
-    _tree_kernel(omega, nodes.radius, params.lrr_A * nodes.radius, params.lrr_V * nodes.radius,
-                 mu, k, nodes.child_alpha, nodes.child_beta, blood.rho,
-                 _method_code(settings.womersley), tab_re, tab_im, TREE_BLOCK, slot,
-                 out_node, out_seg)
+    # Pruning keeps the root's admittance only: stored inner nodes need their whole subtree.
+    exponent = TREE_PRUNE_EXPONENT if (prune and store == "root") else np.inf
+    evaluated = _tree_kernel(
+        omega, nodes.radius, params.lrr_A * nodes.radius, params.lrr_V * nodes.radius, mu, k,
+        nodes.child_alpha, nodes.child_beta, blood.rho, _method_code(settings.womersley),
+        tab_re, tab_im, TREE_BLOCK, exponent, slot, out_node, out_seg)
     if not np.all(np.isfinite(out_node)):
         raise FloatingPointError(
             f"non-finite structured-tree admittance for root radius {root_radius:g} cm and "
             f"parameters {params.as_dict()}")
-    return nodes, stored, out_node, out_seg
+    return nodes, stored, out_node, out_seg, evaluated
 
 
 def _as_matrix(y3: np.ndarray) -> np.ndarray:
@@ -1201,8 +1276,11 @@ def grand_admittance(
     For node (n, m) with segments :math:`Y_A`, :math:`Y_V` (:func:`segment_admittance`)
     and series connection :math:`S`,
     :math:`Y(n,m) = S(S(Y_A, Y(n+1,m) + Y(n,m+1)), Y_V)`, or :math:`S(Y_A, Y_V)` when its
-    radius is below ``r_min`` (numerics §4.6). Nondimensional values (as in the reference's
-    files) are ``Y / SCALES.admittance``.
+    radius is below ``r_min`` (numerics §4.6). Nodes whose reflections reach the root
+    damped by more than ``exp(-TREE_PRUNE_EXPONENT)`` are skipped: ``Y`` is the whole
+    tree's to ~1e-15 of its largest entry (entries far below that, the transfer admittance
+    at the highest harmonics, only to that absolute accuracy). Nondimensional values (as in
+    the reference's files) are ``Y / SCALES.admittance``.
 
     Examples
     --------
@@ -1213,7 +1291,7 @@ def grand_admittance(
     """
     settings = resolve(settings)
     omega = tree_frequencies(settings, n_samples, period_s)
-    _, _, out_node, _ = _evaluate(root_radius, params, settings, omega, stiffness, "root",
+    _, _, out_node, _, _ = _evaluate(root_radius, params, settings, omega, stiffness, "root",
                                   blood)
     return omega, _as_matrix(out_node[0])
 
@@ -1293,7 +1371,8 @@ def node_admittances(
 
     Same parameters as :func:`grand_admittance`, and ``store``: ``'all'`` nodes, or only
     the ``'pathways'`` (the alpha and beta pathways, all a march needs; the whole tree is
-    still evaluated, only less is kept). ``node[0]`` (the root) equals ``Y``.
+    still evaluated, only less is kept). ``node[0]`` (the root) equals ``Y`` of the whole
+    tree (:func:`grand_admittance` skips nodes, to within rounding).
 
     Returns
     -------
@@ -1303,8 +1382,8 @@ def node_admittances(
         raise ValueError(f"store = {store!r} must be 'all' or 'pathways'")
     settings = resolve(settings)
     omega = tree_frequencies(settings, n_samples, period_s)
-    nodes, stored, out_node, out_seg = _evaluate(root_radius, params, settings, omega,
-                                                 stiffness, store, blood)
+    nodes, stored, out_node, out_seg, _ = _evaluate(root_radius, params, settings, omega,
+                                                    stiffness, store, blood)
     return NodeAdmittances(nodes, omega, stored, out_node, out_seg)
 
 
@@ -1336,12 +1415,63 @@ def impulse_response(
     The period is the nondimensional 8.5 whatever ``tree_omega`` says: the solver is
     nondimensional, only the frequencies fed into the tree formulas change (Q1).
     """
+    return _impulse_and_pathways(root_radius, params, settings, stiffness, blood, period_s,
+                                 keep=False)[0]
+
+
+def impulse_response_and_pathways(
+    root_radius: float,
+    params: ModelParameters,
+    settings: Settings | str | None = None,
+    *,
+    stiffness: float | None = None,
+    blood: Blood = DEFAULT_BLOOD,
+    period_s: float = PERIOD_S,
+) -> tuple[NDArray[np.float64], NodeAdmittances]:
+    """:func:`impulse_response` and, from the same evaluation, the pathway admittances.
+
+    The pathways are those of :func:`node_admittances` with ``store='pathways'`` and
+    ``n_samples = 2 (WHOLE_HARMONICS - 1)`` (512), bit for bit, and the impulse responses
+    are :func:`impulse_response`'s, bit for bit: the harmonics below ``WHOLE_HARMONICS``
+    are evaluated on the whole tree either way. This saves the distal march a second
+    evaluation of the tree where its stiffness is the network's (``K_ST``).
+
+    Raises
+    ------
+    ValueError
+        If ``settings.steps_per_period`` gives fewer than ``WHOLE_HARMONICS`` harmonics.
+    """
+    return _impulse_and_pathways(root_radius, params, settings, stiffness, blood, period_s,
+                                 keep=True)
+
+
+def tree_settings(settings: Settings) -> tuple:
+    """The settings a tree's admittances depend on (besides the number of harmonics)."""
+    return (settings.tree_omega, settings.womersley, settings.viscosity_exp_coeff,
+            settings.viscosity_constants)
+
+
+def _impulse_and_pathways(root_radius, params, settings, stiffness, blood, period_s, keep):
     settings = resolve(settings)
     n_t = settings.steps_per_period
-    _, Y = grand_admittance(root_radius, params, settings, stiffness=stiffness, blood=blood,
-                            period_s=period_s)
+    omega = tree_frequencies(settings, n_t, period_s)
+    split = min(WHOLE_HARMONICS, omega.size)
+    if keep and split < WHOLE_HARMONICS:
+        raise ValueError(f"steps_per_period = {n_t} gives {omega.size} harmonics, fewer than "
+                         f"the {WHOLE_HARMONICS} of the pathway admittances")
+    nodes, stored, low, seg, _ = _evaluate(root_radius, params, settings, omega[:split],
+                                           stiffness, "pathways" if keep else "root", blood,
+                                           prune=False)
+    root = low[0]  # node 0 is stored first either way
+    if split < omega.size:
+        _, _, high, _, _ = _evaluate(root_radius, params, settings, omega[split:], stiffness,
+                                     "root", blood)
+        root = np.concatenate([root, high[0]])
+    Y = _as_matrix(root)
     scales = SCALES if blood == SCALES.blood else Scales(blood=blood)
     y_nd = Y / scales.admittance
     factor = n_t / scales.period_nd(period_s)
     comps = (y_nd[:, 0, 0], y_nd[:, 0, 1], y_nd[:, 1, 0], y_nd[:, 1, 1])
-    return np.stack([factor * np.fft.irfft(c, n=n_t) for c in comps])
+    y = np.stack([factor * np.fft.irfft(c, n=n_t) for c in comps])
+    paths = NodeAdmittances(nodes, omega[:split], stored, low, seg) if keep else None
+    return y, paths

@@ -103,6 +103,11 @@ _IDENTITY = {
 #: dispatches on the type) and how often a sample retries with a halved time step. Halving dt
 #: at fixed dx keeps the scheme and grid; the refined run is a converged solution of the same
 #: model (MPA pressure changes by ~0.01 mmHg, issue 3 note).
+#: glibc allocator variables that Dask sets for its workers and ours leave unset
+#: (:func:`_worker_environ`).
+WORKER_ALLOCATOR_VARIABLES = ("MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_",
+                              "MALLOC_TOP_PAD_", "MALLOC_MMAP_MAX_")
+
 CFL_MESSAGE = "CFL condition violated"
 CFL_RETRIES = 2
 #: A run that has not converged periodically within ``settings.max_periods``
@@ -150,7 +155,8 @@ def model_evaluate(
     while True:
         try:
             solution = simulate(dict(values), settings=run_settings, inflow=inflow,
-                                allow_outside_prior=allow_outside_prior)
+                                allow_outside_prior=allow_outside_prior,
+                                keep_pathways=include_distal)
             break
         except SimulationError as exc:
             text = str(exc)
@@ -363,6 +369,7 @@ def _default_workers() -> int:
 @contextlib.contextmanager
 def _dask_client(workers: int | None, scheduler: str | None, dashboard_address: str):
     """A distributed Client: on a new LocalCluster, or connected to ``scheduler``."""
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
@@ -377,11 +384,31 @@ def _dask_client(workers: int | None, scheduler: str | None, dashboard_address: 
             client.close()
         return
     # One single-threaded process per core: the solver is numba code holding the GIL, and
-    # processes keep one sample's memory from another's.
-    with (LocalCluster(n_workers=workers or _default_workers(), threads_per_worker=1,
+    # processes keep one sample's memory from another's. The workers keep glibc's own
+    # allocator settings (see _worker_environ).
+    with (dask.config.set({"distributed.nanny.pre-spawn-environ": _worker_environ()}),
+          LocalCluster(n_workers=workers or _default_workers(), threads_per_worker=1,
                        processes=True, dashboard_address=dashboard_address) as cluster,
           Client(cluster) as client):
         yield client
+
+
+def _worker_environ() -> dict[str, Any]:
+    """Dask's environment for new worker processes, less the allocator variables.
+
+    Dask sets ``MALLOC_TRIM_THRESHOLD_`` (64 KiB) so that idle workers hand memory back.
+    Setting it also fixes glibc's mmap threshold at 128 KiB, so every array above that is
+    mapped and unmapped anew: a sample allocates its impulse responses, histories and
+    records again each time, and the page faults cost 0.17 s of a 0.56 s sample. A
+    sample's memory is bounded (about 220 MiB per worker), so nothing is lost by leaving
+    glibc's adaptive thresholds.
+    """
+    import dask
+
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
+    for name in WORKER_ALLOCATOR_VARIABLES:
+        env.pop(name, None)
+    return env
 
 
 def _say(message: str, progress: bool) -> None:

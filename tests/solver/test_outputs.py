@@ -70,3 +70,27 @@ def test_tree_root_flow_equals_terminal_artery_flow():
         v = sol.network.paired_vein[a]
         assert tree.alpha.mean_q_ven[0] == pytest.approx(sol.blood_flow_ml_s[:, 2, v].mean(),
                                                         rel=2e-3)
+
+
+@pytest.mark.parametrize("preset", ["corrected", "reference"])
+def test_kept_pathways_give_the_same_record_without_a_second_tree_evaluation(
+        preset, monkeypatch):
+    # simulate(keep_pathways=True) keeps each tree's pathway admittances from the run's own
+    # evaluation: its record is the plain run's bit for bit, and the corrected preset's
+    # distal march evaluates no tree again. The reference marches its trees with K_V (Q19),
+    # not the network's K_ST, so it evaluates them itself.
+    import model.distal as distal
+    from model.records import sample_record
+
+    point = {"alpha": 0.88, "lrr_A": 40.0, "r_min": 0.004}
+    plain = sample_record(simulate(point, preset=preset))
+    kept = simulate(point, preset=preset, keep_pathways=True)
+    assert len(kept.pathways) == kept.network.terminal_arteries.size
+    calls = []
+    original = distal.node_admittances
+    monkeypatch.setattr(distal, "node_admittances",
+                        lambda *a, **k: calls.append(a) or original(*a, **k))
+    record = sample_record(kept)
+    assert len(calls) == (0 if preset == "corrected" else kept.pathways.__len__())
+    for name, values in plain.items():
+        np.testing.assert_array_equal(record[name], values, err_msg=name)

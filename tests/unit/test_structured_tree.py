@@ -272,9 +272,14 @@ def test_grand_admittance_shape_symmetry_and_frequencies(settings):
     assert np.all(Y[:, 0, 0].real > 0)
 
 
-def test_corrected_preset_evaluates_physical_harmonics():
+def test_corrected_preset_evaluates_physical_harmonics(monkeypatch):
     # Q1: the corrected tree at harmonic k equals the tree evaluated at 2 pi k/0.85 rad/s,
-    # i.e. the reference-convention tree at harmonic 10 k.
+    # i.e. the reference-convention tree at harmonic 10 k. Whole trees: pruning skips other
+    # nodes in the two runs' blocks, which changes the tiny transfer admittances of the
+    # highest harmonics relatively (see test_pruned_tree_equals_the_whole_tree_to_rounding).
+    import model.structured_tree as st
+
+    monkeypatch.setattr(st, "TREE_PRUNE_EXPONENT", np.inf)
     omega_c, y_c = grand_admittance(0.5, NOMINAL, COR)
     np.testing.assert_allclose(omega_c[1], 2 * np.pi / 0.85)
     s = COR.replace(tree_omega="nondimensional", steps_per_period=8192 * 10)
@@ -420,6 +425,95 @@ def test_pathway_storage_equals_full_storage(settings):
         part.position([int(np.setdiff1d(np.arange(full.nodes.count), want)[0])])
     with pytest.raises(ValueError, match="store"):
         node_admittances(0.514, NOMINAL, settings, n_samples=512, store="root")
+
+
+def _root_and_work(root_radius, params, settings, prune):
+    import model.structured_tree as st
+
+    old = st.TREE_PRUNE_EXPONENT
+    st.TREE_PRUNE_EXPONENT = prune
+    try:
+        omega = tree_frequencies(settings)
+        _, _, out, _, evaluated = st._evaluate(root_radius, params, settings, omega, None,
+                                               "root", st.DEFAULT_BLOOD)
+    finally:
+        st.TREE_PRUNE_EXPONENT = old
+    return out[0], evaluated
+
+
+@pytest.mark.parametrize("settings", [REF, COR], ids=["reference", "corrected"])
+def test_impulse_response_and_pathways_equal_the_separate_evaluations(settings):
+    # One evaluation gives the impulse responses and the distal march's pathway admittances:
+    # both bit for bit what the separate functions give (the records' harmonics are
+    # evaluated whole either way).
+    from model.structured_tree import impulse_response_and_pathways
+    from model.units import SAMPLES_PER_PERIOD
+
+    p = validate(dict(alpha=0.9, lrr_A=45.0, lrr_V=40.0, r_min=0.002))
+    y, paths = impulse_response_and_pathways(0.514, p, settings)
+    np.testing.assert_array_equal(y, impulse_response(0.514, p, settings))
+    alone = node_admittances(0.514, p, settings, n_samples=SAMPLES_PER_PERIOD,
+                             store="pathways")
+    np.testing.assert_array_equal(paths.stored, alone.stored)
+    np.testing.assert_array_equal(paths.omega, alone.omega)
+    for name in ("node", "arterial", "venous"):
+        np.testing.assert_array_equal(getattr(paths, name), getattr(alone, name))
+
+
+def test_damping_of_a_segment_grows_with_frequency():
+    # The pruning takes a block's attenuation exponents at its lowest harmonic as a bound
+    # over the block: |Im kappa| = omega l |Im(1/phi(w))| / c0 with w ~ sqrt(omega), so
+    # w^2 |Im(1/phi(w))| must grow with w (exactly for the Bessel factor; the blended
+    # approximation dips, by 0.6 %, less than PRUNE_MARGIN allows).
+    from model.structured_tree import PRUNE_MARGIN
+
+    w = np.geomspace(1e-4, 1e5, 100001)
+    for method in ("bessel", "approx"):
+        g = w**2 * np.abs((1.0 / womersley_factor(w, method)).imag)
+        after = np.minimum.accumulate(g[::-1])[::-1]  # least value at or above each w
+        dip = np.min(after / g)
+        if method == "bessel":
+            assert np.all(np.diff(g) > 0)
+        else:
+            assert 0.99 < dip < 1.0
+        assert dip > PRUNE_MARGIN
+
+
+def test_pruned_tree_equals_the_whole_tree_to_rounding():
+    # Skipping the nodes whose reflections reach the root damped by more than
+    # exp(-TREE_PRUNE_EXPONENT) leaves the root's admittance within rounding of the whole
+    # tree's, at points where a good part of the work is skipped; a much smaller exponent
+    # skips more and shows the error it would make.
+    from model.params import bounds
+    from model.structured_tree import TREE_PRUNE_EXPONENT
+
+    rng = np.random.default_rng(3)
+    points = [validate({k: rng.uniform(*v) for k, v in bounds().items()}) for _ in range(4)]
+    worst, worst_coarse, saved = 0.0, 0.0, []
+    for p in points:
+        for r0 in (0.829, 0.1):
+            full, work_full = _root_and_work(r0, p, COR, np.inf)
+            pruned, work = _root_and_work(r0, p, COR, TREE_PRUNE_EXPONENT)
+            coarse, work_coarse = _root_and_work(r0, p, COR, 12.0)
+            scale = np.abs(full[:, 0]).max()
+            worst = max(worst, np.abs(pruned - full).max() / scale)
+            worst_coarse = max(worst_coarse, np.abs(coarse - full).max() / scale)
+            saved.append(1.0 - work / work_full)
+            assert work_coarse < work <= work_full
+    assert worst < 3e-15
+    assert worst_coarse > 1e-10
+    assert max(saved) > 0.3 and np.mean(saved) > 0.15
+
+
+def test_pruning_leaves_the_nominal_reference_tree_whole():
+    # The reference evaluates its trees at the nondimensional harmonics: too little damping
+    # to skip anything, so its trees are bit for bit the unpruned ones.
+    from model.structured_tree import TREE_PRUNE_EXPONENT
+
+    full, work_full = _root_and_work(0.829, NOMINAL, REF, np.inf)
+    pruned, work = _root_and_work(0.829, NOMINAL, REF, TREE_PRUNE_EXPONENT)
+    assert work == work_full
+    np.testing.assert_array_equal(pruned, full)
 
 
 # ------------------------------------------------------------------------------------------

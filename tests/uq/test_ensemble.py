@@ -106,6 +106,26 @@ def test_local_cluster_two_workers_runs_design_once(tmp_path):
     assert meta["inflow"] == "reconstructed" and len(meta["inflow_sha256"]) == 64
 
 
+def _allocator_environ():
+    return {name: os.environ.get(name)
+            for name in (*ens.WORKER_ALLOCATOR_VARIABLES, "OMP_NUM_THREADS")}
+
+
+def test_workers_keep_glibcs_adaptive_allocator(monkeypatch):
+    # Dask's MALLOC_TRIM_THRESHOLD_ fixes glibc's mmap threshold, and a sample then pays
+    # page faults on every large array (0.17 s of 0.56 s when measured): our workers start
+    # without it, and keep Dask's one-thread settings for the numerical libraries.
+    import dask
+    import distributed  # noqa: F401  (loads its configuration)
+
+    assert dask.config.get("distributed.nanny.pre-spawn-environ")["MALLOC_TRIM_THRESHOLD_"]
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    with ens._dask_client(1, None, ":0") as client:
+        [seen] = client.run(_allocator_environ).values()
+    assert seen == {**{name: None for name in ens.WORKER_ALLOCATOR_VARIABLES},
+                    "OMP_NUM_THREADS": "1"}
+
+
 def test_sigkill_then_resume_completes_each_sample_once(tmp_path):
     store, log = tmp_path / "store", tmp_path / "evaluations.log"
     args = ["ensemble", "run", "--store", str(store), "--n", "18", "--n-validation", "2",
