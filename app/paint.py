@@ -19,6 +19,16 @@ Of the 9 left, 8 came from the axes: every tick-label draw and extent reads the 
 previous plot's paint had written its own styles. The same script keeps that value per plot
 view, read once and again after a window resize (the only change of the page that can
 change it: the layout's media queries); a BokehJS without that getter is left as it is.
+
+What was left of the visual properties' CSS look-ups (bokeh/bokeh#15286) cost 12 ms of
+JavaScript per slider move (a CPU profile of 20 K_A moves: one ``getComputedStyle`` per
+visual and paint and a ``getPropertyValue`` per property, 7 ms of them for the plots'
+background fills). This page defines none of Bokeh's ``--bk-*`` visual variables, so every
+look-up returns "" and the model's value is used; the script makes the look-up return ""
+at once (``VisualProperties.prototype._get_css_value``, the original kept as
+``__original_get_css_value``; tested in Chromium: the original returns "" for every
+look-up of a full repaint of every plot). A page that styles plots through such variables
+must not use this component.
 """
 
 from __future__ import annotations
@@ -71,6 +81,14 @@ class StyleSheetGuard(JSComponent):
             },
           });
           view.__font_size_cache = true;
+        }
+        const visual = window.Bokeh.require("core/visuals/visual");
+        const props = visual.VisualProperties && visual.VisualProperties.prototype;
+        if (props && typeof props._get_css_value === "function" && !props.__no_css_visuals) {
+          // this page sets no --bk-* visual variables: every look-up would return ""
+          props.__original_get_css_value = props._get_css_value;
+          props._get_css_value = function (name) { return ""; };
+          props.__no_css_visuals = true;
         }
       } catch (err) {
         // another BokehJS: leave it as it is

@@ -123,6 +123,45 @@ def test_plot_font_size_is_read_once_per_plot_and_again_after_a_resize(page, app
     assert result["reads"] == 1  # one fresh read after the resize
 
 
+def test_visual_css_look_ups_are_skipped_only_where_they_find_nothing(page, app_url):
+    # app.paint: the visual properties' CSS look-ups return "" at once. The page defines no
+    # --bk-* visual variable: the original look-up, run for a full repaint of every plot,
+    # finds none either.
+    open_app(page, app_url)
+    page.wait_for_function("() => Bokeh.require('core/visuals/visual').VisualProperties"
+                           ".prototype.__no_css_visuals === true", timeout=30_000)
+    result = page.evaluate("""() => new Promise((resolve) => {
+        const proto = Bokeh.require("core/visuals/visual").VisualProperties.prototype;
+        const PlotView = Bokeh.require("models/plots/plot_canvas").PlotView;
+        const skip = proto._get_css_value;
+        const found = {};
+        let calls = 0;
+        proto._get_css_value = function (name) {
+            const value = proto.__original_get_css_value.call(this, name);
+            calls += 1;
+            if (value !== "") found[this.css_prefix + name] = value;
+            return value; };
+        const plots = [...Bokeh.index.query((v) => v instanceof PlotView)];
+        const repaint = (then) => {
+            for (const view of plots) view.request_repaint();
+            requestAnimationFrame(() => requestAnimationFrame(then)); };
+        repaint(() => {
+            const first = {calls, found: {...found}};
+            // a variable set on the page is found by the original look-up (the check works)
+            const root = document.documentElement.style;
+            root.setProperty("--bk-background-fill-color", "rgb(1, 2, 3)");
+            repaint(() => {
+                root.removeProperty("--bk-background-fill-color");
+                proto._get_css_value = skip;
+                resolve({plots: plots.length, first, found,
+                         fast: skip.call({}, "background-fill-color")}); }); }); })""")
+    assert result["plots"] >= 8
+    assert result["first"]["calls"] > 500  # every visual of every plot looked its values up
+    assert result["first"]["found"] == {}
+    assert result["found"] == {"--bk-background-fill-color": "rgb(1, 2, 3)"}
+    assert result["fast"] == ""
+
+
 def test_vessel_pick_on_schematic_and_dropdown(page, app_url, shot):
     open_app(page, app_url)
     network = "Bokeh.index.find_one((" + _FIND + ")('fig-network'))"
