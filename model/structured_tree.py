@@ -990,7 +990,10 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
     w1 = np.empty(1)
     pr1 = np.empty(1)
     pi1 = np.empty(1)
-    nb = block
+    # Blocks of about ``block`` harmonics, equal in size: no short last block (65 harmonics
+    # are one block, not 64 + 1; each block costs every node its set-up).
+    count = max(1, int(round((nf - first) / block)))
+    nb = max(1, -(-(nf - first) // count))
     # Node buffers (real/imaginary parts of Y11, Y12, Y22) for one block of harmonics.
     # Zeros: a skipped node's parent reads a closed end until its first evaluation.
     b11r = np.zeros((nn, nb))
