@@ -473,8 +473,8 @@ def _cos_sin(a):
     """
     n = np.floor(a * 0.6366197723675814 + 0.5)
     r = ((a - n * 1.5707963267341256) - n * 6.077100506303966e-11) - n * 2.0222662487959506e-21
-    # The polynomials in r^2 by Estrin's scheme (short dependency chains: the tree kernel's
-    # loop is bound by latency, not by the number of operations).
+    # The polynomials in r^2 by Estrin's scheme (shorter dependency chains than Horner's:
+    # with the int32 quadrant, a few per cent of the tree kernel's time).
     y = r * r
     y2 = y * y
     y4 = y2 * y2
@@ -852,8 +852,9 @@ def tree_nodes(root_radius: float, alpha: float, beta: float, r_min: float) -> T
 # Tree assembly kernel (numerics §4.6)
 # --------------------------------------------------------------------------------------
 
-#: Harmonics per block of the tree kernel (node buffers of 6 x nodes x block doubles, which
-#: stay in the L2 cache for trees of a few hundred nodes).
+#: Harmonics per block of the tree kernel, about (the blocks of one call are made equal in
+#: size; node buffers of 6 x nodes x block doubles, which stay in the L2 cache for trees of
+#: a few hundred nodes).
 TREE_BLOCK: int = 64
 
 #: Attenuation exponent beyond which a node's reflections no longer reach the root's
@@ -1416,7 +1417,9 @@ def impulse_response(
     Notes
     -----
     The period is the nondimensional 8.5 whatever ``tree_omega`` says: the solver is
-    nondimensional, only the frequencies fed into the tree formulas change (Q1).
+    nondimensional, only the frequencies fed into the tree formulas change (Q1). The
+    harmonics below ``WHOLE_HARMONICS`` are evaluated on the whole tree, those above it
+    pruned (numerics §4.6).
     """
     return _impulse_and_pathways(root_radius, params, settings, stiffness, blood, period_s,
                                  keep=False)[0]
