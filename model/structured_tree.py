@@ -782,6 +782,51 @@ def _check_tree_inputs(root_radius: float, alpha: float, beta: float, r_min: flo
             f"of about {2 * interior} nodes (at most {MAX_TREE_NODES} allowed)")
 
 
+@njit(cache=True, error_model="numpy")
+def _node_grid(root_radius, alpha, beta, r_min, n_max, m_max):
+    """The nodes of :func:`tree_nodes` on the (n, m) grid up to (n_max + 1, m_max + 1)."""
+    rows, cols = n_max + 2, m_max + 2
+    pa = np.empty(rows)
+    pb = np.empty(cols)
+    for n in range(rows):
+        pa[n] = root_radius * alpha ** float(n)  # C's pow, as numpy's and Python's
+    for m in range(cols):
+        pb[m] = beta ** float(m)
+    interior = np.zeros((rows, cols), dtype=np.bool_)
+    for n in range(rows):
+        for m in range(cols):
+            interior[n, m] = pa[n] * pb[m] >= r_min
+    nodes = interior.copy()
+    for n in range(rows):
+        for m in range(cols):
+            if (n > 0 and interior[n - 1, m]) or (m > 0 and interior[n, m - 1]):
+                nodes[n, m] = True
+    if not interior.any():
+        nodes[0, 0] = True
+    count = int(nodes.sum())
+    nn = np.empty(count, dtype=np.int64)
+    mm = np.empty(count, dtype=np.int64)
+    index = np.full((rows, cols), -1, dtype=np.int64)
+    k = 0
+    for g in range(rows + cols - 1):  # by generation n + m, then n
+        for n in range(max(0, g - cols + 1), min(g, rows - 1) + 1):
+            if nodes[n, g - n]:
+                nn[k] = n
+                mm[k] = g - n
+                index[n, g - n] = k
+                k += 1
+    ca = np.full(count, -1, dtype=np.int64)
+    cb = np.full(count, -1, dtype=np.int64)
+    radius = np.empty(count)
+    for k in range(count):
+        n, m = nn[k], mm[k]
+        if interior[n, m]:
+            ca[k] = index[n + 1, m]
+            cb[k] = index[n, m + 1]
+        radius[k] = pa[n] * pb[m]
+    return nn, mm, radius, ca, cb
+
+
 def tree_nodes(root_radius: float, alpha: float, beta: float, r_min: float) -> TreeNodes:
     """Enumerate the distinct (n, m) nodes of a structured tree.
 
@@ -824,27 +869,8 @@ def tree_nodes(root_radius: float, alpha: float, beta: float, r_min: float) -> T
     n_max = 0
     while root_radius * alpha ** (n_max + 1) >= r_min:
         n_max += 1
-    nn_grid = np.arange(n_max + 2, dtype=np.float64)
-    mm_grid = np.arange(m_max + 2, dtype=np.float64)
-    interior = (root_radius * np.power(alpha, nn_grid))[:, None] * np.power(beta, mm_grid)[
-        None, :] >= r_min
-    nodes = interior.copy()
-    nodes[1:, :] |= interior[:-1, :]
-    nodes[:, 1:] |= interior[:, :-1]
-    if not interior.any():
-        nodes[0, 0] = True
-    nn, mm = np.nonzero(nodes)
-    order = np.lexsort((nn, nn + mm))  # by generation n + m, then n
-    nn = nn[order].astype(np.int64)
-    mm = mm[order].astype(np.int64)
-    index = np.full(nodes.shape, -1, dtype=np.int64)
-    index[nn, mm] = np.arange(nn.size)
-    inner = interior[nn, mm]
-    ca = np.full(nn.size, -1, dtype=np.int64)
-    cb = np.full(nn.size, -1, dtype=np.int64)
-    ca[inner] = index[nn[inner] + 1, mm[inner]]
-    cb[inner] = index[nn[inner], mm[inner] + 1]
-    radius = root_radius * np.power(alpha, nn.astype(float)) * np.power(beta, mm.astype(float))
+    nn, mm, radius, ca, cb = _node_grid(float(root_radius), float(alpha), float(beta),
+                                        float(r_min), n_max, m_max)
     return TreeNodes(nn, mm, radius, ca, cb)
 
 
