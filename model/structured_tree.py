@@ -1215,15 +1215,22 @@ def _stored_nodes(nodes: TreeNodes, store: str) -> np.ndarray:
     raise ValueError(f"store = {store!r} must be 'root', 'pathways' or 'all'")
 
 
-def _evaluate(root_radius, params, settings, omega, stiffness, store, blood, prune=True):
-    settings = resolve(settings)
+def _tree_setup(root_radius, params, settings, stiffness, blood):
+    """A tree's checked inputs: (nodes, their viscosities, the wall stiffness)."""
     if not isinstance(params, ModelParameters):
         raise TypeError(f"params must be ModelParameters, not {type(params).__name__}")
     for name in ("lrr_A", "lrr_V"):
         check_physical(name, float(getattr(params, name)))
     k = _tree_stiffness(params, stiffness)
     nodes = tree_nodes(float(root_radius), params.alpha, params.beta, params.r_min)
-    mu = settings_viscosity(nodes.radius, settings, blood)
+    return nodes, settings_viscosity(nodes.radius, settings, blood), k
+
+
+def _evaluate(root_radius, params, settings, omega, stiffness, store, blood, prune=True,
+              setup=None):
+    # setup: _tree_setup's result, where the caller evaluates the same tree more than once
+    settings = resolve(settings)
+    nodes, mu, k = setup or _tree_setup(root_radius, params, settings, stiffness, blood)
     nf = omega.size
     stored = _stored_nodes(nodes, store)
     if store != "root" and stored.size * nf > MAX_STORED_VALUES:
@@ -1491,13 +1498,14 @@ def _impulse_and_pathways(root_radius, params, settings, stiffness, blood, perio
     if keep and split < WHOLE_HARMONICS:
         raise ValueError(f"steps_per_period = {n_t} gives {omega.size} harmonics, fewer than "
                          f"the {WHOLE_HARMONICS} of the pathway admittances")
+    setup = _tree_setup(root_radius, params, settings, stiffness, blood)
     nodes, stored, low, seg, _ = _evaluate(root_radius, params, settings, omega[:split],
                                            stiffness, "pathways" if keep else "root", blood,
-                                           prune=False)
+                                           prune=False, setup=setup)
     root = low[0]  # node 0 is stored first either way
     if split < omega.size:
         _, _, high, _, _ = _evaluate(root_radius, params, settings, omega[split:], stiffness,
-                                     "root", blood)
+                                     "root", blood, setup=setup)
         root = np.concatenate([root, high[0]])
     Y = _as_matrix(root)
     scales = SCALES if blood == SCALES.blood else Scales(blood=blood)

@@ -99,15 +99,15 @@ _IDENTITY = {
 # --------------------------------------------------------------------------- evaluation
 
 
-#: The message start of a CFL violation (model.errors.CFLError; the retry policy below
-#: dispatches on the type) and how often a sample retries with a halved time step. Halving dt
-#: at fixed dx keeps the scheme and grid; the refined run is a converged solution of the same
-#: model (MPA pressure changes by ~0.01 mmHg, issue 3 note).
 #: glibc allocator variables that Dask sets for its workers and ours leave unset
 #: (:func:`_worker_environ`).
 WORKER_ALLOCATOR_VARIABLES = ("MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_",
                               "MALLOC_TOP_PAD_", "MALLOC_MMAP_MAX_")
 
+#: The message start of a CFL violation (model.errors.CFLError; the retry policy below
+#: dispatches on the type) and how often a sample retries with a halved time step. Halving dt
+#: at fixed dx keeps the scheme and grid; the refined run is a converged solution of the same
+#: model (MPA pressure changes by ~0.01 mmHg, issue 3 note).
 CFL_MESSAGE = "CFL condition violated"
 CFL_RETRIES = 2
 #: A run that has not converged periodically within ``settings.max_periods``
