@@ -441,3 +441,125 @@ def march_pathways(
         out[name] = Pathway(name=name, n=tree.nodes.n[idx].copy(), m=tree.nodes.m[idx].copy(),
                             radius=radius[part], **{f: v[part] for f, v in values.items()})
     return DistalResult(out["alpha"], out["beta"], tree.omega, k, law)
+
+
+@njit(cache=True, error_model="numpy")
+def _unit_point(i, n):
+    # linspace(0, 1, n)[i] as numpy forms it: i * (1/(n - 1)), the last point exactly 1
+    return 1.0 if i == n - 1 else i * (1.0 / (n - 1))
+
+
+@njit(cache=True, error_model="numpy")
+def _profiles_kernel(stats, offsets, n_points, out):
+    """The normalised profiles (numerics §6.5) of many pathways at once: ``stats`` (2, 4, J)
+    per-node values of all pathways one after the other (``offsets``: pathway p holds nodes
+    offsets[p]..offsets[p + 1] - 1, root first); ``out[p, side, quantity]`` (n_points,) is
+    their linear interpolation on the normalised node index, as :func:`normalised_profile`
+    (``np.interp``) computes it, bit for bit."""
+    for p in range(offsets.size - 1):
+        a = offsets[p]
+        size = offsets[p + 1] - a
+        for s in range(2):
+            for q in range(4):
+                j = 0
+                for k in range(n_points):
+                    x = _unit_point(k, n_points)
+                    # the grid interval [xp_j, xp_j+1) holding x (x ascends: j only grows)
+                    while j < size - 1 and _unit_point(j + 1, size) <= x:
+                        j += 1
+                    x0 = _unit_point(j, size)
+                    if j == size - 1 or x0 == x:
+                        out[p, s, q, k] = stats[s, q, a + j]
+                    else:
+                        y0 = stats[s, q, a + j]
+                        slope = (stats[s, q, a + j + 1] - y0) / (_unit_point(j + 1, size) - x0)
+                        out[p, s, q, k] = slope * (x - x0) + y0
+
+
+#: The quantities of :func:`march_profiles`, in its output order.
+PROFILE_QUANTITIES = ("pressure", "flow", "wss", "cs")
+
+
+def march_profiles(p_distal_mmhg: np.ndarray, pairs: list[tuple[int, int, float]],
+                   params: ModelParameters, settings: Settings | str | None = None, *,
+                   blood: Blood = DEFAULT_BLOOD, period_s: float = PERIOD_S,
+                   trees: list[NodeAdmittances | None] | None = None,
+                   n_points: int = PROFILE_POINTS) -> NDArray[np.float64]:
+    """The normalised pathway profiles of several trees at once (what
+    :meth:`Pathway.profile` gives tree by tree through :func:`march_pathways`, bit for bit).
+
+    Parameters
+    ----------
+    p_distal_mmhg : ndarray, (N, V)
+        One period of the distal (x = L) pressure of every vessel, N even. [mmHg]
+    pairs : list of (artery, vein, root radius)
+        The trees: their terminal artery's and paired vein's columns of ``p_distal_mmhg``
+        and the root radius. [cm]
+    params, settings, blood, period_s
+        As for :func:`march_pathways`.
+    trees : list of NodeAdmittances or None, optional
+        Each tree's pathway admittances at the N/2 + 1 harmonics where already evaluated
+        (as ``tree`` of :func:`march_pathways`); None entries are evaluated here.
+    n_points : int
+        Points of each profile.
+
+    Returns
+    -------
+    ndarray, (len(pairs), 2, 2, 4, n_points)
+        Axes: tree, pathway (alpha, beta), side (arterial root -> capillaries, venous
+        capillaries -> root), quantity (:data:`PROFILE_QUANTITIES`: mean pressure [mmHg],
+        mean flow [mL/s], mean WSS [dyn/cm^2], cyclic stretch [%]), point.
+    """
+    settings = resolve(settings)
+    p = np.asarray(p_distal_mmhg, dtype=float)
+    n = p.shape[0]
+    cols = np.array([[a, v] for a, v, _ in pairs], dtype=np.int64).reshape(-1)
+    _series(p[:, 0], "p_distal_mmhg")
+    if not np.all(np.isfinite(p[:, cols])):
+        raise ValueError("p_distal_mmhg contains non-finite values")
+    k = micro_stiffness(params, settings)
+    law = area_law(settings)
+    # the spectra of the pressures, one transform per series as march_pathways takes them
+    hat = np.fft.rfft(np.ascontiguousarray(p.T[cols]) * DYN_PER_MMHG, axis=-1) / n
+    nf = n // 2 + 1
+    marched = []
+    for t, (_, _, root) in enumerate(pairs):
+        tree = None if trees is None else trees[t]
+        if tree is None:
+            tree = node_admittances(root, params, settings, stiffness=k, n_samples=n,
+                                    blood=blood, store="pathways", period_s=period_s)
+        elif tree.omega.size != nf:
+            raise ValueError(f"tree admittances at {tree.omega.size} harmonics for a series "
+                             f"of {n} samples (needs {nf})")
+        paths = [tree.nodes.pathway(name) for name in ("alpha", "beta")]
+        marched.append((tree, paths))
+    sizes = [pth.size for _, paths in marched for pth in paths]
+    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    spectra = np.empty((4, int(offsets[-1]), nf), dtype=complex)
+    radius = np.empty(int(offsets[-1]))
+    for t, (tree, paths) in enumerate(marched):
+        for w, pth in enumerate(paths):
+            first = int(offsets[2 * t + w])
+            _march_kernel(tree.packed_node, tree.packed_segments, tree.position(pth),
+                          hat[2 * t], hat[2 * t + 1], spectra, first)
+            radius[first:first + pth.size] = tree.nodes.radius[pth]
+    series = n * np.fft.irfft(spectra, n=n, axis=-1)
+    for t, (_, _, root) in enumerate(pairs):
+        part = series[:, offsets[2 * t]:offsets[2 * t + 2]]
+        if not np.all(np.isfinite(part)):
+            raise ParameterError(
+                f"non-finite pathway pressures or flows for root radius {root:g} cm and "
+                f"parameters {params.as_dict()}")
+    stats = np.empty((2, 4, radius.size))
+    if not _stats_kernel(series, radius, settings_viscosity(radius, settings, blood),
+                         4.0 / 3.0 * k, law == "legacy", stats):
+        raise ValueError("pressure reaches (4/3) K: the legacy area law is singular")
+    # (cs, wss, mean p [dyn/cm^2], mean q) -> PROFILE_QUANTITIES, pressure in mmHg
+    values = np.ascontiguousarray(np.stack(
+        [stats[:, 2] / DYN_PER_MMHG, stats[:, 3], stats[:, 1], stats[:, 0]], axis=1))
+    prof = np.empty((offsets.size - 1, 2, 4, n_points))
+    _profiles_kernel(values, offsets, n_points, prof)
+    # (tree, pathway, side, quantity, point), the venous side from the capillaries to the root
+    out = prof.reshape(len(pairs), 2, 2, 4, n_points)
+    out[:, :, 1] = out[:, :, 1, :, ::-1].copy()
+    return out

@@ -29,6 +29,7 @@ import time
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+from numba import njit
 
 from .boundary import ML_S_PER_L_MIN, period_mean
 from .linear_network import N_HARMONICS, _harmonics, line_constants
@@ -86,7 +87,6 @@ class _Nodes:
     """
 
     def __init__(self, net) -> None:
-        V = net.n_vessels
         start, end, nid = net.end_nodes()
         self.start, self.end = start, end
         self.inlet = int(start[net.inflow])
@@ -96,45 +96,112 @@ class _Nodes:
         self.n = nid
         ta = net.terminal_arteries
         tv = net.paired_vein[ta]
-        # entries (row node, column node) of the vessels (kind 0: diagonal ch, 1: off -1) and
-        # of the trees (term 4 t + c)
-        rows = np.concatenate([start, end, start, end])
-        cols = np.concatenate([start, end, end, start])
-        self.vessel_index = np.concatenate([np.arange(V)] * 4)
-        self.vessel_diag = np.concatenate([np.ones(2 * V, bool), np.zeros(2 * V, bool)])
-        t_rows, t_cols, t_terms = [], [], []
-        for t, (a, v) in enumerate(zip(ta, tv, strict=True)):
-            for c, (r, q) in enumerate(((a, a), (a, v), (v, a), (v, v))):
-                t_rows.append(end[r]), t_cols.append(end[q]), t_terms.append(4 * t + c)
-        self.tree_terms = np.asarray(t_terms)
-        # the assembly as one scatter: entries (vessels', then trees') sorted by their flat
-        # position in the n x n matrix, summed where they share one (np.add.reduceat)
-        flat = np.concatenate([rows * nid + cols, np.asarray(t_rows) * nid + np.asarray(t_cols)])
-        self._order = np.argsort(flat, kind="stable")
-        uniq, starts = np.unique(flat[self._order], return_index=True)
-        self._flat_unique, self._starts = uniq, starts
+        #: each tree's artery and vein nodes (their vessels' x = L ends), (T, 2)
+        self.tree_nodes = np.ascontiguousarray(np.stack([end[ta], end[tv]], axis=1),
+                                               dtype=np.int64)
+        #: each node's row among the free nodes, -1 for the left-atrial ones
+        self.slot = np.full(nid, -1, dtype=np.int64)
+        self.slot[free] = np.arange(free.size)
+        self.start = np.ascontiguousarray(start, dtype=np.int64)
+        self.end = np.ascontiguousarray(end, dtype=np.int64)
 
     def solve(self, ch: np.ndarray, y_line: np.ndarray, Y: np.ndarray, q_in: np.ndarray,
               p_la: np.ndarray) -> np.ndarray:
         """Node pressures (K, n) from ch = cosh gL and y_line = 1/(Zc sinh gL), (V, K), the
         trees' admittances (T, 4, K) and the inflow and left-atrial harmonics (K,)."""
         K = ch.shape[1]
-        G = np.zeros((K, self.n * self.n), dtype=complex)
-        vals = np.where(self.vessel_diag[:, None], ch[self.vessel_index], -1.0) \
-            * y_line[self.vessel_index]  # (4V, K)
-        entries = np.concatenate([vals, Y.reshape(-1, K)[self.tree_terms]])[self._order]
-        G[:, self._flat_unique] = np.add.reduceat(entries, self._starts, axis=0).T
-        G = G.reshape(K, self.n, self.n)
-        rhs = np.zeros((K, self.n), dtype=complex)
-        rhs[:, self.inlet] = q_in
-        # the left-atrial nodes are known: their currents move to the right-hand side
-        rhs_f = rhs[:, self.free] - np.einsum("kij,k->ki", G[:, self.free][:, :, self.fixed],
-                                              p_la)
-        p_free = np.linalg.solve(G[:, self.free][:, :, self.free], rhs_f[..., None])[..., 0]
         p = np.empty((K, self.n), dtype=complex)
-        p[:, self.free] = p_free
-        p[:, self.fixed] = p_la[:, None]
+        ok = _nodal_kernel(np.ascontiguousarray(ch), np.ascontiguousarray(y_line),
+                           np.ascontiguousarray(Y), np.ascontiguousarray(q_in, dtype=complex),
+                           np.ascontiguousarray(p_la, dtype=complex), self.start, self.end,
+                           self.tree_nodes, self.inlet, self.slot, p)
+        if not ok:
+            raise np.linalg.LinAlgError("singular nodal matrix of the linear network")
         return p
+
+
+@njit(cache=True, error_model="numpy")
+def _nodal_kernel(ch, y_line, Y, q_in, p_la, start, end, tree_nodes, inlet, slot, p):
+    """The nodal analysis of :class:`_Nodes` harmonic by harmonic: assemble the free nodes'
+    admittance matrix (vessels, then trees; the left-atrial nodes' known pressure moved to
+    the right-hand side), solve it by Gaussian elimination with partial pivoting, and write
+    every node's pressure into ``p`` (K, n). ``slot[node]``: its row among the free nodes,
+    -1 for the left-atrial ones. Returns False for a singular matrix."""
+    V, K = ch.shape
+    n = slot.size
+    nf = 0
+    for i in range(n):
+        if slot[i] >= 0:
+            nf += 1
+    G = np.empty((nf, nf), dtype=np.complex128)
+    b = np.empty(nf, dtype=np.complex128)
+    T = tree_nodes.shape[0]
+    for k in range(K):
+        G[:, :] = 0.0
+        b[:] = 0.0
+        known = p_la[k]
+        for v in range(V):
+            d = ch[v, k] * y_line[v, k]
+            o = -y_line[v, k]
+            i = start[v]
+            j = end[v]
+            for r, c, val in ((i, i, d), (j, j, d), (i, j, o), (j, i, o)):
+                sr = slot[r]
+                if sr < 0:
+                    continue
+                sc = slot[c]
+                if sc < 0:
+                    b[sr] -= val * known
+                else:
+                    G[sr, sc] += val
+        for t in range(T):
+            a = tree_nodes[t, 0]
+            w = tree_nodes[t, 1]
+            for r, c, val in ((a, a, Y[t, 0, k]), (a, w, Y[t, 1, k]), (w, a, Y[t, 2, k]),
+                              (w, w, Y[t, 3, k])):
+                sr = slot[r]
+                if sr < 0:
+                    continue
+                sc = slot[c]
+                if sc < 0:
+                    b[sr] -= val * known
+                else:
+                    G[sr, sc] += val
+        b[slot[inlet]] += q_in[k]
+        # elimination with partial pivoting (|re| + |im|), then back substitution
+        for c in range(nf):
+            piv = c
+            best = abs(G[c, c].real) + abs(G[c, c].imag)
+            for r in range(c + 1, nf):
+                size = abs(G[r, c].real) + abs(G[r, c].imag)
+                if size > best:
+                    best = size
+                    piv = r
+            if best == 0.0:
+                return False
+            if piv != c:
+                for j in range(c, nf):
+                    tmp = G[c, j]
+                    G[c, j] = G[piv, j]
+                    G[piv, j] = tmp
+                tmp = b[c]
+                b[c] = b[piv]
+                b[piv] = tmp
+            inv = 1.0 / G[c, c]
+            for r in range(c + 1, nf):
+                f = G[r, c] * inv
+                if f != 0.0:
+                    for j in range(c + 1, nf):
+                        G[r, j] -= f * G[c, j]
+                    b[r] -= f * b[c]
+        for c in range(nf - 1, -1, -1):
+            acc = b[c]
+            for j in range(c + 1, nf):
+                acc -= G[c, j] * b[j]
+            b[c] = acc / G[c, c]
+        for i in range(n):
+            p[k, i] = b[slot[i]] if slot[i] >= 0 else known
+    return True
 
 
 class LinearModel:

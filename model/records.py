@@ -313,7 +313,7 @@ def pathway_profiles(net, p_distal_mmhg: np.ndarray, params: ModelParameters,
     already evaluated (:func:`model.distal.march_pathways`); only those trees are marched
     then, the others' profiles are NaN. [mmHg]"""
     try:
-        from .distal import march_pathways
+        from .distal import PROFILE_QUANTITIES, march_profiles
     except ImportError:
         raise NotImplementedError(
             "model.distal is not available: the distal profiles of the record cannot be "
@@ -321,22 +321,18 @@ def pathway_profiles(net, p_distal_mmhg: np.ndarray, params: ModelParameters,
         ) from None
 
     blood = Blood() if blood is None else blood
-    quantity = {"distal_pressure": "pressure", "distal_flow": "flow", "distal_wss": "wss",
-                "distal_cs": "cs"}
     out = {name: np.full(RECORD_LAYOUT[name].shape, np.nan) for name in DISTAL_FIELDS}
-    for t, artery in enumerate(net.terminal_arteries):
-        if trees is not None and t not in trees:
-            continue
-        vein = net.paired_vein[artery]
-        res = march_pathways(p_distal_mmhg[:, artery], p_distal_mmhg[:, vein],
-                             float(net.radius[artery]), params, settings, blood=blood,
-                             period_s=period_s, tree=None if trees is None else trees[t])
-        for w, pathway in enumerate(DISTAL_PATHWAYS):
-            pw = res.pathway(pathway)
-            for name, q in quantity.items():
-                profile = pw.profile(q, DISTAL_POINTS)  # arterial, then reversed venous
-                out[name][t, 0, w] = profile[:DISTAL_POINTS]
-                out[name][t, 1, w] = profile[DISTAL_POINTS:]
+    chosen = [t for t in range(net.terminal_arteries.size) if trees is None or t in trees]
+    if not chosen:
+        return out
+    pairs = [(int(a), int(net.paired_vein[a]), float(net.radius[a]))
+             for a in net.terminal_arteries[chosen]]
+    prof = march_profiles(p_distal_mmhg, pairs, params, settings, blood=blood,
+                          period_s=period_s, n_points=DISTAL_POINTS,
+                          trees=None if trees is None else [trees[t] for t in chosen])
+    # (tree, pathway, side, quantity, point) -> field[tree, side, pathway, point]
+    for q, name in enumerate(PROFILE_QUANTITIES):
+        out[f"distal_{name}"][chosen] = prof[:, :, :, q].transpose(0, 2, 1, 3)
     return out
 
 

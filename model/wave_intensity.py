@@ -41,6 +41,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from .params import ModelParameters
@@ -50,6 +51,10 @@ from .units import DYN_PER_MMHG
 #: Span of the moving-average smoother in the reference WIA (MATLAB ``smooth(x, 20)``, which
 #: uses 19 because an even span is reduced by one).
 WIA_SMOOTH_SPAN: int = 20
+
+#: Terms of numpy's pairwise summation block: the compiled smoother reproduces sums of up
+#: to this many terms (its end windows have at most ``span - 2``).
+PAIRWISE_BLOCK: int = 128
 
 #: W/m^2 per g/s^3: converts a CGS intensity dp*du [dyn/cm^2 * cm/s] to SI.
 W_PER_M2_PER_CGS: float = 1.0e-3
@@ -114,6 +119,61 @@ def matlab_smooth(x: ArrayLike, span: int = 5, axis: int = -1) -> NDArray[np.flo
         out[..., k] = y[..., :w].sum(axis=-1) / w
         out[..., n - 1 - k] = y[..., n - w :].sum(axis=-1) / w
     return np.moveaxis(out, -1, axis)
+
+
+@njit(cache=True, error_model="numpy")
+def _pairwise_sum(y, n, start, count):
+    # numpy's pairwise sum of ``count`` (<= 128) consecutive samples of the periodic series
+    # y (period n) from ``start``: sequential below 8 terms, else eight partial sums
+    # combined as a tree and the remainder added in order (what ``ndarray.sum`` computes
+    # over a contiguous axis, bit for bit)
+    if count < 8:
+        res = 0.0
+        for i in range(count):
+            res += y[(start + i) % n]
+        return res
+    r = np.empty(8)
+    for j in range(8):
+        r[j] = y[(start + j) % n]
+    i = 8
+    while i < count - count % 8:
+        for j in range(8):
+            r[j] += y[(start + i + j) % n]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < count:
+        res += y[(start + i) % n]
+        i += 1
+    return res
+
+
+@njit(cache=True, error_model="numpy")
+def _smooth_periodic(x, width, out):
+    """:func:`matlab_smooth` of two stacked copies of each row of x (rows, n), its second
+    half kept (``out``, rows x n): the sums in the order matlab_smooth adds them, so the
+    result is the same to the bit (``width`` odd, ``(width - 1)/2 < n``)."""
+    rows, n = x.shape
+    h = (width - 1) // 2
+    full = n - h  # outputs 0..full-1 have the whole window
+    y2 = np.empty(2 * n)
+    acc = np.empty(full)
+    for r in range(rows):
+        y = x[r]
+        for i in range(n):
+            y2[i] = y[i]
+            y2[n + i] = y[i]
+        # output i is the stacked series' sample n + i: its window starts at n + i - h;
+        # the window sums run left to right, one added sample at a time for all outputs
+        for i in range(full):
+            acc[i] = y2[n + i - h]
+        for t in range(1, width):
+            for i in range(full):
+                acc[i] += y2[n + i - h + t]
+        for i in range(full):
+            out[r, i] = acc[i] / width
+        for i in range(full, n):  # the shrinking windows at the end of the stacked series
+            k = n - 1 - i
+            out[r, i] = _pairwise_sum(y, n, n + i - k, 2 * k + 1) / (2 * k + 1)
 
 
 def wave_speed(
@@ -321,6 +381,14 @@ def wave_intensity(
             raise ValueError(f"{name} must be positive")
 
     def smoothed(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        valid = isinstance(smooth_span, (int, np.integer)) and smooth_span >= 1
+        width = min(int(smooth_span), 2 * n) if valid else 0
+        width -= 1 - width % 2
+        if periodic_stack and valid and 1 < width and width - 2 <= PAIRWISE_BLOCK:
+            rows = np.ascontiguousarray(x.reshape(-1, n))
+            out = np.empty_like(rows)
+            _smooth_periodic(rows, width, out)
+            return out.reshape(x.shape)
         if periodic_stack:
             return matlab_smooth(np.concatenate([x, x], axis=-1), smooth_span)[..., n:]
         return matlab_smooth(x, smooth_span)

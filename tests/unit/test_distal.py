@@ -9,8 +9,10 @@ import pytest
 from model import preset, validate
 from model.distal import (
     PROFILE_POINTS,
+    PROFILE_QUANTITIES,
     area_law,
     march_pathways,
+    march_profiles,
     micro_stiffness,
     normalised_profile,
 )
@@ -163,3 +165,36 @@ def test_bad_input():
     from model.params import ParameterError
     with pytest.raises(ParameterError, match="r_min"):
         march_pathways(p, p, 0.002, PARAMS, REF)
+
+
+@pytest.mark.parametrize("settings", [REF, COR], ids=["reference", "corrected"])
+def test_march_profiles_are_the_pathway_profiles_bit_for_bit(settings):
+    # Several trees marched at once (one transform per direction for all of them, one
+    # pass for the statistics and the profiles) give each tree's Pathway.profile exactly.
+    from model.structured_tree import node_admittances
+
+    rng = np.random.default_rng(4)
+    n = 130
+    t = np.arange(n) / n
+    p = np.stack([18 + 6 * np.sin(2 * np.pi * (t + rng.random())) + rng.normal(0, 0.3, n)
+                  for _ in range(6)], axis=1)
+    p[:, 3:] -= 10.0  # the "veins"
+    pairs = [(0, 3, 0.514), (1, 4, 0.29), (2, 5, 0.757)]
+    k = micro_stiffness(PARAMS, settings)
+    given = node_admittances(0.29, PARAMS, settings, stiffness=k, n_samples=n,
+                             store="pathways")
+    got = march_profiles(p, pairs, PARAMS, settings, trees=[None, given, None])
+    assert got.shape == (3, 2, 2, 4, PROFILE_POINTS)
+    for i, (a, v, root) in enumerate(pairs):
+        res = march_pathways(p[:, a], p[:, v], root, PARAMS, settings)
+        for w, name in enumerate(("alpha", "beta")):
+            for q, quantity in enumerate(PROFILE_QUANTITIES):
+                prof = res.pathway(name).profile(quantity)
+                np.testing.assert_array_equal(got[i, w, 0, q], prof[:PROFILE_POINTS])
+                np.testing.assert_array_equal(got[i, w, 1, q], prof[PROFILE_POINTS:])
+    with pytest.raises(ValueError, match="non-finite"):
+        bad = p.copy()
+        bad[5, 4] = np.nan
+        march_profiles(bad, pairs, PARAMS, settings)
+    with pytest.raises(ValueError, match="harmonics"):
+        march_profiles(p[:128], pairs, PARAMS, settings, trees=[None, given, None])

@@ -245,6 +245,25 @@ def test_smoothing_is_periodic_stack_second_copy():
     np.testing.assert_allclose(raw.pressure, MMHG * p, rtol=1e-15)
 
 
+@pytest.mark.parametrize("n", [3, 9, 10, 17, 64, 128])
+@pytest.mark.parametrize("span", [2, 3, 9, 10, 17, 19, 20, 21, 40, 131])
+def test_compiled_periodic_smoother_is_matlab_smooth_of_the_stack_bit_for_bit(n, span):
+    # The wave intensity smooths each period through a compiled kernel that forms only the
+    # kept half of the stacked series: the same sums in the same order (the full windows
+    # left to right, the shrinking end windows as numpy's pairwise sum), so the same bits.
+    rng = np.random.default_rng(10 * n + span)
+    y = rng.normal(size=(5, n)) * 10.0 ** rng.uniform(-3, 3, (5, 1)) + 40.0
+    stacked = matlab_smooth(np.concatenate([y, y], axis=-1), span)[..., n:]
+    t = np.arange(n) * 0.01
+    res = wave_intensity(t, y, y, np.abs(y) + 1.0, 1.0, 7e5, smooth_span=span)
+    np.testing.assert_array_equal(res.pressure, stacked * MMHG)
+    # a last-bit change of one sample shows: the comparison can fail
+    z = y.copy()
+    z[0, n // 2] = np.nextafter(z[0, n // 2], np.inf) * (1 + 1e-12)
+    moved = wave_intensity(t, z, z, np.abs(z) + 1.0, 1.0, 7e5, smooth_span=span)
+    assert not np.array_equal(moved.pressure, res.pressure)
+
+
 @pytest.mark.parametrize("periodic_stack", [True, False])
 @pytest.mark.parametrize("direction", [+1, -1])
 def test_pure_wave_has_no_counter_running_intensity(direction, periodic_stack):
