@@ -279,24 +279,34 @@ def _march_tree(tree: NodeAdmittances, pa_hat: np.ndarray, pv_hat: np.ndarray
 
 
 @njit(cache=True, error_model="numpy")
-def _stats_kernel(series, r0, mu0, k43, legacy, stats):
-    """Per-node values from the time series (4, J, N) of (p_art, p_ven, q_art, q_ven) in
-    dyn/cm^2 and mL/s: ``stats[side]``, side 0 arterial (p_art, q_art) and 1 venous
+def _stats_kernel(p_series, q_spec, r0, mu0, k43, legacy, stats):
+    """Per-node values from the pressure series (2, J, N) of (p_art, p_ven) in dyn/cm^2 and
+    the flow spectra (2, J, N/2 + 1) of (q_art, q_ven) in mL/s (the series being
+    ``N irfft(q_spec)``): ``stats[side]``, side 0 arterial (p_art, q_art) and 1 venous
     (p_ven, -q_ven), holds (cyclic stretch [%], WSS [dyn/cm^2], mean pressure [dyn/cm^2],
     mean flow [mL/s]) per node. The radius is ``r0 |1 + p/k43|`` (linear law) or
-    ``r0 / |1 - p/k43|`` (legacy law). Returns False, with ``stats`` incomplete, where the
-    legacy law is singular (p >= k43)."""
-    n = series.shape[2]
+    ``r0 / |1 - p/k43|`` (legacy law). The flows enter through their mean (the DC term)
+    and their first and last samples (the trapezoidal mean), summed from the spectrum.
+    Returns False, with ``stats`` incomplete, where the legacy law is singular
+    (p >= k43)."""
+    n = p_series.shape[2]
+    nf = q_spec.shape[2]
+    # e^{-2 pi i k/N}: the last sample is sum_k X_k e^{2 pi i k (N - 1)/N}
+    cos_k = np.empty(nf)
+    sin_k = np.empty(nf)
+    for k in range(nf):
+        cos_k[k] = np.cos(2.0 * np.pi * k / n)
+        sin_k[k] = np.sin(2.0 * np.pi * k / n)
+    nyquist = n % 2 == 0
     for side in range(2):
         sign = 1.0 if side == 0 else -1.0
-        for i in range(series.shape[1]):
+        for i in range(p_series.shape[1]):
             r_max = -np.inf
             r_min = np.inf
             r_sum = 0.0
             p_sum = 0.0
-            q_sum = 0.0
             for t in range(n):
-                p = series[side, i, t]
+                p = p_series[side, i, t]
                 ratio = p / k43
                 if legacy:
                     if ratio >= 1.0:
@@ -308,14 +318,27 @@ def _stats_kernel(series, r0, mu0, k43, legacy, stats):
                 r_min = min(r_min, r)
                 r_sum += r
                 p_sum += p
-                q_sum += sign * series[side + 2, i, t]
-            q_ends = sign * (series[side + 2, i, 0] + series[side + 2, i, n - 1])
-            q_trapz = (q_sum - 0.5 * q_ends) / (n - 1)
+            x0 = q_spec[side, i, 0].real
+            first = 0.0
+            last = 0.0
+            top = nf - 1 if nyquist else nf
+            for k in range(1, top):
+                xr = q_spec[side, i, k].real
+                xi = q_spec[side, i, k].imag
+                first += xr
+                last += xr * cos_k[k] + xi * sin_k[k]
+            first = x0 + 2.0 * first
+            last = x0 + 2.0 * last
+            if nyquist:
+                first += q_spec[side, i, nf - 1].real
+                last -= q_spec[side, i, nf - 1].real
+            q_mean = sign * x0
+            q_trapz = sign * (n * x0 - 0.5 * (first + last)) / (n - 1)
             r_mean = r_sum / n
             stats[side, 0, i] = 100.0 * (r_max - r_min) / r_min
             stats[side, 1, i] = 4.0 * mu0[i] * q_trapz / (np.pi * r_mean ** 3)
             stats[side, 2, i] = p_sum / n
-            stats[side, 3, i] = q_sum / n
+            stats[side, 3, i] = q_mean
     return True
 
 
@@ -325,7 +348,8 @@ def _node_series(spectra: np.ndarray, r0: np.ndarray, mu0: np.ndarray, k: float,
     (J, n) and per-node values (J,)."""
     series = n * np.fft.irfft(spectra, n=n, axis=-1)
     stats = np.empty((2, 4, r0.size))
-    if not _stats_kernel(series, r0, mu0, 4.0 / 3.0 * k, law == "legacy", stats):
+    if not _stats_kernel(series[:2], spectra[2:], r0, mu0, 4.0 / 3.0 * k, law == "legacy",
+                         stats):
         raise ValueError("pressure reaches (4/3) K: the legacy area law is singular")
     return {"p_art_mmhg": series[0] / DYN_PER_MMHG, "p_ven_mmhg": series[1] / DYN_PER_MMHG,
             "q_art": series[2], "q_ven": series[3],
@@ -543,16 +567,19 @@ def march_profiles(p_distal_mmhg: np.ndarray, pairs: list[tuple[int, int, float]
             _march_kernel(tree.packed_node, tree.packed_segments, tree.position(pth),
                           hat[2 * t], hat[2 * t + 1], spectra, first)
             radius[first:first + pth.size] = tree.nodes.radius[pth]
-    series = n * np.fft.irfft(spectra, n=n, axis=-1)
+    # the pressures' time series (the cyclic stretch needs their extremes); the flows enter
+    # through their spectra
+    series = n * np.fft.irfft(spectra[:2], n=n, axis=-1)
     for t, (_, _, root) in enumerate(pairs):
-        part = series[:, offsets[2 * t]:offsets[2 * t + 2]]
-        if not np.all(np.isfinite(part)):
+        nodes = slice(offsets[2 * t], offsets[2 * t + 2])
+        if not (np.all(np.isfinite(series[:, nodes])) and np.all(np.isfinite(spectra[:, nodes]))):
             raise ParameterError(
                 f"non-finite pathway pressures or flows for root radius {root:g} cm and "
                 f"parameters {params.as_dict()}")
     stats = np.empty((2, 4, radius.size))
-    if not _stats_kernel(series, radius, settings_viscosity(radius, settings, blood),
-                         4.0 / 3.0 * k, law == "legacy", stats):
+    if not _stats_kernel(series, spectra[2:], radius,
+                         settings_viscosity(radius, settings, blood), 4.0 / 3.0 * k,
+                         law == "legacy", stats):
         raise ValueError("pressure reaches (4/3) K: the legacy area law is singular")
     # (cs, wss, mean p [dyn/cm^2], mean q) -> PROFILE_QUANTITIES, pressure in mmHg
     values = np.ascontiguousarray(np.stack(
