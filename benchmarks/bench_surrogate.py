@@ -7,9 +7,11 @@ the same run, the same prediction with the uncompressed per-output PCE (coeffici
 ``C V^T``, float32), with their ratio; for the accurate surrogates also the build timings
 recorded in their metadata. Goals: under 10 ms per prediction, loading under 2 s, all shipped
 surrogates under 60 MB. Where a surrogate ships a multi-fidelity part (linear model + PCE of
-solver - linear), its prediction of every output, of one dashboard view (one vessel and one
-tree) and its load time are printed too, against the direct surrogate measured in the same
-run.
+solver - linear), its prediction of every output (median and worst over random prior
+points, where the linear model evaluates its trees anew, and at the nominal point with its
+trees kept), of one dashboard view (one vessel and one tree; alpha moves, which change the
+trees, and K_A moves, which keep them) and its load time are printed too, against the
+direct surrogate measured in the same run.
 
     python benchmarks/bench_surrogate.py [--repeat N]
 """
@@ -40,6 +42,17 @@ def _median_ms(fn, repeat: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return 1e3 * statistics.median(times)
+
+
+def _times_ms(fn, repeat: int) -> list[float]:
+    """Each of ``repeat`` calls' time, after one warm-up call. [ms]"""
+    fn()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(1e3 * (time.perf_counter() - t0))
+    return times
 
 
 def bench(preset: str, repeat: int) -> None:
@@ -83,14 +96,25 @@ def bench(preset: str, repeat: int) -> None:
     except FileNotFoundError:
         return
     n_mf = max(10, repeat // 20)
-    full = _median_ms(lambda: mf.predict(nominal, error=True), n_mf)
+    # new points evaluate the linear model's trees anew (the last few points' trees are
+    # kept: a repeated point, or a move of K_A alone, reuses them)
+    lo = np.array([mf.bounds[k][0] for k in mf.names])
+    hi = np.array([mf.bounds[k][1] for k in mf.names])
+    points = iter(lo + np.random.default_rng(2026).random((4 * n_mf + 2, lo.size)) * (hi - lo))
+    fresh = _times_ms(lambda: mf.predict(next(points), error=True), 2 * n_mf)
+    kept = _median_ms(lambda: mf.predict(nominal, error=True), n_mf)
     direct = _median_ms(lambda: sur.predict(nominal, error=True), repeat)
     view = {}
     for g, spec in mf.layout.items():  # the second vessel or tree, all its outputs
         per = int(np.prod(spec["shape"][1:]))
         view[g] = [(per, 2 * per)]
-    xv = np.array([nominal[k] for k in mf.names])
-    one_view = _median_ms(lambda: mf.predict_columns(xv, view, error=True), n_mf)
+    alpha = iter(np.linspace(*mf.bounds["alpha"], 2 * n_mf + 1))
+
+    def alpha_move():  # a slider move that changes the trees
+        moved = dict(nominal, alpha=next(alpha))
+        mf.predict_columns(np.array([moved[k] for k in mf.names]), view, error=True)
+
+    one_view = _times_ms(alpha_move, 2 * n_mf)
     moved = dict(nominal)
     step = iter(np.linspace(0.0, 1.0, 10 * n_mf))
 
@@ -100,9 +124,13 @@ def bench(preset: str, repeat: int) -> None:
         mf.predict_columns(np.array([moved[k] for k in mf.names]), view, error=True)
 
     k_a = _median_ms(k_a_move, n_mf)
-    print(f"  multi-fidelity: predict all outputs with the band {full:.1f} ms vs {direct:.2f} ms "
-          f"direct ({full / direct:.1f}x); one view (one vessel, one tree) {one_view:.1f} ms, "
-          f"{k_a:.1f} ms for a K_A move (trees kept); load {mf_load:.2f} s")
+    print(f"  multi-fidelity, every output with the band: {statistics.median(fresh):.1f} ms "
+          f"median, {max(fresh):.1f} ms worst at {len(fresh)} random prior points (trees "
+          f"evaluated anew), {kept:.1f} ms at the nominal point with its trees kept; "
+          f"direct {direct:.2f} ms")
+    print(f"  multi-fidelity, one view (one vessel, one tree): {statistics.median(one_view):.1f} "
+          f"ms median, {max(one_view):.1f} ms worst for alpha moves (trees anew), {k_a:.1f} ms "
+          f"for a K_A move (trees kept); load {mf_load:.2f} s")
 
 
 def main() -> None:

@@ -255,14 +255,21 @@ def _march_kernel(node, seg, pos, pa_hat, pv_hat, spectra, first):
         for j in range(nf):
             y11 = node[i, j, 0]
             y12 = node[i, j, 1]
-            q_a = y11 * p_a[j] + y12 * p_v[j]
-            q_v = y12 * p_a[j] + node[i, j, 2] * p_v[j]
-            spectra[0, first + step, j] = p_a[j]
-            spectra[1, first + step, j] = p_v[j]
+            pa = p_a[j]
+            pv = p_v[j]
+            q_a = y11 * pa + y12 * pv
+            q_v = y12 * pa + node[i, j, 2] * pv
+            spectra[0, first + step, j] = pa
+            spectra[1, first + step, j] = pv
             spectra[2, first + step, j] = q_a
             spectra[3, first + step, j] = q_v
-            p_a[j] = (q_a - seg[i, j, 0] * p_a[j]) / seg[i, j, 1]
-            p_v[j] = (q_v - seg[i, j, 2] * p_v[j]) / seg[i, j, 3]
+            # divided by YA12 and YV12 as conj(Y)/|Y|^2: one real division each (the
+            # general complex division guards against overflow that admittances in CGS
+            # units are far from)
+            a = seg[i, j, 1]
+            v = seg[i, j, 3]
+            p_a[j] = (q_a - seg[i, j, 0] * pa) * a.conjugate() / (a.real * a.real + a.imag * a.imag)
+            p_v[j] = (q_v - seg[i, j, 2] * pv) * v.conjugate() / (v.real * v.real + v.imag * v.imag)
 
 
 def _march_tree(tree: NodeAdmittances, pa_hat: np.ndarray, pv_hat: np.ndarray
@@ -570,12 +577,14 @@ def march_profiles(p_distal_mmhg: np.ndarray, pairs: list[tuple[int, int, float]
     # the pressures' time series (the cyclic stretch needs their extremes); the flows enter
     # through their spectra
     series = n * np.fft.irfft(spectra[:2], n=n, axis=-1)
-    for t, (_, _, root) in enumerate(pairs):
-        nodes = slice(offsets[2 * t], offsets[2 * t + 2])
-        if not (np.all(np.isfinite(series[:, nodes])) and np.all(np.isfinite(spectra[:, nodes]))):
-            raise ParameterError(
-                f"non-finite pathway pressures or flows for root radius {root:g} cm and "
-                f"parameters {params.as_dict()}")
+    if not (np.isfinite(series.sum()) and np.isfinite(spectra.sum())):
+        for t, (_, _, root) in enumerate(pairs):  # name the first tree that failed
+            nodes = slice(offsets[2 * t], offsets[2 * t + 2])
+            if not (np.all(np.isfinite(series[:, nodes]))
+                    and np.all(np.isfinite(spectra[:, nodes]))):
+                raise ParameterError(
+                    f"non-finite pathway pressures or flows for root radius {root:g} cm and "
+                    f"parameters {params.as_dict()}")
     stats = np.empty((2, 4, radius.size))
     if not _stats_kernel(series, spectra[2:], radius,
                          settings_viscosity(radius, settings, blood), 4.0 / 3.0 * k,

@@ -27,6 +27,7 @@ import math
 import threading
 import time
 from collections.abc import Mapping, Sequence
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -34,6 +35,7 @@ from numba import njit
 from .boundary import ML_S_PER_L_MIN, period_mean
 from .linear_network import N_HARMONICS, _harmonics, line_constants
 from .params import ModelParameters
+from .qoi import QOI_SUBSAMPLE_STEP, QOI_TIME_POINTS
 from .solver import Coefficients, Solution, _compile, prepare_inputs, steady_state
 from .structured_tree import _as_matrix, grand_admittance
 from .units import DYN_PER_MMHG, PERIOD_S, SAMPLES_PER_PERIOD
@@ -332,18 +334,19 @@ class LinearModel:
         :func:`linear_solution`); ``kwargs``: boundary inputs, ``allow_outside_prior``."""
         t_start = time.perf_counter()
         inp = self.inputs(params, **kwargs)
-        sol, _ = self._solve(inp)
+        harmonics, _ = self._solve(inp)
+        sol = self._solution(inp, harmonics)
         wall = time.perf_counter() - t_start
         return dataclasses.replace(sol, wall_time_s=wall, timings={"linear_model_s": wall})
 
     def _solve(self, inp, trees: Sequence[int] = ()):
-        """The solution, and for the trees ``trees`` (indices in terminal-artery order)
-        their distal pressures at 2 (K + 1) samples and pathway admittances."""
+        """The harmonics at the recorded nodes (:class:`_Harmonics`), and for the trees
+        ``trees`` (indices in terminal-artery order) their distal pressures at 2 (K + 1)
+        samples and pathway admittances."""
         from .distal import micro_stiffness
 
-        net, sc = inp.network, inp.scales
-        K = self.K
-        n_d = 2 * (K + 1)
+        sc = inp.scales
+        n_d = 2 * (self.K + 1)
         k_micro = micro_stiffness(inp.point, inp.settings)
         pt = inp.point
         # the trees depend on these only: a move of K_A (or of K_V in the corrected preset)
@@ -359,17 +362,30 @@ class LinearModel:
                     self._trees.pop(next(iter(self._trees)))
                 self._trees[key] = (Yt, pathways)
         m, ends, flows, gamma, Zc, p0, q0 = self._harmonic_state(inp, Yt)
-        # harmonics at the recorded nodes (x = 0, mid, L), then one period of 512 samples at
-        # t = s T / 512, s = 1..512 (the solver's output times)
+        # harmonics at the recorded nodes (x = 0, mid, L); at x = 0 they are the inlet's
+        V, K = p0.shape
         length = m.N * m.hv
         x = m.x_cm / sc.length  # (3, V)
-        gx = gamma[None, :, :] * x[:, :, None]  # (3, V, K)
+        ph = np.empty((3, V, K), dtype=complex)
+        qh = np.empty((3, V, K), dtype=complex)
+        ph[0], qh[0] = p0, q0
+        gx = gamma[None, :, :] * x[1:, :, None]  # (2, V, K)
         cx, sx = np.cosh(gx), np.sinh(gx)
-        ph = cx * p0[None] - Zc[None] * sx * q0[None]
-        qh = -sx * p0[None] / Zc[None] + cx * q0[None]
+        ph[1:] = cx * p0[None] - Zc[None] * sx * q0[None]
+        qh[1:] = -sx * p0[None] / Zc[None] + cx * q0[None]
         p_mean = ends[:, 0][None] + (ends[:, 1] - ends[:, 0])[None] * x / length[None]
-        P = _series(p_mean, ph, SAMPLES_PER_PERIOD)
-        Q = _series(np.broadcast_to(flows, x.shape), qh, SAMPLES_PER_PERIOD)
+        q_mean = np.broadcast_to(flows, x.shape)
+        distal = None
+        if pathways:  # the distal (x = L) pressures at 2 (K + 1) samples: all K harmonics
+            distal = (_series(p_mean[2], ph[2], n_d) * sc.pressure / DYN_PER_MMHG, pathways)
+        return _Harmonics(m, p_mean, q_mean, ph, qh), distal
+
+    def _solution(self, inp, h: _Harmonics) -> Solution:
+        """One period of 512 samples at t = s T / 512, s = 1..512 (the solver's output
+        times) from the recorded nodes' harmonics."""
+        net, sc, m = inp.network, inp.scales, h.model
+        P = _series(h.p_mean, h.ph, SAMPLES_PER_PERIOD)
+        Q = _series(h.q_mean, h.qh, SAMPLES_PER_PERIOD)
         factor = np.maximum(1.0 + P / m.frv, MIN_AREA_FACTOR)
         area = m.A0v * factor**2 * sc.length**2
         n = SAMPLES_PER_PERIOD
@@ -380,14 +396,25 @@ class LinearModel:
             "la_mean_pressure_mmhg": period_mean(inp.la_pressure_mmhg),
             "set": given,
         }
-        sol = Solution(inp.point, inp.settings, net, t_cycle,
-                       P * sc.pressure / DYN_PER_MMHG, Q * sc.flow, area, m.x_cm, 0, (), 0.0,
-                       {}, inp.inflow_ml_s, inp.la_pressure_mmhg, boundary_used,
-                       inp.period_s, inp.blood)
-        distal = None
-        if pathways:  # the distal (x = L) pressures at 2 (K + 1) samples: all K harmonics
-            distal = (_series(p_mean[2], ph[2], n_d) * sc.pressure / DYN_PER_MMHG, pathways)
-        return sol, distal
+        return Solution(inp.point, inp.settings, net, t_cycle,
+                        P * sc.pressure / DYN_PER_MMHG, Q * sc.flow, area, m.x_cm, 0, (), 0.0,
+                        {}, inp.inflow_ml_s, inp.la_pressure_mmhg, boundary_used,
+                        inp.period_s, inp.blood)
+
+    def _qoi_series(self, inp, h: _Harmonics) -> tuple[np.ndarray, ...]:
+        """The records' 128-point series (vessel, location, time) of pressure [mmHg], flow
+        [mL/s] and area [cm^2]: the 512-sample period's every 4th sample (t = (4 j + 1)
+        T / 512, as :func:`model.qoi.subsample` keeps them), evaluated there directly."""
+        sc, m = inp.scales, h.model
+        n = QOI_TIME_POINTS
+        P = _series_at(h.p_mean, h.ph, n, 1.0 / QOI_SUBSAMPLE_STEP)  # (3, V, n)
+        Q = _series_at(h.q_mean, h.qh, n, 1.0 / QOI_SUBSAMPLE_STEP)
+        factor = np.maximum(1.0 + P / m.frv[:, None], MIN_AREA_FACTOR)
+        area = m.A0v[:, None] * factor**2 * sc.length**2
+        # flow positive in the direction of blood flow, as Solution.blood_flow_ml_s (Q5)
+        sign = np.where(inp.network.is_vein, -1.0, 1.0)[:, None]
+        return (np.transpose(P * sc.pressure / DYN_PER_MMHG, (1, 0, 2)),
+                np.transpose(Q * sc.flow * sign, (1, 0, 2)), np.transpose(area, (1, 0, 2)))
 
     def record(self, params=None, *, trees: Sequence[int] | None = None,
                **kwargs) -> dict[str, np.ndarray]:
@@ -402,23 +429,55 @@ class LinearModel:
             DISTAL_FIELDS,
             RECORD_DTYPE,
             RECORD_LAYOUT,
+            check_record,
             pathway_profiles,
-            sample_record,
+            proximal_fields,
         )
+        from .units import Blood
 
         inp = self.inputs(params, **kwargs)
         n_trees = inp.network.terminal_arteries.size
         chosen = tuple(range(n_trees)) if trees is None else tuple(sorted(set(trees)))
-        sol, distal = self._solve(inp, chosen)
-        rec = sample_record(sol, include_distal=False)
+        harmonics, distal = self._solve(inp, chosen)
+        blood = inp.blood if inp.blood is not None else Blood()
+        rec = proximal_fields(*self._qoi_series(inp, harmonics), inp.point, inp.network,
+                              inp.settings, blood, inp.period_s)
         if distal is None:
             prof = {k: np.full(RECORD_LAYOUT[k].shape, np.nan) for k in DISTAL_FIELDS}
         else:
             p_distal, pathways = distal
-            prof = pathway_profiles(sol.network, p_distal, inp.point, inp.settings,
+            prof = pathway_profiles(inp.network, p_distal, inp.point, inp.settings,
                                     blood=inp.blood, period_s=inp.period_s, trees=pathways)
-        rec.update({k: np.ascontiguousarray(v, dtype=RECORD_DTYPE) for k, v in prof.items()})
-        return rec
+        rec.update(prof)
+        out = {k: np.ascontiguousarray(v, dtype=RECORD_DTYPE) for k, v in rec.items()}
+        check_record(out)
+        return out
+
+
+class _Harmonics(NamedTuple):
+    """The linear model's harmonics at the recorded nodes (x = 0, mid, L) of every vessel:
+    means (3, V) and amplitudes (3, V, K) of pressure and flow, nondimensional."""
+
+    model: object
+    p_mean: np.ndarray
+    q_mean: np.ndarray
+    ph: np.ndarray
+    qh: np.ndarray
+
+
+def _series_at(mean: np.ndarray, amp: np.ndarray, n: int, shift: float) -> np.ndarray:
+    """mean + 2 Re sum_j amp_j exp(i w_j t) at t = (s + shift) T / n, s = 0..n-1:
+    mean.shape + (n,) from mean (...) and amp (..., K), K <= n/2 (the K = n/2 harmonic,
+    at the transform's Nyquist bin, enters through its real part at those times)."""
+    K = amp.shape[-1]
+    if K > n // 2:
+        raise ValueError(f"{K} harmonics need at least {2 * K} samples, not {n}")
+    b = amp * np.exp(2j * np.pi * np.arange(1, K + 1) * shift / n)
+    spec = np.zeros(amp.shape[:-1] + (n // 2 + 1,), dtype=complex)
+    spec[..., 1:K + 1] = n * b
+    if K == n // 2:
+        spec[..., K] = 2.0 * n * b[..., -1].real
+    return mean[..., None] + np.fft.irfft(spec, n, axis=-1)
 
 
 def _series(mean: np.ndarray, amp: np.ndarray, n: int) -> np.ndarray:

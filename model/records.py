@@ -228,13 +228,26 @@ def sample_record(
         # (512, location, vessel) -> (vessel, location, 128): every 4th sample (numerics §7.1).
         return subsample(np.transpose(x, (2, 1, 0)), QOI_SUBSAMPLE_STEP, axis=-1)
 
-    p = series(solution.pressure_mmhg)
-    q = series(solution.blood_flow_ml_s)
-    A = series(solution.area_cm2)
+    record = proximal_fields(series(solution.pressure_mmhg), series(solution.blood_flow_ml_s),
+                             series(solution.area_cm2), point, net, settings, blood,
+                             solution.period_s)
+    if include_distal:
+        record.update(distal_profiles(solution, point, settings))
+    out = {k: np.ascontiguousarray(v, dtype=RECORD_DTYPE) for k, v in record.items()}
+    check_record(out, require_distal=include_distal)
+    return out
+
+
+def proximal_fields(p: np.ndarray, q: np.ndarray, A: np.ndarray, point: ModelParameters,
+                    net, settings: Settings, blood: Blood, period_s: float
+                    ) -> dict[str, NDArray[np.float64]]:
+    """The proximal entries of a record (pressure, flow, WSS, CS and the four wave
+    intensities) from the 128-point series (vessel, location, time) of pressure [mmHg],
+    flow [mL/s] and area [cm^2]."""
     K = wia_stiffness(point, net.is_vein, settings)
-    wia = wave_intensity(qoi_times(period_s=solution.period_s), p, q, A,
-                         net.radius[:, np.newaxis], K[:, np.newaxis], rho=blood.rho)
-    record = {
+    wia = wave_intensity(qoi_times(period_s=period_s), p, q, A, net.radius[:, np.newaxis],
+                         K[:, np.newaxis], rho=blood.rho)
+    return {
         "pressure": p,
         "flow": q,
         "wss": wall_shear_stress(q, A, mu=blood.mu, gamma=blood.gamma),
@@ -244,11 +257,6 @@ def sample_record(
         "bcw": wia.bcw,
         "bdw": wia.bdw,
     }
-    if include_distal:
-        record.update(distal_profiles(solution, point, settings))
-    out = {k: np.ascontiguousarray(v, dtype=RECORD_DTYPE) for k, v in record.items()}
-    check_record(out, require_distal=include_distal)
-    return out
 
 
 def distal_profiles(

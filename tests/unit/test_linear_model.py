@@ -120,3 +120,21 @@ def test_trees_in_two_threads_give_the_same_record(preset):
     a, b = one.record(moved, trees=(2,)), two.record(moved, trees=(2,))
     for k in a:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+@pytest.mark.parametrize("preset", ["corrected", "reference"])
+def test_record_series_at_the_qoi_times_are_the_solutions_subsampled(preset):
+    # The record evaluates the 128 QoI samples (every 4th of the 512-sample period, from
+    # t = T/512) directly from the harmonics, the 64th at the transform's Nyquist bin; the
+    # solution's 512 samples subsampled give the same record to float32 rounding.
+    from model.linear_model import LinearModel
+    from model.records import DISTAL_FIELDS, sample_record
+
+    lm = LinearModel(preset)
+    point = {"alpha": 0.86, "beta": 0.64, "r_min": 0.005, "lrr_V": 40.0, "K_A": 9.0e5}
+    rec = lm.record(point, trees=())
+    ref = sample_record(lm.solution(point), include_distal=False)
+    assert set(rec) == set(ref) | set(DISTAL_FIELDS)
+    for k, v in ref.items():
+        scale = float(np.abs(v).max())
+        np.testing.assert_allclose(rec[k], v, rtol=3e-7, atol=3e-7 * scale, err_msg=k)
