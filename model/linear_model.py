@@ -122,6 +122,20 @@ class _Nodes:
         return p
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _stamp(G, b, slot, r, c, val, known):
+    # entry (r, c) of the nodal matrix: into G between free nodes; a left-atrial column's
+    # current (its pressure known) moves to the right-hand side; its rows are dropped
+    sr = slot[r]
+    if sr < 0:
+        return
+    sc = slot[c]
+    if sc < 0:
+        b[sr] -= val * known
+    else:
+        G[sr, sc] += val
+
+
 @njit(cache=True, error_model="numpy")
 def _nodal_kernel(ch, y_line, Y, q_in, p_la, start, end, tree_nodes, inlet, slot, p):
     """The nodal analysis of :class:`_Nodes` harmonic by harmonic: assemble the free nodes'
@@ -148,27 +162,13 @@ def _nodal_kernel(ch, y_line, Y, q_in, p_la, start, end, tree_nodes, inlet, slot
             i = start[v]
             j = end[v]
             for r, c, val in ((i, i, d), (j, j, d), (i, j, o), (j, i, o)):
-                sr = slot[r]
-                if sr < 0:
-                    continue
-                sc = slot[c]
-                if sc < 0:
-                    b[sr] -= val * known
-                else:
-                    G[sr, sc] += val
+                _stamp(G, b, slot, r, c, val, known)
         for t in range(T):
             a = tree_nodes[t, 0]
             w = tree_nodes[t, 1]
             for r, c, val in ((a, a, Y[t, 0, k]), (a, w, Y[t, 1, k]), (w, a, Y[t, 2, k]),
                               (w, w, Y[t, 3, k])):
-                sr = slot[r]
-                if sr < 0:
-                    continue
-                sc = slot[c]
-                if sc < 0:
-                    b[sr] -= val * known
-                else:
-                    G[sr, sc] += val
+                _stamp(G, b, slot, r, c, val, known)
         b[slot[inlet]] += q_in[k]
         # elimination with partial pivoting (|re| + |im|), then back substitution
         for c in range(nf):
