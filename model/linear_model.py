@@ -90,11 +90,9 @@ class _Nodes:
 
     def __init__(self, net) -> None:
         start, end, nid = net.end_nodes()
-        self.start, self.end = start, end
         self.inlet = int(start[net.inflow])
         fixed = np.array([start[v] for v in net.la_outlets], dtype=np.int64)
         free = np.setdiff1d(np.arange(nid), fixed)
-        self.fixed, self.free = fixed, free
         self.n = nid
         ta = net.terminal_arteries
         tv = net.paired_vein[ta]
