@@ -66,7 +66,7 @@ from .qoi import (
 )
 from .settings import Settings, resolve
 from .units import PERIOD_S, Blood
-from .wave_intensity import wave_intensity, wia_stiffness
+from .wave_intensity import wave_classes, wia_stiffness
 
 __all__ = [
     "DISTAL_FIELDS",
@@ -245,17 +245,19 @@ def proximal_fields(p: np.ndarray, q: np.ndarray, A: np.ndarray, point: ModelPar
     intensities) from the 128-point series (vessel, location, time) of pressure [mmHg],
     flow [mL/s] and area [cm^2]."""
     K = wia_stiffness(point, net.is_vein, settings)
-    wia = wave_intensity(qoi_times(period_s=period_s), p, q, A, net.radius[:, np.newaxis],
-                         K[:, np.newaxis], rho=blood.rho)
+    # wave_intensity's four classes (the same bits), without its other fields
+    fcw, fdw, bcw, bdw = wave_classes(qoi_times(period_s=period_s), p, q, A,
+                                      net.radius[:, np.newaxis], K[:, np.newaxis],
+                                      rho=blood.rho)
     return {
         "pressure": p,
         "flow": q,
         "wss": wall_shear_stress(q, A, mu=blood.mu, gamma=blood.gamma),
         "cs": cyclic_stretch_percent(A, axis=-1),
-        "fcw": wia.fcw,
-        "fdw": wia.fdw,
-        "bcw": wia.bcw,
-        "bdw": wia.bdw,
+        "fcw": fcw,
+        "fdw": fdw,
+        "bcw": bcw,
+        "bdw": bdw,
     }
 
 

@@ -122,27 +122,37 @@ def matlab_smooth(x: ArrayLike, span: int = 5, axis: int = -1) -> NDArray[np.flo
 
 
 @njit(cache=True, error_model="numpy")
-def _pairwise_sum(y, n, start, count):
-    # numpy's pairwise sum of ``count`` (<= 128) consecutive samples of the periodic series
-    # y (period n) from ``start``: sequential below 8 terms, else eight partial sums
-    # combined as a tree and the remainder added in order (what ``ndarray.sum`` computes
-    # over a contiguous axis, bit for bit)
+def _pairwise_sum(y, start, count):
+    # numpy's pairwise sum of y[start:start + count] (count <= 128): sequential below 8
+    # terms, else eight partial sums combined as a tree and the remainder added in order
+    # (what ``ndarray.sum`` computes over a contiguous axis, bit for bit)
     if count < 8:
         res = 0.0
         for i in range(count):
-            res += y[(start + i) % n]
+            res += y[start + i]
         return res
-    r = np.empty(8)
-    for j in range(8):
-        r[j] = y[(start + j) % n]
+    r0 = y[start]
+    r1 = y[start + 1]
+    r2 = y[start + 2]
+    r3 = y[start + 3]
+    r4 = y[start + 4]
+    r5 = y[start + 5]
+    r6 = y[start + 6]
+    r7 = y[start + 7]
     i = 8
     while i < count - count % 8:
-        for j in range(8):
-            r[j] += y[(start + i + j) % n]
+        r0 += y[start + i]
+        r1 += y[start + i + 1]
+        r2 += y[start + i + 2]
+        r3 += y[start + i + 3]
+        r4 += y[start + i + 4]
+        r5 += y[start + i + 5]
+        r6 += y[start + i + 6]
+        r7 += y[start + i + 7]
         i += 8
-    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
     while i < count:
-        res += y[(start + i) % n]
+        res += y[start + i]
         i += 1
     return res
 
@@ -164,16 +174,19 @@ def _smooth_periodic(x, width, out):
             y2[n + i] = y[i]
         # output i is the stacked series' sample n + i: its window starts at n + i - h;
         # the window sums run left to right, one added sample at a time for all outputs
+        # (through slices, indexed by the loop counter alone: the loops vectorise)
+        first = y2[n - h:n - h + full]
         for i in range(full):
-            acc[i] = y2[n + i - h]
+            acc[i] = first[i]
         for t in range(1, width):
+            seg = y2[n - h + t:n - h + t + full]
             for i in range(full):
-                acc[i] += y2[n + i - h + t]
+                acc[i] += seg[i]
         for i in range(full):
             out[r, i] = acc[i] / width
         for i in range(full, n):  # the shrinking windows at the end of the stacked series
             k = n - 1 - i
-            out[r, i] = _pairwise_sum(y, n, n + i - k, 2 * k + 1) / (2 * k + 1)
+            out[r, i] = _pairwise_sum(y2, n + i - k, 2 * k + 1) / (2 * k + 1)
 
 
 def wave_speed(
@@ -424,6 +437,75 @@ def wave_intensity(
         area=A,
         dt=dt,
     )
+
+
+@njit(cache=True, error_model="numpy")
+def _classes_kernel(p, q, A, r_ref, K, rho, scale, width, out):
+    """The four wave classes of each row of the series (rows, n), with the arithmetic of
+    :func:`wave_intensity` in its order (so the same bits): ``out`` (4, rows, n - 1) holds
+    FCW, FDW, BCW, BDW; ``r_ref`` and ``K`` one value a row."""
+    rows, n = p.shape
+    ps = np.empty((rows, n))
+    As = np.empty((rows, n))
+    qs = np.empty((rows, n))
+    _smooth_periodic(p, width, ps)
+    _smooth_periodic(A, width, As)
+    _smooth_periodic(q, width, qs)
+    for r in range(rows):
+        a0 = np.pi * (r_ref[r] * r_ref[r])
+        k23 = (2.0 / 3.0) * K[r]
+        for j in range(n - 1):
+            p0 = ps[r, j] * DYN_PER_MMHG
+            p1 = ps[r, j + 1] * DYN_PER_MMHG
+            dp = p1 - p0
+            du = qs[r, j + 1] / As[r, j + 1] - qs[r, j] / As[r, j]
+            c = np.sqrt(k23 * np.sqrt(As[r, j] / a0) / rho)
+            z = rho * c
+            plus = 0.5 * (dp + z * du)
+            minus = 0.5 * (dp - z * du)
+            wi_plus = scale * (plus * plus) / z
+            wi_minus = -scale * (minus * minus) / z
+            out[0, r, j] = 0.0 if plus <= 0 else wi_plus
+            out[1, r, j] = 0.0 if plus > 0 else wi_plus
+            out[2, r, j] = 0.0 if minus <= 0 else wi_minus
+            out[3, r, j] = 0.0 if minus > 0 else wi_minus
+
+
+def wave_classes(t_s: ArrayLike, p_mmhg: ArrayLike, q_ml_s: ArrayLike, area_cm2: ArrayLike,
+                 reference_radius_cm: ArrayLike, K: ArrayLike, rho: float = 1.055,
+                 smooth_span: int = WIA_SMOOTH_SPAN) -> tuple[NDArray[np.float64], ...]:
+    """FCW, FDW, BCW and BDW of :func:`wave_intensity` (periodic smoothing), each
+    ``(..., n - 1)``, in one compiled pass: the same values, bit for bit, without the other
+    fields. Arguments as for :func:`wave_intensity`; ``reference_radius_cm`` and ``K``
+    broadcast to the series' leading shape. [W/m^2, as wave_intensity]"""
+    p, q, A = np.broadcast_arrays(np.asarray(p_mmhg, dtype=float),
+                                  np.asarray(q_ml_s, dtype=float),
+                                  np.asarray(area_cm2, dtype=float))
+    t = np.asarray(t_s, dtype=float)
+    n = p.shape[-1] if p.ndim else 0
+    valid = isinstance(smooth_span, (int, np.integer)) and smooth_span >= 1
+    width = min(int(smooth_span), 2 * n) if valid else 0
+    width -= 1 - width % 2
+    if (p.ndim == 0 or n < 2 or t.shape != (n,) or not valid or width <= 1
+            or width - 2 > PAIRWISE_BLOCK):
+        wia = wave_intensity(t_s, p_mmhg, q_ml_s, area_cm2, reference_radius_cm, K, rho,
+                             smooth_span)  # its checks and messages
+        return wia.fcw, wia.fdw, wia.bcw, wia.bdw
+    dt = float(t[1] - t[0])
+    lead = p.shape[:-1]
+    r_ref = np.broadcast_to(np.asarray(reference_radius_cm, dtype=float), lead).reshape(-1)
+    k = np.broadcast_to(np.asarray(K, dtype=float), lead).reshape(-1)
+    if not dt > 0 or np.any(A <= 0) or np.any(r_ref <= 0) or np.any(k <= 0):
+        wia = wave_intensity(t_s, p_mmhg, q_ml_s, area_cm2, reference_radius_cm, K, rho,
+                             smooth_span)  # raises with wave_intensity's message
+        return wia.fcw, wia.fdw, wia.bcw, wia.bdw
+    rows = int(np.prod(lead))
+    out = np.empty((4, rows, n - 1))
+    _classes_kernel(np.ascontiguousarray(p.reshape(rows, n)),
+                    np.ascontiguousarray(q.reshape(rows, n)),
+                    np.ascontiguousarray(A.reshape(rows, n)), np.ascontiguousarray(r_ref),
+                    np.ascontiguousarray(k), float(rho), W_PER_M2_PER_CGS / dt**2, width, out)
+    return tuple(out[i].reshape(*lead, n - 1) for i in range(4))
 
 
 def wia_stiffness(

@@ -18,6 +18,7 @@ from model.qoi import (
 from model.wave_intensity import (
     WaveIntensity,
     matlab_smooth,
+    wave_classes,
     wave_intensity,
     wave_speed,
     wia_stiffness,
@@ -262,6 +263,31 @@ def test_compiled_periodic_smoother_is_matlab_smooth_of_the_stack_bit_for_bit(n,
     z[0, n // 2] = np.nextafter(z[0, n // 2], np.inf) * (1 + 1e-12)
     moved = wave_intensity(t, z, z, np.abs(z) + 1.0, 1.0, 7e5, smooth_span=span)
     assert not np.array_equal(moved.pressure, res.pressure)
+
+
+@pytest.mark.parametrize("span", [20, 5, 300, 1])
+def test_wave_classes_are_wave_intensitys_bit_for_bit(span):
+    # The records take the four classes from one compiled pass: the same arithmetic in the
+    # same order as wave_intensity, so the same bits, radius and stiffness broadcast per
+    # series; spans it does not compile (1: no smoothing) go through wave_intensity itself.
+    rng = np.random.default_rng(span)
+    t = np.linspace(0.0, 0.85, 128)
+    shape = (5, 3, 128)
+    p = 15 + 10 * rng.random(shape)
+    q = 50 * rng.standard_normal(shape)
+    A = 1 + rng.random(shape)
+    r = 0.2 + rng.random((5, 1))
+    K = 5e5 + 1e5 * rng.random((5, 1))
+    ref = wave_intensity(t, p, q, A, r, K, smooth_span=span)
+    got = wave_classes(t, p, q, A, r, K, smooth_span=span)
+    for name, value in zip(("fcw", "fdw", "bcw", "bdw"), got, strict=True):
+        np.testing.assert_array_equal(value, getattr(ref, name), err_msg=name)
+        assert value.shape == (5, 3, 127)
+    assert np.all(got[0] >= 0) and np.all(got[2] <= 0) and np.any(got[0] > 0)
+    bad = A.copy()
+    bad[1, 2, 3] = 0.0
+    with pytest.raises(ValueError, match="area must be positive"):
+        wave_classes(t, p, q, bad, r, K, smooth_span=span)
 
 
 @pytest.mark.parametrize("periodic_stack", [True, False])
