@@ -29,6 +29,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
@@ -172,6 +173,16 @@ class TensorBasis:
             raise ValueError(f"multi-indices of shape {self.multi_indices.shape} do not match "
                              f"{len(self.marginals)} inputs")
         self._degrees = self.multi_indices.max(axis=0, initial=0)
+        # the recurrences' coefficients, padded to the largest degree (one-point evaluation)
+        top = int(self._degrees.max(initial=0))
+        self._a = np.zeros((len(self.marginals), top + 1))
+        self._sqrt_b = np.ones((len(self.marginals), top + 2))
+        self._one_point = all(int(p) <= m.degree for p, m in zip(self._degrees,
+                                                                    self.marginals, strict=True))
+        for i, m in enumerate(self.marginals):
+            p = min(int(self._degrees[i]), m.degree)
+            self._a[i, :p + 1] = m.a[:p + 1]
+            self._sqrt_b[i, :p + 1] = np.sqrt(m.b[:p + 1])
 
     @classmethod
     def from_maps(cls, maps: Mapping[str, str], bounds: Mapping[str, Sequence[float]],
@@ -193,9 +204,41 @@ class TensorBasis:
     def evaluate(self, x: ArrayLike) -> NDArray[np.float64]:
         """Design matrix ``Psi[j, a] = prod_i p_{alpha_ai}(x_ji)`` at physical points (k, d)."""
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
+        if x.shape[0] == 1 and x.shape[1] == len(self.marginals) and self._one_point:
+            # one point (a prediction): the tables and products in one compiled pass, the
+            # same arithmetic in the same order as below
+            s = np.array([float(m.reference(x[0, i])) for i, m in enumerate(self.marginals)])
+            psi = np.empty((1, self.multi_indices.shape[0]))
+            _one_point(s, self._a, self._sqrt_b, self._degrees, self.multi_indices, psi[0])
+            return psi
         psi = np.ones((x.shape[0], self.multi_indices.shape[0]))
         for i, marginal in enumerate(self.marginals):
             column = self.multi_indices[:, i]
             if self._degrees[i]:
                 psi *= marginal.table(x[:, i], int(self._degrees[i]))[:, column]
         return psi
+
+
+@njit(cache=True, error_model="numpy")
+def _one_point(s, a, sqrt_b, degrees, alpha, out):
+    """``TensorBasis.evaluate`` at one point: ``s`` (d,) the scaled mapped inputs, the
+    recurrences ``p_{n+1} = ((s - a_n) p_n - sqrt(b_n) p_{n-1}) / sqrt(b_{n+1})`` of
+    :meth:`Marginal.table`, then each term's product over the inputs with a degree, in input
+    order (as evaluate's ``psi *=`` loop)."""
+    d = s.size
+    top = a.shape[1] - 1
+    table = np.empty((d, top + 1))
+    for i in range(d):
+        p = degrees[i]
+        table[i, 0] = 1.0
+        if p >= 1:
+            table[i, 1] = (s[i] - a[i, 0]) / sqrt_b[i, 1]
+        for n in range(1, p):
+            table[i, n + 1] = ((s[i] - a[i, n]) * table[i, n]
+                               - sqrt_b[i, n] * table[i, n - 1]) / sqrt_b[i, n + 1]
+    for t in range(alpha.shape[0]):
+        v = 1.0
+        for i in range(d):
+            if degrees[i]:
+                v *= table[i, alpha[t, i]]
+        out[t] = v

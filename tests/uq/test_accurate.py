@@ -76,6 +76,23 @@ def test_ishigami_indices_through_a_log_mapped_input():
     np.testing.assert_allclose(pce.total_order()[:, 0], ref.total, atol=3e-3)
 
 
+def test_one_point_basis_evaluation_is_the_batch_one_bit_for_bit():
+    # A prediction evaluates its basis at one point through a compiled pass (the tables'
+    # recurrences, then each term's product in input order): the same values as the rows
+    # of a batch evaluation, bit for bit, log-mapped inputs and unequal degrees included.
+    b = dict(BOUNDS)
+    alpha = hyperbolic_indices(len(b), 6, 0.75)
+    alpha[:, 2] = np.minimum(alpha[:, 2], 2)  # an input of lower degree
+    basis = TensorBasis.from_maps({NAMES[-1]: "log", NAMES[0]: "log"}, b, alpha)
+    lo = np.array([v[0] for v in b.values()])
+    hi = np.array([v[1] for v in b.values()])
+    x = lo + np.random.default_rng(5).random((40, lo.size)) * (hi - lo)
+    batch = basis.evaluate(x)
+    one = np.concatenate([basis.evaluate(row[None]) for row in x])
+    np.testing.assert_array_equal(one, batch)
+    assert np.abs(batch).max() > 1.5  # higher-degree terms, not only the constant
+
+
 # --------------------------------------------------------------------------- surrogates
 
 LAYOUT = {
