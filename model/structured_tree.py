@@ -150,14 +150,29 @@ def viscosity(
     """
     c32, c244, c006, c0645, c11 = _pries_constants(constants)
     r = np.asarray(radius, dtype=float)
-    d_um = 2.0 * r * 1.0e4
-    if np.any(~(d_um > c11)):
+    flat = np.ascontiguousarray(r).reshape(-1)
+    out = np.empty_like(flat)
+    if not _viscosity_kernel(flat, float(exp_coeff), c32, c244, c006, c0645, c11,
+                             float(mu0), out):
         raise ValueError(
             f"the viscosity law needs diameters above {PRIES_DIAMETER_OFFSET_UM} um "
             f"(radius above {PRIES_DIAMETER_OFFSET_UM / 2e4:g} cm)")
-    eta = 6.0 * np.exp(-exp_coeff * d_um) + c32 - c244 * np.exp(-c006 * d_um**c0645)
-    chi = (d_um / (d_um - c11)) ** 2
-    return mu0 * (1.0 + (eta - 1.0) * chi) * chi / c32
+    return out[0] if r.ndim == 0 else out.reshape(r.shape)
+
+
+@njit(cache=True, error_model="numpy")
+def _viscosity_kernel(r, exp_coeff, c32, c244, c006, c0645, c11, mu0, out):
+    # viscosity()'s law radius by radius, its operations in its order (the same bits as
+    # the array expressions it replaced; one pass instead of a dozen temporaries). False,
+    # with ``out`` incomplete, for a diameter not above the offset c11 (or NaN).
+    for i in range(r.size):
+        d = 2.0 * r[i] * 1.0e4
+        if not d > c11:
+            return False
+        eta = 6.0 * np.exp(-exp_coeff * d) + c32 - c244 * np.exp(-c006 * d**c0645)
+        chi = (d / (d - c11)) ** 2
+        out[i] = mu0 * (1.0 + (eta - 1.0) * chi) * chi / c32
+    return True
 
 
 def settings_viscosity(radius: ArrayLike, settings: Settings, blood: Blood = DEFAULT_BLOOD):
@@ -1208,8 +1223,8 @@ def _stored_nodes(nodes: TreeNodes, store: str) -> np.ndarray:
     """Indices of the nodes whose admittances are kept: 'root', 'pathways' or 'all'."""
     if store == "root":
         return np.zeros(1, dtype=np.int64)
-    if store == "pathways":
-        return np.unique(np.concatenate([nodes.pathway("alpha"), nodes.pathway("beta")]))
+    if store == "pathways":  # the nodes (j, 0) and (0, j), ascending
+        return np.flatnonzero((nodes.n == 0) | (nodes.m == 0))
     if store == "all":
         return np.arange(nodes.count, dtype=np.int64)
     raise ValueError(f"store = {store!r} must be 'root', 'pathways' or 'all'")

@@ -84,6 +84,27 @@ def test_viscosity_by_hand_and_settings():
         viscosity(0.5e-4)
 
 
+@pytest.mark.parametrize("constants, coeff", [("float64", 0.085), ("float32", 0.17)])
+def test_viscosity_is_the_array_law_bit_for_bit_in_any_shape(constants, coeff):
+    # viscosity() runs the law radius by radius in one compiled pass; the law as numpy array
+    # expressions in the same order gives the same bits (every tree's viscosities feed the
+    # admittances, so a last-bit change would move the solver's records).
+    from model.structured_tree import _pries_constants
+
+    c32, c244, c006, c0645, c11 = _pries_constants(constants)
+    r = 10 ** np.random.default_rng(3).uniform(-3.2, 0.5, (40, 50))
+    d = 2.0 * r * 1.0e4
+    eta = 6.0 * np.exp(-coeff * d) + c32 - c244 * np.exp(-c006 * d**c0645)
+    chi = (d / (d - c11)) ** 2
+    law = 0.032 * (1.0 + (eta - 1.0) * chi) * chi / c32
+    got = viscosity(r, exp_coeff=coeff, constants=constants)
+    assert got.shape == r.shape
+    np.testing.assert_array_equal(got, law)
+    assert np.ndim(viscosity(0.01)) == 0
+    with pytest.raises(ValueError, match="1.1 um"):
+        viscosity(np.array([0.01, np.nan]))
+
+
 # ------------------------------------------------------------------------------------------
 # Womersley factor (numerics §4.5, Q8)
 # ------------------------------------------------------------------------------------------
