@@ -157,6 +157,17 @@ def _pairwise_sum(y, start, count):
     return res
 
 
+def _compiled_width(smooth_span, n: int) -> int:
+    """The odd window matlab_smooth takes on two stacked periods of n samples, where
+    :func:`_smooth_periodic` reproduces it (a smoothing window, end windows within numpy's
+    pairwise block); 0 otherwise (an invalid span, or no smoothing: numpy's path)."""
+    if not (isinstance(smooth_span, (int, np.integer)) and smooth_span >= 1):
+        return 0
+    width = min(int(smooth_span), 2 * n)
+    width -= 1 - width % 2
+    return width if 1 < width and width - 2 <= PAIRWISE_BLOCK else 0
+
+
 @njit(cache=True, error_model="numpy")
 def _smooth_periodic(x, width, out):
     """:func:`matlab_smooth` of two stacked copies of each row of x (rows, n), its second
@@ -394,10 +405,8 @@ def wave_intensity(
             raise ValueError(f"{name} must be positive")
 
     def smoothed(x: NDArray[np.float64]) -> NDArray[np.float64]:
-        valid = isinstance(smooth_span, (int, np.integer)) and smooth_span >= 1
-        width = min(int(smooth_span), 2 * n) if valid else 0
-        width -= 1 - width % 2
-        if periodic_stack and valid and 1 < width and width - 2 <= PAIRWISE_BLOCK:
+        width = _compiled_width(smooth_span, n)
+        if periodic_stack and width:
             rows = np.ascontiguousarray(x.reshape(-1, n))
             out = np.empty_like(rows)
             _smooth_periodic(rows, width, out)
@@ -483,11 +492,8 @@ def wave_classes(t_s: ArrayLike, p_mmhg: ArrayLike, q_ml_s: ArrayLike, area_cm2:
                                   np.asarray(area_cm2, dtype=float))
     t = np.asarray(t_s, dtype=float)
     n = p.shape[-1] if p.ndim else 0
-    valid = isinstance(smooth_span, (int, np.integer)) and smooth_span >= 1
-    width = min(int(smooth_span), 2 * n) if valid else 0
-    width -= 1 - width % 2
-    if (p.ndim == 0 or n < 2 or t.shape != (n,) or not valid or width <= 1
-            or width - 2 > PAIRWISE_BLOCK):
+    width = _compiled_width(smooth_span, n)
+    if p.ndim == 0 or n < 2 or t.shape != (n,) or not width:
         wia = wave_intensity(t_s, p_mmhg, q_ml_s, area_cm2, reference_radius_cm, K, rho,
                              smooth_span)  # its checks and messages
         return wia.fcw, wia.fdw, wia.bcw, wia.bdw
