@@ -234,6 +234,19 @@ _CARD = {"background": "#ffffff", "border": "1px solid #e3e8ee", "border-radius"
          "box-shadow": "0 1px 2px rgba(16,24,40,.05)", "padding": "6px 10px"}
 
 
+class Slider(pn.widgets.FloatSlider):
+    """A FloatSlider whose browser changes are applied at once when served.
+
+    Panel applies a change that arrives from the browser ``_debounce`` ms after it arrives
+    (20 ms by default), to merge bursts. For this dashboard that wait was a fifth of a slider
+    move's round trip (measured: the move's callback began 21-26 ms after the value reached
+    the server). A burst still merges: changes that arrive while a move is drawn are applied
+    together after it.
+    """
+
+    _debounce = 0
+
+
 def _html(text: str, **kwargs) -> pn.pane.HTML:
     kwargs.setdefault("margin", (2, 5))
     return pn.pane.HTML(text, stylesheets=[CSS], **kwargs)
@@ -747,7 +760,7 @@ class Dashboard(pn.viewable.Viewer):
             sizing_mode="stretch_width", margin=(2, 5), css_classes=["scenario-select"])
         self._scenario_text = _html("", sizing_mode="stretch_width",
                                     css_classes=["scenario-text"])
-        self._sliders: dict[str, pn.widgets.FloatSlider] = {}
+        self._sliders: dict[str, Slider] = {}
         self._slider_rows = []
         bounds = self._bounds()
         for name in INPUTS:
@@ -765,7 +778,7 @@ class Dashboard(pn.viewable.Viewer):
                 label = f"{spec.symbol}" + (f" [{unit}]" if unit else "")
                 fmt, step = _slider_format(name), st.slider_step(lo, hi, spec.nominal)
                 desc = spec.description
-            slider = pn.widgets.FloatSlider.from_param(
+            slider = Slider.from_param(
                 getattr(self.param, name), label=label, start=lo, end=hi, step=step,
                 format=fmt, sizing_mode="stretch_width", css_classes=[f"slider-{name}"],
                 margin=(2, 8), bar_color="#1f4e8c")

@@ -9,9 +9,21 @@ recalculation: measured on this dashboard, 55 forced recalculations per slider m
 about 20 ms of the page's main thread (a Chromium trace of 10 K_A moves). With the writes
 of unchanged text skipped, 9 remain.
 
+A glyph renderer's box (``:host { position: absolute; left; top; width; height }``, the
+renderer's empty element over the plot frame) also moved by hundredths of a pixel at every
+move, as the axes' label extents changed the frame's layout by that much: one write per
+plot and move. The next canvas ``font`` assignment (the first tick label) then waits for a
+style recalculation of the page, 1.4-3.3 ms each: 12 ms of the main thread per move (a CPU
+profile of 20 K_A moves), and 7 ms more of style-sheet updates in the frame. A box that
+moved by less than half a pixel on every side is therefore not rewritten either (then
+3 ms and 1.3 ms). The canvas drawing uses the renderer's box itself, not this element, and
+the element stays within half a pixel of its box: a change that adds up to half a pixel is
+written.
+
 :class:`StyleSheetGuard` is an invisible component whose script wraps
 ``InlineStyleSheet.prototype._update`` of the page's BokehJS once: a write of the text the
-sheet already holds is skipped, any other goes through. A BokehJS without that method is
+sheet already holds, or of a renderer's box within half a pixel of the one it holds, is
+skipped; any other goes through. A BokehJS without that method is
 left as it is (``active`` then stays False).
 
 Of the 9 left, 8 came from the axes: every tick-label draw and extent reads the plot's
@@ -44,7 +56,7 @@ class StyleSheetGuard(JSComponent):
 
     active = param.Boolean(default=False, doc="Set by the page once the guard is installed.")
 
-    _esm = """
+    _esm = r"""
     export function render({ model }) {
       try {
         const dom = window.Bokeh.require("core/dom");
@@ -52,8 +64,28 @@ class StyleSheetGuard(JSComponent):
         if (sheet && typeof sheet._update === "function") {
           if (!sheet.__unchanged_guard) {
             const update = sheet._update;
+            // a renderer's box: ":host { position: absolute; left: ..px; top: ..px; ... }"
+            const N = "\\s*[-+.\\de]+px;\\s*";
+            const BOX = new RegExp("^\\s*:host\\s*\\{\\s*position:\\s*absolute;\\s*left:" + N +
+                                   "top:" + N + "width:" + N + "height:" + N + "\\}\\s*$");
+            const PX = /([-+.\de]+)px/;
+            const nearby = (old, css) => {
+              // the same box moved or resized by less than half a pixel on each side
+              if (!BOX.test(old) || !BOX.test(css)) {
+                return false;
+              }
+              const a = old.split(PX);
+              const b = css.split(PX);
+              for (let i = 1; i < a.length; i += 2) {
+                if (!(Math.abs(Number(a[i]) - Number(b[i])) < 0.5)) {
+                  return false;
+                }
+              }
+              return true;
+            };
             sheet._update = function (css) {
-              if (this.el.textContent !== css) {
+              const old = this.el.textContent;
+              if (old !== css && !nearby(old, css)) {
                 update.call(this, css);
               }
             };

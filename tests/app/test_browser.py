@@ -78,7 +78,8 @@ def test_slider_moves_redraw_plots_and_readout(page, app_url, shot):
 
 def test_style_sheet_guard_skips_only_unchanged_rewrites(page, app_url):
     # app.paint: Bokeh's inline style sheets skip a rewrite of the same text (which forced
-    # a style recalculation at each paint) and take any other
+    # a style recalculation at each paint), and of a renderer's box moved by less than half
+    # a pixel on every side; they take any other
     open_app(page, app_url)
     # the guard's module loads after the first plots
     page.wait_for_function("() => Bokeh.require('core/dom').InlineStyleSheet.prototype"
@@ -89,9 +90,29 @@ def test_style_sheet_guard_skips_only_unchanged_rewrites(page, app_url):
         const node = sheet.el.firstChild;
         sheet.replace(":host { left: 1px; }");
         const kept = sheet.el.firstChild === node;  // no write: the same text node
-        sheet.replace(":host { left: 2px; }");
-        return {kept: kept, text: sheet.css.trim()}; }""")
-    assert result == {"kept": True, "text": ":host { left: 2px; }"}
+        sheet.replace(":host { left: 1.2px; }");  // not a renderer's box: written
+        const small = sheet.css.trim();
+        const box = (l, t, w, h) => `\n  :host {\n    position: absolute;\n    left: ${l}px;` +
+            `\n    top: ${t}px;\n    width: ${w}px;\n    height: ${h}px;\n  }\n  `;
+        const b = new C(box(60, 33.409147, 221, 168.181222));
+        const texts = [];
+        for (const args of [[60, 33.438832, 221, 168.129766],  // under half a pixel: kept
+                            [60.49, 33.0, 221.3, 168.6],  // each side under half: kept
+                            [60, 33.909147, 221, 168.181222],  // top by half a pixel
+                            [60, 33.909147, 221, 168.181222],
+                            [60, 33.909147, 221, 168.2]]) {
+            b.replace(box(...args));
+            texts.push(b.css);
+        }
+        const other = new C(":host { position: relative; width: 100px; height: 20px; }");
+        other.replace(":host { position: relative; width: 100.2px; height: 20px; }");
+        return {kept, small, texts, first: box(60, 33.409147, 221, 168.181222),
+                moved: box(60, 33.909147, 221, 168.181222), other: other.css}; }""")
+    assert result["kept"] is True
+    assert result["small"] == ":host { left: 1.2px; }"
+    first, moved = result["first"], result["moved"]
+    assert result["texts"] == [first, first, moved, moved, moved]
+    assert result["other"] == ":host { position: relative; width: 100.2px; height: 20px; }"
 
 
 def test_plot_font_size_is_read_once_per_plot_and_again_after_a_resize(page, app_url):

@@ -121,6 +121,38 @@ def test_view_predictions_come_back_from_the_cache_unchanged():
 # --------------------------------------------------------------------------- controls
 
 
+def test_served_slider_changes_are_applied_at_the_next_loop_turn(dash):
+    # Panel applies a browser change after the widget's debounce (20 ms for its sliders),
+    # which was a fifth of a served slider move's round trip: the dashboard's sliders apply
+    # theirs at once. Panel's own server-change path is driven with a stand-in document.
+    from panel.io.state import state as pn_state
+
+    class Document:
+        session_context = True
+
+        def __init__(self):
+            self.delays = []
+
+        def add_timeout_callback(self, callback, delay_ms):
+            self.delays.append(delay_ms)
+
+    for name, slider in dash._sliders.items():
+        doc = Document()
+        try:
+            slider._server_change(doc, "ref", None, "value", slider.value, slider.value)
+        finally:
+            slider._events.clear()
+            pn_state._change_callbacks.pop(doc, None)
+        assert doc.delays == [0], name
+    doc = Document()  # Panel's own slider waits (the stand-in sees Panel's path)
+    plain = pn.widgets.FloatSlider(start=0.0, end=1.0)
+    try:
+        plain._server_change(doc, "ref", None, "value", 0.0, 0.5)
+    finally:
+        pn_state._change_callbacks.pop(doc, None)
+    assert doc.delays and doc.delays[0] > 0
+
+
 def test_sliders_cover_the_table2_ranges_with_units(dash):
     sur = get_surrogate(MODEL)
     assert list(dash._sliders) == [*NAMES, "cardiac_output", "la_mean_pressure"]
