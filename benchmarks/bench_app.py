@@ -8,7 +8,9 @@ Prints three sets of numbers (goals of issue 8 in brackets):
 2. **Browser round trip** [median < 150 ms]: Chromium (Playwright) presses an arrow key on the
    K_A slider of a served dashboard; the time runs from the keydown event to the end of the
    first animation frame after the pressure plot's data source changed (the frame that paints
-   the new curve). The same moves' server-side times are read from the served instance.
+   the new curve), split at the moment the page applies the server's patch (key -> patch
+   applied, patch -> painted frame). The same moves' server-side times are read from the
+   served instance.
 3. **Page load to first plot**: navigation start to the first frame with the pressure curve.
 
 With the round trip it prints the CPU time of the page's main thread per move (Chrome's
@@ -44,12 +46,15 @@ _FIND = """(name) => { for (const d of Bokeh.documents) { const m = d.get_model_
 _READY = f"""() => {{ if (!window.Bokeh || !Bokeh.documents.length) return false;
     const m = ({_FIND})('cds-pressure-current');
     return (!!m && m.data.xs.length > 0) ? performance.now() : false; }}"""
-# record keydown -> first frame after the pressure source changes (rAF, then a task after it)
-_HOOK = f"""() => {{ window.__bench = {{t0: 0, done: []}};
+# record keydown -> first frame after the pressure source changes (rAF, then a task after it),
+# and keydown -> the change itself (the server's patch applied: ``patch``)
+_HOOK = f"""() => {{ window.__bench = {{t0: 0, done: [], patch: []}};
     const src = ({_FIND})('cds-pressure-current');
     src.change.connect(() => {{ const t0 = window.__bench.t0;
-        requestAnimationFrame(() => setTimeout(
-            () => window.__bench.done.push(performance.now() - t0), 0)); }});
+        const patch = performance.now() - t0;
+        requestAnimationFrame(() => setTimeout(() => {{
+            window.__bench.patch.push(patch);
+            window.__bench.done.push(performance.now() - t0); }}, 0)); }});
     document.addEventListener('keydown', () => {{ window.__bench.t0 = performance.now(); }},
                               true); }}"""
 
@@ -150,11 +155,14 @@ def browser(moves: int, loads: int) -> None:
                                        timeout=30_000)
                 page.wait_for_timeout(120)  # let the page idle between moves
             rt = page.evaluate("() => window.__bench.done")
+            patch = page.evaluate("() => window.__bench.patch")
             cpu_ms = (cpu() - cpu0) * 1e3 / moves
             b.close()
         served = [t * 1e3 for t in list(sessions[-1].update_times)[server_before:]]
         print("2. browser round trip, key press on the K_A slider -> pressure curve repainted")
         print(f"   round trip:                    {stats(rt)}")
+        print(f"   of it, key -> patch applied:   {stats(patch)}")
+        print(f"   of it, patch -> painted frame: {stats(np.subtract(rt, patch))}")
         print(f"   server side of the same moves: {stats(served)}")
         print(f"   page main-thread CPU per move: {cpu_ms:7.1f} ms (includes Playwright's "
               "polling)")

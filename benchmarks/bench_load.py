@@ -6,11 +6,11 @@ second (the value is set on the session's own slider model, which sends it to th
 a drag would); ``--verifying`` of them press **Verify with the full solver** at once. The
 measured session is a Chromium page: an arrow key moves its K_A slider ``--moves`` times and
 the round trip is timed from the keydown event to the first frame after the pressure
-curve's data changed. Then three more pages press Verify together, those whose solves still
-wait in the queue are closed, and the server's log must say that their solves were
-cancelled. The server's resident memory is read before, at the peak and after, and the CPU
-time of the server, its solver workers, the other sessions' clients and Chromium over the
-timed moves.
+curve's data changed, and split where the page applies the server's patch. Then three more
+pages press Verify together, those whose solves still wait in the queue are closed, and the
+server's log must say that their solves were cancelled. The server's resident memory is
+read before, at the peak and after, and the CPU time of the server, its solver workers, the
+other sessions' clients and Chromium over the timed moves.
 
 The other sessions' clients, by ``--clients``:
 
@@ -322,6 +322,7 @@ def load_test(url: str, server_pid: int, server_log: Path, *, sessions: int = 20
             wall = c1.pop("wall") - c0.pop("wall")
             out["cpu"] = {k: (c1[k] - c0[k]) / wall for k in c1}
             out["round_trip_ms"] = measured.evaluate("() => window.__bench.done")
+            out["patch_ms"] = measured.evaluate("() => window.__bench.patch")
             out["rss_mb"]["peak"] = rss_mb()
             if helper is not None:
                 helper.stdin.close()  # the protocol clients stop and close their sessions
@@ -376,6 +377,7 @@ def load_test(url: str, server_pid: int, server_log: Path, *, sessions: int = 20
 
 
 def report(figures: dict, sessions: int, verifying: int) -> str:
+    paint = [a - b for a, b in zip(figures["round_trip_ms"], figures["patch_ms"], strict=True)]
     rss = figures["rss_mb"]
     per = (rss["peak"] - rss["base"]) / sessions
     others = ("Bokeh protocol clients (one process, nothing painted)"
@@ -389,6 +391,9 @@ def report(figures: dict, sessions: int, verifying: int) -> str:
         f"slider round trip in a session that is not verifying ({len(figures['round_trip_ms'])} "
         f"moves): median {figures['median_ms']:.0f} ms [goal <= 100], p90 "
         f"{figures['p90_ms']:.0f} ms [goal <= 200], max {max(figures['round_trip_ms']):.0f} ms",
+        f"  of it, key press -> the server's patch applied in the page: median "
+        f"{percentile(figures['patch_ms'], 50):.0f} ms; patch -> painted frame: median "
+        f"{percentile(paint, 50):.0f} ms",
         f"cores used over the timed moves (of {os.cpu_count()}): {cpu}",
         f"server memory (with solver workers): {rss['base']:.0f} MB before, "
         f"{rss['opened']:.0f} MB with the sessions open, {rss['peak']:.0f} MB at the peak "
