@@ -240,8 +240,8 @@ class Slider(pn.widgets.FloatSlider):
     Panel applies a change that arrives from the browser ``_debounce`` ms after it arrives
     (20 ms by default), to merge bursts. For this dashboard that wait was a fifth of a slider
     move's round trip (measured: the move's callback began 21-26 ms after the value reached
-    the server). A burst still merges: changes that arrive while a move is drawn are applied
-    together after it.
+    the server, 4.5 ms without it). Changes that reach the server before the scheduled update
+    runs are still applied together (Panel keeps them until then).
     """
 
     _debounce = 0

@@ -23,8 +23,8 @@ written.
 :class:`StyleSheetGuard` is an invisible component whose script wraps
 ``InlineStyleSheet.prototype._update`` of the page's BokehJS once: a write of the text the
 sheet already holds, or of a renderer's box within half a pixel of the one it holds, is
-skipped; any other goes through. A BokehJS without that method is
-left as it is (``active`` then stays False).
+skipped; any other goes through. A BokehJS without that method is left as it is
+(``active`` then stays False).
 
 Of the 9 left, 8 came from the axes: every tick-label draw and extent reads the plot's
 ``base_font_size``, a ``getComputedStyle(el).fontSize`` of the plot's element, after the
