@@ -265,11 +265,18 @@ def prepare_server() -> None:
     the request head at 64 KiB, so raising the limit to 2**17 digits bounds the conversion
     (about 30 ms at worst) and lets the page open; the app's own reader
     (:func:`app.state.read_query`) then refuses the value with a notice.
+
+    The document patches sent to the pages use :class:`app.wire.PatchSerializer` (arrays
+    inline: three websocket frames a patch instead of two per array; references formed on
+    look-up instead of for the whole document at every patch).
     """
     import sys
 
+    from .wire import install
+
     if sys.get_int_max_str_digits() and sys.get_int_max_str_digits() < _INT_DIGITS:
         sys.set_int_max_str_digits(_INT_DIGITS)
+    install()
 
 
 def escape(text: Any) -> str:
