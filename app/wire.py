@@ -6,10 +6,9 @@ the load test, 20 sessions, 4 verifying):
 
 - **One frame pair per array.** Each NumPy column goes as its own binary buffer, two
   websocket frames (a header and the bytes), so a slider move's patch was 79 frames, each
-  a write call: 10 % of the server's samples were in socket writes and 10 % more in the
-  frames' handling. :class:`PatchSerializer` puts the arrays inline, base64 in the
-  message's JSON (``deferred=False``, a form BokehJS decodes as it does buffers): three
-  frames a patch.
+  a write call: 11 % of the server's samples were in websocket writes.
+  :class:`PatchSerializer` puts the arrays inline, base64 in the message's JSON
+  (``deferred=False``, a form BokehJS decodes as it does buffers): three frames a patch.
 - **An index of the whole document per patch.** The stock serializer builds, up front, the
   reference of every model the page already has (``Model.ref`` of each of the document's
   ~960 models: 0.74 ms a patch on a quiet core, 11 % of the samples under load), to look
@@ -17,7 +16,7 @@ the load test, 20 sessions, 4 verifying):
   reference when it is looked up.
 
 The message is the same otherwise: a test applies both forms of the same patch to copies of
-a document and compares every property.
+a document and finds the same changed values, dtypes included.
 
 :func:`install` makes ``PATCH-DOC`` messages use this serializer in this process (the
 server's set-up, :func:`app.dashboard.prepare_server`).
