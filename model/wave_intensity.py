@@ -493,18 +493,20 @@ def wave_classes(t_s: ArrayLike, p_mmhg: ArrayLike, q_ml_s: ArrayLike, area_cm2:
     t = np.asarray(t_s, dtype=float)
     n = p.shape[-1] if p.ndim else 0
     width = _compiled_width(smooth_span, n)
-    if p.ndim == 0 or n < 2 or t.shape != (n,) or not width:
+
+    def through_wave_intensity():  # its checks, messages and other paths
         wia = wave_intensity(t_s, p_mmhg, q_ml_s, area_cm2, reference_radius_cm, K, rho,
-                             smooth_span)  # its checks and messages
+                             smooth_span)
         return wia.fcw, wia.fdw, wia.bcw, wia.bdw
+
+    if p.ndim == 0 or n < 2 or t.shape != (n,) or not width:
+        return through_wave_intensity()
     dt = float(t[1] - t[0])
     lead = p.shape[:-1]
     r_ref = np.broadcast_to(np.asarray(reference_radius_cm, dtype=float), lead).reshape(-1)
     k = np.broadcast_to(np.asarray(K, dtype=float), lead).reshape(-1)
     if not dt > 0 or np.any(A <= 0) or np.any(r_ref <= 0) or np.any(k <= 0):
-        wia = wave_intensity(t_s, p_mmhg, q_ml_s, area_cm2, reference_radius_cm, K, rho,
-                             smooth_span)  # raises with wave_intensity's message
-        return wia.fcw, wia.fdw, wia.bcw, wia.bdw
+        return through_wave_intensity()  # raises with wave_intensity's message
     rows = int(np.prod(lead))
     out = np.empty((4, rows, n - 1))
     _classes_kernel(np.ascontiguousarray(p.reshape(rows, n)),
