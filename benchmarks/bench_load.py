@@ -276,17 +276,16 @@ def load_test(url: str, server_pid: int, server_log: Path, *, sessions: int = 20
     log_start = server_log.stat().st_size if server_log.exists() else 0
     out: dict = {"rss_mb": {"base": rss_mb()}, "clients": clients}
     t0 = time.monotonic()
-    if clients == "protocol":
-        helper = subprocess.Popen(
-            [sys.executable, str(Path(__file__).resolve()), "--run-clients", url,
-             str(sessions - 1), str(verifying), str(mover_period_ms / 1e3)],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-            cwd=Path(__file__).resolve().parents[1])
-        line = helper.stdout.readline()
-        if line.strip() != "ready":
-            helper.kill()
-            raise RuntimeError(f"the protocol clients did not connect: {line!r}")
     try:
+        if clients == "protocol":
+            helper = subprocess.Popen(
+                [sys.executable, str(Path(__file__).resolve()), "--run-clients", url,
+                 str(sessions - 1), str(verifying), str(mover_period_ms / 1e3)],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                cwd=Path(__file__).resolve().parents[1])
+            line = helper.stdout.readline()
+            if line.strip() != "ready":
+                raise RuntimeError(f"the protocol clients did not connect: {line!r}")
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
             context = browser.new_context(viewport={"width": 1280, "height": 900})
@@ -366,8 +365,12 @@ def load_test(url: str, server_pid: int, server_log: Path, *, sessions: int = 20
                     page.close()
             browser.close()
     finally:
-        if helper is not None and helper.poll() is None:
-            helper.kill()
+        if helper is not None:
+            if helper.poll() is None:
+                helper.kill()
+            helper.wait(timeout=60)
+            for pipe in (helper.stdin, helper.stdout):
+                pipe.close()
     time.sleep(4.0)  # the server frees closed sessions after about 2 s
     out["rss_mb"]["after"] = rss_mb()
     rt = out["round_trip_ms"]
