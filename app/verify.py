@@ -10,7 +10,9 @@ the solver is busy instead of growing the queue without end.
 :func:`solve` is the function the worker processes run; it must live in an importable module
 (not in a served script) so that the ``spawn`` start method can find it. ``spawn`` rather than
 ``fork`` because the server process has threads (Tornado, Bokeh), and forking a threaded
-process can deadlock.
+process can deadlock. The workers run at a lower scheduling priority (:data:`WORKER_NICE`,
+POSIX): a solve takes the cores only when the pages' moves leave them idle, so the sessions
+that are not verifying keep their slider round trip while others verify.
 
 Environment
 -----------
@@ -187,8 +189,20 @@ class SolverQueue:
             proc.join(timeout=5)
 
 
+#: Niceness added to the solver worker processes (POSIX; 19 at most).
+WORKER_NICE = 10
+
+
+def _lower_priority() -> None:
+    """Worker-process initializer: lower this process's scheduling priority by
+    :data:`WORKER_NICE` (up to the lowest, 19); a platform without ``os.nice`` keeps its
+    priority."""
+    if hasattr(os, "nice"):
+        os.nice(max(0, min(WORKER_NICE, 19 - os.nice(0))))
+
+
 def _process_pool(max_workers: int) -> Executor:
-    return ProcessPoolExecutor(max_workers=max_workers,
+    return ProcessPoolExecutor(max_workers=max_workers, initializer=_lower_priority,
                                mp_context=multiprocessing.get_context("spawn"))
 
 

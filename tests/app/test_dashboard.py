@@ -22,7 +22,7 @@ from app import state as st
 from app.__main__ import build_parser, main
 from app.dashboard import Dashboard, get_predictor, get_surrogate
 from app.evaluator import FastPredictor
-from app.verify import QueueFull, SolverQueue, solve
+from app.verify import WORKER_NICE, QueueFull, SolverQueue, solve
 from model.params import NAMES, SPECS, ParameterError
 from model.solver import SimulationError
 
@@ -439,6 +439,17 @@ def test_solver_queue_replaces_a_pool_whose_worker_died():
         assert second != first
     finally:
         queue.shutdown()
+
+
+@pytest.mark.skipif(not hasattr(os, "nice"), reason="scheduling priority is POSIX")
+def test_solver_workers_run_at_a_lower_priority_than_the_server():
+    queue = SolverQueue(1, 2)  # the server's own kind: spawned worker processes
+    try:
+        worker = queue.submit(os.nice, 0).result(timeout=60)
+    finally:
+        queue.shutdown()
+    assert worker == min(19, os.nice(0) + WORKER_NICE)
+    assert WORKER_NICE >= 10  # a solve yields the cores to the pages' moves
 
 
 def test_solve_refuses_invalid_parameters_before_running():
