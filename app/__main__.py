@@ -89,9 +89,13 @@ def main(argv: list[str] | None = None) -> int:
         pn.serve({"/": Dashboard}, port=args.port, address=args.address,
                  show=not args.no_show, title=TITLE, websocket_origin=origins,
                  liveness=True, threaded=False, num_procs=args.procs,
-                 # free a closed tab's session (and cancel its queued solve) within about
-                 # 2 s, not Bokeh's default of 15-30 s
-                 check_unused_sessions=1000, unused_session_lifetime=1000)
+                 # free a closed tab's session within 5-6 s, not Bokeh's default of 15-32 s
+                 # (its queued solve is cancelled within 0.25 s of the page closing, see
+                 # Dashboard._page_gone); not sooner: a page still loading under a room's
+                 # load has no connection yet, and its session would be thrown away and
+                 # built again. Bokeh's own keyword names: it swallows unknown ones.
+                 check_unused_sessions_milliseconds=1000,
+                 unused_session_lifetime_milliseconds=5000)
     except KeyboardInterrupt:
         pass
     finally:

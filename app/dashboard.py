@@ -450,6 +450,8 @@ class Dashboard(pn.viewable.Viewer):
         self._solver_record: dict[str, np.ndarray] | None = None
         self._verified_point: dict[str, float] | None = None
         self._job: dict[str, Any] | None = None
+        #: served: Bokeh's session context, to tell when the page's browser has left
+        self._session_ctx = pn.state.curdoc.session_context if _served() else None
         #: Seconds per parameter update, server side (evaluation, plot data, dispatch).
         self.update_times: collections.deque[float] = collections.deque(maxlen=1000)
         self.last_update_s = float("nan")
@@ -477,21 +479,35 @@ class Dashboard(pn.viewable.Viewer):
             pn.state.on_session_destroyed(self._session_destroyed)
 
     def _session_destroyed(self, session_context) -> None:
-        """The browser page closed: cancel this session's solve if it is still waiting
-        (a running one finishes in its worker and is discarded), so a room of closed tabs
-        does not keep the shared solver busy."""
-        fit_job, self._fit_job = self._fit_job, None
-        if fit_job is not None:
-            fit_job["cancelled"] = True
-            self._queue.cancel(fit_job["future"])
-        job = self._job
-        if job is None:
+        """Bokeh frees the closed page's session: give up its background jobs (a page
+        waiting for one has already done so, see :meth:`_page_gone`)."""
+        for attr in ("_fit_job", "_job"):
+            job = getattr(self, attr)
+            setattr(self, attr, None)
+            if job is not None:
+                self._abandon(job)
+
+    def _page_gone(self) -> bool:
+        """Whether the served page's browser has left: its session has no connection.
+
+        Bokeh keeps a closed page's session for ``unused_session_lifetime_milliseconds``
+        before it destroys it (a page still loading has no connection yet either); a job
+        waiting for a page that has left is given up as soon as this is seen, so a room of
+        closed tabs does not keep the shared solver busy. (Bokeh has no hook for a
+        connection's end; its session context's ``session`` counts the connections.)
+        """
+        session = getattr(self._session_ctx, "session", None)
+        return session is not None and session.connection_count == 0
+
+    def _abandon(self, job: dict[str, Any]) -> None:
+        """The page that asked for ``job`` has left: cancel the job if it still waits in
+        the queue (a running one finishes in its worker and its result is discarded)."""
+        if job["cancelled"]:
             return
         job["cancelled"] = True
         cancelled = self._queue.cancel(job["future"])
-        self._job = None
-        LOG.info("session closed: %s", "queued solve cancelled" if cancelled
-                 else "running solve released (its result is discarded)")
+        LOG.info("session closed: %s", f"queued {job['kind']} cancelled" if cancelled
+                 else f"running {job['kind']} released (its result is discarded)")
 
     def __panel__(self):
         return self._layout
@@ -954,7 +970,7 @@ class Dashboard(pn.viewable.Viewer):
             files.remove()
             return None
         job = {"future": future, "cancelled": False, "t0": time.perf_counter(),
-               "files": files, "first": False, "model": self.model}
+               "kind": "fit", "files": files, "first": False, "model": self.model}
         self._fit_job = job
         self.fit_answer = None
         self._fit_map_button.disabled = True
@@ -1036,15 +1052,19 @@ class Dashboard(pn.viewable.Viewer):
             self._fit_map_button.disabled = False
         self._push()
 
-    @staticmethod
-    async def _wait_job(job: dict[str, Any], poll: Callable[[dict[str, Any]], None]) -> Any:
+    async def _wait_job(self, job: dict[str, Any],
+                        poll: Callable[[dict[str, Any]], None]) -> Any:
         """Wait for a background job's result (Verify or a fit), calling ``poll(job)`` every
-        0.25 s; None once the job is cancelled. The worker's own errors are raised here."""
+        0.25 s; None once the job is cancelled, or given up because the page has left. The
+        worker's own errors are raised here."""
         waiting = asyncio.wrap_future(job["future"])
         while not job["cancelled"]:
             done, _ = await asyncio.wait({waiting}, timeout=0.25)
             if done:
                 return waiting.result()
+            if self._page_gone():
+                self._abandon(job)
+                return None
             poll(job)
         return None
 
@@ -1483,7 +1503,8 @@ class Dashboard(pn.viewable.Viewer):
             self._verify_alert.param.update(object=f"**Solver busy.** {markdown_plain(exc)}.",
                                             alert_type="warning", visible=True)
             return
-        job = {"future": future, "cancelled": False, "t0": time.perf_counter()}
+        job = {"future": future, "cancelled": False, "t0": time.perf_counter(),
+               "kind": "solve"}
         self._job = job
         self._verify_button.disabled = True
         self._cancel_button.visible = True

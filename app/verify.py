@@ -28,8 +28,9 @@ import multiprocessing
 import os
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Mapping
-from concurrent.futures import BrokenExecutor, Executor, Future, ProcessPoolExecutor
+from concurrent.futures import BrokenExecutor, CancelledError, Executor, Future, ProcessPoolExecutor
 from typing import Any
 
 __all__ = ["QUEUE", "QueueFull", "SolverQueue", "solve", "warm_up"]
@@ -98,6 +99,11 @@ class QueueFull(RuntimeError):
 class SolverQueue:
     """A bounded, shared queue of background solves.
 
+    The queue hands a run to its executor only when a worker is free; until then the run
+    waits here, in submission order, and :meth:`cancel` can withdraw it. (A
+    ``ProcessPoolExecutor`` moves more runs than it has workers into its call queue, where
+    they count as running and can no longer be cancelled: a closed page's solve would run.)
+
     Parameters
     ----------
     max_workers : int
@@ -118,7 +124,9 @@ class SolverQueue:
         self._factory = executor_factory or _process_pool
         self._executor: Executor | None = None
         self._lock = threading.Lock()
-        self._pending: list[Future] = []  # submission order
+        self._pending: list[Future] = []  # the runs' futures, running and waiting, in order
+        self._waiting: deque[tuple[Future, Callable, tuple]] = deque()
+        self._running: set[Future] = set()  # the executor's futures of the runs it has
 
     @property
     def pending(self) -> int:
@@ -143,25 +151,69 @@ class SolverQueue:
         """Queue ``fn(*args)``. Raises :class:`QueueFull` when ``max_pending`` runs are queued.
 
         A pool whose worker died (killed, out of memory) refuses every later run; it is
-        replaced by a fresh one here, so one lost worker does not end Verify for every user
-        of the server. The runs that were in the dead pool have already failed with
-        ``BrokenProcessPool``, which their pages report (and left the pending list).
+        replaced by a fresh one when the next run starts, so one lost worker does not end
+        Verify for every user of the server. The runs that were in the dead pool have
+        already failed with ``BrokenProcessPool``, which their pages report (and left the
+        pending list).
         """
+        future: Future = Future()
         with self._lock:
             if len(self._pending) >= self.max_pending:
                 raise QueueFull(f"the solver is busy: {len(self._pending)} runs are queued "
                                 f"(at most {self.max_pending}); try again in a minute")
-            if self._executor is None:
-                self._executor = self._factory(self.max_workers)
-            try:
-                future = self._executor.submit(fn, *args)
-            except BrokenExecutor:
-                broken, self._executor = self._executor, self._factory(self.max_workers)
-                broken.shutdown(wait=False, cancel_futures=True)
-                future = self._executor.submit(fn, *args)
             self._pending.append(future)
+            self._waiting.append((future, fn, args))
         future.add_done_callback(self._finished)
+        self._dispatch()
         return future
+
+    def _dispatch(self) -> None:
+        """Start waiting runs while a worker is free."""
+        while True:
+            with self._lock:
+                if not self._waiting or len(self._running) >= self.max_workers:
+                    return
+                future, fn, args = self._waiting.popleft()
+                if not future.set_running_or_notify_cancel():
+                    continue  # cancelled while it waited
+                try:
+                    inner = self._start(fn, args)
+                except Exception as exc:  # the executor refused it: the run fails
+                    failed = exc
+                else:
+                    failed = None
+                    self._running.add(inner)
+            if failed is not None:
+                future.set_exception(failed)
+            else:
+                inner.add_done_callback(lambda done, outer=future: self._relay(done, outer))
+
+    def _start(self, fn: Callable, args: tuple) -> Future:
+        if self._executor is None:
+            self._executor = self._factory(self.max_workers)
+        try:
+            return self._executor.submit(fn, *args)
+        except BrokenExecutor:  # a worker died: the pool refuses every run; replace it
+            broken, self._executor = self._executor, self._factory(self.max_workers)
+            broken.shutdown(wait=False, cancel_futures=True)
+            return self._executor.submit(fn, *args)
+
+    def _relay(self, inner: Future, outer: Future) -> None:
+        """A run ended in the executor: pass its outcome on and start the next run."""
+        with self._lock:
+            self._running.discard(inner)
+            more = bool(self._waiting)
+        if inner.cancelled():
+            outer.set_exception(CancelledError("the solver stopped before this run"))
+        elif inner.exception() is not None:
+            outer.set_exception(inner.exception())
+        else:
+            outer.set_result(inner.result())
+        # the next run starts from a thread of its own: this callback may run in the
+        # executor's manager thread holding the executor's lock (a broken pool), and
+        # submitting from here would wait for that lock forever
+        if more:
+            threading.Thread(target=self._dispatch, name="solver-queue", daemon=True).start()
 
     def _finished(self, future: Future) -> None:
         with self._lock:
@@ -174,10 +226,15 @@ class SolverQueue:
         return future.cancel()
 
     def shutdown(self) -> None:
-        """Stop the workers now (queued runs are cancelled, running ones killed)."""
+        """Stop the workers now (waiting runs are cancelled, running ones killed)."""
         with self._lock:
             executor, self._executor = self._executor, None
+            waiting = [future for future, _, _ in self._waiting]
+            self._waiting.clear()
+            self._running.clear()
             self._pending.clear()
+        for future in waiting:
+            future.cancel()
         if executor is None:
             return
         processes = list(getattr(executor, "_processes", {}).values())

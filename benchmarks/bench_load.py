@@ -229,7 +229,9 @@ def load_test(url: str, server_pid: int, server_log: Path, *, sessions: int = 20
     dict
         ``round_trip_ms`` (list), ``median_ms``, ``p90_ms``, ``rss_mb`` (base, peak, after),
         ``waiting_closed`` (pages closed while their solve waited), ``cancelled`` (solves
-        the server cancelled for closed sessions), ``open_s`` (time to open every session),
+        the server cancelled for them), ``released`` (theirs that had reached the worker
+        when the server saw the page go: run, result discarded), ``open_s`` (time to open
+        every session),
         ``cpu`` (cores used over the timed moves by the server, its solver workers, the
         protocol clients and Chromium), ``clients``, ``load_average``.
     """
@@ -273,7 +275,6 @@ def load_test(url: str, server_pid: int, server_log: Path, *, sessions: int = 20
                 "chromium": _cpu_s([p for p in mine if "chrom" in p.name().lower()]),
                 "wall": time.monotonic()}
 
-    log_start = server_log.stat().st_size if server_log.exists() else 0
     out: dict = {"rss_mb": {"base": rss_mb()}, "clients": clients}
     t0 = time.monotonic()
     try:
@@ -349,17 +350,22 @@ def load_test(url: str, server_pid: int, server_log: Path, *, sessions: int = 20
             while not waiting and time.monotonic() - t_wait < 30:
                 waiting = [pg for pg in extra if "ahead of yours" in pg.locator(
                     ".verify-status").evaluate("el => (el.shadowRoot || el).textContent")]
+            log_mark = server_log.stat().st_size
             for page in waiting:
                 page.close()
             out["waiting_closed"] = len(waiting)
-            cancelled = 0
-            while time.monotonic() - t_start < deadline_s:
-                text = server_log.read_text(errors="replace")[log_start:]
+            # a waiting job gives up within 0.25 s of its page closing; those whose solve
+            # reached the worker first are released instead (counted apart)
+            closed_at, cancelled, released = time.monotonic(), 0, 0
+            while time.monotonic() - closed_at < 30.0:
+                left()
+                text = server_log.read_text(errors="replace")[log_mark:]
                 cancelled = text.count("session closed: queued solve cancelled")
-                if cancelled >= len(waiting):
+                released = text.count("session closed: running solve released")
+                if cancelled + released >= len(waiting):
                     break
-                time.sleep(0.5)
-            out["cancelled"] = cancelled
+                time.sleep(0.25)
+            out["cancelled"], out["released"] = cancelled, released
             for page in pages:
                 if not page.is_closed():
                     page.close()
@@ -371,7 +377,7 @@ def load_test(url: str, server_pid: int, server_log: Path, *, sessions: int = 20
             helper.wait(timeout=60)
             for pipe in (helper.stdin, helper.stdout):
                 pipe.close()
-    time.sleep(4.0)  # the server frees closed sessions after about 2 s
+    time.sleep(8.0)  # the server frees closed sessions after 5-6 s
     out["rss_mb"]["after"] = rss_mb()
     rt = out["round_trip_ms"]
     out.update(median_ms=percentile(rt, 50), p90_ms=percentile(rt, 90),
@@ -402,7 +408,8 @@ def report(figures: dict, sessions: int, verifying: int) -> str:
         f"{rss['opened']:.0f} MB with the sessions open, {rss['peak']:.0f} MB at the peak "
         f"({per:.0f} MB per session), {rss['after']:.0f} MB after closing them",
         f"closed pages with a waiting solve: {figures['waiting_closed']}; solves the server "
-        f"cancelled for them: {figures['cancelled']}",
+        f"cancelled for them: {figures['cancelled']}, released because they had reached the "
+        f"worker: {figures['released']}",
     ] + ([f"protocol clients: {figures['client_updates']} patches from the server"]
          if figures.get("client_updates") else []))
 

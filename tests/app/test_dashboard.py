@@ -8,9 +8,11 @@ import asyncio
 import os
 import re
 import threading
+import time
 import urllib.parse
 from concurrent.futures import ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from types import SimpleNamespace
 
 import numpy as np
 import panel as pn
@@ -441,6 +443,50 @@ def test_solver_queue_replaces_a_pool_whose_worker_died():
         queue.shutdown()
 
 
+def test_solver_queue_cancels_every_waiting_run_of_a_process_pool():
+    # a ProcessPoolExecutor marks more runs than it has workers as running (its call
+    # queue); the queue must keep them itself, so that a closed page's waiting solve can
+    # still be withdrawn
+    queue = SolverQueue(1, 4)
+    try:
+        futures = [queue.submit(time.sleep, 1.0) for _ in range(4)]
+        deadline = time.monotonic() + 60
+        while not futures[0].running() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert futures[0].running() and not any(f.running() for f in futures[1:])
+        assert [queue.position(f) for f in futures] == [0, 1, 2, 3]
+        assert all(queue.cancel(f) for f in futures[1:]) and queue.pending == 1
+        assert not queue.cancel(futures[0])  # running: released, not stopped
+        assert futures[0].result(timeout=60) is None and queue.pending == 0
+    finally:
+        queue.shutdown()
+
+
+def test_a_run_waiting_when_its_worker_died_starts_on_a_fresh_pool():
+    queue = SolverQueue(1, 2)
+    try:
+        first = queue.submit(os.getpid).result(timeout=60)
+        dying = queue.submit(os._exit, 1)
+        waiting = queue.submit(os.getpid)  # waits behind the run that kills its worker
+        with pytest.raises(BrokenProcessPool):
+            dying.result(timeout=60)
+        assert waiting.result(timeout=60) not in (first, None)
+        assert queue.pending == 0
+    finally:
+        queue.shutdown()
+
+
+def test_solver_queue_shutdown_cancels_waiting_runs():
+    gate = threading.Event()
+    queue = thread_queue(workers=1, pending=3)
+    running = queue.submit(gate.wait, 30)
+    waiting = queue.submit(gate.wait, 30)
+    queue.shutdown()
+    gate.set()
+    assert waiting.cancelled() and queue.pending == 0
+    assert running.result(timeout=5) is True
+
+
 @pytest.mark.skipif(not hasattr(os, "nice"), reason="scheduling priority is POSIX")
 def test_solver_workers_run_at_a_lower_priority_than_the_server():
     queue = SolverQueue(1, 2)  # the server's own kind: spawned worker processes
@@ -552,6 +598,41 @@ def test_command_line():
     args = build_parser().parse_args(["--port", "6001", "--no-show"])
     assert (args.port, args.address, args.no_show) == (6001, "127.0.0.1", True)
     assert main(["--port", "0"]) == 2
+
+
+def test_the_server_is_started_with_options_panel_and_bokeh_know(monkeypatch):
+    # pn.serve passes unknown keywords down to Bokeh, whose server swallows them: a
+    # misspelt option (the closed-session clean-up once was) changes nothing, silently
+    import inspect
+    import logging
+    import signal
+
+    from bokeh.server.server import _ServerOpts
+    from bokeh.server.tornado import BokehTornado
+    from panel.io import server as pn_server
+
+    import app.verify as verify_module
+
+    seen, serve = {}, pn.serve
+    monkeypatch.setattr(pn, "serve", lambda apps, **kwargs: seen.update(kwargs))
+    monkeypatch.setattr(signal, "signal", lambda *args: None)
+    submitted = []
+    monkeypatch.setattr(verify_module, "QUEUE", SimpleNamespace(
+        submit=lambda fn, *args: submitted.append(fn), shutdown=lambda: None))
+    handlers = list(logging.getLogger("app").handlers)
+    try:
+        assert main(["--no-show", "--port", "6011"]) == 0
+    finally:
+        logging.getLogger("app").handlers[:] = handlers
+    known = set(_ServerOpts.properties())
+    for fn in (serve, pn_server.get_server, BokehTornado.__init__):
+        known |= {name for name, p in inspect.signature(fn).parameters.items()
+                  if p.kind is not inspect.Parameter.VAR_KEYWORD}
+    assert set(seen) <= known, sorted(set(seen) - known)
+    assert seen["check_unused_sessions_milliseconds"] <= 1000
+    assert 2000 <= seen["unused_session_lifetime_milliseconds"] <= 5000
+    assert (seen["port"], seen["address"], seen["num_procs"]) == (6011, "127.0.0.1", 1)
+    assert submitted == [verify_module.warm_up]  # one process: its solver starts at once
 
 
 XSS = ["<script>alert(1)</script>", "<img src=x onerror=alert(1)>",
@@ -904,6 +985,48 @@ def test_guided_tour_sets_each_view(dash):
         dash._unpin_button.clicks += 1
         dash.param.update(scenario="nominal", vessel="MPA", location="proximal",
                           sensitivity="pressure")
+
+
+def test_a_page_that_left_gives_up_its_queued_solve_at_once(caplog):
+    # Bokeh destroys a closed page's session seconds later; the waiting job sees the
+    # session's last connection go and cancels its solve within a poll (0.25 s)
+    gate = threading.Event()
+    queue = thread_queue(workers=1, pending=3)
+    blocker = queue.submit(gate.wait, 30)
+    d = Dashboard(queue=queue, solver=fake_solver)
+    session = SimpleNamespace(connection_count=1)
+    d._session_ctx = SimpleNamespace(session=session)
+
+    async def run():
+        task = asyncio.create_task(d._verify())
+        await asyncio.sleep(0.6)
+        future = d._job["future"]
+        assert not future.cancelled() and queue.pending == 2  # the page is still there
+        session.connection_count = 0  # its browser tab closed
+        await asyncio.wait_for(task, 1.0)
+        return future
+
+    try:
+        with caplog.at_level("INFO", logger="app"):
+            future = run_async(run)
+    finally:
+        gate.set()
+    blocker.result(timeout=5)
+    assert future.cancelled() and queue.pending == 0 and d._job is None
+    assert "session closed: queued solve cancelled" in caplog.text
+    d._session_destroyed(None)  # later, Bokeh frees the session: nothing more to do
+    assert caplog.text.count("session closed") == 1
+
+
+def test_bokeh_session_contexts_count_their_connections():
+    # _page_gone reads the served session through its context, Bokeh's public property
+    from bokeh.document import Document
+    from bokeh.server.contexts import BokehSessionContext
+    from bokeh.server.session import ServerSession
+
+    ctx = BokehSessionContext("id", None, Document())
+    assert ctx.session is None  # not yet served: Dashboard._page_gone says False
+    assert isinstance(ServerSession.connection_count, property)
 
 
 def test_a_closed_session_cancels_its_queued_solve():
