@@ -1055,17 +1055,21 @@ class Dashboard(pn.viewable.Viewer):
     async def _wait_job(self, job: dict[str, Any],
                         poll: Callable[[dict[str, Any]], None]) -> Any:
         """Wait for a background job's result (Verify or a fit), calling ``poll(job)`` every
-        0.25 s; None once the job is cancelled, or given up because the page has left. The
-        worker's own errors are raised here."""
+        0.25 s; None once the job is cancelled, or given up because the page has left
+        (looked at every 0.05 s: a waiting solve is withdrawn before the one ahead of it,
+        0.3 s at the least, ends). The worker's own errors are raised here."""
         waiting = asyncio.wrap_future(job["future"])
+        polled = float("-inf")
         while not job["cancelled"]:
-            done, _ = await asyncio.wait({waiting}, timeout=0.25)
+            done, _ = await asyncio.wait({waiting}, timeout=0.05)
             if done:
                 return waiting.result()
             if self._page_gone():
                 self._abandon(job)
                 return None
-            poll(job)
+            if time.perf_counter() - polled >= 0.25:
+                polled = time.perf_counter()
+                poll(job)
         return None
 
     @staticmethod

@@ -7,8 +7,8 @@ a drag would); ``--verifying`` of them press **Verify with the full solver** at 
 measured session is a Chromium page: an arrow key moves its K_A slider ``--moves`` times and
 the round trip is timed from the keydown event to the first frame after the pressure
 curve's data changed, and split where the page applies the server's patch. Then three more
-pages press Verify together, those whose solves still wait in the queue are closed, and the
-server's log must say that their solves were cancelled. The server's resident memory is
+pages press Verify together and drop their connection 50 ms later, as closing tabs do; the
+server's log must say that the solves still waiting were cancelled. The server's resident memory is
 read before, at the peak and after, and the CPU time of the server, its solver workers, the
 other sessions' clients and Chromium over the timed moves.
 
@@ -52,6 +52,17 @@ CHROMIUM_ARGS = ["--no-sandbox", "--headless", "--disable-gpu", "--disable-backg
                  # every page is a student at a screen: no throttling of background tabs
                  "--disable-background-timer-throttling", "--disable-renderer-backgrounding",
                  "--disable-backgrounding-occluded-windows"]
+
+
+#: Init script of the closing pages: keep the page's websockets, so that the page can drop
+#: its connection itself, at a time of its own, as a tab that closes does.
+_KEEP_SOCKETS = """(() => {
+  const Native = window.WebSocket;
+  window.__sockets = [];
+  window.WebSocket = class extends Native {
+    constructor(...args) { super(...args); window.__sockets.push(this); }
+  };
+})();"""
 
 
 def _bench_app():
@@ -228,10 +239,9 @@ def load_test(url: str, server_pid: int, server_log: Path, *, sessions: int = 20
     -------
     dict
         ``round_trip_ms`` (list), ``median_ms``, ``p90_ms``, ``rss_mb`` (base, peak, after),
-        ``waiting_closed`` (pages closed while their solve waited), ``cancelled`` (solves
-        the server cancelled for them), ``released`` (theirs that had reached the worker
-        when the server saw the page go: run, result discarded), ``open_s`` (time to open
-        every session),
+        ``cancelled`` (of the three pages gone just after pressing Verify, the
+        solves the server withdrew from its queue), ``released`` (theirs that were
+        running: run, result discarded), ``open_s`` (time to open every session),
         ``cpu`` (cores used over the timed moves by the server, its solver workers, the
         protocol clients and Chromium), ``clients``, ``load_average``.
     """
@@ -324,48 +334,50 @@ def load_test(url: str, server_pid: int, server_log: Path, *, sessions: int = 20
             out["round_trip_ms"] = measured.evaluate("() => window.__bench.done")
             out["patch_ms"] = measured.evaluate("() => window.__bench.patch")
             out["rss_mb"]["peak"] = rss_mb()
-            if helper is not None:
-                helper.stdin.close()  # the protocol clients stop and close their sessions
-                out["client_updates"] = helper.stdout.read().strip()
-                helper.wait(timeout=60)
-            # closed tabs: three more pages press Verify together; those whose solve still
-            # waits in the queue are closed, and the server must cancel those solves
+            # closed tabs, while the room still works: three more pages (a context of
+            # their own) press Verify together and drop their connection 50 ms later, as
+            # a closing tab does, before any solve (0.3 s at the least) can end (closing
+            # the pages through Playwright takes 0.5-0.8 s here): three runs on two
+            # processes at most, so one at least waits behind another, and the server must
+            # cancel it (a running one is released: it runs, its result is discarded)
+            tabs = browser.new_context(viewport={"width": 1280, "height": 900})
+            tabs.add_init_script(_KEEP_SOCKETS)
             extra = []
             for _ in range(3):
-                page = context.new_page()
+                page = tabs.new_page()
                 page.goto(url, timeout=left())
                 page.wait_for_function(_READY, timeout=min(left(), 300_000))
                 extra.append(page)
             # the same instant in every page (one Playwright click after another lets each
             # solve finish before the next is asked for)
-            at = time.time() * 1e3 + 8000.0  # an absolute time: the pages share the clock
+            at = time.time() * 1e3 + 3000.0  # an absolute time: the pages share the clock
             for page in extra:
                 page.get_by_role("button", name="Verify with the full solver").evaluate(
-                    "(el, at) => setTimeout(() => el.click(), Math.max(0, at - Date.now()))",
-                    at)
-            time.sleep(max(0.0, (at - time.time() * 1e3) / 1e3) + 0.8)
-            pages += extra
-            waiting = []
-            t_wait = time.monotonic()
-            while not waiting and time.monotonic() - t_wait < 30:
-                waiting = [pg for pg in extra if "ahead of yours" in pg.locator(
-                    ".verify-status").evaluate("el => (el.shadowRoot || el).textContent")]
+                    "(el, at) => setTimeout(() => { el.click(); setTimeout(() => "
+                    "window.__sockets.forEach(s => s.close()), 50); }, "
+                    "Math.max(0, at - Date.now()))", at)
             log_mark = server_log.stat().st_size
-            for page in waiting:
-                page.close()
-            out["waiting_closed"] = len(waiting)
-            # a waiting job gives up within 0.25 s of its page closing; those whose solve
-            # reached the worker first are released instead (counted apart)
+            time.sleep(max(0.0, (at - time.time() * 1e3) / 1e3))
+            for page in extra:
+                page.wait_for_function("() => window.__sockets.every(s => s.readyState > 1)",
+                                       timeout=10_000)
+            # each closed page's run is cancelled or released within 0.05 s of the server
+            # seeing its page go
             closed_at, cancelled, released = time.monotonic(), 0, 0
-            while time.monotonic() - closed_at < 30.0:
+            while time.monotonic() - closed_at < 10.0:
                 left()
                 text = server_log.read_text(errors="replace")[log_mark:]
                 cancelled = text.count("session closed: queued solve cancelled")
                 released = text.count("session closed: running solve released")
-                if cancelled + released >= len(waiting):
+                if cancelled + released >= len(extra):
                     break
                 time.sleep(0.25)
             out["cancelled"], out["released"] = cancelled, released
+            tabs.close()
+            if helper is not None:
+                helper.stdin.close()  # the protocol clients stop and close their sessions
+                out["client_updates"] = helper.stdout.read().strip()
+                helper.wait(timeout=60)
             for page in pages:
                 if not page.is_closed():
                     page.close()
@@ -407,9 +419,9 @@ def report(figures: dict, sessions: int, verifying: int) -> str:
         f"server memory (with solver workers): {rss['base']:.0f} MB before, "
         f"{rss['opened']:.0f} MB with the sessions open, {rss['peak']:.0f} MB at the peak "
         f"({per:.0f} MB per session), {rss['after']:.0f} MB after closing them",
-        f"closed pages with a waiting solve: {figures['waiting_closed']}; solves the server "
-        f"cancelled for them: {figures['cancelled']}, released because they had reached the "
-        f"worker: {figures['released']}",
+        f"three pages gone 50 ms after pressing Verify together: solves the server "
+        f"cancelled (waiting) {figures['cancelled']}, released (running) "
+        f"{figures['released']}",
     ] + ([f"protocol clients: {figures['client_updates']} patches from the server"]
          if figures.get("client_updates") else []))
 

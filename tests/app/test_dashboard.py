@@ -989,7 +989,7 @@ def test_guided_tour_sets_each_view(dash):
 
 def test_a_page_that_left_gives_up_its_queued_solve_at_once(caplog):
     # Bokeh destroys a closed page's session seconds later; the waiting job sees the
-    # session's last connection go and cancels its solve within a poll (0.25 s)
+    # session's last connection go and cancels its solve within 0.05 s
     gate = threading.Event()
     queue = thread_queue(workers=1, pending=3)
     blocker = queue.submit(gate.wait, 30)
@@ -1003,7 +1003,9 @@ def test_a_page_that_left_gives_up_its_queued_solve_at_once(caplog):
         future = d._job["future"]
         assert not future.cancelled() and queue.pending == 2  # the page is still there
         session.connection_count = 0  # its browser tab closed
+        t0 = time.perf_counter()
         await asyncio.wait_for(task, 1.0)
+        assert time.perf_counter() - t0 < 0.25
         return future
 
     try:

@@ -44,12 +44,12 @@ def test_twenty_sessions_four_verifying(served_app):
     # memory stays bounded: under 100 MB of server memory per session, none kept after
     assert rss["peak"] - rss["base"] < 100 * SESSIONS, rss
     assert rss["after"] <= rss["peak"] + 50, rss
-    # closed pages' waiting solves are cancelled, not run: the three pages share two
-    # processes, so at least one waits (each process starts its solver on its first Verify);
-    # one whose solve reached the worker between the page's notice and its closing is
-    # released instead (the unit test test_dashboard.py::
-    # test_a_page_that_left_gives_up_its_queued_solve_at_once checks the timing)
-    assert figures["waiting_closed"] >= 1 and figures["cancelled"] >= 1, figures
-    assert figures["cancelled"] + figures["released"] == figures["waiting_closed"], figures
+    # closed pages' waiting solves are cancelled, not run: three pages press Verify and
+    # drop their connection 50 ms later, on two processes, so one at least waits behind
+    # another, and the server sees a page go within 0.05 s (the unit test
+    # test_dashboard.py::test_a_page_that_left_gives_up_its_queued_solve_at_once checks
+    # that without a browser), before any solve can end: the others' are released
+    assert figures["cancelled"] >= 1, figures
+    assert figures["cancelled"] + figures["released"] == 3, figures
     assert len(figures["round_trip_ms"]) == 30
     assert figures["median_ms"] <= 100.0 and figures["p90_ms"] <= 200.0, figures
