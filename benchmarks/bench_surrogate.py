@@ -124,10 +124,12 @@ def bench(preset: str, repeat: int) -> None:
         mf.predict_columns(np.array([moved[k] for k in mf.names]), view, error=True)
 
     k_a = _median_ms(k_a_move, n_mf)
+    over = sum(t > 10.0 for t in fresh)
     print(f"  multi-fidelity, every output with the band: {statistics.median(fresh):.1f} ms "
-          f"median, {max(fresh):.1f} ms worst at {len(fresh)} random prior points (trees "
-          f"evaluated anew), {kept:.1f} ms at the nominal point with its trees kept; "
-          f"direct {direct:.2f} ms")
+          f"median, {np.percentile(fresh, 90):.1f} ms p90, {max(fresh):.1f} ms worst at "
+          f"{len(fresh)} random prior points (trees evaluated anew; {over} of them over "
+          f"10 ms), {kept:.1f} ms at the nominal point with its trees kept; direct "
+          f"{direct:.2f} ms")
     print(f"  multi-fidelity, one view (one vessel, one tree): {statistics.median(one_view):.1f} "
           f"ms median, {max(one_view):.1f} ms worst for alpha moves (trees anew), {k_a:.1f} ms "
           f"for a K_A move (trees kept); load {mf_load:.2f} s")
