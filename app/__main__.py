@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
                  show=not args.no_show, title=TITLE, websocket_origin=origins,
                  liveness=True, threaded=False, num_procs=args.procs,
                  # free a closed tab's session within 5-6 s, not Bokeh's default of 15-32 s
-                 # (its queued solve is cancelled within 0.25 s of the page closing, see
+                 # (its queued solve is cancelled within 0.05 s of the page closing, see
                  # Dashboard._page_gone); not sooner: a page still loading under a room's
                  # load has no connection yet, and its session would be thrown away and
                  # built again. Bokeh's own keyword names: it swallows unknown ones.

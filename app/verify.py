@@ -11,8 +11,9 @@ the solver is busy instead of growing the queue without end.
 (not in a served script) so that the ``spawn`` start method can find it. ``spawn`` rather than
 ``fork`` because the server process has threads (Tornado, Bokeh), and forking a threaded
 process can deadlock. The workers run at a lower scheduling priority (:data:`WORKER_NICE`,
-POSIX): a solve takes the cores only when the pages' moves leave them idle, so the sessions
-that are not verifying keep their slider round trip while others verify.
+POSIX), so that a solve takes the cores only when the pages' moves leave them idle (no
+difference was measured in the load benchmark, whose sessions press Verify once:
+``docs/dashboard/README.md``).
 
 Environment
 -----------
