@@ -162,9 +162,11 @@ def viscosity(
 
 @njit(cache=True, error_model="numpy")
 def _viscosity_kernel(r, exp_coeff, c32, c244, c006, c0645, c11, mu0, out):
-    # viscosity()'s law radius by radius, its operations in its order (the same bits as
-    # the array expressions it replaced; one pass instead of a dozen temporaries). False,
-    # with ``out`` incomplete, for a diameter not above the offset c11 (or NaN).
+    # viscosity()'s law radius by radius, its operations in its order, with the C
+    # library's exp and pow (one pass instead of a dozen temporaries; the same bits as the
+    # array expressions it replaced where NumPy's exp is the C library's, not on hosts where
+    # it is AVX-512 SIMD code: there they differ in the last bit at 0.5-1 % of the radii).
+    # False, with ``out`` incomplete, for a diameter not above the offset c11 (or NaN).
     for i in range(r.size):
         d = 2.0 * r[i] * 1.0e4
         if not d > c11:

@@ -86,17 +86,27 @@ def test_viscosity_by_hand_and_settings():
 
 @pytest.mark.parametrize("constants, coeff", [("float64", 0.085), ("float32", 0.17)])
 def test_viscosity_is_the_array_law_bit_for_bit_in_any_shape(constants, coeff):
-    # viscosity() runs the law radius by radius in one compiled pass; the law as numpy array
-    # expressions in the same order gives the same bits (every tree's viscosities feed the
-    # admittances, so a last-bit change would move the solver's records).
+    # viscosity() runs the law radius by radius in one compiled pass; the law in the same
+    # order, with the C library's exp and pow (which the compiled pass calls), gives the same
+    # bits (every tree's viscosities feed the admittances, so a last-bit change would move
+    # the solver's records). Not NumPy's array exp: on hosts with AVX-512 it is SIMD code
+    # that differs from the C library's in the last bit (10 and 21 of these 2000 radii on a
+    # Zen 5 host), and glibc's pow(q, 2) from q * q in one.
+    import math
+
     from model.structured_tree import _pries_constants
 
     c32, c244, c006, c0645, c11 = _pries_constants(constants)
     r = 10 ** np.random.default_rng(3).uniform(-3.2, 0.5, (40, 50))
-    d = 2.0 * r * 1.0e4
-    eta = 6.0 * np.exp(-coeff * d) + c32 - c244 * np.exp(-c006 * d**c0645)
-    chi = (d / (d - c11)) ** 2
-    law = 0.032 * (1.0 + (eta - 1.0) * chi) * chi / c32
+
+    def one(radius: float) -> float:
+        d = 2.0 * radius * 1.0e4
+        eta = 6.0 * math.exp(-coeff * d) + c32 - c244 * math.exp(-c006 * d**c0645)
+        q = d / (d - c11)
+        chi = q * q
+        return 0.032 * (1.0 + (eta - 1.0) * chi) * chi / c32
+
+    law = np.array([one(float(x)) for x in r.ravel()]).reshape(r.shape)
     got = viscosity(r, exp_coeff=coeff, constants=constants)
     assert got.shape == r.shape
     np.testing.assert_array_equal(got, law)
