@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import threading
 import time
 from collections.abc import Mapping, Sequence
@@ -246,6 +247,7 @@ class LinearModel:
         self._lock = threading.Lock()
         self.threads = max(1, int(threads))
         self._pool = None  # the helper thread, started on first use
+        self._pool_pid = 0  # the process that started it
 
     def inputs(self, params, *, allow_outside_prior: bool = False, **boundary):
         """The validated run inputs of a point (:func:`model.solver.prepare_inputs`)."""
@@ -290,10 +292,13 @@ class LinearModel:
 
         if self.threads > 1 and groups[1]:
             with self._lock:
-                if self._pool is None:
+                # a forked process (a server's --procs) inherits the pool but not its
+                # thread: work handed to it would wait forever, so it starts its own
+                if self._pool is None or self._pool_pid != os.getpid():
                     from concurrent.futures import ThreadPoolExecutor
 
                     self._pool = ThreadPoolExecutor(1, thread_name_prefix="linear-trees")
+                    self._pool_pid = os.getpid()
             helper = self._pool.submit(run, groups[1])
             run(groups[0])
             helper.result()

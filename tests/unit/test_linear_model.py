@@ -1,5 +1,7 @@
 """The linearised model as a Solution (model.linear_model) against the data and the solver."""
 
+import os
+
 import numpy as np
 import pytest
 
@@ -120,6 +122,39 @@ def test_trees_in_two_threads_give_the_same_record(preset):
     a, b = one.record(moved, trees=(2,)), two.record(moved, trees=(2,))
     for k in a:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="fork is POSIX")
+def test_a_forked_process_evaluates_trees_with_a_helper_of_its_own():
+    # a server with --procs forks after its linear model may have started the helper
+    # thread; the child inherits the pool but not the thread, and must not hand it work
+    import multiprocessing
+
+    from model.linear_model import LinearModel
+
+    lm = LinearModel("corrected", threads=2)
+    point = {"alpha": 0.88, "r_min": 0.004}
+    parent = lm.record(point, trees=(2,))
+    assert lm._pool is not None
+    ctx = multiprocessing.get_context("fork")  # (fork: the model is not pickled)
+    receive, send = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_record_in_child, args=(lm, dict(point, alpha=0.86), send))
+    proc.start()  # the child runs a new point: its trees evaluated anew
+    try:
+        assert receive.poll(60), "the forked process's record never came"
+        child = receive.recv()
+    finally:
+        proc.join(10)
+        if proc.is_alive():
+            proc.kill()
+    again = lm.record(dict(point, alpha=0.86), trees=(2,))
+    for k in again:
+        np.testing.assert_array_equal(child[k], again[k], err_msg=k)
+    assert parent.keys() == child.keys()
+
+
+def _record_in_child(lm, point, send):
+    send.send(lm.record(point, trees=(2,)))
 
 
 @pytest.mark.parametrize("preset", ["corrected", "reference"])
