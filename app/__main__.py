@@ -47,7 +47,14 @@ def main(argv: list[str] | None = None) -> int:
 
     import panel as pn
 
-    from .dashboard import TITLE, Dashboard, available_models, get_predictor, prepare_server
+    from .dashboard import (
+        TITLE,
+        Dashboard,
+        available_models,
+        get_predictor,
+        prepare_server,
+        warm_classes,
+    )
     from .verify import QUEUE, warm_up
 
     prepare_server()
@@ -58,7 +65,9 @@ def main(argv: list[str] | None = None) -> int:
     for preset in models:  # load once, and sample the prior bands, before the first page
         get_predictor(preset)
         _prior_bands(preset)
-    if not models:
+    if models:  # one page built before the first request (and before a --procs fork)
+        warm_classes(models[0])
+    else:
         print("warning: no surrogate in assets/surrogates/; the page will say so",
               file=sys.stderr)
     if args.procs == 1:

@@ -279,6 +279,38 @@ def prepare_server() -> None:
     install()
 
 
+def warm_classes(model: str | None = None) -> None:
+    """Build one dashboard and its Bokeh models in the server process, before it serves.
+
+    Bokeh applies the pages' messages and serialises the patches in worker threads while
+    the event loop builds new sessions' dashboards, and param fills a class's parameter
+    cache the first time the class is used: one thread reading a class's attributes while
+    another filled them raised "dictionary changed size during iteration" in a new session's
+    build under the load test (the page stayed empty). Built here once, before the first
+    request and before a ``--procs`` fork, every class the page uses has its caches filled
+    (:func:`param_classes_filled` tells which).
+    """
+    from bokeh.document import Document
+
+    d = Dashboard(model=model) if model is not None else Dashboard()
+    doc = Document()
+    for viewable in (d.__panel__(), BrowserHistory(width=0, height=0, margin=0),
+                     StyleSheetGuard(width=0, height=0, margin=0)):
+        root = viewable.get_root(doc)
+        viewable._cleanup(root)
+
+
+def param_classes_filled() -> set[type]:
+    """The ``param.Parameterized`` classes whose class-level parameter cache is filled."""
+    filled, todo = set(), [param.Parameterized]
+    while todo:
+        cls = todo.pop()
+        todo.extend(cls.__subclasses__())
+        if getattr(getattr(cls, "_param__private", None), "params", None):
+            filled.add(cls)
+    return filled
+
+
 def escape(text: Any) -> str:
     """Text for an HTML pane: ``<``, ``>`` and ``&`` escaped, so it shows as plain text."""
     return html.escape(str(text), quote=False)

@@ -130,10 +130,18 @@ def _client_session(url: str, verify: bool, period_s: float, seed: int,
     from bokeh.document.events import MessageSentEvent
     from bokeh.events import ButtonClick
 
-    session = pull_session(url=url)  # on an event loop of its own
-    doc = session.document
-    slider = _find(doc, css="slider-alpha")
-    button = _find(doc, label="Verify with the full solver")
+    try:
+        session = pull_session(url=url)  # on an event loop of its own
+        doc = session.document
+        # the pulled models are the server's: a later message refers to them (Bokeh's
+        # client otherwise sends the button whole with the click, and the server warns
+        # "reference already known"; a browser sends a reference)
+        doc.models.flush_synced()
+        slider = _find(doc, css="slider-alpha")
+        button = _find(doc, label="Verify with the full solver")
+    except BaseException:
+        ready.abort()  # the benchmark hears of it at once instead of waiting for "ready"
+        raise
     index = len(counts)
     counts.append(0)
 
@@ -164,10 +172,11 @@ def _client_session(url: str, verify: bool, period_s: float, seed: int,
     session._loop_until_closed()
 
 
-def run_clients(url: str, sessions: int, verifying: int, period_s: float) -> None:
+def run_clients(url: str, sessions: int, verifying: int, period_s: float) -> bool:
     """``sessions`` protocol clients moving a slider (``verifying`` of them press Verify
     first); prints ``ready`` when all are connected, starts on a line ``go`` on standard
-    input, stops when it closes, and then prints how many document patches they received."""
+    input, stops when it closes, and then prints how many document patches they received.
+    False (after printing why) if a client could not open its session."""
     _register_client_models()
     ready, counts = threading.Barrier(sessions + 1), []
     go, stop = threading.Event(), threading.Event()
@@ -176,7 +185,12 @@ def run_clients(url: str, sessions: int, verifying: int, period_s: float) -> Non
                for i in range(sessions)]
     for t in threads:
         t.start()
-    ready.wait(timeout=600)
+    try:
+        ready.wait(timeout=600)
+    except threading.BrokenBarrierError:
+        print("failed: a protocol client could not open its session (its error above; the "
+              "server's log may say more)", flush=True)
+        return False
     print("ready", flush=True)
     sys.stdin.readline()  # "go"
     go.set()
@@ -185,6 +199,7 @@ def run_clients(url: str, sessions: int, verifying: int, period_s: float) -> Non
     for t in threads:
         t.join(timeout=10)
     print(f"received {sum(counts)}", flush=True)
+    return True
 
 
 def _cpu_s(procs) -> float:
@@ -430,8 +445,7 @@ def main() -> int:
     if len(sys.argv) == 6 and sys.argv[1] == "--run-clients":  # the clients' own process
         sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
         url, n, v, period = sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), float(sys.argv[5])
-        run_clients(url, n, v, period)
-        return 0
+        return 0 if run_clients(url, n, v, period) else 1
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sessions", type=int, default=20)
     parser.add_argument("--verifying", type=int, default=4)

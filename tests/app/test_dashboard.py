@@ -616,7 +616,8 @@ def test_the_server_is_started_with_options_panel_and_bokeh_know(monkeypatch):
     seen, serve = {}, pn.serve
     monkeypatch.setattr(pn, "serve", lambda apps, **kwargs: seen.update(kwargs))
     monkeypatch.setattr(signal, "signal", lambda *args: None)
-    submitted = []
+    submitted, warmed = [], []
+    monkeypatch.setattr(dash_module, "warm_classes", warmed.append)
     monkeypatch.setattr(verify_module, "QUEUE", SimpleNamespace(
         submit=lambda fn, *args: submitted.append(fn), shutdown=lambda: None))
     handlers = list(logging.getLogger("app").handlers)
@@ -633,6 +634,38 @@ def test_the_server_is_started_with_options_panel_and_bokeh_know(monkeypatch):
     assert 2000 <= seen["unused_session_lifetime_milliseconds"] <= 5000
     assert (seen["port"], seen["address"], seen["num_procs"]) == (6011, "127.0.0.1", 1)
     assert submitted == [verify_module.warm_up]  # one process: its solver starts at once
+    assert warmed == [dash_module.available_models()[0]]  # a page built before serving
+
+
+def test_after_the_warm_up_a_new_page_fills_no_class_cache():
+    # a new session's build must not fill param's class-level caches while Bokeh's worker
+    # threads apply other pages' messages (a build once failed with "dictionary changed
+    # size during iteration"): the server builds one page first; a fresh interpreter
+    # shows that a second page, of another surrogate, with the served page's own
+    # components, rendered, then fills none
+    import subprocess
+    import sys
+
+    code = """
+from bokeh.document import Document
+from app.dashboard import Dashboard, available_models, param_classes_filled, warm_classes
+from app.history import BrowserHistory
+from app.paint import StyleSheetGuard
+before = param_classes_filled()
+warm_classes(available_models()[0])
+warm = param_classes_filled()
+doc = Document()
+for v in (Dashboard(model=available_models()[-1]).__panel__(),
+          BrowserHistory(width=0, height=0, margin=0),
+          StyleSheetGuard(width=0, height=0, margin=0)):
+    v.get_root(doc)
+print(len(warm - before), sorted(c.__name__ for c in param_classes_filled() - warm))
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, cwd=dash_module.__file__.rsplit("/app/", 1)[0])
+    assert out.returncode == 0, out.stderr[-2000:]
+    filled, new = out.stdout.strip().split(" ", 1)
+    assert int(filled) > 0 and new == "[]", out.stdout
 
 
 XSS = ["<script>alert(1)</script>", "<img src=x onerror=alert(1)>",
