@@ -363,6 +363,8 @@ def load_test(url: str, server_pid: int, server_log: Path, *, sessions: int = 20
                 page.goto(url, timeout=left())
                 page.wait_for_function(_READY, timeout=min(left(), 300_000))
                 extra.append(page)
+            # the room's peak: its sessions and these three open at once
+            out["rss_mb"]["peak"] = max(out["rss_mb"]["peak"], rss_mb())
             # the same instant in every page (one Playwright click after another lets each
             # solve finish before the next is asked for)
             at = time.time() * 1e3 + 3000.0  # an absolute time: the pages share the clock
@@ -388,6 +390,7 @@ def load_test(url: str, server_pid: int, server_log: Path, *, sessions: int = 20
                     break
                 time.sleep(0.25)
             out["cancelled"], out["released"] = cancelled, released
+            out["rss_mb"]["peak"] = max(out["rss_mb"]["peak"], rss_mb())  # their solves too
             tabs.close()
             if helper is not None:
                 helper.stdin.close()  # the protocol clients stop and close their sessions
