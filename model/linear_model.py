@@ -248,6 +248,7 @@ class LinearModel:
         self.threads = max(1, int(threads))
         self._pool = None  # the helper thread, started on first use
         self._pool_pid = 0  # the process that started it
+        self._local = threading.local()  # each thread's tree workspace
 
     def inputs(self, params, *, allow_outside_prior: bool = False, **boundary):
         """The validated run inputs of a point (:func:`model.solver.prepare_inputs`)."""
@@ -259,20 +260,27 @@ class LinearModel:
         """The network's tree admittances (T, 4, K + 1) and the pathway admittances of
         ``trees`` (tree -> NodeAdmittances) at ``n_d`` samples: the marched trees once each
         where they are the network's (stiffness K_ST), in :data:`TREE_THREADS` groups."""
-        from .structured_tree import node_admittances
+        from .structured_tree import TreeWorkspace, node_admittances
 
         net, pt = inp.network, inp.point
         radius = net.radius[net.terminal_arteries]
         own = k_micro == float(pt.K_ST)  # the network's trees are the marched ones
 
+        def workspace():  # the calling thread's: a model may serve several threads
+            work = getattr(self._local, "work", None)
+            if work is None:
+                work = self._local.work = TreeWorkspace()
+            return work
+
         def march(t):
             return node_admittances(float(radius[t]), pt, inp.settings, stiffness=k_micro,
                                     n_samples=n_d, blood=inp.blood, store="pathways",
-                                    period_s=inp.period_s)
+                                    period_s=inp.period_s, workspace=workspace())
 
         def grand(t):
             return grand_admittance(float(radius[t]), pt, inp.settings, n_samples=n_d,
-                                    blood=inp.blood, period_s=inp.period_s)[1]
+                                    blood=inp.blood, period_s=inp.period_s,
+                                    workspace=workspace())[1]
 
         jobs = [(march, t) for t in trees]
         jobs += [(grand, t) for t in range(radius.size) if not (own and t in trees)]

@@ -995,9 +995,52 @@ def _block_needs(om0, wfac, fmin, child_a, child_b, prune, method, tab_re, tab_i
                 depth[c] = min(depth[c], depth[i] + own[c])
 
 
+@njit(cache=True, error_model="numpy")
+def _block_length(n, block):
+    """Harmonics per block of the tree kernel for ``n`` non-zero frequencies: blocks of
+    about ``block``, equal in size, so there is no short last block (65 harmonics are one
+    block, not 64 + 1; each block costs every node its set-up)."""
+    count = max(1, int(round(n / block)))
+    return max(1, -(-n // count))
+
+
+def tree_work_size(n_nodes: int, omega: np.ndarray, block: int = TREE_BLOCK) -> int:
+    """Doubles of scratch the tree kernel needs for a tree of ``n_nodes`` nodes at the
+    angular frequencies ``omega`` (ascending)."""
+    n = omega.size - int(omega.size > 0 and omega[0] == 0.0)
+    return 6 * int(n_nodes) * int(_block_length(n, int(block)))
+
+
+class TreeWorkspace:
+    """Scratch memory of the tree kernel, kept from one tree to the next.
+
+    The kernel's node buffers (6 x nodes x 64 doubles: 2 MB for a tree of 600 nodes) cost,
+    allocated afresh for every tree, about as much as the evaluation itself: the allocator
+    hands back new pages, which fault in and start cold in the cache. A workspace is reused
+    by every tree evaluation it is given to and grows to the largest. Not thread-safe: one
+    per thread.
+    """
+
+    __slots__ = ("_buf",)
+
+    def __init__(self) -> None:
+        self._buf = np.empty(0)
+
+    def take(self, size: int) -> np.ndarray:
+        """At least ``size`` doubles of scratch (contents undefined)."""
+        if self._buf.size < size:
+            self._buf = np.empty(int(size))
+        return self._buf
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held."""
+        return int(self._buf.nbytes)
+
+
 @njit(cache=True, error_model="numpy", fastmath=FAST, nogil=True)
 def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, rho, method,
-                 tab_re, tab_im, block, prune, slot, out_node, out_seg):
+                 tab_re, tab_im, block, prune, slot, out_node, out_seg, work):
     """Admittances of all nodes (dimensional), children before parents.
 
     Node i is stored where ``slot[i] = k >= 0``: ``out_node[k, j] = (Y11, Y12, Y22)`` and,
@@ -1005,6 +1048,8 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
     segments. omega must be ascending with omega[j] > 0 for j >= 1 (omega[0] may be 0).
     ``prune`` (inf: never) skips, block by block, the nodes whose reflections reach the
     root damped by more than exp(-prune) (see _block_needs); only for the root's values.
+    ``work``: scratch of at least ``tree_work_size(nodes, omega, block)`` doubles for the node
+    buffers (a smaller one is replaced by a fresh array), its contents overwritten.
     Returns the number of (node, harmonic) pairs evaluated (the DC harmonic aside).
     """
     nn = radius.size
@@ -1034,18 +1079,22 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
     w1 = np.empty(1)
     pr1 = np.empty(1)
     pi1 = np.empty(1)
-    # Blocks of about ``block`` harmonics, equal in size: no short last block (65 harmonics
-    # are one block, not 64 + 1; each block costs every node its set-up).
-    count = max(1, int(round((nf - first) / block)))
-    nb = max(1, -(-(nf - first) // count))
-    # Node buffers (real/imaginary parts of Y11, Y12, Y22) for one block of harmonics.
-    # Zeros: a skipped node's parent reads a closed end until its first evaluation.
-    b11r = np.zeros((nn, nb))
-    b11i = np.zeros((nn, nb))
-    b12r = np.zeros((nn, nb))
-    b12i = np.zeros((nn, nb))
-    b22r = np.zeros((nn, nb))
-    b22i = np.zeros((nn, nb))
+    nb = _block_length(nf - first, block)
+    # Node buffers (real/imaginary parts of Y11, Y12, Y22) for one block of harmonics, in
+    # the caller's scratch. Without pruning every node is evaluated in every block before
+    # its parent reads it; with pruning, zeros: a skipped node's parent reads a closed end
+    # until its first evaluation.
+    size = nn * nb
+    if work.size < 6 * size:
+        work = np.empty(6 * size)
+    if pruning:
+        work[:6 * size] = 0.0
+    b11r = work[0:size].reshape((nn, nb))
+    b11i = work[size:2 * size].reshape((nn, nb))
+    b12r = work[2 * size:3 * size].reshape((nn, nb))
+    b12i = work[3 * size:4 * size].reshape((nn, nb))
+    b22r = work[4 * size:5 * size].reshape((nn, nb))
+    b22i = work[5 * size:6 * size].reshape((nn, nb))
     sq = np.empty(nb)
     om = np.empty(nb)
     w = np.empty(nb)
@@ -1244,8 +1293,9 @@ def _tree_setup(root_radius, params, settings, stiffness, blood):
 
 
 def _evaluate(root_radius, params, settings, omega, stiffness, store, blood, prune=True,
-              setup=None):
-    # setup: _tree_setup's result, where the caller evaluates the same tree more than once
+              setup=None, workspace=None):
+    # setup: _tree_setup's result, where the caller evaluates the same tree more than once;
+    # workspace: a TreeWorkspace whose scratch the kernel uses (a fresh one otherwise)
     settings = resolve(settings)
     nodes, mu, k = setup or _tree_setup(root_radius, params, settings, stiffness, blood)
     nf = omega.size
@@ -1262,10 +1312,12 @@ def _evaluate(root_radius, params, settings, omega, stiffness, store, blood, pru
     tab_re, tab_im = _phi_tables(settings.womersley)
     # Pruning keeps the root's admittance only: stored inner nodes need their whole subtree.
     exponent = TREE_PRUNE_EXPONENT if (prune and store == "root") else np.inf
+    size = tree_work_size(nodes.count, omega)
+    work = np.empty(size) if workspace is None else workspace.take(size)
     evaluated = _tree_kernel(
         omega, nodes.radius, params.lrr_A * nodes.radius, params.lrr_V * nodes.radius, mu, k,
         nodes.child_alpha, nodes.child_beta, blood.rho, _method_code(settings.womersley),
-        tab_re, tab_im, TREE_BLOCK, exponent, slot, out_node, out_seg)
+        tab_re, tab_im, TREE_BLOCK, exponent, slot, out_node, out_seg, work)
     if not np.all(np.isfinite(out_node)):
         raise FloatingPointError(
             f"non-finite structured-tree admittance for root radius {root_radius:g} cm and "
@@ -1290,6 +1342,7 @@ def grand_admittance(
     n_samples: int | None = None,
     blood: Blood = DEFAULT_BLOOD,
     period_s: float = PERIOD_S,
+    workspace: TreeWorkspace | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
     """Grand admittance of the joined arterial/venous structured tree at each harmonic.
 
@@ -1311,6 +1364,9 @@ def grand_admittance(
         Density and large-vessel viscosity.
     period_s : float
         Cardiac period (:func:`tree_frequencies`). [s]
+    workspace : TreeWorkspace, optional
+        Scratch to evaluate the tree in, reused from one call to the next (one per thread);
+        the results are the same without it, only slower where many trees are evaluated.
 
     Returns
     -------
@@ -1346,7 +1402,7 @@ def grand_admittance(
     settings = resolve(settings)
     omega = tree_frequencies(settings, n_samples, period_s)
     _, _, out_node, _, _ = _evaluate(root_radius, params, settings, omega, stiffness, "root",
-                                  blood)
+                                  blood, workspace=workspace)
     return omega, _as_matrix(out_node[0])
 
 
@@ -1420,10 +1476,12 @@ def node_admittances(
     blood: Blood = DEFAULT_BLOOD,
     store: str = "all",
     period_s: float = PERIOD_S,
+    workspace: TreeWorkspace | None = None,
 ) -> NodeAdmittances:
     """Admittances of the nodes and segments of a tree (for marching down pathways).
 
-    Same parameters as :func:`grand_admittance`, and ``store``: ``'all'`` nodes, or only
+    Same parameters as :func:`grand_admittance` (``workspace`` included), and ``store``:
+    ``'all'`` nodes, or only
     the ``'pathways'`` (the alpha and beta pathways, all a march needs; the whole tree is
     still evaluated, only less is kept). ``node[0]`` (the root) equals ``Y`` of the whole
     tree (:func:`grand_admittance` skips nodes, to within rounding).
@@ -1437,7 +1495,8 @@ def node_admittances(
     settings = resolve(settings)
     omega = tree_frequencies(settings, n_samples, period_s)
     nodes, stored, out_node, out_seg, _ = _evaluate(root_radius, params, settings, omega,
-                                                    stiffness, store, blood)
+                                                    stiffness, store, blood,
+                                                    workspace=workspace)
     return NodeAdmittances(nodes, omega, stored, out_node, out_seg)
 
 
@@ -1449,12 +1508,13 @@ def impulse_response(
     stiffness: float | None = None,
     blood: Blood = DEFAULT_BLOOD,
     period_s: float = PERIOD_S,
+    workspace: TreeWorkspace | None = None,
 ) -> NDArray[np.float64]:
     """Nondimensional impulse responses of the tree over one period (numerics §4.7).
 
     Parameters
     ----------
-    root_radius, params, settings, stiffness, blood, period_s
+    root_radius, params, settings, stiffness, blood, period_s, workspace
         As for :func:`grand_admittance`; ``blood`` also sets the admittance scale.
 
     Returns
@@ -1472,7 +1532,7 @@ def impulse_response(
     pruned (numerics §4.6).
     """
     return _impulse_and_pathways(root_radius, params, settings, stiffness, blood, period_s,
-                                 keep=False)[0]
+                                 keep=False, workspace=workspace)[0]
 
 
 def impulse_response_and_pathways(
@@ -1483,6 +1543,7 @@ def impulse_response_and_pathways(
     stiffness: float | None = None,
     blood: Blood = DEFAULT_BLOOD,
     period_s: float = PERIOD_S,
+    workspace: TreeWorkspace | None = None,
 ) -> tuple[NDArray[np.float64], NodeAdmittances]:
     """:func:`impulse_response` and, from the same evaluation, the pathway admittances.
 
@@ -1498,7 +1559,7 @@ def impulse_response_and_pathways(
         If ``settings.steps_per_period`` gives fewer than ``WHOLE_HARMONICS`` harmonics.
     """
     return _impulse_and_pathways(root_radius, params, settings, stiffness, blood, period_s,
-                                 keep=True)
+                                 keep=True, workspace=workspace)
 
 
 def tree_settings(settings: Settings) -> tuple:
@@ -1507,7 +1568,8 @@ def tree_settings(settings: Settings) -> tuple:
             settings.viscosity_constants)
 
 
-def _impulse_and_pathways(root_radius, params, settings, stiffness, blood, period_s, keep):
+def _impulse_and_pathways(root_radius, params, settings, stiffness, blood, period_s, keep,
+                          workspace=None):
     settings = resolve(settings)
     n_t = settings.steps_per_period
     omega = tree_frequencies(settings, n_t, period_s)
@@ -1516,13 +1578,14 @@ def _impulse_and_pathways(root_radius, params, settings, stiffness, blood, perio
         raise ValueError(f"steps_per_period = {n_t} gives {omega.size} harmonics, fewer than "
                          f"the {WHOLE_HARMONICS} of the pathway admittances")
     setup = _tree_setup(root_radius, params, settings, stiffness, blood)
+    workspace = TreeWorkspace() if workspace is None else workspace  # for both calls
     nodes, stored, low, seg, _ = _evaluate(root_radius, params, settings, omega[:split],
                                            stiffness, "pathways" if keep else "root", blood,
-                                           prune=False, setup=setup)
+                                           prune=False, setup=setup, workspace=workspace)
     root = low[0]  # node 0 is stored first either way
     if split < omega.size:
         _, _, high, _, _ = _evaluate(root_radius, params, settings, omega[split:], stiffness,
-                                     "root", blood, setup=setup)
+                                     "root", blood, setup=setup, workspace=workspace)
         root = np.concatenate([root, high[0]])
     Y = _as_matrix(root)
     scales = SCALES if blood == SCALES.blood else Scales(blood=blood)

@@ -491,6 +491,43 @@ def test_impulse_response_and_pathways_equal_the_separate_evaluations(settings):
         np.testing.assert_array_equal(getattr(paths, name), getattr(alone, name))
 
 
+@pytest.mark.parametrize("settings", [REF, COR], ids=["reference", "corrected"])
+def test_a_reused_workspace_changes_no_result(settings):
+    # One scratch for many trees (the solver's eight, the linear model's per thread): each
+    # tree's admittances are bit for bit those of a fresh evaluation, whatever an earlier,
+    # larger tree left in it, with pruning (which reads zeros for skipped nodes) and
+    # without; and it grows to the largest tree only.
+    import model.structured_tree as st
+    from model.structured_tree import TreeWorkspace, tree_work_size
+
+    work = TreeWorkspace()
+    big = validate(dict(alpha=0.9, beta=0.7, r_min=0.002))
+    small = validate(dict(alpha=0.8, beta=0.6, r_min=0.01))
+    # a tree whose root admittance skips 3/4 of its work in the corrected preset
+    pruned = validate(dict(alpha=0.9, beta=0.67, lrr_A=44.0, lrr_V=47.0, r_min=0.0012))
+    omega = tree_frequencies(settings)
+    nodes, _, _, _, evaluated = st._evaluate(0.514, pruned, settings, omega, None, "root",
+                                             st.DEFAULT_BLOOD)
+    assert evaluated < (0.3 if settings is COR else 0.95) * nodes.count * (omega.size - 1)
+    grand_admittance(0.829, big, settings, workspace=work)
+    held = work.nbytes
+    assert held == 8 * tree_work_size(tree_nodes(0.829, 0.9, 0.7, 0.002).count, omega)
+    for r0, p in ((0.514, small), (0.514, pruned), (0.293, big), (0.757, small)):
+        for n in (None, 130):
+            work.take(0)[:] = np.nan  # no value left in the scratch may reach a result
+            np.testing.assert_array_equal(
+                grand_admittance(r0, p, settings, n_samples=n, workspace=work)[1],
+                grand_admittance(r0, p, settings, n_samples=n)[1])
+            with_work = node_admittances(r0, p, settings, n_samples=n or 512,
+                                         store="pathways", workspace=work)
+            alone = node_admittances(r0, p, settings, n_samples=n or 512, store="pathways")
+            for name in ("node", "arterial", "venous"):
+                np.testing.assert_array_equal(getattr(with_work, name), getattr(alone, name))
+        np.testing.assert_array_equal(impulse_response(r0, p, settings, workspace=work),
+                                      impulse_response(r0, p, settings))
+    assert work.nbytes == held
+
+
 def test_damping_of_a_segment_grows_with_frequency():
     # The pruning takes a block's attenuation exponents at its lowest harmonic as a bound
     # over the block: |Im kappa| = omega l |Im(1/phi(w))| / c0 with w ~ sqrt(omega), so
