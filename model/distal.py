@@ -240,7 +240,7 @@ def _series(p: ArrayLike, name: str) -> np.ndarray:
     return arr
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def _march_kernel(node, seg, pos, pa_hat, pv_hat, spectra, first):
     """March the pressure spectra down a pathway (numerics §6.2): at each node (``pos``,
     root first) the flows into its subtree from its admittance, and the pressures at its
@@ -285,7 +285,7 @@ def _march_tree(tree: NodeAdmittances, pa_hat: np.ndarray, pv_hat: np.ndarray
     return spectra, paths
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def _stats_kernel(p_series, q_spec, r0, mu0, k43, legacy, stats):
     """Per-node values from the pressure series (2, J, N) of (p_art, p_ven) in dyn/cm^2 and
     the flow spectra (2, J, N/2 + 1) of (q_art, q_ven) in mL/s (the series being
@@ -480,7 +480,7 @@ def _unit_point(i, n):
     return 1.0 if i == n - 1 else i * (1.0 / (n - 1))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def _profiles_kernel(stats, offsets, n_points, out):
     """The normalised profiles (numerics §6.5) of many pathways at once: ``stats`` (2, 4, J)
     per-node values of all pathways one after the other (``offsets``: pathway p holds nodes

@@ -27,7 +27,8 @@ import math
 import os
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import wait
 from typing import NamedTuple
 
 import numpy as np
@@ -45,9 +46,10 @@ from .units import DYN_PER_MMHG, PERIOD_S, SAMPLES_PER_PERIOD
 #: the ten inputs: moving another reuses them).
 TREE_CACHE = 8
 
-#: Threads that evaluate a point's trees together (the tree kernel releases the GIL): the
+#: Threads that evaluate a point together (the compiled kernels release the GIL): the
 #: point's trees are split in two groups of about equal work, one evaluated in a helper
-#: thread while the calling thread evaluates the other.
+#: thread while the calling thread evaluates the other; the distal march likewise, and the
+#: helper runs the caller's ``alongside`` work while this thread solves the network.
 TREE_THREADS = 2
 
 #: Smallest factor sqrt(A / A0) = 1 + P / fr the linear model's areas take (the linear
@@ -256,10 +258,25 @@ class LinearModel:
                               network=self.network, blood=self.blood, period_s=self.period_s,
                               allow_outside_prior=allow_outside_prior, **boundary)
 
-    def _evaluate_trees(self, inp, trees: Sequence[int], k_micro: float, n_d: int):
+    def _helper(self):
+        """The helper thread (one worker, started on first use)."""
+        with self._lock:
+            # a forked process (a server's --procs) inherits the pool but not its thread:
+            # work handed to it would wait forever, so it starts its own
+            if self._pool is None or self._pool_pid != os.getpid():
+                from concurrent.futures import ThreadPoolExecutor
+
+                self._pool = ThreadPoolExecutor(1, thread_name_prefix="linear-trees")
+                self._pool_pid = os.getpid()
+        return self._pool
+
+    def _evaluate_trees(self, inp, trees: Sequence[int], k_micro: float, n_d: int,
+                        alongside=None):
         """The network's tree admittances (T, 4, K + 1) and the pathway admittances of
         ``trees`` (tree -> NodeAdmittances) at ``n_d`` samples: the marched trees once each
-        where they are the network's (stiffness K_ST), in :data:`TREE_THREADS` groups."""
+        where they are the network's (stiffness K_ST), shared by :data:`TREE_THREADS`
+        threads; and the future of ``alongside``, handed to the helper after its trees
+        (None if not)."""
         from .structured_tree import TreeWorkspace, node_admittances
 
         net, pt = inp.network, inp.point
@@ -284,39 +301,46 @@ class LinearModel:
 
         jobs = [(march, t) for t in trees]
         jobs += [(grand, t) for t in range(radius.size) if not (own and t in trees)]
-        # a tree's nodes grow as log(r0 / r_min)^2: longest first, each to the lighter group
-        work = [math.log(max(float(radius[t]) / pt.r_min, 1.0)) ** 2 + 1.0 for _, t in jobs]
-        groups: list[list[int]] = [[], []]
-        load = [0.0, 0.0]
-        for j in sorted(range(len(jobs)), key=lambda j: -work[j]):
-            g = int(load[1] < load[0])
-            groups[g].append(j)
-            load[g] += work[j]
+        # a tree's nodes grow as log(r0 / r_min)^2, and a march stores its pathways too:
+        # the longest first, each taken by whichever thread is free (the threads' shares
+        # differ by at most the last tree, however the estimate errs)
+        cost = [(math.log(max(float(radius[t]) / pt.r_min, 1.0)) ** 2 + 1.0)
+                * (1.3 if f is march else 1.0) for f, t in jobs]
+        order = iter(sorted(range(len(jobs)), key=lambda j: -cost[j]))
+        take = threading.Lock()
         results: dict[int, object] = {}
+        failed = threading.Event()
 
-        def run(group):
-            for j in group:
-                results[j] = jobs[j][0](jobs[j][1])
+        def run():
+            while not failed.is_set():
+                with take:
+                    j = next(order, None)
+                if j is None:
+                    return
+                try:
+                    results[j] = jobs[j][0](jobs[j][1])
+                except BaseException:
+                    failed.set()  # the other thread stops at its next tree
+                    raise
 
-        if self.threads > 1 and groups[1]:
-            with self._lock:
-                # a forked process (a server's --procs) inherits the pool but not its
-                # thread: work handed to it would wait forever, so it starts its own
-                if self._pool is None or self._pool_pid != os.getpid():
-                    from concurrent.futures import ThreadPoolExecutor
-
-                    self._pool = ThreadPoolExecutor(1, thread_name_prefix="linear-trees")
-                    self._pool_pid = os.getpid()
-            helper = self._pool.submit(run, groups[1])
-            run(groups[0])
+        pending = None
+        if self.threads > 1 and len(jobs) > 1:
+            pool = self._helper()
+            helper = pool.submit(run)
+            if alongside is not None:
+                pending = pool.submit(alongside)
+            try:
+                run()
+            finally:
+                wait([helper])
             helper.result()
         else:
-            run(groups[0] + groups[1])
+            run()
         pathways = {t: results[j] for j, (f, t) in enumerate(jobs) if f is march}
         known = {t: results[j] for j, (f, t) in enumerate(jobs) if f is grand}
         if own:
             known.update({t: _as_matrix(tr.packed_node[0]) for t, tr in pathways.items()})
-        return tree_admittances(inp, self.K, known=known), pathways
+        return tree_admittances(inp, self.K, known=known), pathways, pending
 
     def _harmonic_state(self, inp, Yt):
         """Steady ends and flows, and the harmonics of every vessel's inlet (V, K)."""
@@ -345,15 +369,16 @@ class LinearModel:
         :func:`linear_solution`); ``kwargs``: boundary inputs, ``allow_outside_prior``."""
         t_start = time.perf_counter()
         inp = self.inputs(params, **kwargs)
-        harmonics, _ = self._solve(inp)
+        harmonics, _, _ = self._solve(inp)
         sol = self._solution(inp, harmonics)
         wall = time.perf_counter() - t_start
         return dataclasses.replace(sol, wall_time_s=wall, timings={"linear_model_s": wall})
 
-    def _solve(self, inp, trees: Sequence[int] = ()):
+    def _solve(self, inp, trees: Sequence[int] = (), alongside=None):
         """The harmonics at the recorded nodes (:class:`_Harmonics`), and for the trees
         ``trees`` (indices in terminal-artery order) their distal pressures at 2 (K + 1)
-        samples and pathway admittances."""
+        samples and pathway admittances; and the future of ``alongside`` where the helper
+        thread took it (None where it did not: the caller runs it)."""
         from .distal import micro_stiffness
 
         sc = inp.scales
@@ -364,10 +389,13 @@ class LinearModel:
         # or of the boundary inputs reuses them
         key = (pt.alpha, pt.beta, pt.lrr_A, pt.lrr_V, pt.r_min, pt.K_ST, k_micro, tuple(trees))
         cached = self._trees.get(key)
+        pending = None
         if cached is not None:
             Yt, pathways = cached
+            if alongside is not None and self.threads > 1:
+                pending = self._helper().submit(alongside)
         else:
-            Yt, pathways = self._evaluate_trees(inp, trees, k_micro, n_d)
+            Yt, pathways, pending = self._evaluate_trees(inp, trees, k_micro, n_d, alongside)
             with self._lock:  # one model may serve several threads (a server)
                 while len(self._trees) >= TREE_CACHE:
                     self._trees.pop(next(iter(self._trees)))
@@ -389,7 +417,7 @@ class LinearModel:
         distal = None
         if pathways:  # the distal (x = L) pressures at 2 (K + 1) samples: all K harmonics
             distal = (_series(p_mean[2], ph[2], n_d) * sc.pressure / DYN_PER_MMHG, pathways)
-        return _Harmonics(m, p_mean, q_mean, ph, qh), distal
+        return _Harmonics(m, p_mean, q_mean, ph, qh), distal, pending
 
     def _solution(self, inp, h: _Harmonics) -> Solution:
         """One period of 512 samples at t = s T / 512, s = 1..512 (the solver's output
@@ -428,41 +456,89 @@ class LinearModel:
                 np.transpose(Q * sc.flow * sign, (1, 0, 2)), np.transpose(area, (1, 0, 2)))
 
     def record(self, params=None, *, trees: Sequence[int] | None = None,
+               alongside: Callable[[], object] | None = None,
                **kwargs) -> dict[str, np.ndarray]:
         """The per-sample record (:func:`model.records.sample_record`) of the linear model
         at a point; its distal profiles march the trees with the distal pressures at
         2 (K + 1) samples per period (all the harmonics the model has).
 
         ``trees``: march only these trees (indices in terminal-artery order; the others'
-        distal profiles are NaN), e.g. the one a dashboard shows. ``kwargs``: boundary
-        inputs and ``allow_outside_prior``."""
-        from .records import (
-            DISTAL_FIELDS,
-            RECORD_DTYPE,
-            RECORD_LAYOUT,
-            check_record,
-            pathway_profiles,
-            proximal_fields,
-        )
-        from .units import Blood
+        distal profiles are NaN), e.g. the one a dashboard shows. ``alongside``: work of
+        the caller's that does not need the record (a callable of no arguments, e.g. the
+        PCE of a multi-fidelity surrogate), run in the helper thread once it is done with
+        its share of the trees, while this thread solves the network; it has run when
+        this returns, and what it raises is raised here. ``kwargs``: boundary inputs and
+        ``allow_outside_prior``."""
+        from .records import DISTAL_FIELDS, RECORD_DTYPE, RECORD_LAYOUT, check_record
 
         inp = self.inputs(params, **kwargs)
         n_trees = inp.network.terminal_arteries.size
         chosen = tuple(range(n_trees)) if trees is None else tuple(sorted(set(trees)))
-        harmonics, distal = self._solve(inp, chosen)
-        blood = inp.blood if inp.blood is not None else Blood()
-        rec = proximal_fields(*self._qoi_series(inp, harmonics), inp.point, inp.network,
-                              inp.settings, blood, inp.period_s)
-        if distal is None:
-            prof = {k: np.full(RECORD_LAYOUT[k].shape, np.nan) for k in DISTAL_FIELDS}
-        else:
-            p_distal, pathways = distal
-            prof = pathway_profiles(inp.network, p_distal, inp.point, inp.settings,
-                                    blood=inp.blood, period_s=inp.period_s, trees=pathways)
-        rec.update(prof)
+        pending = None
+        try:
+            harmonics, distal, pending = self._solve(inp, chosen, alongside)
+            if distal is None:
+                rec = self._proximal(inp, harmonics)
+                rec.update({k: np.full(RECORD_LAYOUT[k].shape, np.nan)
+                            for k in DISTAL_FIELDS})
+            else:
+                rec = self._distal_and_proximal(inp, harmonics, *distal)
+        finally:
+            if pending is not None:
+                wait([pending])  # never left running past the record, even a failed one
+        if pending is not None:
+            pending.result()
+        elif alongside is not None:
+            alongside()
         out = {k: np.ascontiguousarray(v, dtype=RECORD_DTYPE) for k, v in rec.items()}
         check_record(out)
         return out
+
+    def _proximal(self, inp, harmonics: _Harmonics) -> dict[str, np.ndarray]:
+        from .records import proximal_fields
+        from .units import Blood
+
+        blood = inp.blood if inp.blood is not None else Blood()
+        return proximal_fields(*self._qoi_series(inp, harmonics), inp.point, inp.network,
+                               inp.settings, blood, inp.period_s)
+
+    def _distal_and_proximal(self, inp, harmonics: _Harmonics, p_distal: np.ndarray,
+                             pathways: Mapping[int, object]) -> dict[str, np.ndarray]:
+        """The record's proximal fields and the distal profiles of the trees
+        ``pathways``: with a helper thread, the trees are marched in two groups of about
+        equal pathway nodes, one of them in the helper while this thread marches the other
+        and forms the proximal fields (each tree's profiles are its own: the same, bit for
+        bit, in any grouping)."""
+        from .records import pathway_profiles
+
+        def profiles(group):
+            return pathway_profiles(inp.network, p_distal, inp.point, inp.settings,
+                                    blood=inp.blood, period_s=inp.period_s,
+                                    trees={t: pathways[t] for t in group})
+
+        chosen = sorted(pathways)
+        if self.threads == 1 or len(chosen) < 2:
+            rec = self._proximal(inp, harmonics)
+            rec.update(profiles(chosen))
+            return rec
+        size = {t: pathways[t].stored.size for t in chosen}
+        groups: list[list[int]] = [[], []]
+        load = [0, 0]
+        for t in sorted(chosen, key=lambda t: -size[t]):
+            g = int(load[1] < load[0])
+            groups[g].append(t)
+            load[g] += size[t]
+        other = self._helper().submit(profiles, groups[1])
+        try:
+            prof = profiles(groups[0])
+            rec = self._proximal(inp, harmonics)
+        finally:
+            wait([other])
+        rest = other.result()
+        for name, values in prof.items():
+            values[groups[1]] = rest[name][groups[1]]
+        rec.update(prof)
+        return rec
 
 
 class _Harmonics(NamedTuple):

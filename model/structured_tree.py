@@ -160,7 +160,7 @@ def viscosity(
     return out[0] if r.ndim == 0 else out.reshape(r.shape)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def _viscosity_kernel(r, exp_coeff, c32, c244, c006, c0645, c11, mu0, out):
     # viscosity()'s law radius by radius, its operations in its order, with the C
     # library's exp and pow (one pass instead of a dozen temporaries; the same bits as the

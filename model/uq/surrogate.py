@@ -1194,14 +1194,25 @@ class MultiFidelitySurrogate:
         they are computed here, one point after the other (tens of ms each).
         """
         x, single = self.delta._points(params, check)
-        pred = self.delta.predict(x, check=False, groups=groups, error=error)
-        names = list(pred)
-        if low_fidelity is None:
-            recs = [self.low_fidelity_record(row) for row in x]
-            lf = {k: np.stack([r[k] for r in recs]) for k in names}
+        box: dict[str, Prediction] = {}
+
+        def delta():
+            box["pred"] = self.delta.predict(x, check=False, groups=groups, error=error)
+
+        if low_fidelity is not None:
+            delta()
+            lf = {k: np.asarray(low_fidelity[k]).reshape((len(x),) + box["pred"][k].shape[1:])
+                  for k in box["pred"]}
         else:
-            lf = {k: np.asarray(low_fidelity[k]).reshape((len(x),) + pred[k].shape[1:])
-                  for k in names}
+            if len(x) == 1:  # the delta's PCE in the linear model's helper, while it solves
+                point = dict(zip(self.names, (float(v) for v in x[0]), strict=True))
+                recs = [self.model.record(point, alongside=delta, allow_outside_prior=True)]
+            else:
+                delta()
+                recs = [self.low_fidelity_record(row) for row in x]
+            lf = {k: np.stack([r[k] for r in recs]) for k in box["pred"]}
+        pred = box["pred"]
+        names = list(pred)
         values = {k: pred[k] + lf[k].astype(np.float64) for k in names}
         errors = None if pred.error is None else dict(pred.error)
         if single:
@@ -1214,7 +1225,11 @@ class MultiFidelitySurrogate:
                         columns: Mapping[str, Sequence[tuple[int, int]]], *,
                         error: bool = False):
         """Some outputs at one point (as :meth:`Surrogate.predict_columns`)."""
-        values, errors = self.delta.predict_columns(x, columns, error=error)
+        box: dict[str, tuple] = {}
+
+        def delta():  # in the linear model's helper thread, while it solves
+            box["delta"] = self.delta.predict_columns(x, columns, error=error)
+
         # march only the trees whose distal profiles are asked for (a dashboard shows one)
         trees: set[int] = set()
         for name, ranges in columns.items():
@@ -1223,8 +1238,11 @@ class MultiFidelitySurrogate:
                 per_tree = int(np.prod(shape[1:]))
                 for a, b in ranges:
                     trees.update(range(a // per_tree, (b - 1) // per_tree + 1))
-        lf = self.low_fidelity_record(np.asarray(x, dtype=np.float64).ravel(),
-                                      trees=sorted(trees))
+        point = dict(zip(self.names, (float(v) for v in np.asarray(x, np.float64).ravel()),
+                         strict=True))
+        lf = self.model.record(point, trees=sorted(trees), alongside=delta,
+                               allow_outside_prior=True)
+        values, errors = box["delta"]
         for name, ranges in columns.items():
             flat = lf[name].reshape(-1).astype(np.float64)
             values[name] = values[name] + np.concatenate([flat[a:b] for a, b in ranges])

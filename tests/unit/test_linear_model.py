@@ -124,6 +124,36 @@ def test_trees_in_two_threads_give_the_same_record(preset):
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
 
 
+def test_alongside_work_runs_once_in_the_helper_while_the_record_is_formed():
+    # a multi-fidelity prediction hands its PCE to the linear model's helper thread, which
+    # runs it once its share of the trees is done (or at once where the trees are kept);
+    # the record is the same with it or without, and its error reaches the caller
+    import threading
+
+    from model.linear_model import LinearModel
+
+    point = {"alpha": 0.88, "beta": 0.62, "r_min": 0.004, "lrr_A": 35.0, "K_A": 8.0e5}
+    plain = LinearModel("reference", threads=2).record(point)
+    for threads, where in ((2, "linear-trees"), (1, threading.current_thread().name)):
+        lm = LinearModel("reference", threads=threads)
+        for p in (point, dict(point, K_A=9.0e5)):  # trees evaluated, then kept
+            ran: list[str] = []
+            rec = lm.record(p, alongside=lambda ran=ran: ran.append(
+                threading.current_thread().name))
+            assert ran and all(name.startswith(where) for name in ran) and len(ran) == 1
+            if p is point:
+                for k in plain:
+                    np.testing.assert_array_equal(rec[k], plain[k], err_msg=k)
+
+        def fail():
+            raise RuntimeError("alongside failed")
+
+        with pytest.raises(RuntimeError, match="alongside failed"):
+            lm.record(dict(point, alpha=0.86), alongside=fail)
+        again = lm.record(point)  # the model goes on
+        np.testing.assert_array_equal(again["pressure"], plain["pressure"])
+
+
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="fork is POSIX")
 def test_a_forked_process_evaluates_trees_with_a_helper_of_its_own():
     # a server with --procs forks after its linear model may have started the helper
