@@ -277,7 +277,11 @@ class LinearModel:
         where they are the network's (stiffness K_ST), shared by :data:`TREE_THREADS`
         threads; and the future of ``alongside``, handed to the helper after its trees
         (None if not)."""
-        from .structured_tree import TreeWorkspace, node_admittances
+        from .structured_tree import (
+            TreeWorkspace,
+            node_admittances,
+            pathways_and_grand_admittance,
+        )
 
         net, pt = inp.network, inp.point
         radius = net.radius[net.terminal_arteries]
@@ -299,13 +303,20 @@ class LinearModel:
                                     blood=inp.blood, period_s=inp.period_s,
                                     workspace=workspace())[1]
 
-        jobs = [(march, t) for t in trees]
-        jobs += [(grand, t) for t in range(radius.size) if not (own and t in trees)]
-        # a tree's nodes grow as log(r0 / r_min)^2, and a march stores its pathways too:
-        # the longest first, each taken by whichever thread is free (the threads' shares
-        # differ by at most the last tree, however the estimate errs)
-        cost = [(math.log(max(float(radius[t]) / pt.r_min, 1.0)) ** 2 + 1.0)
-                * (1.3 if f is march else 1.0) for f, t in jobs]
+        def both(t):  # marched at k_micro, the network's at K_ST: one pass
+            return pathways_and_grand_admittance(
+                float(radius[t]), pt, inp.settings, stiffness=k_micro, n_samples=n_d,
+                blood=inp.blood, period_s=inp.period_s, workspace=workspace())
+
+        jobs = [(march if own else both, t) for t in trees]
+        jobs += [(grand, t) for t in range(radius.size) if t not in trees]
+        # a tree's nodes grow as log(r0 / r_min)^2; a march stores its pathways too, and
+        # both stiffnesses in one pass cost about two evaluations (measured): the longest
+        # first, each taken by whichever thread is free (the threads' shares differ by at
+        # most the last tree, however the estimate errs)
+        factor = {march: 1.3, grand: 1.0, both: 2.1}
+        cost = [(math.log(max(float(radius[t]) / pt.r_min, 1.0)) ** 2 + 1.0) * factor[f]
+                for f, t in jobs]
         order = iter(sorted(range(len(jobs)), key=lambda j: -cost[j]))
         take = threading.Lock()
         results: dict[int, object] = {}
@@ -338,8 +349,10 @@ class LinearModel:
             run()
         pathways = {t: results[j] for j, (f, t) in enumerate(jobs) if f is march}
         known = {t: results[j] for j, (f, t) in enumerate(jobs) if f is grand}
-        if own:
-            known.update({t: _as_matrix(tr.packed_node[0]) for t, tr in pathways.items()})
+        known.update({t: _as_matrix(tr.packed_node[0]) for t, tr in pathways.items()})
+        for j, (f, t) in enumerate(jobs):
+            if f is both:
+                pathways[t], known[t] = results[j]
         return tree_admittances(inp, self.K, known=known), pathways, pending
 
     def _harmonic_state(self, inp, Yt):

@@ -19,6 +19,7 @@ tree_nodes          the distinct ``(n, m)`` nodes of a tree, in topological orde
 tree_frequencies    angular frequencies at which a tree is evaluated (Q1)
 grand_admittance    ``Y(omega)`` of a whole tree, physical units
 node_admittances    ``Y(omega)`` of every node and its segments (for the distal march)
+pathways_and_grand_admittance  both, at two stiffnesses, in one pass
 impulse_response    the four nondimensional impulse responses the 1D solver convolves with
 
 Notes
@@ -1004,11 +1005,13 @@ def _block_length(n, block):
     return max(1, -(-n // count))
 
 
-def tree_work_size(n_nodes: int, omega: np.ndarray, block: int = TREE_BLOCK) -> int:
+def tree_work_size(n_nodes: int, omega: np.ndarray, block: int = TREE_BLOCK,
+                   stiffnesses: int = 1) -> int:
     """Doubles of scratch the tree kernel needs for a tree of ``n_nodes`` nodes at the
-    angular frequencies ``omega`` (ascending)."""
+    angular frequencies ``omega`` (ascending) and ``stiffnesses`` wall stiffnesses."""
     n = omega.size - int(omega.size > 0 and omega[0] == 0.0)
-    return 6 * int(n_nodes) * int(_block_length(n, int(block)))
+    per = int(n_nodes) * int(_block_length(n, int(block)))
+    return 6 * int(stiffnesses) * per + (2 * per if stiffnesses > 1 else 0)
 
 
 class TreeWorkspace:
@@ -1041,37 +1044,53 @@ class TreeWorkspace:
 @njit(cache=True, error_model="numpy", fastmath=FAST, nogil=True)
 def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, rho, method,
                  tab_re, tab_im, block, prune, slot, out_node, out_seg, work):
-    """Admittances of all nodes (dimensional), children before parents.
+    """Admittances of all nodes (dimensional), children before parents, at one or more
+    wall stiffnesses ``stiffness`` (S,) in one pass (the Womersley factors, which do not
+    depend on it, are shared).
 
-    Node i is stored where ``slot[i] = k >= 0``: ``out_node[k, j] = (Y11, Y12, Y22)`` and,
-    unless ``out_seg`` is empty, ``out_seg[k, j] = (YA11, YA12, YV11, YV12)`` of its two
+    At stiffness s, node i is stored where ``slot[s, i] = k >= 0``:
+    ``out_node[s, k, j] = (Y11, Y12, Y22)`` and, for ``s < out_seg.shape[0]`` (unless
+    ``out_seg.shape[1]`` is 0), ``out_seg[s, k, j] = (YA11, YA12, YV11, YV12)`` of its two
     segments. omega must be ascending with omega[j] > 0 for j >= 1 (omega[0] may be 0).
     ``prune`` (inf: never) skips, block by block, the nodes whose reflections reach the
-    root damped by more than exp(-prune) (see _block_needs); only for the root's values.
-    ``work``: scratch of at least ``tree_work_size(nodes, omega, block)`` doubles for the node
-    buffers (a smaller one is replaced by a fresh array), its contents overwritten.
-    Returns the number of (node, harmonic) pairs evaluated (the DC harmonic aside).
+    root damped by more than exp(-prune) at every stiffness (see _block_needs); only for
+    the root's values. ``work``: scratch of at least ``tree_work_size(nodes, omega, block,
+    S)`` doubles for the node buffers (a smaller one is replaced by a fresh array), its
+    contents overwritten. Returns the number of (node, harmonic) pairs evaluated (the DC
+    harmonic aside), each counted once for all stiffnesses.
     """
     nn = radius.size
     nf = omega.size
+    ns = stiffness.size
+    nseg = out_seg.shape[0] if out_seg.shape[1] > 0 else 0
     first = 0
     if nf > 0 and omega[0] == 0.0:
-        _tree_dc(radius, len_a, len_v, mu, child_a, child_b, slot, out_node, out_seg, 0)
+        # Poiseuille: the same at every stiffness
+        no_seg = np.empty((0, nf, 4), dtype=np.complex128)
+        for s in range(ns):
+            _tree_dc(radius, len_a, len_v, mu, child_a, child_b, slot[s], out_node[s],
+                     out_seg[s] if s < nseg else no_seg, 0)
         first = 1
     # Frequency-independent factors per node: g = g0 phi, kappa = omega l/(c0 phi).
-    g0 = np.empty(nn)
-    fa = np.empty(nn)
-    fv = np.empty(nn)
+    g0 = np.empty((ns, nn))
+    fa = np.empty((ns, nn))
+    fv = np.empty((ns, nn))
     wfac = np.empty(nn)
+    fmin = np.empty(nn)
     for i in range(nn):
         area = math.pi * radius[i] ** 2
-        comp = 1.5 * area / stiffness
-        g0[i] = math.sqrt(comp * area / rho)
-        c0 = math.sqrt(area / (comp * rho))
-        fa[i] = len_a[i] / c0
-        fv[i] = len_v[i] / c0
+        for s in range(ns):
+            comp = 1.5 * area / stiffness[s]
+            g0[s, i] = math.sqrt(comp * area / rho)
+            c0 = math.sqrt(area / (comp * rho))
+            fa[s, i] = len_a[i] / c0
+            fv[s, i] = len_v[i] / c0
         wfac[i] = radius[i] * math.sqrt(rho / mu[i])
-    fmin = np.minimum(fa, fv)
+        # the least damped segment at the least damped stiffness: a node skipped at it is
+        # skipped at every stiffness
+        fmin[i] = min(fa[0, i], fv[0, i])
+        for s in range(1, ns):
+            fmin[i] = min(fmin[i], fa[s, i], fv[s, i])
     pruning = prune < np.inf
     need = np.ones(nn, dtype=np.bool_)
     depth = np.empty(nn)
@@ -1084,23 +1103,26 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
     # the caller's scratch. Without pruning every node is evaluated in every block before
     # its parent reads it; with pruning, zeros: a skipped node's parent reads a closed end
     # until its first evaluation.
-    size = nn * nb
-    if work.size < 6 * size:
-        work = np.empty(6 * size)
+    size = ns * nn * nb
+    if work.size < 6 * size + (2 * nn * nb if ns > 1 else 0):
+        work = np.empty(6 * size + (2 * nn * nb if ns > 1 else 0))
     if pruning:
         work[:6 * size] = 0.0
-    b11r = work[0:size].reshape((nn, nb))
-    b11i = work[size:2 * size].reshape((nn, nb))
-    b12r = work[2 * size:3 * size].reshape((nn, nb))
-    b12i = work[3 * size:4 * size].reshape((nn, nb))
-    b22r = work[4 * size:5 * size].reshape((nn, nb))
-    b22i = work[5 * size:6 * size].reshape((nn, nb))
+    all11r = work[0:size].reshape((ns, nn, nb))
+    all11i = work[size:2 * size].reshape((ns, nn, nb))
+    all12r = work[2 * size:3 * size].reshape((ns, nn, nb))
+    all12i = work[3 * size:4 * size].reshape((ns, nn, nb))
+    all22r = work[4 * size:5 * size].reshape((ns, nn, nb))
+    all22i = work[5 * size:6 * size].reshape((ns, nn, nb))
+    # the Womersley factors of a block, node by node, where more stiffnesses share them
+    kept = nn * nb if ns > 1 else 0
+    keep_r = work[6 * size:6 * size + kept].reshape((nn if ns > 1 else 0, nb))
+    keep_i = work[6 * size + kept:6 * size + 2 * kept].reshape((nn if ns > 1 else 0, nb))
     sq = np.empty(nb)
     om = np.empty(nb)
     w = np.empty(nb)
     phr = np.empty(nb)
     phi = np.empty(nb)
-    want_seg = out_seg.shape[0] > 0
     evaluated = 0
     for j0 in range(first, nf, nb):
         n = min(nb, nf - j0)
@@ -1110,103 +1132,119 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
         if pruning:
             _block_needs(om[0], wfac, fmin, child_a, child_b, prune, method, tab_re, tab_im,
                          need, depth, own, w1, pr1, pi1)
-        for i in range(nn - 1, -1, -1):
-            if not need[i]:
-                continue
-            evaluated += n
-            wf = wfac[i]
-            for jj in range(n):
-                w[jj] = wf * sq[jj]
-            _phi_block(w, n, method, tab_re, tab_im, phr, phi)
-            g0i = g0[i]
-            fai = fa[i]
-            fvi = fv[i]
-            ca = child_a[i]
-            cb = child_b[i]
-            for jj in range(n):
-                pr = phr[jj]
-                pim = phi[jj]
-                ir, ii = _recip(pr, pim)
-                gr = g0i * pr  # g = g0 phi, the same for both segments (Q20)
-                gi = g0i * pim
-                dr = gr * gr - gi * gi  # det of a segment = g^2
-                di = 2.0 * gr * gi
-                # Arterial segment.
-                f = om[jj] * fai
-                ur, ui, vr, vi = _segment_unit(f * ir, f * ii)
-                a11r = gr * ur - gi * ui
-                a11i = gr * ui + gi * ur
-                a12r = gr * vr - gi * vi
-                a12i = gr * vi + gi * vr
-                # Venous segment.
-                f = om[jj] * fvi
-                ur, ui, vr, vi = _segment_unit(f * ir, f * ii)
-                v11r = gr * ur - gi * ui
-                v11i = gr * ui + gi * ur
-                v12r = gr * vr - gi * vi
-                v12i = gr * vi + gi * vr
-                if ca < 0:
-                    # Terminal node: S(Y_A, Y_V).
-                    t11r, t11i = a11r, a11i
-                    t12r, t12i = a12r, a12i
-                    t22r, t22i = a11r, a11i
-                    tdr, tdi = dr, di
+        for s in range(ns):
+            b11r = all11r[s]
+            b11i = all11i[s]
+            b12r = all12r[s]
+            b12i = all12i[s]
+            b22r = all22r[s]
+            b22i = all22i[s]
+            for i in range(nn - 1, -1, -1):
+                if not need[i]:
+                    continue
+                if s == 0:
+                    evaluated += n
+                    wf = wfac[i]
+                    for jj in range(n):
+                        w[jj] = wf * sq[jj]
+                    _phi_block(w, n, method, tab_re, tab_im, phr, phi)
+                    if ns > 1:  # kept for the other stiffnesses
+                        for jj in range(n):
+                            keep_r[i, jj] = phr[jj]
+                            keep_i[i, jj] = phi[jj]
                 else:
-                    # S(Y_A, Y_children): den = A22 + C11.
-                    c11r = b11r[ca, jj] + b11r[cb, jj]
-                    c11i = b11i[ca, jj] + b11i[cb, jj]
-                    c12r = b12r[ca, jj] + b12r[cb, jj]
-                    c12i = b12i[ca, jj] + b12i[cb, jj]
-                    c22r = b22r[ca, jj] + b22r[cb, jj]
-                    c22i = b22i[ca, jj] + b22i[cb, jj]
-                    xr, xi = _recip(a11r + c11r, a11i + c11i)
-                    # t11 = (D_A + A11 C11)/den
-                    nr = dr + a11r * c11r - a11i * c11i
-                    ni = di + a11r * c11i + a11i * c11r
-                    t11r = nr * xr - ni * xi
-                    t11i = nr * xi + ni * xr
-                    # t12 = -A12 C12/den
-                    nr = -(a12r * c12r - a12i * c12i)
-                    ni = -(a12r * c12i + a12i * c12r)
-                    t12r = nr * xr - ni * xi
-                    t12i = nr * xi + ni * xr
-                    # t22 = (D_C + A22 C22)/den, D_C = C11 C22 - C12^2
-                    nr = (c11r * c22r - c11i * c22i) - (c12r * c12r - c12i * c12i) + (
-                        a11r * c22r - a11i * c22i)
-                    ni = (c11r * c22i + c11i * c22r) - 2.0 * c12r * c12i + (
-                        a11r * c22i + a11i * c22r)
-                    t22r = nr * xr - ni * xi
-                    t22i = nr * xi + ni * xr
-                    tdr = (t11r * t22r - t11i * t22i) - (t12r * t12r - t12i * t12i)
-                    tdi = (t11r * t22i + t11i * t22r) - 2.0 * t12r * t12i
-                # S(T, Y_V): den = T22 + V11.
-                xr, xi = _recip(t22r + v11r, t22i + v11i)
-                nr = tdr + t11r * v11r - t11i * v11i
-                ni = tdi + t11r * v11i + t11i * v11r
-                s11r = nr * xr - ni * xi
-                s11i = nr * xi + ni * xr
-                nr = -(t12r * v12r - t12i * v12i)
-                ni = -(t12r * v12i + t12i * v12r)
-                s12r = nr * xr - ni * xi
-                s12i = nr * xi + ni * xr
-                nr = dr + t22r * v11r - t22i * v11i
-                ni = di + t22r * v11i + t22i * v11r
-                s22r = nr * xr - ni * xi
-                s22i = nr * xi + ni * xr
-                b11r[i, jj] = s11r
-                b11i[i, jj] = s11i
-                b12r[i, jj] = s12r
-                b12i[i, jj] = s12i
-                b22r[i, jj] = s22r
-                b22i[i, jj] = s22i
-            k = slot[i]
-            if k >= 0:
+                    for jj in range(n):
+                        phr[jj] = keep_r[i, jj]
+                        phi[jj] = keep_i[i, jj]
+                g0i = g0[s, i]
+                fai = fa[s, i]
+                fvi = fv[s, i]
+                ca = child_a[i]
+                cb = child_b[i]
                 for jj in range(n):
-                    out_node[k, j0 + jj, 0] = complex(b11r[i, jj], b11i[i, jj])
-                    out_node[k, j0 + jj, 1] = complex(b12r[i, jj], b12i[i, jj])
-                    out_node[k, j0 + jj, 2] = complex(b22r[i, jj], b22i[i, jj])
-                if want_seg:
-                    _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg, k, j0)
+                    pr = phr[jj]
+                    pim = phi[jj]
+                    ir, ii = _recip(pr, pim)
+                    gr = g0i * pr  # g = g0 phi, the same for both segments (Q20)
+                    gi = g0i * pim
+                    dr = gr * gr - gi * gi  # det of a segment = g^2
+                    di = 2.0 * gr * gi
+                    # Arterial segment.
+                    f = om[jj] * fai
+                    ur, ui, vr, vi = _segment_unit(f * ir, f * ii)
+                    a11r = gr * ur - gi * ui
+                    a11i = gr * ui + gi * ur
+                    a12r = gr * vr - gi * vi
+                    a12i = gr * vi + gi * vr
+                    # Venous segment.
+                    f = om[jj] * fvi
+                    ur, ui, vr, vi = _segment_unit(f * ir, f * ii)
+                    v11r = gr * ur - gi * ui
+                    v11i = gr * ui + gi * ur
+                    v12r = gr * vr - gi * vi
+                    v12i = gr * vi + gi * vr
+                    if ca < 0:
+                        # Terminal node: S(Y_A, Y_V).
+                        t11r, t11i = a11r, a11i
+                        t12r, t12i = a12r, a12i
+                        t22r, t22i = a11r, a11i
+                        tdr, tdi = dr, di
+                    else:
+                        # S(Y_A, Y_children): den = A22 + C11.
+                        c11r = b11r[ca, jj] + b11r[cb, jj]
+                        c11i = b11i[ca, jj] + b11i[cb, jj]
+                        c12r = b12r[ca, jj] + b12r[cb, jj]
+                        c12i = b12i[ca, jj] + b12i[cb, jj]
+                        c22r = b22r[ca, jj] + b22r[cb, jj]
+                        c22i = b22i[ca, jj] + b22i[cb, jj]
+                        xr, xi = _recip(a11r + c11r, a11i + c11i)
+                        # t11 = (D_A + A11 C11)/den
+                        nr = dr + a11r * c11r - a11i * c11i
+                        ni = di + a11r * c11i + a11i * c11r
+                        t11r = nr * xr - ni * xi
+                        t11i = nr * xi + ni * xr
+                        # t12 = -A12 C12/den
+                        nr = -(a12r * c12r - a12i * c12i)
+                        ni = -(a12r * c12i + a12i * c12r)
+                        t12r = nr * xr - ni * xi
+                        t12i = nr * xi + ni * xr
+                        # t22 = (D_C + A22 C22)/den, D_C = C11 C22 - C12^2
+                        nr = (c11r * c22r - c11i * c22i) - (c12r * c12r - c12i * c12i) + (
+                            a11r * c22r - a11i * c22i)
+                        ni = (c11r * c22i + c11i * c22r) - 2.0 * c12r * c12i + (
+                            a11r * c22i + a11i * c22r)
+                        t22r = nr * xr - ni * xi
+                        t22i = nr * xi + ni * xr
+                        tdr = (t11r * t22r - t11i * t22i) - (t12r * t12r - t12i * t12i)
+                        tdi = (t11r * t22i + t11i * t22r) - 2.0 * t12r * t12i
+                    # S(T, Y_V): den = T22 + V11.
+                    xr, xi = _recip(t22r + v11r, t22i + v11i)
+                    nr = tdr + t11r * v11r - t11i * v11i
+                    ni = tdi + t11r * v11i + t11i * v11r
+                    s11r = nr * xr - ni * xi
+                    s11i = nr * xi + ni * xr
+                    nr = -(t12r * v12r - t12i * v12i)
+                    ni = -(t12r * v12i + t12i * v12r)
+                    s12r = nr * xr - ni * xi
+                    s12i = nr * xi + ni * xr
+                    nr = dr + t22r * v11r - t22i * v11i
+                    ni = di + t22r * v11i + t22i * v11r
+                    s22r = nr * xr - ni * xi
+                    s22i = nr * xi + ni * xr
+                    b11r[i, jj] = s11r
+                    b11i[i, jj] = s11i
+                    b12r[i, jj] = s12r
+                    b12i[i, jj] = s12i
+                    b22r[i, jj] = s22r
+                    b22i[i, jj] = s22i
+                k = slot[s, i]
+                if k >= 0:
+                    for jj in range(n):
+                        out_node[s, k, j0 + jj, 0] = complex(b11r[i, jj], b11i[i, jj])
+                        out_node[s, k, j0 + jj, 1] = complex(b12r[i, jj], b12i[i, jj])
+                        out_node[s, k, j0 + jj, 2] = complex(b22r[i, jj], b22i[i, jj])
+                    if s < nseg:
+                        _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg[s], k, j0)
     return evaluated
 
 
@@ -1298,31 +1336,56 @@ def _evaluate(root_radius, params, settings, omega, stiffness, store, blood, pru
     # workspace: a TreeWorkspace whose scratch the kernel uses (a fresh one otherwise)
     settings = resolve(settings)
     nodes, mu, k = setup or _tree_setup(root_radius, params, settings, stiffness, blood)
+    (stored, out_node, out_seg), evaluated = _evaluate_at(
+        root_radius, params, settings, omega, nodes, mu, [(k, store)], blood, prune,
+        workspace)
+    return nodes, stored, out_node, out_seg, evaluated
+
+
+def _evaluate_at(root_radius, params, settings, omega, nodes, mu, cases, blood, prune,
+                 workspace):
+    """One kernel pass over a tree for several (stiffness, store) ``cases``: per case
+    (stored nodes, their admittances, their segments), and the pairs evaluated."""
     nf = omega.size
-    stored = _stored_nodes(nodes, store)
-    if store != "root" and stored.size * nf > MAX_STORED_VALUES:
-        raise ParameterError(
-            f"a tree of {nodes.count} nodes at {nf} harmonics is too large to store node by "
-            f"node; check alpha = {params.alpha:g}, beta = {params.beta:g}, "
-            f"r_min = {params.r_min:g}")
-    slot = np.full(nodes.count, -1, dtype=np.int64)
-    slot[stored] = np.arange(stored.size)
-    out_node = np.empty((stored.size, nf, 3), dtype=complex)
-    out_seg = np.empty((0 if store == "root" else stored.size, nf, 4), dtype=complex)
+    ns = len(cases)
+    # the cases that keep segments first: the kernel stores them for s < out_seg.shape[0]
+    order = sorted(range(ns), key=lambda c: cases[c][1] == "root")
+    stored = [_stored_nodes(nodes, cases[c][1]) for c in order]
+    width = max(st.size for st in stored)
+    for c, st in zip(order, stored, strict=True):
+        if cases[c][1] != "root" and st.size * nf > MAX_STORED_VALUES:
+            raise ParameterError(
+                f"a tree of {nodes.count} nodes at {nf} harmonics is too large to store node "
+                f"by node; check alpha = {params.alpha:g}, beta = {params.beta:g}, "
+                f"r_min = {params.r_min:g}")
+    slot = np.full((ns, nodes.count), -1, dtype=np.int64)
+    for s, st in enumerate(stored):
+        slot[s, st] = np.arange(st.size)
+    n_seg = sum(cases[c][1] != "root" for c in order)
+    out_node = np.empty((ns, width, nf, 3), dtype=complex)
+    out_seg = np.empty((n_seg, width, nf, 4), dtype=complex)
     tab_re, tab_im = _phi_tables(settings.womersley)
     # Pruning keeps the root's admittance only: stored inner nodes need their whole subtree.
-    exponent = TREE_PRUNE_EXPONENT if (prune and store == "root") else np.inf
-    size = tree_work_size(nodes.count, omega)
+    exponent = (TREE_PRUNE_EXPONENT if prune and all(store == "root" for _, store in cases)
+                else np.inf)
+    size = tree_work_size(nodes.count, omega, stiffnesses=ns)
     work = np.empty(size) if workspace is None else workspace.take(size)
+    stiffness = np.array([cases[c][0] for c in order], dtype=np.float64)
     evaluated = _tree_kernel(
-        omega, nodes.radius, params.lrr_A * nodes.radius, params.lrr_V * nodes.radius, mu, k,
-        nodes.child_alpha, nodes.child_beta, blood.rho, _method_code(settings.womersley),
-        tab_re, tab_im, TREE_BLOCK, exponent, slot, out_node, out_seg, work)
-    if not np.all(np.isfinite(out_node)):
-        raise FloatingPointError(
-            f"non-finite structured-tree admittance for root radius {root_radius:g} cm and "
-            f"parameters {params.as_dict()}")
-    return nodes, stored, out_node, out_seg, evaluated
+        omega, nodes.radius, params.lrr_A * nodes.radius, params.lrr_V * nodes.radius, mu,
+        stiffness, nodes.child_alpha, nodes.child_beta, blood.rho,
+        _method_code(settings.womersley), tab_re, tab_im, TREE_BLOCK, exponent, slot,
+        out_node, out_seg, work)
+    results = [None] * ns
+    for s, c in enumerate(order):
+        node = out_node[s, :stored[s].size]
+        if not np.all(np.isfinite(node)):
+            raise FloatingPointError(
+                f"non-finite structured-tree admittance for root radius {root_radius:g} cm "
+                f"and parameters {params.as_dict()}")
+        seg = out_seg[s, :stored[s].size] if s < n_seg else out_seg[:0, 0]
+        results[c] = (stored[s], node, seg)
+    return results[0] if ns == 1 else results, evaluated
 
 
 def _as_matrix(y3: np.ndarray) -> np.ndarray:
@@ -1498,6 +1561,41 @@ def node_admittances(
                                                     stiffness, store, blood,
                                                     workspace=workspace)
     return NodeAdmittances(nodes, omega, stored, out_node, out_seg)
+
+
+def pathways_and_grand_admittance(
+    root_radius: float,
+    params: ModelParameters,
+    settings: Settings | str | None = None,
+    *,
+    stiffness: float,
+    n_samples: int | None = None,
+    blood: Blood = DEFAULT_BLOOD,
+    period_s: float = PERIOD_S,
+    workspace: TreeWorkspace | None = None,
+) -> tuple[NodeAdmittances, NDArray[np.complex128]]:
+    """A tree's pathway admittances at ``stiffness`` and its grand admittance at
+    ``params.K_ST``, in one pass (for the reference preset, whose distal march takes K_V,
+    Q19, where the network's trees take K_ST).
+
+    The same as :func:`node_admittances` with ``stiffness`` and ``store='pathways'``, bit
+    for bit, and :func:`grand_admittance`, to rounding (no node is skipped here, where that
+    skips those whose reflections no longer reach the root); the tree's set-up and its
+    Womersley factors, which the stiffness does not change, are shared. Parameters as for
+    :func:`node_admittances`.
+
+    Returns
+    -------
+    pathways : NodeAdmittances
+    Y : ndarray of complex, (n/2 + 1, 2, 2)
+    """
+    settings = resolve(settings)
+    omega = tree_frequencies(settings, n_samples, period_s)
+    nodes, mu, k = _tree_setup(root_radius, params, settings, stiffness, blood)
+    cases = [(k, "pathways"), (_tree_stiffness(params, None), "root")]
+    ((stored, node, seg), (_, root, _)), _ = _evaluate_at(
+        root_radius, params, settings, omega, nodes, mu, cases, blood, False, workspace)
+    return NodeAdmittances(nodes, omega, stored, node, seg), _as_matrix(root[0])
 
 
 def impulse_response(

@@ -528,6 +528,34 @@ def test_a_reused_workspace_changes_no_result(settings):
     assert work.nbytes == held
 
 
+@pytest.mark.parametrize("settings", [REF, COR], ids=["reference", "corrected"])
+def test_pathways_and_grand_admittance_in_one_pass_equal_the_separate_ones(settings):
+    # The reference preset marches its trees at K_V and solves the network with them at
+    # K_ST: one pass shares the tree's set-up and Womersley factors, and gives the pathways
+    # bit for bit, and the grand admittance bit for bit unpruned and to rounding pruned
+    # (here 3/4 of the corrected preset's work is pruned at the default harmonics)
+    import model.structured_tree as st
+    from model.structured_tree import TreeWorkspace, pathways_and_grand_admittance
+
+    p = validate(dict(alpha=0.9, beta=0.67, lrr_A=44.0, lrr_V=47.0, r_min=0.0012))
+    work = TreeWorkspace()
+    for n in (130, None):
+        paths, Y = pathways_and_grand_admittance(0.514, p, settings, stiffness=p.K_V,
+                                                 n_samples=n, workspace=work)
+        alone = node_admittances(0.514, p, settings, stiffness=p.K_V, n_samples=n,
+                                 store="pathways")
+        np.testing.assert_array_equal(paths.stored, alone.stored)
+        for name in ("node", "arterial", "venous"):
+            np.testing.assert_array_equal(getattr(paths, name), getattr(alone, name))
+        omega = tree_frequencies(settings, n)
+        _, _, whole, _, _ = st._evaluate(0.514, p, settings, omega, None, "root",
+                                         st.DEFAULT_BLOOD, prune=False)
+        np.testing.assert_array_equal(Y, st._as_matrix(whole[0]))
+        pruned = grand_admittance(0.514, p, settings, n_samples=n)[1]
+        np.testing.assert_allclose(Y, pruned, rtol=0, atol=1e-14 * np.abs(pruned).max())
+        assert not np.allclose(Y, paths.node[0], rtol=1e-3)  # K_ST's, not the march's K_V
+
+
 def test_damping_of_a_segment_grows_with_frequency():
     # The pruning takes a block's attenuation exponents at its lowest harmonic as a bound
     # over the block: |Im kappa| = omega l |Im(1/phi(w))| / c0 with w ~ sqrt(omega), so
