@@ -250,13 +250,22 @@ class LinearModel:
         self.threads = max(1, int(threads))
         self._pool = None  # the helper thread, started on first use
         self._pool_pid = 0  # the process that started it
-        self._local = threading.local()  # each thread's tree workspace
+        self._local = threading.local()  # each thread's tree scratch
 
     def inputs(self, params, *, allow_outside_prior: bool = False, **boundary):
         """The validated run inputs of a point (:func:`model.solver.prepare_inputs`)."""
         return prepare_inputs(params, settings=self.settings, inflow=self.inflow, la=self.la,
                               network=self.network, blood=self.blood, period_s=self.period_s,
                               allow_outside_prior=allow_outside_prior, **boundary)
+
+    def _workspace(self):
+        """The calling thread's scratch (a model may serve several threads)."""
+        from .workspace import Workspace
+
+        work = getattr(self._local, "work", None)
+        if work is None:
+            work = self._local.work = Workspace()
+        return work
 
     def _helper(self):
         """The helper thread (one worker, started on first use)."""
@@ -277,36 +286,26 @@ class LinearModel:
         where they are the network's (stiffness K_ST), shared by :data:`TREE_THREADS`
         threads; and the future of ``alongside``, handed to the helper after its trees
         (None if not)."""
-        from .structured_tree import (
-            TreeWorkspace,
-            node_admittances,
-            pathways_and_grand_admittance,
-        )
+        from .structured_tree import node_admittances, pathways_and_grand_admittance
 
         net, pt = inp.network, inp.point
         radius = net.radius[net.terminal_arteries]
         own = k_micro == float(pt.K_ST)  # the network's trees are the marched ones
 
-        def workspace():  # the calling thread's: a model may serve several threads
-            work = getattr(self._local, "work", None)
-            if work is None:
-                work = self._local.work = TreeWorkspace()
-            return work
-
         def march(t):
             return node_admittances(float(radius[t]), pt, inp.settings, stiffness=k_micro,
                                     n_samples=n_d, blood=inp.blood, store="pathways",
-                                    period_s=inp.period_s, workspace=workspace())
+                                    period_s=inp.period_s, workspace=self._workspace())
 
         def grand(t):
             return grand_admittance(float(radius[t]), pt, inp.settings, n_samples=n_d,
                                     blood=inp.blood, period_s=inp.period_s,
-                                    workspace=workspace())[1]
+                                    workspace=self._workspace())[1]
 
         def both(t):  # marched at k_micro, the network's at K_ST: one pass
             return pathways_and_grand_admittance(
                 float(radius[t]), pt, inp.settings, stiffness=k_micro, n_samples=n_d,
-                blood=inp.blood, period_s=inp.period_s, workspace=workspace())
+                blood=inp.blood, period_s=inp.period_s, workspace=self._workspace())
 
         jobs = [(march if own else both, t) for t in trees]
         jobs += [(grand, t) for t in range(radius.size) if t not in trees]

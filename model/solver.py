@@ -345,11 +345,12 @@ def tree_responses(net: Network, point: ModelParameters, settings: Settings, *,
     """:func:`tree_impulse_responses` and, with ``keep_pathways``, each tree's pathway
     admittances at the records' 257 harmonics from the same evaluation
     (:func:`model.structured_tree.impulse_response_and_pathways`), else None."""
-    from .structured_tree import TreeWorkspace, impulse_response, impulse_response_and_pathways
+    from .structured_tree import impulse_response, impulse_response_and_pathways
+    from .workspace import Workspace
 
     blood = Blood() if blood is None else blood
     radii = [float(net.radius[a]) for a in net.terminal_arteries]
-    work = TreeWorkspace()  # one scratch for the trees, one after the other
+    work = Workspace()  # one scratch for the trees, one after the other
     if not keep_pathways:
         return np.stack([impulse_response(r, point, settings, blood=blood, period_s=period_s,
                                           workspace=work) for r in radii]), None

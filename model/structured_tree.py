@@ -64,6 +64,7 @@ from numpy.typing import ArrayLike, NDArray
 from .params import MAX_TREE_GENERATIONS, ModelParameters, ParameterError, check_physical
 from .settings import Settings, resolve
 from .units import PERIOD_S, SAMPLES_PER_PERIOD, SCALES, Blood, Scales
+from .workspace import Workspace
 
 #: Largest number of distinct (n, m) nodes a tree may have before it is refused. Within the
 #: prior a tree has 10^2 - 10^3 nodes; 10^6 nodes would take minutes per evaluation.
@@ -1014,33 +1015,6 @@ def tree_work_size(n_nodes: int, omega: np.ndarray, block: int = TREE_BLOCK,
     return 6 * int(stiffnesses) * per + (2 * per if stiffnesses > 1 else 0)
 
 
-class TreeWorkspace:
-    """Scratch memory of the tree kernel, kept from one tree to the next.
-
-    The kernel's node buffers (6 x nodes x 64 doubles: 2 MB for a tree of 600 nodes) cost,
-    allocated afresh for every tree, about as much as the evaluation itself: the allocator
-    hands back new pages, which fault in and start cold in the cache. A workspace is reused
-    by every tree evaluation it is given to and grows to the largest. Not thread-safe: one
-    per thread.
-    """
-
-    __slots__ = ("_buf",)
-
-    def __init__(self) -> None:
-        self._buf = np.empty(0)
-
-    def take(self, size: int) -> np.ndarray:
-        """At least ``size`` doubles of scratch (contents undefined)."""
-        if self._buf.size < size:
-            self._buf = np.empty(int(size))
-        return self._buf
-
-    @property
-    def nbytes(self) -> int:
-        """Bytes held."""
-        return int(self._buf.nbytes)
-
-
 @njit(cache=True, error_model="numpy", fastmath=FAST, nogil=True)
 def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, rho, method,
                  tab_re, tab_im, block, prune, slot, out_node, out_seg, work):
@@ -1333,7 +1307,7 @@ def _tree_setup(root_radius, params, settings, stiffness, blood):
 def _evaluate(root_radius, params, settings, omega, stiffness, store, blood, prune=True,
               setup=None, workspace=None):
     # setup: _tree_setup's result, where the caller evaluates the same tree more than once;
-    # workspace: a TreeWorkspace whose scratch the kernel uses (a fresh one otherwise)
+    # workspace: a Workspace whose scratch the kernel uses (a fresh one otherwise)
     settings = resolve(settings)
     nodes, mu, k = setup or _tree_setup(root_radius, params, settings, stiffness, blood)
     (stored, out_node, out_seg), evaluated = _evaluate_at(
@@ -1369,7 +1343,7 @@ def _evaluate_at(root_radius, params, settings, omega, nodes, mu, cases, blood, 
     exponent = (TREE_PRUNE_EXPONENT if prune and all(store == "root" for _, store in cases)
                 else np.inf)
     size = tree_work_size(nodes.count, omega, stiffnesses=ns)
-    work = np.empty(size) if workspace is None else workspace.take(size)
+    work = np.empty(size) if workspace is None else workspace.array("tree", (size,))
     stiffness = np.array([cases[c][0] for c in order], dtype=np.float64)
     evaluated = _tree_kernel(
         omega, nodes.radius, params.lrr_A * nodes.radius, params.lrr_V * nodes.radius, mu,
@@ -1405,7 +1379,7 @@ def grand_admittance(
     n_samples: int | None = None,
     blood: Blood = DEFAULT_BLOOD,
     period_s: float = PERIOD_S,
-    workspace: TreeWorkspace | None = None,
+    workspace: Workspace | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
     """Grand admittance of the joined arterial/venous structured tree at each harmonic.
 
@@ -1427,7 +1401,7 @@ def grand_admittance(
         Density and large-vessel viscosity.
     period_s : float
         Cardiac period (:func:`tree_frequencies`). [s]
-    workspace : TreeWorkspace, optional
+    workspace : Workspace, optional
         Scratch to evaluate the tree in, reused from one call to the next (one per thread);
         the results are the same without it, only slower where many trees are evaluated.
 
@@ -1539,7 +1513,7 @@ def node_admittances(
     blood: Blood = DEFAULT_BLOOD,
     store: str = "all",
     period_s: float = PERIOD_S,
-    workspace: TreeWorkspace | None = None,
+    workspace: Workspace | None = None,
 ) -> NodeAdmittances:
     """Admittances of the nodes and segments of a tree (for marching down pathways).
 
@@ -1572,7 +1546,7 @@ def pathways_and_grand_admittance(
     n_samples: int | None = None,
     blood: Blood = DEFAULT_BLOOD,
     period_s: float = PERIOD_S,
-    workspace: TreeWorkspace | None = None,
+    workspace: Workspace | None = None,
 ) -> tuple[NodeAdmittances, NDArray[np.complex128]]:
     """A tree's pathway admittances at ``stiffness`` and its grand admittance at
     ``params.K_ST``, in one pass (for the reference preset, whose distal march takes K_V,
@@ -1606,7 +1580,7 @@ def impulse_response(
     stiffness: float | None = None,
     blood: Blood = DEFAULT_BLOOD,
     period_s: float = PERIOD_S,
-    workspace: TreeWorkspace | None = None,
+    workspace: Workspace | None = None,
 ) -> NDArray[np.float64]:
     """Nondimensional impulse responses of the tree over one period (numerics §4.7).
 
@@ -1641,7 +1615,7 @@ def impulse_response_and_pathways(
     stiffness: float | None = None,
     blood: Blood = DEFAULT_BLOOD,
     period_s: float = PERIOD_S,
-    workspace: TreeWorkspace | None = None,
+    workspace: Workspace | None = None,
 ) -> tuple[NDArray[np.float64], NodeAdmittances]:
     """:func:`impulse_response` and, from the same evaluation, the pathway admittances.
 
@@ -1676,7 +1650,7 @@ def _impulse_and_pathways(root_radius, params, settings, stiffness, blood, perio
         raise ValueError(f"steps_per_period = {n_t} gives {omega.size} harmonics, fewer than "
                          f"the {WHOLE_HARMONICS} of the pathway admittances")
     setup = _tree_setup(root_radius, params, settings, stiffness, blood)
-    workspace = TreeWorkspace() if workspace is None else workspace  # for both calls
+    workspace = Workspace() if workspace is None else workspace  # for both calls
     nodes, stored, low, seg, _ = _evaluate(root_radius, params, settings, omega[:split],
                                            stiffness, "pathways" if keep else "root", blood,
                                            prune=False, setup=setup, workspace=workspace)

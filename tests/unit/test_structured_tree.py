@@ -498,9 +498,10 @@ def test_a_reused_workspace_changes_no_result(settings):
     # larger tree left in it, with pruning (which reads zeros for skipped nodes) and
     # without; and it grows to the largest tree only.
     import model.structured_tree as st
-    from model.structured_tree import TreeWorkspace, tree_work_size
+    from model.structured_tree import tree_work_size
+    from model.workspace import Workspace
 
-    work = TreeWorkspace()
+    work = Workspace()
     big = validate(dict(alpha=0.9, beta=0.7, r_min=0.002))
     small = validate(dict(alpha=0.8, beta=0.6, r_min=0.01))
     # a tree whose root admittance skips 3/4 of its work in the corrected preset
@@ -514,7 +515,7 @@ def test_a_reused_workspace_changes_no_result(settings):
     assert held == 8 * tree_work_size(tree_nodes(0.829, 0.9, 0.7, 0.002).count, omega)
     for r0, p in ((0.514, small), (0.514, pruned), (0.293, big), (0.757, small)):
         for n in (None, 130):
-            work.take(0)[:] = np.nan  # no value left in the scratch may reach a result
+            work.array("tree", (held // 8,))[:] = np.nan  # nothing left may reach a result
             np.testing.assert_array_equal(
                 grand_admittance(r0, p, settings, n_samples=n, workspace=work)[1],
                 grand_admittance(r0, p, settings, n_samples=n)[1])
@@ -535,10 +536,11 @@ def test_pathways_and_grand_admittance_in_one_pass_equal_the_separate_ones(setti
     # bit for bit, and the grand admittance bit for bit unpruned and to rounding pruned
     # (here 3/4 of the corrected preset's work is pruned at the default harmonics)
     import model.structured_tree as st
-    from model.structured_tree import TreeWorkspace, pathways_and_grand_admittance
+    from model.structured_tree import pathways_and_grand_admittance
+    from model.workspace import Workspace
 
     p = validate(dict(alpha=0.9, beta=0.67, lrr_A=44.0, lrr_V=47.0, r_min=0.0012))
-    work = TreeWorkspace()
+    work = Workspace()
     for n in (130, None):
         paths, Y = pathways_and_grand_admittance(0.514, p, settings, stiffness=p.K_V,
                                                  n_samples=n, workspace=work)
