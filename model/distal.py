@@ -530,7 +530,10 @@ def march_profiles(p_distal_mmhg: np.ndarray, pairs: list[tuple[int, int, float]
         As for :func:`march_pathways`.
     trees : list of NodeAdmittances or None, optional
         Each tree's pathway admittances at the N/2 + 1 harmonics where already evaluated
-        (as ``tree`` of :func:`march_pathways`); None entries are evaluated here.
+        (as ``tree`` of :func:`march_pathways`); None entries are evaluated here. A tree
+        evaluated at the N/2 harmonics below the Nyquist one marches pressures without
+        it (its pressures and flows there are zero: for series that have none, such as
+        the linear model's, the same to rounding, for one harmonic less to evaluate).
     n_points : int
         Points of each profile.
 
@@ -559,9 +562,9 @@ def march_profiles(p_distal_mmhg: np.ndarray, pairs: list[tuple[int, int, float]
         if tree is None:
             tree = node_admittances(root, params, settings, stiffness=k, n_samples=n,
                                     blood=blood, store="pathways", period_s=period_s)
-        elif tree.omega.size != nf:
+        elif tree.omega.size not in (nf, nf - 1):
             raise ValueError(f"tree admittances at {tree.omega.size} harmonics for a series "
-                             f"of {n} samples (needs {nf})")
+                             f"of {n} samples (needs {nf}, or {nf - 1})")
         paths = [tree.nodes.pathway(name) for name in ("alpha", "beta")]
         marched.append((tree, paths))
     sizes = [pth.size for _, paths in marched for pth in paths]
@@ -571,8 +574,10 @@ def march_profiles(p_distal_mmhg: np.ndarray, pairs: list[tuple[int, int, float]
     for t, (tree, paths) in enumerate(marched):
         for w, pth in enumerate(paths):
             first = int(offsets[2 * t + w])
+            h = tree.omega.size  # nf, or nf - 1: the Nyquist harmonic left out, as zeros
             _march_kernel(tree.packed_node, tree.packed_segments, tree.position(pth),
-                          hat[2 * t], hat[2 * t + 1], spectra, first)
+                          hat[2 * t, :h], hat[2 * t + 1, :h], spectra, first)
+            spectra[:, first:first + pth.size, h:] = 0.0
             radius[first:first + pth.size] = tree.nodes.radius[pth]
     # the pressures' time series (the cyclic stretch needs their extremes); the flows enter
     # through their spectra

@@ -5,7 +5,7 @@ solution of the same layout (512 samples, 3 locations, 27 vessels) from the netw
 about its steady state (:mod:`model.linear_network`): the steady (mean-flow) state plus the
 first ``n_harmonics`` harmonics of the periodic solution of the linear transmission-line
 network. The trees enter through their admittances at those harmonics only
-(:func:`model.structured_tree.grand_admittance` at ``2 (K + 1)`` samples per period), which
+(:func:`model.structured_tree.grand_admittance` at ``2 K`` samples per period), which
 are exactly the solver's (the discrete transform of its impulse responses at the same
 harmonics), so the linear model has the trees' discrete structure: the number of vessels of
 each tree is an integer function of alpha, beta and r_min, and the split of flow between the
@@ -62,8 +62,8 @@ def tree_admittances(inputs, n_harmonics: int = N_HARMONICS, *,
     """The trees' admittances (y11, y12, y21, y22) at harmonics 0..K, (T, 4, K + 1),
     nondimensional (``[Q_art; Q_ven] = Y [P_art; P_ven]``, flows into the tree).
 
-    ``known``: tree index -> its dimensional admittance (F, 2, 2) at 2 (K + 1) samples
-    (harmonics 0..K + 1), already evaluated."""
+    ``known``: tree index -> its dimensional admittance (F, 2, 2) at harmonics 0..F - 1,
+    F > K, already evaluated."""
     net, sc = inputs.network, inputs.scales
     out = np.empty((net.terminal_arteries.size, 4, n_harmonics + 1), dtype=complex)
     for t, a in enumerate(net.terminal_arteries):
@@ -282,7 +282,8 @@ class LinearModel:
     def _evaluate_trees(self, inp, trees: Sequence[int], k_micro: float, n_d: int,
                         alongside=None):
         """The network's tree admittances (T, 4, K + 1) and the pathway admittances of
-        ``trees`` (tree -> NodeAdmittances) at ``n_d`` samples: the marched trees once each
+        ``trees`` (tree -> NodeAdmittances) at ``n_d / 2 + 1`` harmonics (0..n_d / 2), which
+        must include 0..K: the marched trees once each
         where they are the network's (stiffness K_ST), shared by :data:`TREE_THREADS`
         threads; and the future of ``alongside``, handed to the helper after its trees
         (None if not)."""
@@ -395,6 +396,9 @@ class LinearModel:
 
         sc = inp.scales
         n_d = 2 * (self.K + 1)
+        # the trees at harmonics 0..K, all the model has: the distal pressures' Nyquist
+        # harmonic (K + 1 of their n_d samples) is zero, and the march leaves it out
+        n_tree = 2 * self.K
         k_micro = micro_stiffness(inp.point, inp.settings)
         pt = inp.point
         # the trees depend on these only: a move of K_A (or of K_V in the corrected preset)
@@ -407,7 +411,8 @@ class LinearModel:
             if alongside is not None and self.threads > 1:
                 pending = self._helper().submit(alongside)
         else:
-            Yt, pathways, pending = self._evaluate_trees(inp, trees, k_micro, n_d, alongside)
+            Yt, pathways, pending = self._evaluate_trees(inp, trees, k_micro, n_tree,
+                                                         alongside)
             with self._lock:  # one model may serve several threads (a server)
                 while len(self._trees) >= TREE_CACHE:
                     self._trees.pop(next(iter(self._trees)))

@@ -1093,6 +1093,7 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
     keep_r = work[6 * size:6 * size + kept].reshape((nn if ns > 1 else 0, nb))
     keep_i = work[6 * size + kept:6 * size + 2 * kept].reshape((nn if ns > 1 else 0, nb))
     sq = np.empty(nb)
+    seg_tmp = np.empty((8, nb))
     om = np.empty(nb)
     w = np.empty(nb)
     phr = np.empty(nb)
@@ -1218,24 +1219,36 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
                         out_node[s, k, j0 + jj, 1] = complex(b12r[i, jj], b12i[i, jj])
                         out_node[s, k, j0 + jj, 2] = complex(b22r[i, jj], b22i[i, jj])
                     if s < nseg:
-                        _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg[s], k, j0)
+                        _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg[s], k,
+                                       j0, seg_tmp)
     return evaluated
 
 
 @njit(cache=True, error_model="numpy", fastmath=FAST)
-def _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg, i, j0):
-    # Recompute the node's segment admittances for the distal march (into slot i).
+def _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg, i, j0, tmp):
+    # Recompute the node's segment admittances for the distal march (into slot i): in
+    # real arithmetic into ``tmp`` (8, >= n), a loop LLVM vectorises, then into out_seg.
     for jj in range(n):
-        g = g0i * complex(phr[jj], phi[jj])
-        ir, ii = _recip(phr[jj], phi[jj])
+        pr = phr[jj]
+        pim = phi[jj]
+        ir, ii = _recip(pr, pim)
+        gr = g0i * pr
+        gi = g0i * pim
         f = om[jj] * fai
         ur, ui, vr, vi = _segment_unit(f * ir, f * ii)
-        out_seg[i, j0 + jj, 0] = g * complex(ur, ui)
-        out_seg[i, j0 + jj, 1] = g * complex(vr, vi)
+        tmp[0, jj] = gr * ur - gi * ui
+        tmp[1, jj] = gr * ui + gi * ur
+        tmp[2, jj] = gr * vr - gi * vi
+        tmp[3, jj] = gr * vi + gi * vr
         f = om[jj] * fvi
         ur, ui, vr, vi = _segment_unit(f * ir, f * ii)
-        out_seg[i, j0 + jj, 2] = g * complex(ur, ui)
-        out_seg[i, j0 + jj, 3] = g * complex(vr, vi)
+        tmp[4, jj] = gr * ur - gi * ui
+        tmp[5, jj] = gr * ui + gi * ur
+        tmp[6, jj] = gr * vr - gi * vi
+        tmp[7, jj] = gr * vi + gi * vr
+    for jj in range(n):
+        for q in range(4):
+            out_seg[i, j0 + jj, q] = complex(tmp[2 * q, jj], tmp[2 * q + 1, jj])
 
 
 # --------------------------------------------------------------------------------------

@@ -198,3 +198,31 @@ def test_march_profiles_are_the_pathway_profiles_bit_for_bit(settings):
         march_profiles(bad, pairs, PARAMS, settings)
     with pytest.raises(ValueError, match="harmonics"):
         march_profiles(p[:128], pairs, PARAMS, settings, trees=[None, given, None])
+
+
+@pytest.mark.parametrize("settings", [REF, COR], ids=["reference", "corrected"])
+def test_march_without_the_nyquist_harmonic_for_series_that_have_none(settings):
+    # The linear model's distal pressures have harmonics 0..K at 2 (K + 1) samples: none
+    # at the Nyquist one. Its trees are evaluated at 0..K only, and the march leaves the
+    # Nyquist harmonic out: the same profiles as with it, to rounding.
+    from model.structured_tree import node_admittances
+
+    rng = np.random.default_rng(5)
+    n, K = 130, 64
+    spec = np.zeros((6, n // 2 + 1), dtype=complex)
+    spec[:, 0] = [20.0, 18.0, 24.0, 9.0, 8.0, 10.0]
+    spec[:, 1:K + 1] = (rng.normal(size=(6, K)) + 1j * rng.normal(size=(6, K))) / (
+        1.0 + np.arange(1, K + 1)) ** 2
+    p = np.fft.irfft(spec * n, n=n, axis=-1).T  # (n, 6), no Nyquist component
+    pairs = [(0, 3, 0.514), (1, 4, 0.29), (2, 5, 0.757)]
+    k = micro_stiffness(PARAMS, settings)
+
+    def trees(samples):
+        return [node_admittances(r, PARAMS, settings, stiffness=k, n_samples=samples,
+                                 store="pathways") for _, _, r in pairs]
+
+    whole = march_profiles(p, pairs, PARAMS, settings, trees=trees(n))
+    short = march_profiles(p, pairs, PARAMS, settings, trees=trees(2 * K))
+    np.testing.assert_allclose(short, whole, rtol=1e-12, atol=1e-12 * np.abs(whole).max())
+    with pytest.raises(ValueError, match="harmonics"):
+        march_profiles(p, pairs, PARAMS, settings, trees=trees(2 * K - 2))
