@@ -259,13 +259,30 @@ class LinearModel:
                               allow_outside_prior=allow_outside_prior, **boundary)
 
     def _workspace(self):
-        """The calling thread's scratch (a model may serve several threads)."""
+        """The calling thread's scratch (a model may serve several threads), made on its
+        first use large enough for the prior's largest tree and written once: a scratch
+        that grew with the trees would fault its new pages in, a millisecond or two, at
+        the first points with a larger tree than any before."""
         from .workspace import Workspace
 
         work = getattr(self._local, "work", None)
         if work is None:
             work = self._local.work = Workspace()
+            work.array("tree", (self._largest_tree_work(),)).fill(0.0)
         return work
+
+    def _largest_tree_work(self) -> int:
+        """Doubles of tree scratch the largest tree of the prior needs here (its largest
+        root radius, alpha and beta, its smallest r_min), at the model's harmonics and
+        stiffnesses (two where the march takes K_V, Q19)."""
+        from .params import bounds
+        from .structured_tree import tree_frequencies, tree_nodes, tree_work_size
+
+        b = bounds()
+        root = float(self.network.radius[self.network.terminal_arteries].max())
+        nodes = tree_nodes(root, b["alpha"][1], b["beta"][1], b["r_min"][0]).count
+        return tree_work_size(nodes, tree_frequencies(self.settings, 2 * self.K),
+                              stiffnesses=2 if self.settings.micro_tree_K == "K_V" else 1)
 
     def _helper(self):
         """The helper thread (one worker, started on first use)."""

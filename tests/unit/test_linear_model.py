@@ -154,6 +154,30 @@ def test_alongside_work_runs_once_in_the_helper_while_the_record_is_formed():
         np.testing.assert_array_equal(again["pressure"], plain["pressure"])
 
 
+@pytest.mark.parametrize("preset", ["corrected", "reference"])
+def test_the_tree_scratch_is_made_once_for_the_largest_tree_of_the_prior(preset):
+    # each thread's scratch is sized at its first use for the prior's largest tree (its
+    # pages faulted in then, not at the first larger tree), so no point of the prior grows
+    # it, and the corner of the prior needs all of it
+    from model.linear_model import LinearModel
+    from model.params import bounds
+    from model.structured_tree import tree_frequencies, tree_nodes, tree_work_size
+
+    lm = LinearModel(preset, threads=1)
+    lm.record({"alpha": 0.82, "beta": 0.62, "r_min": 0.008})  # a small tree
+    work = lm._local.work
+    held = work.nbytes
+    b = bounds()
+    corner = {"alpha": b["alpha"][1], "beta": b["beta"][1], "r_min": b["r_min"][0]}
+    lm.record(corner)
+    assert work.nbytes == held
+    root = float(lm.network.radius[lm.network.terminal_arteries].max())
+    nodes = tree_nodes(root, corner["alpha"], corner["beta"], corner["r_min"]).count
+    cases = 2 if preset == "reference" else 1  # the march at K_V, Q19
+    assert held == 8 * tree_work_size(nodes, tree_frequencies(lm.settings, 2 * lm.K),
+                                      stiffnesses=cases)
+
+
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="fork is POSIX")
 def test_a_forked_process_evaluates_trees_with_a_helper_of_its_own():
     # a server with --procs forks after its linear model may have started the helper
