@@ -43,6 +43,7 @@ from .structured_tree import (
     settings_viscosity,
 )
 from .units import DYN_PER_MMHG, PERIOD_S, Blood
+from .workspace import Workspace
 
 #: Points of the normalised pathway profiles (numerics §6.5).
 PROFILE_POINTS: int = 50
@@ -515,7 +516,8 @@ def march_profiles(p_distal_mmhg: np.ndarray, pairs: list[tuple[int, int, float]
                    params: ModelParameters, settings: Settings | str | None = None, *,
                    blood: Blood = DEFAULT_BLOOD, period_s: float = PERIOD_S,
                    trees: list[NodeAdmittances | None] | None = None,
-                   n_points: int = PROFILE_POINTS) -> NDArray[np.float64]:
+                   n_points: int = PROFILE_POINTS,
+                   workspace: Workspace | None = None) -> NDArray[np.float64]:
     """The normalised pathway profiles of several trees at once (what
     :meth:`Pathway.profile` gives tree by tree through :func:`march_pathways`, bit for bit).
 
@@ -536,6 +538,9 @@ def march_profiles(p_distal_mmhg: np.ndarray, pairs: list[tuple[int, int, float]
         the linear model's, the same to rounding, for one harmonic less to evaluate).
     n_points : int
         Points of each profile.
+    workspace : Workspace, optional
+        Scratch for the pathways' spectra and pressure series, reused from one call to
+        the next (one per thread); the results are the same without it.
 
     Returns
     -------
@@ -569,7 +574,8 @@ def march_profiles(p_distal_mmhg: np.ndarray, pairs: list[tuple[int, int, float]
         marched.append((tree, paths))
     sizes = [pth.size for _, paths in marched for pth in paths]
     offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-    spectra = np.empty((4, int(offsets[-1]), nf), dtype=complex)
+    work = Workspace() if workspace is None else workspace
+    spectra = work.array("march_spectra", (4, int(offsets[-1]), nf), complex)
     radius = np.empty(int(offsets[-1]))
     for t, (tree, paths) in enumerate(marched):
         for w, pth in enumerate(paths):
@@ -581,7 +587,9 @@ def march_profiles(p_distal_mmhg: np.ndarray, pairs: list[tuple[int, int, float]
             radius[first:first + pth.size] = tree.nodes.radius[pth]
     # the pressures' time series (the cyclic stretch needs their extremes); the flows enter
     # through their spectra
-    series = n * np.fft.irfft(spectra[:2], n=n, axis=-1)
+    series = np.fft.irfft(spectra[:2], n=n, axis=-1,
+                          out=work.array("march_series", (2, int(offsets[-1]), n)))
+    series *= n
     if not (np.isfinite(series.sum()) and np.isfinite(spectra.sum())):
         for t, (_, _, root) in enumerate(pairs):  # name the first tree that failed
             nodes = slice(offsets[2 * t], offsets[2 * t + 2])

@@ -260,29 +260,37 @@ class LinearModel:
 
     def _workspace(self):
         """The calling thread's scratch (a model may serve several threads), made on its
-        first use large enough for the prior's largest tree and written once: a scratch
+        first use large enough for the prior's largest trees and written once: a scratch
         that grew with the trees would fault its new pages in, a millisecond or two, at
-        the first points with a larger tree than any before."""
+        the first points with larger trees than any before."""
         from .workspace import Workspace
 
         work = getattr(self._local, "work", None)
         if work is None:
             work = self._local.work = Workspace()
-            work.array("tree", (self._largest_tree_work(),)).fill(0.0)
+            for name, (size, dtype) in self._largest_scratch().items():
+                work.array(name, (size,), dtype).fill(0.0)
         return work
 
-    def _largest_tree_work(self) -> int:
-        """Doubles of tree scratch the largest tree of the prior needs here (its largest
-        root radius, alpha and beta, its smallest r_min), at the model's harmonics and
-        stiffnesses (two where the march takes K_V, Q19)."""
+    def _largest_scratch(self) -> dict[str, tuple[int, type]]:
+        """The scratch the prior's largest trees need here (its largest alpha and beta,
+        its smallest r_min): the tree kernel's for the largest root radius, at the model's
+        harmonics and stiffnesses (two where the march takes K_V, Q19), and the march's
+        spectra and pressure series for all the trees' pathways at once."""
         from .params import bounds
         from .structured_tree import tree_frequencies, tree_nodes, tree_work_size
 
         b = bounds()
-        root = float(self.network.radius[self.network.terminal_arteries].max())
-        nodes = tree_nodes(root, b["alpha"][1], b["beta"][1], b["r_min"][0]).count
-        return tree_work_size(nodes, tree_frequencies(self.settings, 2 * self.K),
+        trees = [tree_nodes(float(r), b["alpha"][1], b["beta"][1], b["r_min"][0])
+                 for r in self.network.radius[self.network.terminal_arteries]]
+        tree = tree_work_size(max(t.count for t in trees),
+                              tree_frequencies(self.settings, 2 * self.K),
                               stiffnesses=2 if self.settings.micro_tree_K == "K_V" else 1)
+        nodes = sum(t.pathway("alpha").size + t.pathway("beta").size for t in trees)
+        n_d = 2 * (self.K + 1)
+        return {"tree": (tree, np.float64),
+                "march_spectra": (4 * nodes * (n_d // 2 + 1), np.complex128),
+                "march_series": (2 * nodes * n_d, np.float64)}
 
     def _helper(self):
         """The helper thread (one worker, started on first use)."""
@@ -548,7 +556,8 @@ class LinearModel:
         def profiles(group):
             return pathway_profiles(inp.network, p_distal, inp.point, inp.settings,
                                     blood=inp.blood, period_s=inp.period_s,
-                                    trees={t: pathways[t] for t in group})
+                                    trees={t: pathways[t] for t in group},
+                                    workspace=self._workspace())
 
         chosen = sorted(pathways)
         if self.threads == 1 or len(chosen) < 2:

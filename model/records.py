@@ -316,12 +316,14 @@ def own_pathways(solution, params: ModelParameters, settings: Settings):
 
 def pathway_profiles(net, p_distal_mmhg: np.ndarray, params: ModelParameters,
                      settings: Settings, *, blood: Blood | None = None,
-                     period_s: float = PERIOD_S, trees=None) -> dict[str, NDArray[np.float64]]:
+                     period_s: float = PERIOD_S, trees=None,
+                     workspace=None) -> dict[str, NDArray[np.float64]]:
     """The distal profiles (as :func:`distal_profiles`) from one period of the distal
     (x = L) pressures of every vessel, ``p_distal_mmhg`` (N, V), N even. ``trees``: tree
     index (terminal-artery order) -> its pathway admittances at the N/2 + 1 harmonics,
     already evaluated (:func:`model.distal.march_pathways`); only those trees are marched
-    then, the others' profiles are NaN. [mmHg]"""
+    then, the others' profiles are NaN. ``workspace``: scratch for the march
+    (:func:`model.distal.march_profiles`). [mmHg]"""
     try:
         from .distal import PROFILE_QUANTITIES, march_profiles
     except ImportError:
@@ -339,7 +341,8 @@ def pathway_profiles(net, p_distal_mmhg: np.ndarray, params: ModelParameters,
              for a in net.terminal_arteries[chosen]]
     prof = march_profiles(p_distal_mmhg, pairs, params, settings, blood=blood,
                           period_s=period_s, n_points=DISTAL_POINTS,
-                          trees=None if trees is None else [trees[t] for t in chosen])
+                          trees=None if trees is None else [trees[t] for t in chosen],
+                          workspace=workspace)
     # (tree, pathway, side, quantity, point) -> field[tree, side, pathway, point]
     for q, name in enumerate(PROFILE_QUANTITIES):
         out[f"distal_{name}"][chosen] = prof[:, :, :, q].transpose(0, 2, 1, 3)

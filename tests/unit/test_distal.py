@@ -226,3 +226,24 @@ def test_march_without_the_nyquist_harmonic_for_series_that_have_none(settings):
     np.testing.assert_allclose(short, whole, rtol=1e-12, atol=1e-12 * np.abs(whole).max())
     with pytest.raises(ValueError, match="harmonics"):
         march_profiles(p, pairs, PARAMS, settings, trees=trees(2 * K - 2))
+
+
+def test_a_reused_march_scratch_changes_no_profile():
+    # the spectra and series of a march live in a reusable scratch: whatever an earlier,
+    # larger march left there (NaN here), the profiles are those of a fresh one, bit for bit
+    from model.workspace import Workspace
+
+    rng = np.random.default_rng(6)
+    n = 130
+    t = np.arange(n) / n
+    p = np.stack([18 + 6 * np.sin(2 * np.pi * (t + rng.random())) for _ in range(6)], axis=1)
+    p[:, 3:] -= 10.0
+    pairs = [(0, 3, 0.514), (1, 4, 0.29), (2, 5, 0.757)]
+    work = Workspace()
+    march_profiles(p, pairs, PARAMS, REF, workspace=work)
+    used = work.nbytes
+    work.array("march_spectra", (used,), complex)[:] = np.nan  # grown, all NaN
+    work.array("march_series", (used,))[:] = np.nan
+    for sub in (pairs[:1], pairs):
+        np.testing.assert_array_equal(march_profiles(p, sub, PARAMS, REF, workspace=work),
+                                      march_profiles(p, sub, PARAMS, REF))

@@ -155,8 +155,8 @@ def test_alongside_work_runs_once_in_the_helper_while_the_record_is_formed():
 
 
 @pytest.mark.parametrize("preset", ["corrected", "reference"])
-def test_the_tree_scratch_is_made_once_for_the_largest_tree_of_the_prior(preset):
-    # each thread's scratch is sized at its first use for the prior's largest tree (its
+def test_the_scratch_is_made_once_for_the_largest_trees_of_the_prior(preset):
+    # each thread's scratch is sized at its first use for the prior's largest trees (its
     # pages faulted in then, not at the first larger tree), so no point of the prior grows
     # it, and the corner of the prior needs all of it
     from model.linear_model import LinearModel
@@ -164,18 +164,22 @@ def test_the_tree_scratch_is_made_once_for_the_largest_tree_of_the_prior(preset)
     from model.structured_tree import tree_frequencies, tree_nodes, tree_work_size
 
     lm = LinearModel(preset, threads=1)
-    lm.record({"alpha": 0.82, "beta": 0.62, "r_min": 0.008})  # a small tree
+    lm.record({"alpha": 0.82, "beta": 0.62, "r_min": 0.008})  # small trees
     work = lm._local.work
     held = work.nbytes
     b = bounds()
     corner = {"alpha": b["alpha"][1], "beta": b["beta"][1], "r_min": b["r_min"][0]}
     lm.record(corner)
     assert work.nbytes == held
-    root = float(lm.network.radius[lm.network.terminal_arteries].max())
-    nodes = tree_nodes(root, corner["alpha"], corner["beta"], corner["r_min"]).count
+    roots = lm.network.radius[lm.network.terminal_arteries]
+    trees = [tree_nodes(float(r), corner["alpha"], corner["beta"], corner["r_min"])
+             for r in roots]
     cases = 2 if preset == "reference" else 1  # the march at K_V, Q19
-    assert held == 8 * tree_work_size(nodes, tree_frequencies(lm.settings, 2 * lm.K),
-                                      stiffnesses=cases)
+    tree = tree_work_size(max(t.count for t in trees),
+                          tree_frequencies(lm.settings, 2 * lm.K), stiffnesses=cases)
+    paths = sum(t.pathway("alpha").size + t.pathway("beta").size for t in trees)
+    n_d = 2 * (lm.K + 1)
+    assert held == 8 * tree + 16 * 4 * paths * (n_d // 2 + 1) + 8 * 2 * paths * n_d
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="fork is POSIX")
