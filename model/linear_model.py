@@ -137,7 +137,7 @@ def _stamp(G, b, slot, r, c, val, known):
         G[sr, sc] += val
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def _nodal_kernel(ch, y_line, Y, q_in, p_la, start, end, tree_nodes, inlet, slot, p):
     """The nodal analysis of :class:`_Nodes` harmonic by harmonic: assemble the free nodes'
     admittance matrix (vessels, then trees; the left-atrial nodes' known pressure moved to

@@ -448,7 +448,7 @@ def wave_intensity(
     )
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def _classes_kernel(p, q, A, r_ref, K, rho, scale, width, out):
     """The four wave classes of each row of the series (rows, n), with the arithmetic of
     :func:`wave_intensity` in its order (so the same bits): ``out`` (4, rows, n - 1) holds
