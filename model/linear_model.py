@@ -102,9 +102,11 @@ class _Nodes:
         #: each tree's artery and vein nodes (their vessels' x = L ends), (T, 2)
         self.tree_nodes = np.ascontiguousarray(np.stack([end[ta], end[tv]], axis=1),
                                                dtype=np.int64)
-        #: each node's row among the free nodes, -1 for the left-atrial ones
+        #: each node's row among the free nodes, -1 for the left-atrial ones; the rows in
+        #: reverse Cuthill-McKee order, which keeps the matrix's nonzeros (and the
+        #: elimination's fill) in a narrow band about its diagonal
         self.slot = np.full(nid, -1, dtype=np.int64)
-        self.slot[free] = np.arange(free.size)
+        self.slot[free[_band_order(free, start, end, self.tree_nodes)]] = np.arange(free.size)
         self.start = np.ascontiguousarray(start, dtype=np.int64)
         self.end = np.ascontiguousarray(end, dtype=np.int64)
 
@@ -121,6 +123,24 @@ class _Nodes:
         if not ok:
             raise np.linalg.LinAlgError("singular nodal matrix of the linear network")
         return p
+
+
+def _band_order(free: np.ndarray, start: np.ndarray, end: np.ndarray,
+                tree_nodes: np.ndarray) -> np.ndarray:
+    """Positions into ``free`` in reverse Cuthill-McKee order of the nodal matrix's graph
+    (vessels and trees join their two nodes)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+    where = np.full(max(int(start.max()), int(end.max()), int(tree_nodes.max())) + 1, -1)
+    where[free] = np.arange(free.size)
+    pairs = np.concatenate([np.stack([start, end], axis=1), tree_nodes])
+    a, b = where[pairs[:, 0]], where[pairs[:, 1]]
+    keep = (a >= 0) & (b >= 0)
+    a, b = a[keep], b[keep]
+    graph = coo_matrix((np.ones(2 * a.size), (np.r_[a, b], np.r_[b, a])),
+                       shape=(free.size, free.size)).tocsr()
+    return np.asarray(reverse_cuthill_mckee(graph, symmetric_mode=True), dtype=np.int64)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -143,7 +163,10 @@ def _nodal_kernel(ch, y_line, Y, q_in, p_la, start, end, tree_nodes, inlet, slot
     admittance matrix (vessels, then trees; the left-atrial nodes' known pressure moved to
     the right-hand side), solve it by Gaussian elimination with partial pivoting, and write
     every node's pressure into ``p`` (K, n). ``slot[node]``: its row among the free nodes,
-    -1 for the left-atrial ones. Returns False for a singular matrix."""
+    -1 for the left-atrial ones. The elimination visits only where nonzeros can be: row r
+    holds none beyond column ``last[r]``, column c none below row ``reach[c]`` (the same
+    pivots and operations as on the whole matrix, less the ones on zeros). Returns False
+    for a singular matrix."""
     V, K = ch.shape
     n = slot.size
     nf = 0
@@ -152,7 +175,17 @@ def _nodal_kernel(ch, y_line, Y, q_in, p_la, start, end, tree_nodes, inlet, slot
             nf += 1
     G = np.empty((nf, nf), dtype=np.complex128)
     b = np.empty(nf, dtype=np.complex128)
+    last = np.empty(nf, dtype=np.int64)
+    reach = np.empty(nf, dtype=np.int64)
     T = tree_nodes.shape[0]
+    # the matrix's structure, the same at every harmonic: row r's last nonzero column
+    last0 = np.arange(nf)
+    for v in range(V + T):
+        i = slot[start[v]] if v < V else slot[tree_nodes[v - V, 0]]
+        j = slot[end[v]] if v < V else slot[tree_nodes[v - V, 1]]
+        if i >= 0 and j >= 0:
+            last0[i] = max(last0[i], j)
+            last0[j] = max(last0[j], i)
     for k in range(K):
         G[:, :] = 0.0
         b[:] = 0.0
@@ -162,20 +195,27 @@ def _nodal_kernel(ch, y_line, Y, q_in, p_la, start, end, tree_nodes, inlet, slot
             o = -y_line[v, k]
             i = start[v]
             j = end[v]
-            for r, c, val in ((i, i, d), (j, j, d), (i, j, o), (j, i, o)):
-                _stamp(G, b, slot, r, c, val, known)
+            # (four calls, not a loop over a tuple of entries: that one costs 30 ns each)
+            _stamp(G, b, slot, i, i, d, known)
+            _stamp(G, b, slot, j, j, d, known)
+            _stamp(G, b, slot, i, j, o, known)
+            _stamp(G, b, slot, j, i, o, known)
         for t in range(T):
             a = tree_nodes[t, 0]
             w = tree_nodes[t, 1]
-            for r, c, val in ((a, a, Y[t, 0, k]), (a, w, Y[t, 1, k]), (w, a, Y[t, 2, k]),
-                              (w, w, Y[t, 3, k])):
-                _stamp(G, b, slot, r, c, val, known)
+            _stamp(G, b, slot, a, a, Y[t, 0, k], known)
+            _stamp(G, b, slot, a, w, Y[t, 1, k], known)
+            _stamp(G, b, slot, w, a, Y[t, 2, k], known)
+            _stamp(G, b, slot, w, w, Y[t, 3, k], known)
         b[slot[inlet]] += q_in[k]
+        last[:] = last0
+        reach[:] = last0  # structurally symmetric: column c's last row is row c's last column
         # elimination with partial pivoting (|re| + |im|), then back substitution
         for c in range(nf):
+            bottom = reach[c]
             piv = c
             best = abs(G[c, c].real) + abs(G[c, c].imag)
-            for r in range(c + 1, nf):
+            for r in range(c + 1, bottom + 1):
                 size = abs(G[r, c].real) + abs(G[r, c].imag)
                 if size > best:
                     best = size
@@ -183,23 +223,34 @@ def _nodal_kernel(ch, y_line, Y, q_in, p_la, start, end, tree_nodes, inlet, slot
             if best == 0.0:
                 return False
             if piv != c:
-                for j in range(c, nf):
+                for j in range(c, max(last[c], last[piv]) + 1):
                     tmp = G[c, j]
                     G[c, j] = G[piv, j]
                     G[piv, j] = tmp
                 tmp = b[c]
                 b[c] = b[piv]
                 b[piv] = tmp
+                tmp_last = last[c]
+                last[c] = last[piv]
+                last[piv] = tmp_last
             inv = 1.0 / G[c, c]
-            for r in range(c + 1, nf):
+            right = last[c]
+            widest = right
+            for r in range(c + 1, bottom + 1):
                 f = G[r, c] * inv
                 if f != 0.0:
-                    for j in range(c + 1, nf):
+                    for j in range(c + 1, right + 1):
                         G[r, j] -= f * G[c, j]
                     b[r] -= f * b[c]
+                    last[r] = max(last[r], right)
+                widest = max(widest, last[r])
+            # rows c + 1..bottom (the fill, and a row swapped down) may now hold nonzeros
+            # up to column ``widest``
+            for j in range(c + 1, widest + 1):
+                reach[j] = max(reach[j], bottom)
         for c in range(nf - 1, -1, -1):
             acc = b[c]
-            for j in range(c + 1, nf):
+            for j in range(c + 1, last[c] + 1):
                 acc -= G[c, j] * b[j]
             b[c] = acc / G[c, c]
         for i in range(n):

@@ -101,6 +101,90 @@ def test_nodal_solve_equals_the_per_vessel_system(preset):
     np.testing.assert_allclose(q0, q0_ref, rtol=0, atol=1e-12 * np.abs(q0_ref).max())
 
 
+def test_the_banded_nodal_elimination_is_a_dense_solve():
+    # the nodal matrix is eliminated in its reverse Cuthill-McKee band only, pivoting by
+    # rows: on the network's structure with random entries of magnitudes over 12 decades
+    # (which makes it pivot), the node pressures are numpy's dense solve of the same system
+    from model.io import load_network
+    from model.linear_model import _Nodes
+
+    net = load_network("reference")
+    nodes = _Nodes(net)
+    rng = np.random.default_rng(8)
+    V, T, K = net.n_vessels, nodes.tree_nodes.shape[0], 6
+
+    def rand(*shape):
+        return (rng.normal(size=shape) + 1j * rng.normal(size=shape)) * 10.0 ** rng.uniform(
+            -6, 6, size=shape)
+
+    ch, y_line, Y = rand(V, K), rand(V, K), rand(T, 4, K)
+    Y[:, 2] = Y[:, 1]  # trees are reciprocal
+    q_in, p_la = rand(K), rand(K)
+    p = nodes.solve(ch, y_line, Y, q_in, p_la)
+    free = np.flatnonzero(nodes.slot >= 0)
+    fixed = np.flatnonzero(nodes.slot < 0)
+    for k in range(K):
+        G = np.zeros((nodes.n, nodes.n), dtype=complex)
+        for v in range(V):
+            i, j = nodes.start[v], nodes.end[v]
+            G[[i, j], [i, j]] += ch[v, k] * y_line[v, k]
+            G[i, j] -= y_line[v, k]
+            G[j, i] -= y_line[v, k]
+        for t, (a, w) in enumerate(nodes.tree_nodes):
+            G[np.ix_([a, w], [a, w])] += Y[t, :, k].reshape(2, 2)
+        rhs = -G[np.ix_(free, fixed)] @ np.full(fixed.size, p_la[k])
+        rhs[np.flatnonzero(free == nodes.inlet)[0]] += q_in[k]
+        want = np.linalg.solve(G[np.ix_(free, free)], rhs)
+        np.testing.assert_allclose(p[k, free], want, rtol=1e-9, atol=0)
+        np.testing.assert_array_equal(p[k, fixed], p_la[k])
+
+
+def test_the_banded_elimination_on_random_graphs_in_any_order():
+    # the kernel on random connected graphs with their rows in a random order (wide,
+    # ragged bands, rows swapped down by the pivoting): numpy's dense solve each time
+    from model.linear_model import _nodal_kernel
+
+    rng = np.random.default_rng(9)
+    for _ in range(40):
+        n = int(rng.integers(6, 24))
+        edges = [(int(rng.integers(0, i)), i) for i in range(1, n)]  # a spanning tree
+        edges += [tuple(int(x) for x in rng.choice(n, 2, replace=False))
+                  for _ in range(int(rng.integers(0, n)))]
+        n_tree = int(rng.integers(0, len(edges)))
+        vessels, trees = edges[n_tree:], edges[:n_tree]
+        start = np.array([a for a, _ in vessels], dtype=np.int64)
+        end = np.array([b for _, b in vessels], dtype=np.int64)
+        tree_nodes = np.array(trees, dtype=np.int64).reshape(-1, 2)
+        fixed = rng.choice(n, int(rng.integers(1, 3)), replace=False)
+        free = np.setdiff1d(np.arange(n), fixed)
+        slot = np.full(n, -1, dtype=np.int64)
+        slot[rng.permutation(free)] = np.arange(free.size)
+        inlet = int(free[0])
+        K = 2
+        mag = 10.0 ** rng.uniform(-4, 4, size=(len(vessels), K))
+        ch = rng.normal(size=(len(vessels), K)) + 1j * rng.normal(size=(len(vessels), K))
+        y_line = mag * (rng.normal(size=mag.shape) + 1j * rng.normal(size=mag.shape))
+        Y = rng.normal(size=(len(trees), 4, K)) + 1j * rng.normal(size=(len(trees), 4, K))
+        Y[:, 2] = Y[:, 1]
+        q_in = rng.normal(size=K) + 0j
+        p_la = rng.normal(size=K) + 0j
+        p = np.empty((K, n), dtype=complex)
+        assert _nodal_kernel(ch, y_line, Y, q_in, p_la, start, end, tree_nodes, inlet, slot, p)
+        for k in range(K):
+            G = np.zeros((n, n), dtype=complex)
+            for v, (i, j) in enumerate(vessels):
+                G[[i, j], [i, j]] += ch[v, k] * y_line[v, k]
+                G[i, j] -= y_line[v, k]
+                G[j, i] -= y_line[v, k]
+            for t, (a, w) in enumerate(trees):
+                G[np.ix_([a, w], [a, w])] += Y[t, :, k].reshape(2, 2)
+            rhs = -G[np.ix_(free, fixed)] @ np.full(fixed.size, p_la[k])
+            rhs[np.flatnonzero(free == inlet)[0]] += q_in[k]
+            want = np.linalg.solve(G[np.ix_(free, free)], rhs)
+            np.testing.assert_allclose(p[k, free], want, rtol=1e-7,
+                                       atol=1e-9 * np.abs(want).max())
+
+
 @pytest.mark.parametrize("preset", ["corrected", "reference"])
 def test_trees_in_two_threads_give_the_same_record(preset):
     # the trees of a point are split between the calling thread and a helper: the same
