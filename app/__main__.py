@@ -7,6 +7,7 @@ open a browser), ``--workers`` (solver processes of the Verify button at once).
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import signal
 import sys
@@ -70,6 +71,14 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print("warning: no surrogate in assets/surrogates/; the page will say so",
               file=sys.stderr)
+    # What start-up made (the surrogates, the compiled kernels, one page: ~120,000 objects
+    # the collector tracks) lives as long as the server: moved out of the collector's
+    # generations, a full collection scans only what came later. Without it, one
+    # prediction in about a hundred waited 27-29 ms for a full collection (measured on 2
+    # cores; a multi-fidelity prediction takes 5 ms). Before a --procs fork it also keeps
+    # those objects' pages shared.
+    gc.collect()
+    gc.freeze()
     if args.procs == 1:
         QUEUE.submit(warm_up)  # start a solver process now, not on the first Verify
     else:

@@ -11,14 +11,18 @@ solver - linear), its prediction of every output (median and worst over random p
 points, where the linear model evaluates its trees anew, and at the nominal point with its
 trees kept), of one dashboard view (one vessel and one tree; alpha moves, which change the
 trees, and K_A moves, which keep them) and its load time are printed too, against the
-direct surrogate measured in the same run.
+direct surrogate measured in the same run. Before the random points the objects made so
+far are frozen out of the garbage collector's generations, as ``python -m app`` does after
+its start-up (``--no-freeze``: not; the full collections during the points and their
+longest pause are printed either way).
 
-    python benchmarks/bench_surrogate.py [--repeat N]
+    python benchmarks/bench_surrogate.py [--repeat N] [--no-freeze]
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import statistics
 import time
 
@@ -55,7 +59,20 @@ def _times_ms(fn, repeat: int) -> list[float]:
     return times
 
 
-def bench(preset: str, repeat: int) -> None:
+def _full_collections(pauses: list[float]):
+    """A gc callback appending each full collection's pause [ms] to ``pauses``."""
+    start = [0.0]
+
+    def callback(phase, info):
+        if info["generation"] == 2:
+            if phase == "start":
+                start[0] = time.perf_counter()
+            else:
+                pauses.append(1e3 * (time.perf_counter() - start[0]))
+    return callback
+
+
+def bench(preset: str, repeat: int, freeze: bool = True) -> None:
     """Time and size one shipped surrogate."""
     t0 = time.perf_counter()
     sur = load_surrogate(preset, fidelity="direct")
@@ -101,7 +118,17 @@ def bench(preset: str, repeat: int) -> None:
     lo = np.array([mf.bounds[k][0] for k in mf.names])
     hi = np.array([mf.bounds[k][1] for k in mf.names])
     points = iter(lo + np.random.default_rng(2026).random((4 * n_mf + 2, lo.size)) * (hi - lo))
-    fresh = _times_ms(lambda: mf.predict(next(points), error=True), 2 * n_mf)
+    mf.predict(next(points), error=True)  # the linear model's threads and their scratch
+    if freeze:
+        gc.collect()
+        gc.freeze()
+    pauses: list[float] = []
+    callback = _full_collections(pauses)
+    gc.callbacks.append(callback)
+    try:
+        fresh = _times_ms(lambda: mf.predict(next(points), error=True), 2 * n_mf)
+    finally:
+        gc.callbacks.remove(callback)
     kept = _median_ms(lambda: mf.predict(nominal, error=True), n_mf)
     direct = _median_ms(lambda: sur.predict(nominal, error=True), repeat)
     view = {}
@@ -129,7 +156,9 @@ def bench(preset: str, repeat: int) -> None:
           f"median, {np.percentile(fresh, 90):.1f} ms p90, {max(fresh):.1f} ms worst at "
           f"{len(fresh)} random prior points (trees evaluated anew; {over} of them over "
           f"10 ms), {kept:.1f} ms at the nominal point with its trees kept; direct "
-          f"{direct:.2f} ms")
+          f"{direct:.2f} ms; {len(pauses)} full garbage collections during the random points"
+          f"{f' (longest {max(pauses):.1f} ms)' if pauses else ''}, objects "
+          f"{'frozen' if freeze else 'not frozen'} before them")
     print(f"  multi-fidelity, one view (one vessel, one tree): {statistics.median(one_view):.1f} "
           f"ms median, {max(one_view):.1f} ms worst for alpha moves (trees anew), {k_a:.1f} ms "
           f"for a K_A move (trees kept); load {mf_load:.2f} s")
@@ -138,11 +167,13 @@ def bench(preset: str, repeat: int) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=200)
+    ap.add_argument("--no-freeze", action="store_true",
+                    help="leave start-up's objects in the garbage collector's generations")
     args = ap.parse_args()
     total = 0.0
     for preset in SHIPPED:
         if (surrogate_dir(preset) / "metadata.json").exists():
-            bench(preset, args.repeat)
+            bench(preset, args.repeat, freeze=not args.no_freeze)
             total += _size_mb(preset)
         else:
             print(f"{preset}: not shipped")

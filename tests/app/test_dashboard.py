@@ -621,9 +621,15 @@ def test_the_server_is_started_with_options_panel_and_bokeh_know(monkeypatch):
     monkeypatch.setattr(verify_module, "QUEUE", SimpleNamespace(
         submit=lambda fn, *args: submitted.append(fn), shutdown=lambda: None))
     handlers = list(logging.getLogger("app").handlers)
+    import gc
+
+    frozen = gc.get_freeze_count()
     try:
         assert main(["--no-show", "--port", "6011"]) == 0
+        # start-up's objects are out of the collector's generations before serving
+        assert gc.get_freeze_count() > frozen
     finally:
+        gc.unfreeze()
         logging.getLogger("app").handlers[:] = handlers
     known = set(_ServerOpts.properties())
     for fn in (serve, pn_server.get_server, BokehTornado.__init__):
