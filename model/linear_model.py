@@ -47,9 +47,9 @@ from .units import DYN_PER_MMHG, PERIOD_S, SAMPLES_PER_PERIOD
 TREE_CACHE = 8
 
 #: Threads that evaluate a point together (the compiled kernels release the GIL): the
-#: point's trees are split in two groups of about equal work, one evaluated in a helper
-#: thread while the calling thread evaluates the other; the distal march likewise, and the
-#: helper runs the caller's ``alongside`` work while this thread solves the network.
+#: calling thread and a helper take the point's trees from one queue, longest first; the
+#: distal march is split in two groups of about equal pathway nodes, and the helper runs
+#: the caller's ``alongside`` work while the calling thread solves the network.
 TREE_THREADS = 2
 
 #: Smallest factor sqrt(A / A0) = 1 + P / fr the linear model's areas take (the linear
@@ -301,7 +301,7 @@ class LinearModel:
         self.threads = max(1, int(threads))
         self._pool = None  # the helper thread, started on first use
         self._pool_pid = 0  # the process that started it
-        self._local = threading.local()  # each thread's tree scratch
+        self._local = threading.local()  # each thread's scratch (trees, march)
 
     def inputs(self, params, *, allow_outside_prior: bool = False, **boundary):
         """The validated run inputs of a point (:func:`model.solver.prepare_inputs`)."""
@@ -358,11 +358,10 @@ class LinearModel:
     def _evaluate_trees(self, inp, trees: Sequence[int], k_micro: float, n_d: int,
                         alongside=None):
         """The network's tree admittances (T, 4, K + 1) and the pathway admittances of
-        ``trees`` (tree -> NodeAdmittances) at ``n_d / 2 + 1`` harmonics (0..n_d / 2), which
-        must include 0..K: the marched trees once each
-        where they are the network's (stiffness K_ST), shared by :data:`TREE_THREADS`
-        threads; and the future of ``alongside``, handed to the helper after its trees
-        (None if not)."""
+        ``trees`` (tree -> NodeAdmittances) at harmonics 0..n_d / 2 (which must include
+        0..K): the marched trees once each, where they are the network's (stiffness K_ST)
+        or in one pass with it (K_V, Q19), shared by :data:`TREE_THREADS` threads; and the
+        future of ``alongside``, handed to the helper after its trees (None if not)."""
         from .structured_tree import node_admittances, pathways_and_grand_admittance
 
         net, pt = inp.network, inp.point
@@ -417,10 +416,15 @@ class LinearModel:
             if alongside is not None:
                 pending = pool.submit(alongside)
             try:
-                run()
-            finally:
-                wait([helper])
-            helper.result()
+                try:
+                    run()
+                finally:
+                    wait([helper])
+                helper.result()
+            except BaseException:
+                if pending is not None:  # not left running past a failed record
+                    wait([pending])
+                raise
         else:
             run()
         pathways = {t: results[j] for j, (f, t) in enumerate(jobs) if f is march}
@@ -470,7 +474,6 @@ class LinearModel:
         thread took it (None where it did not: the caller runs it)."""
         from .distal import micro_stiffness
 
-        sc = inp.scales
         n_d = 2 * (self.K + 1)
         # the trees at harmonics 0..K, all the model has: the distal pressures' Nyquist
         # harmonic (K + 1 of their n_d samples) is zero, and the march leaves it out
@@ -493,6 +496,17 @@ class LinearModel:
                 while len(self._trees) >= TREE_CACHE:
                     self._trees.pop(next(iter(self._trees)))
                 self._trees[key] = (Yt, pathways)
+        try:
+            return self._network(inp, Yt, pathways, n_d) + (pending,)
+        except BaseException:
+            if pending is not None:  # not left running past a failed record
+                wait([pending])
+            raise
+
+    def _network(self, inp, Yt, pathways, n_d: int):
+        """The harmonics at the recorded nodes and the trees' distal pressures (as
+        :meth:`_solve`) from the trees' admittances."""
+        sc = inp.scales
         m, ends, flows, gamma, Zc, p0, q0 = self._harmonic_state(inp, Yt)
         # harmonics at the recorded nodes (x = 0, mid, L); at x = 0 they are the inlet's
         V, K = p0.shape
@@ -510,7 +524,7 @@ class LinearModel:
         distal = None
         if pathways:  # the distal (x = L) pressures at 2 (K + 1) samples: all K harmonics
             distal = (_series(p_mean[2], ph[2], n_d) * sc.pressure / DYN_PER_MMHG, pathways)
-        return _Harmonics(m, p_mean, q_mean, ph, qh), distal, pending
+        return _Harmonics(m, p_mean, q_mean, ph, qh), distal
 
     def _solution(self, inp, h: _Harmonics) -> Solution:
         """One period of 512 samples at t = s T / 512, s = 1..512 (the solver's output

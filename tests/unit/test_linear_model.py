@@ -238,6 +238,34 @@ def test_alongside_work_runs_once_in_the_helper_while_the_record_is_formed():
         np.testing.assert_array_equal(again["pressure"], plain["pressure"])
 
 
+def test_a_failed_record_leaves_no_alongside_work_running(monkeypatch):
+    # a tree that fails stops the record, and the work handed to the helper beside it has
+    # ended when the error reaches the caller (its result is not used)
+    import time
+
+    import model.structured_tree as st
+    from model.linear_model import LinearModel
+
+    lm = LinearModel("reference", threads=2)
+    whole = st.pathways_and_grand_admittance
+
+    def failing(root_radius, *args, **kwargs):
+        if root_radius < 0.3:
+            raise FloatingPointError("a tree failed")
+        return whole(root_radius, *args, **kwargs)
+
+    monkeypatch.setattr(st, "pathways_and_grand_admittance", failing)
+    done = []
+
+    def slow():
+        time.sleep(0.2)
+        done.append(True)
+
+    with pytest.raises(FloatingPointError, match="a tree failed"):
+        lm.record({"alpha": 0.86}, alongside=slow)
+    assert done == [True]
+
+
 @pytest.mark.parametrize("preset", ["corrected", "reference"])
 def test_the_scratch_is_made_once_for_the_largest_trees_of_the_prior(preset):
     # each thread's scratch is sized at its first use for the prior's largest trees (its
