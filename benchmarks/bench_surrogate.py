@@ -8,10 +8,11 @@ the same run, the same prediction with the uncompressed per-output PCE (coeffici
 recorded in their metadata. Goals: under 10 ms per prediction, loading under 2 s, all shipped
 surrogates under 60 MB. Where a surrogate ships a multi-fidelity part (linear model + PCE of
 solver - linear), its prediction of every output (median and worst over random prior
-points, where the linear model evaluates its trees anew, and at the nominal point with its
-trees kept), of one dashboard view (one vessel and one tree; alpha moves, which change the
-trees, and K_A moves, which keep them) and its load time are printed too, against the
-direct surrogate measured in the same run. Before the random points the objects made so
+points, where the linear model evaluates its trees anew, at the prior's corner where the
+trees are largest, and at the nominal point with its trees kept), of one dashboard view
+(one vessel and one tree; alpha moves, which change the trees, and K_A moves, which keep
+them) and its load time are printed too, against the direct surrogate measured in the same
+run. Before the random points the objects made so
 far are frozen out of the garbage collector's generations, as ``python -m app`` does after
 its start-up (``--no-freeze``: not; the full collections during the points and their
 longest pause are printed either way).
@@ -129,6 +130,13 @@ def bench(preset: str, repeat: int, freeze: bool = True) -> None:
         fresh = _times_ms(lambda: mf.predict(next(points), error=True), 2 * n_mf)
     finally:
         gc.callbacks.remove(callback)
+    # the prior's corner where the trees are largest (alpha, beta at their largest, r_min
+    # at its smallest); K_ST moved by a part in 10^9 each time, so the trees are new
+    corner = dict(nominal, alpha=mf.bounds["alpha"][1], beta=mf.bounds["beta"][1],
+                  r_min=mf.bounds["r_min"][0])
+    stiff = iter(corner["K_ST"] * (1.0 + 1e-9 * np.arange(1, 2 * n_mf + 2)))
+    at_corner = _times_ms(lambda: mf.predict(dict(corner, K_ST=next(stiff)), error=True),
+                          2 * n_mf)
     kept = _median_ms(lambda: mf.predict(nominal, error=True), n_mf)
     direct = _median_ms(lambda: sur.predict(nominal, error=True), repeat)
     view = {}
@@ -159,6 +167,9 @@ def bench(preset: str, repeat: int, freeze: bool = True) -> None:
           f"{direct:.2f} ms; {len(pauses)} full garbage collections during the random points"
           f"{f' (longest {max(pauses):.1f} ms)' if pauses else ''}, objects "
           f"{'frozen' if freeze else 'not frozen'} before them")
+    print(f"  multi-fidelity at the prior's corner of the largest trees (alpha, beta largest, "
+          f"r_min smallest): {statistics.median(at_corner):.1f} ms median, "
+          f"{max(at_corner):.1f} ms worst of {len(at_corner)}")
     print(f"  multi-fidelity, one view (one vessel, one tree): {statistics.median(one_view):.1f} "
           f"ms median, {max(one_view):.1f} ms worst for alpha moves (trees anew), {k_a:.1f} ms "
           f"for a K_A move (trees kept); load {mf_load:.2f} s")
