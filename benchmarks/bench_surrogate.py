@@ -12,10 +12,10 @@ points, where the linear model evaluates its trees anew, at the prior's corner w
 trees are largest, and at the nominal point with its trees kept), of one dashboard view
 (one vessel and one tree; alpha moves, which change the trees, and K_A moves, which keep
 them) and its load time are printed too, against the direct surrogate measured in the same
-run. Before the random points the objects made so
-far are frozen out of the garbage collector's generations, as ``python -m app`` does after
-its start-up (``--no-freeze``: not; the full collections during the points and their
-longest pause are printed either way).
+run. Before the random points the objects made so far are frozen out of the garbage
+collector's generations, as ``python -m app`` does after its start-up (``--no-freeze``:
+not; the full collections during the points and their longest pause are printed either
+way).
 
     python benchmarks/bench_surrogate.py [--repeat N] [--no-freeze]
 """

@@ -1078,8 +1078,10 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
     # its parent reads it; with pruning, zeros: a skipped node's parent reads a closed end
     # until its first evaluation.
     size = ns * nn * nb
-    if work.size < 6 * size + (2 * nn * nb if ns > 1 else 0):
-        work = np.empty(6 * size + (2 * nn * nb if ns > 1 else 0))
+    # and the Womersley factors of a block, node by node, where more stiffnesses share them
+    kept = nn * nb if ns > 1 else 0
+    if work.size < 6 * size + 2 * kept:
+        work = np.empty(6 * size + 2 * kept)
     if pruning:
         work[:6 * size] = 0.0
     all11r = work[0:size].reshape((ns, nn, nb))
@@ -1088,8 +1090,6 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
     all12i = work[3 * size:4 * size].reshape((ns, nn, nb))
     all22r = work[4 * size:5 * size].reshape((ns, nn, nb))
     all22i = work[5 * size:6 * size].reshape((ns, nn, nb))
-    # the Womersley factors of a block, node by node, where more stiffnesses share them
-    kept = nn * nb if ns > 1 else 0
     keep_r = work[6 * size:6 * size + kept].reshape((nn if ns > 1 else 0, nb))
     keep_i = work[6 * size + kept:6 * size + 2 * kept].reshape((nn if ns > 1 else 0, nb))
     sq = np.empty(nb)
@@ -1323,7 +1323,7 @@ def _evaluate(root_radius, params, settings, omega, stiffness, store, blood, pru
     # workspace: a Workspace whose scratch the kernel uses (a fresh one otherwise)
     settings = resolve(settings)
     nodes, mu, k = setup or _tree_setup(root_radius, params, settings, stiffness, blood)
-    (stored, out_node, out_seg), evaluated = _evaluate_at(
+    [(stored, out_node, out_seg)], evaluated = _evaluate_at(
         root_radius, params, settings, omega, nodes, mu, [(k, store)], blood, prune,
         workspace)
     return nodes, stored, out_node, out_seg, evaluated
@@ -1331,8 +1331,9 @@ def _evaluate(root_radius, params, settings, omega, stiffness, store, blood, pru
 
 def _evaluate_at(root_radius, params, settings, omega, nodes, mu, cases, blood, prune,
                  workspace):
-    """One kernel pass over a tree for several (stiffness, store) ``cases``: per case
-    (stored nodes, their admittances, their segments), and the pairs evaluated."""
+    """One kernel pass over a tree for several (stiffness, store) ``cases``: a list of
+    (stored nodes, their admittances, their segments), a case each, and the pairs
+    evaluated."""
     nf = omega.size
     ns = len(cases)
     # the cases that keep segments first: the kernel stores them for s < out_seg.shape[0]
@@ -1372,7 +1373,7 @@ def _evaluate_at(root_radius, params, settings, omega, nodes, mu, cases, blood, 
                 f"and parameters {params.as_dict()}")
         seg = out_seg[s, :stored[s].size] if s < n_seg else out_seg[:0, 0]
         results[c] = (stored[s], node, seg)
-    return results[0] if ns == 1 else results, evaluated
+    return results, evaluated
 
 
 def _as_matrix(y3: np.ndarray) -> np.ndarray:
