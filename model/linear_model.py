@@ -325,7 +325,7 @@ class LinearModel:
 
     def _largest_scratch(self) -> dict[str, tuple[int, type]]:
         """The scratch the prior's largest trees need here (its largest alpha and beta,
-        its smallest r_min): the tree kernel's for the largest root radius, at the model's
+        its smallest r_min): the tree kernel's for the largest tree, at the model's
         harmonics and stiffnesses (two where the march takes K_V, Q19), and the march's
         spectra and pressure series for all the trees' pathways at once."""
         from .params import bounds
@@ -334,9 +334,11 @@ class LinearModel:
         b = bounds()
         trees = [tree_nodes(float(r), b["alpha"][1], b["beta"][1], b["r_min"][0])
                  for r in self.network.radius[self.network.terminal_arteries]]
-        tree = tree_work_size(max(t.count for t in trees),
-                              tree_frequencies(self.settings, 2 * self.K),
-                              stiffnesses=2 if self.settings.micro_tree_K == "K_V" else 1)
+        omega = tree_frequencies(self.settings, 2 * self.K)
+        stiffnesses = 2 if self.settings.micro_tree_K == "K_V" else 1
+        # the marched trees unpruned, the others pruned (a row per node)
+        tree = max(max(tree_work_size(t, omega, stiffnesses=stiffnesses),
+                       tree_work_size(t, omega, prune=True)) for t in trees)
         nodes = sum(t.pathway("alpha").size + t.pathway("beta").size for t in trees)
         n_d = 2 * (self.K + 1)
         return {"tree": (tree, np.float64),

@@ -748,6 +748,13 @@ class TreeNodes:
         """Largest power of beta in the tree (terminal nodes included)."""
         return int(self.m.max())
 
+    @property
+    def generation_start(self) -> np.ndarray:
+        """Where each generation (n + m) starts, and the count last: generation g is
+        the nodes ``generation_start[g]:generation_start[g + 1]``."""
+        g = self.n + self.m
+        return np.searchsorted(g, np.arange(int(g[-1]) + 2)).astype(np.int64)
+
     def index(self, n: int, m: int) -> int:
         """Index of node (n, m). Raises KeyError if the tree has no such node."""
         hit = np.flatnonzero((self.n == n) & (self.m == m))
@@ -1006,18 +1013,60 @@ def _block_length(n, block):
     return max(1, -(-n // count))
 
 
-def tree_work_size(n_nodes: int, omega: np.ndarray, block: int = TREE_BLOCK,
-                   stiffnesses: int = 1) -> int:
-    """Doubles of scratch the tree kernel needs for a tree of ``n_nodes`` nodes at the
-    angular frequencies ``omega`` (ascending) and ``stiffnesses`` wall stiffnesses."""
+def tree_work_size(nodes: TreeNodes, omega: np.ndarray, block: int = TREE_BLOCK,
+                   stiffnesses: int = 1, prune: bool = False) -> int:
+    """Doubles of scratch the tree kernel needs for the tree ``nodes`` at the angular
+    frequencies ``omega`` (ascending) and ``stiffnesses`` wall stiffnesses, with pruning
+    or without."""
     n = omega.size - int(omega.size > 0 and omega[0] == 0.0)
-    per = int(n_nodes) * int(_block_length(n, int(block)))
-    return 6 * int(stiffnesses) * per + (2 * per if stiffnesses > 1 else 0)
+    nb = int(_block_length(n, int(block)))
+    width, _, rows = _node_rows(nodes.generation_start, nb, bool(prune))
+    kept = 2 * width * nb if stiffnesses > 1 else 0
+    return 6 * int(stiffnesses) * rows * nb + kept + int(_lanes_size(nb))
+
+
+@njit(cache=True, error_model="numpy")
+def _node_rows(gen_start, nb, pruning):
+    """The tree kernel's node buffers for blocks of ``nb`` harmonics: (the widest
+    generation, the rows of one generation's half, all rows).
+
+    Without pruning a generation reads only the next one, so the rows of two generations
+    serve in turn (node p of generation g in row (g % 2) half + p): a few hundred kB
+    instead of megabytes for the largest trees, which stay in the L2 cache. With a row per
+    node, an 891-node tree at two stiffnesses took 2.1 ms where its 5.5 MB of rows had left
+    the cache (after other work), 1.3 ms where not; two generations' rows, 1.65 and 1.3 ms
+    (measured). A node's row and its children's lie at least ~LANE_GAP apart (see
+    _lanes_size). With pruning a skipped node keeps its row: a row per node (half 0)."""
+    width = 1
+    for g in range(gen_start.size - 1):
+        width = max(width, gen_start[g + 1] - gen_start[g])
+    if pruning:
+        return width, 0, gen_start[-1]
+    half = width - 1 + max(3, -(-LANE_GAP // nb))
+    return width, half, 2 * half
+
+
+#: Doubles left free between the kernel's per-harmonic arrays (see _lanes_size).
+LANE_GAP: int = 256
+
+
+@njit(cache=True, error_model="numpy")
+def _lanes_size(nb):
+    """Doubles of the tree kernel's per-harmonic arrays for blocks of ``nb`` harmonics
+    (sq, om, w, phr, phi and the segments' (8, nb)), each after LANE_GAP free ones.
+
+    LLVM vectorises the loops over harmonics behind a run-time check that the arrays they
+    read and write are far enough apart (about 1 kB); where two of them are closer it runs
+    the loop's scalar version. Allocated one by one, small arrays lie wherever the
+    allocator puts them, and a thread's fresh arena puts them side by side: the kernel
+    took 1.7 ms instead of 1.2 ms for an 891-node tree (measured), in whichever thread had
+    such an arena. Carved from the caller's scratch with gaps, they never are."""
+    return 13 * nb + 6 * LANE_GAP
 
 
 @njit(cache=True, error_model="numpy", fastmath=FAST, nogil=True)
-def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, rho, method,
-                 tab_re, tab_im, block, prune, slot, out_node, out_seg, work):
+def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, gen_start, rho,
+                 method, tab_re, tab_im, block, prune, slot, out_node, out_seg, work):
     """Admittances of all nodes (dimensional), children before parents, at one or more
     wall stiffnesses ``stiffness`` (S,) in one pass (the Womersley factors, which do not
     depend on it, are shared).
@@ -1025,13 +1074,15 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
     At stiffness s, node i is stored where ``slot[s, i] = k >= 0``:
     ``out_node[s, k, j] = (Y11, Y12, Y22)`` and, for ``s < out_seg.shape[0]`` (unless
     ``out_seg.shape[1]`` is 0), ``out_seg[s, k, j] = (YA11, YA12, YV11, YV12)`` of its two
-    segments. omega must be ascending with omega[j] > 0 for j >= 1 (omega[0] may be 0).
-    ``prune`` (inf: never) skips, block by block, the nodes whose reflections reach the
-    root damped by more than exp(-prune) at every stiffness (see _block_needs); only for
-    the root's values. ``work``: scratch of at least ``tree_work_size(nodes, omega, block,
-    S)`` doubles for the node buffers (a smaller one is replaced by a fresh array), its
-    contents overwritten. Returns the number of (node, harmonic) pairs evaluated (the DC
-    harmonic aside), each counted once for all stiffnesses.
+    segments. The nodes come by generation, generation g being
+    ``gen_start[g]:gen_start[g + 1]`` (:attr:`TreeNodes.generation_start`). omega must be
+    ascending with omega[j] > 0 for j >= 1 (omega[0] may be 0). ``prune`` (inf: never)
+    skips, block by block, the nodes whose reflections reach the root damped by more than
+    exp(-prune) at every stiffness (see _block_needs); only for the root's values.
+    ``work``: scratch of at least ``tree_work_size(nodes, omega, block, S, prune < inf)``
+    doubles for the node buffers and the per-harmonic arrays (a smaller one is replaced by
+    a fresh array), its contents overwritten. Returns the number of (node, harmonic) pairs
+    evaluated (the DC harmonic aside), each counted once for all stiffnesses.
     """
     nn = radius.size
     nf = omega.size
@@ -1074,30 +1125,40 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
     pi1 = np.empty(1)
     nb = _block_length(nf - first, block)
     # Node buffers (real/imaginary parts of Y11, Y12, Y22) for one block of harmonics, in
-    # the caller's scratch. Without pruning every node is evaluated in every block before
-    # its parent reads it; with pruning, zeros: a skipped node's parent reads a closed end
-    # until its first evaluation.
-    size = ns * nn * nb
-    # and the Womersley factors of a block, node by node, where more stiffnesses share them
-    kept = nn * nb if ns > 1 else 0
-    if work.size < 6 * size + 2 * kept:
-        work = np.empty(6 * size + 2 * kept)
+    # the caller's scratch, a row per node (see _node_rows): without pruning, where every
+    # node is evaluated in every block before its parent reads it, the rows of two
+    # generations, in turn; with pruning a row per node, zeros first: a skipped node's
+    # parent reads a closed end until its first evaluation.
+    width, half, rows = _node_rows(gen_start, nb, pruning)
+    row = np.empty(nn, dtype=np.int64)
+    for g in range(gen_start.size - 1):
+        for i in range(gen_start[g], gen_start[g + 1]):
+            row[i] = (g % 2) * half + (i - gen_start[g]) if half > 0 else i
+    size = ns * rows * nb
+    # and the Womersley factors of a generation, where more stiffnesses share them
+    kept = width * nb if ns > 1 else 0
+    lanes = 6 * size + 2 * kept
+    if work.size < lanes + _lanes_size(nb):
+        work = np.empty(lanes + _lanes_size(nb))
     if pruning:
         work[:6 * size] = 0.0
-    all11r = work[0:size].reshape((ns, nn, nb))
-    all11i = work[size:2 * size].reshape((ns, nn, nb))
-    all12r = work[2 * size:3 * size].reshape((ns, nn, nb))
-    all12i = work[3 * size:4 * size].reshape((ns, nn, nb))
-    all22r = work[4 * size:5 * size].reshape((ns, nn, nb))
-    all22i = work[5 * size:6 * size].reshape((ns, nn, nb))
-    keep_r = work[6 * size:6 * size + kept].reshape((nn if ns > 1 else 0, nb))
-    keep_i = work[6 * size + kept:6 * size + 2 * kept].reshape((nn if ns > 1 else 0, nb))
-    sq = np.empty(nb)
-    seg_tmp = np.empty((8, nb))
-    om = np.empty(nb)
-    w = np.empty(nb)
-    phr = np.empty(nb)
-    phi = np.empty(nb)
+    all11r = work[0:size].reshape((ns, rows, nb))
+    all11i = work[size:2 * size].reshape((ns, rows, nb))
+    all12r = work[2 * size:3 * size].reshape((ns, rows, nb))
+    all12i = work[3 * size:4 * size].reshape((ns, rows, nb))
+    all22r = work[4 * size:5 * size].reshape((ns, rows, nb))
+    all22i = work[5 * size:6 * size].reshape((ns, rows, nb))
+    keep_r = work[6 * size:6 * size + kept].reshape((width if ns > 1 else 0, nb))
+    keep_i = work[6 * size + kept:6 * size + 2 * kept].reshape((width if ns > 1 else 0, nb))
+    # the per-harmonic arrays, apart (see _lanes_size)
+    step = nb + LANE_GAP
+    at = lanes + LANE_GAP
+    sq = work[at:at + nb]
+    om = work[at + step:at + step + nb]
+    w = work[at + 2 * step:at + 2 * step + nb]
+    phr = work[at + 3 * step:at + 3 * step + nb]
+    phi = work[at + 4 * step:at + 4 * step + nb]
+    seg_tmp = work[at + 5 * step:at + 5 * step + 8 * nb].reshape((8, nb))
     evaluated = 0
     for j0 in range(first, nf, nb):
         n = min(nb, nf - j0)
@@ -1107,120 +1168,124 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, r
         if pruning:
             _block_needs(om[0], wfac, fmin, child_a, child_b, prune, method, tab_re, tab_im,
                          need, depth, own, w1, pr1, pi1)
-        for s in range(ns):
-            b11r = all11r[s]
-            b11i = all11i[s]
-            b12r = all12r[s]
-            b12i = all12i[s]
-            b22r = all22r[s]
-            b22i = all22i[s]
-            for i in range(nn - 1, -1, -1):
-                if not need[i]:
-                    continue
-                if s == 0:
-                    evaluated += n
-                    wf = wfac[i]
-                    for jj in range(n):
-                        w[jj] = wf * sq[jj]
-                    _phi_block(w, n, method, tab_re, tab_im, phr, phi)
-                    if ns > 1:  # kept for the other stiffnesses
+        for g in range(gen_start.size - 2, -1, -1):  # generations, the last first
+            g_first = gen_start[g]
+            for s in range(ns):
+                b11r = all11r[s]
+                b11i = all11i[s]
+                b12r = all12r[s]
+                b12i = all12i[s]
+                b22r = all22r[s]
+                b22i = all22i[s]
+                for i in range(gen_start[g + 1] - 1, g_first - 1, -1):
+                    if not need[i]:
+                        continue
+                    p = i - g_first
+                    if s == 0:
+                        evaluated += n
+                        wf = wfac[i]
                         for jj in range(n):
-                            keep_r[i, jj] = phr[jj]
-                            keep_i[i, jj] = phi[jj]
-                else:
-                    for jj in range(n):
-                        phr[jj] = keep_r[i, jj]
-                        phi[jj] = keep_i[i, jj]
-                g0i = g0[s, i]
-                fai = fa[s, i]
-                fvi = fv[s, i]
-                ca = child_a[i]
-                cb = child_b[i]
-                for jj in range(n):
-                    pr = phr[jj]
-                    pim = phi[jj]
-                    ir, ii = _recip(pr, pim)
-                    gr = g0i * pr  # g = g0 phi, the same for both segments (Q20)
-                    gi = g0i * pim
-                    dr = gr * gr - gi * gi  # det of a segment = g^2
-                    di = 2.0 * gr * gi
-                    # Arterial segment.
-                    f = om[jj] * fai
-                    ur, ui, vr, vi = _segment_unit(f * ir, f * ii)
-                    a11r = gr * ur - gi * ui
-                    a11i = gr * ui + gi * ur
-                    a12r = gr * vr - gi * vi
-                    a12i = gr * vi + gi * vr
-                    # Venous segment.
-                    f = om[jj] * fvi
-                    ur, ui, vr, vi = _segment_unit(f * ir, f * ii)
-                    v11r = gr * ur - gi * ui
-                    v11i = gr * ui + gi * ur
-                    v12r = gr * vr - gi * vi
-                    v12i = gr * vi + gi * vr
-                    if ca < 0:
-                        # Terminal node: S(Y_A, Y_V).
-                        t11r, t11i = a11r, a11i
-                        t12r, t12i = a12r, a12i
-                        t22r, t22i = a11r, a11i
-                        tdr, tdi = dr, di
+                            w[jj] = wf * sq[jj]
+                        _phi_block(w, n, method, tab_re, tab_im, phr, phi)
+                        if ns > 1:  # kept for the other stiffnesses
+                            for jj in range(n):
+                                keep_r[p, jj] = phr[jj]
+                                keep_i[p, jj] = phi[jj]
                     else:
-                        # S(Y_A, Y_children): den = A22 + C11.
-                        c11r = b11r[ca, jj] + b11r[cb, jj]
-                        c11i = b11i[ca, jj] + b11i[cb, jj]
-                        c12r = b12r[ca, jj] + b12r[cb, jj]
-                        c12i = b12i[ca, jj] + b12i[cb, jj]
-                        c22r = b22r[ca, jj] + b22r[cb, jj]
-                        c22i = b22i[ca, jj] + b22i[cb, jj]
-                        xr, xi = _recip(a11r + c11r, a11i + c11i)
-                        # t11 = (D_A + A11 C11)/den
-                        nr = dr + a11r * c11r - a11i * c11i
-                        ni = di + a11r * c11i + a11i * c11r
-                        t11r = nr * xr - ni * xi
-                        t11i = nr * xi + ni * xr
-                        # t12 = -A12 C12/den
-                        nr = -(a12r * c12r - a12i * c12i)
-                        ni = -(a12r * c12i + a12i * c12r)
-                        t12r = nr * xr - ni * xi
-                        t12i = nr * xi + ni * xr
-                        # t22 = (D_C + A22 C22)/den, D_C = C11 C22 - C12^2
-                        nr = (c11r * c22r - c11i * c22i) - (c12r * c12r - c12i * c12i) + (
-                            a11r * c22r - a11i * c22i)
-                        ni = (c11r * c22i + c11i * c22r) - 2.0 * c12r * c12i + (
-                            a11r * c22i + a11i * c22r)
-                        t22r = nr * xr - ni * xi
-                        t22i = nr * xi + ni * xr
-                        tdr = (t11r * t22r - t11i * t22i) - (t12r * t12r - t12i * t12i)
-                        tdi = (t11r * t22i + t11i * t22r) - 2.0 * t12r * t12i
-                    # S(T, Y_V): den = T22 + V11.
-                    xr, xi = _recip(t22r + v11r, t22i + v11i)
-                    nr = tdr + t11r * v11r - t11i * v11i
-                    ni = tdi + t11r * v11i + t11i * v11r
-                    s11r = nr * xr - ni * xi
-                    s11i = nr * xi + ni * xr
-                    nr = -(t12r * v12r - t12i * v12i)
-                    ni = -(t12r * v12i + t12i * v12r)
-                    s12r = nr * xr - ni * xi
-                    s12i = nr * xi + ni * xr
-                    nr = dr + t22r * v11r - t22i * v11i
-                    ni = di + t22r * v11i + t22i * v11r
-                    s22r = nr * xr - ni * xi
-                    s22i = nr * xi + ni * xr
-                    b11r[i, jj] = s11r
-                    b11i[i, jj] = s11i
-                    b12r[i, jj] = s12r
-                    b12i[i, jj] = s12i
-                    b22r[i, jj] = s22r
-                    b22i[i, jj] = s22i
-                k = slot[s, i]
-                if k >= 0:
+                        for jj in range(n):
+                            phr[jj] = keep_r[p, jj]
+                            phi[jj] = keep_i[p, jj]
+                    g0i = g0[s, i]
+                    fai = fa[s, i]
+                    fvi = fv[s, i]
+                    ri = row[i]
+                    ca = row[child_a[i]] if child_a[i] >= 0 else -1
+                    cb = row[child_b[i]] if child_b[i] >= 0 else -1
                     for jj in range(n):
-                        out_node[s, k, j0 + jj, 0] = complex(b11r[i, jj], b11i[i, jj])
-                        out_node[s, k, j0 + jj, 1] = complex(b12r[i, jj], b12i[i, jj])
-                        out_node[s, k, j0 + jj, 2] = complex(b22r[i, jj], b22i[i, jj])
-                    if s < nseg:
-                        _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg[s], k,
-                                       j0, seg_tmp)
+                        pr = phr[jj]
+                        pim = phi[jj]
+                        ir, ii = _recip(pr, pim)
+                        gr = g0i * pr  # g = g0 phi, the same for both segments (Q20)
+                        gi = g0i * pim
+                        dr = gr * gr - gi * gi  # det of a segment = g^2
+                        di = 2.0 * gr * gi
+                        # Arterial segment.
+                        f = om[jj] * fai
+                        ur, ui, vr, vi = _segment_unit(f * ir, f * ii)
+                        a11r = gr * ur - gi * ui
+                        a11i = gr * ui + gi * ur
+                        a12r = gr * vr - gi * vi
+                        a12i = gr * vi + gi * vr
+                        # Venous segment.
+                        f = om[jj] * fvi
+                        ur, ui, vr, vi = _segment_unit(f * ir, f * ii)
+                        v11r = gr * ur - gi * ui
+                        v11i = gr * ui + gi * ur
+                        v12r = gr * vr - gi * vi
+                        v12i = gr * vi + gi * vr
+                        if ca < 0:
+                            # Terminal node: S(Y_A, Y_V).
+                            t11r, t11i = a11r, a11i
+                            t12r, t12i = a12r, a12i
+                            t22r, t22i = a11r, a11i
+                            tdr, tdi = dr, di
+                        else:
+                            # S(Y_A, Y_children): den = A22 + C11.
+                            c11r = b11r[ca, jj] + b11r[cb, jj]
+                            c11i = b11i[ca, jj] + b11i[cb, jj]
+                            c12r = b12r[ca, jj] + b12r[cb, jj]
+                            c12i = b12i[ca, jj] + b12i[cb, jj]
+                            c22r = b22r[ca, jj] + b22r[cb, jj]
+                            c22i = b22i[ca, jj] + b22i[cb, jj]
+                            xr, xi = _recip(a11r + c11r, a11i + c11i)
+                            # t11 = (D_A + A11 C11)/den
+                            nr = dr + a11r * c11r - a11i * c11i
+                            ni = di + a11r * c11i + a11i * c11r
+                            t11r = nr * xr - ni * xi
+                            t11i = nr * xi + ni * xr
+                            # t12 = -A12 C12/den
+                            nr = -(a12r * c12r - a12i * c12i)
+                            ni = -(a12r * c12i + a12i * c12r)
+                            t12r = nr * xr - ni * xi
+                            t12i = nr * xi + ni * xr
+                            # t22 = (D_C + A22 C22)/den, D_C = C11 C22 - C12^2
+                            nr = (c11r * c22r - c11i * c22i) - (c12r * c12r - c12i * c12i) + (
+                                a11r * c22r - a11i * c22i)
+                            ni = (c11r * c22i + c11i * c22r) - 2.0 * c12r * c12i + (
+                                a11r * c22i + a11i * c22r)
+                            t22r = nr * xr - ni * xi
+                            t22i = nr * xi + ni * xr
+                            tdr = (t11r * t22r - t11i * t22i) - (t12r * t12r - t12i * t12i)
+                            tdi = (t11r * t22i + t11i * t22r) - 2.0 * t12r * t12i
+                        # S(T, Y_V): den = T22 + V11.
+                        xr, xi = _recip(t22r + v11r, t22i + v11i)
+                        nr = tdr + t11r * v11r - t11i * v11i
+                        ni = tdi + t11r * v11i + t11i * v11r
+                        s11r = nr * xr - ni * xi
+                        s11i = nr * xi + ni * xr
+                        nr = -(t12r * v12r - t12i * v12i)
+                        ni = -(t12r * v12i + t12i * v12r)
+                        s12r = nr * xr - ni * xi
+                        s12i = nr * xi + ni * xr
+                        nr = dr + t22r * v11r - t22i * v11i
+                        ni = di + t22r * v11i + t22i * v11r
+                        s22r = nr * xr - ni * xi
+                        s22i = nr * xi + ni * xr
+                        b11r[ri, jj] = s11r
+                        b11i[ri, jj] = s11i
+                        b12r[ri, jj] = s12r
+                        b12i[ri, jj] = s12i
+                        b22r[ri, jj] = s22r
+                        b22i[ri, jj] = s22i
+                    k = slot[s, i]
+                    if k >= 0:
+                        for jj in range(n):
+                            out_node[s, k, j0 + jj, 0] = complex(b11r[ri, jj], b11i[ri, jj])
+                            out_node[s, k, j0 + jj, 1] = complex(b12r[ri, jj], b12i[ri, jj])
+                            out_node[s, k, j0 + jj, 2] = complex(b22r[ri, jj], b22i[ri, jj])
+                        if s < nseg:
+                            _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg[s], k,
+                                           j0, seg_tmp)
     return evaluated
 
 
@@ -1356,12 +1421,12 @@ def _evaluate_at(root_radius, params, settings, omega, nodes, mu, cases, blood, 
     # Pruning keeps the root's admittance only: stored inner nodes need their whole subtree.
     exponent = (TREE_PRUNE_EXPONENT if prune and all(store == "root" for _, store in cases)
                 else np.inf)
-    size = tree_work_size(nodes.count, omega, stiffnesses=ns)
+    size = tree_work_size(nodes, omega, stiffnesses=ns, prune=exponent < np.inf)
     work = np.empty(size) if workspace is None else workspace.array("tree", (size,))
     stiffness = np.array([cases[c][0] for c in order], dtype=np.float64)
     evaluated = _tree_kernel(
         omega, nodes.radius, params.lrr_A * nodes.radius, params.lrr_V * nodes.radius, mu,
-        stiffness, nodes.child_alpha, nodes.child_beta, blood.rho,
+        stiffness, nodes.child_alpha, nodes.child_beta, nodes.generation_start, blood.rho,
         _method_code(settings.womersley), tab_re, tab_im, TREE_BLOCK, exponent, slot,
         out_node, out_seg, work)
     results = [None] * ns

@@ -287,8 +287,10 @@ def test_the_scratch_is_made_once_for_the_largest_trees_of_the_prior(preset):
     trees = [tree_nodes(float(r), corner["alpha"], corner["beta"], corner["r_min"])
              for r in roots]
     cases = 2 if preset == "reference" else 1  # the march at K_V, Q19
-    tree = tree_work_size(max(t.count for t in trees),
-                          tree_frequencies(lm.settings, 2 * lm.K), stiffnesses=cases)
+    omega = tree_frequencies(lm.settings, 2 * lm.K)
+    # the marched trees unpruned (two generations' rows), the others pruned (all rows)
+    tree = max(max(tree_work_size(t, omega, stiffnesses=cases),
+                   tree_work_size(t, omega, prune=True)) for t in trees)
     paths = sum(t.pathway("alpha").size + t.pathway("beta").size for t in trees)
     n_d = 2 * (lm.K + 1)
     assert held == 8 * tree + 16 * 4 * paths * (n_d // 2 + 1) + 8 * 2 * paths * n_d

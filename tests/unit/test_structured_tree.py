@@ -512,7 +512,7 @@ def test_a_reused_workspace_changes_no_result(settings):
     assert evaluated < (0.3 if settings is COR else 0.95) * nodes.count * (omega.size - 1)
     grand_admittance(0.829, big, settings, workspace=work)
     held = work.nbytes
-    assert held == 8 * tree_work_size(tree_nodes(0.829, 0.9, 0.7, 0.002).count, omega)
+    assert held == 8 * tree_work_size(tree_nodes(0.829, 0.9, 0.7, 0.002), omega, prune=True)
     for r0, p in ((0.514, small), (0.514, pruned), (0.293, big), (0.757, small)):
         for n in (None, 130):
             work.array("tree", (held // 8,))[:] = np.nan  # nothing left may reach a result
@@ -556,6 +556,68 @@ def test_pathways_and_grand_admittance_in_one_pass_equal_the_separate_ones(setti
         pruned = grand_admittance(0.514, p, settings, n_samples=n)[1]
         np.testing.assert_allclose(Y, pruned, rtol=0, atol=1e-14 * np.abs(pruned).max())
         assert not np.allclose(Y, paths.node[0], rtol=1e-3)  # K_ST's, not the march's K_V
+
+
+def _kernel_pass(settings, nodes, p, omega, prune, work):
+    # every node's admittances and segments at K_ST and K_V in one kernel pass
+    import model.structured_tree as st
+
+    mu = st.settings_viscosity(nodes.radius, settings)
+    stiffness = np.array([p.K_ST, p.K_V])
+    slot = np.tile(np.arange(nodes.count), (2, 1))
+    out_node = np.empty((2, nodes.count, omega.size, 3), dtype=complex)
+    out_seg = np.empty((2, nodes.count, omega.size, 4), dtype=complex)
+    tab_re, tab_im = st._phi_tables(settings.womersley)
+    evaluated = st._tree_kernel(
+        omega, nodes.radius, p.lrr_A * nodes.radius, p.lrr_V * nodes.radius, mu, stiffness,
+        nodes.child_alpha, nodes.child_beta, nodes.generation_start, st.DEFAULT_BLOOD.rho,
+        st._method_code(settings.womersley), tab_re, tab_im, st.TREE_BLOCK, prune, slot,
+        out_node, out_seg, work)
+    return out_node, out_seg, evaluated
+
+
+@pytest.mark.parametrize("settings", [REF, COR], ids=["reference", "corrected"])
+def test_two_generations_of_rows_give_the_results_of_a_row_per_node(settings):
+    # Unpruned, the kernel keeps two generations' node buffers and reuses them in turn; a
+    # pruning pass keeps a row per node. With a pruning exponent that skips nothing, both
+    # evaluate the same nodes with the same arithmetic: every node's and segment's
+    # admittance bit for bit, in blocks of harmonics (the solver's) or one (the linear
+    # model's), at two stiffnesses, whatever the scratch held before.
+    from model.structured_tree import tree_work_size
+
+    p = validate(dict(alpha=0.9, beta=0.7, r_min=0.002))
+    nodes = tree_nodes(0.829, p.alpha, p.beta, p.r_min)
+    assert np.all(np.diff(nodes.n + nodes.m) >= 0)  # by generation
+    gen = nodes.generation_start
+    assert gen[0] == 0 and gen[-1] == nodes.count and gen.size == (nodes.n + nodes.m)[-1] + 2
+    for n in (None, 128):
+        omega = tree_frequencies(settings, n)
+        results = []
+        for prune in (np.inf, 1e300):
+            size = tree_work_size(nodes, omega, stiffnesses=2, prune=prune < np.inf)
+            work = np.full(size, np.nan)
+            results.append(_kernel_pass(settings, nodes, p, omega, prune, work))
+        (node, seg, done), (node_p, seg_p, done_p) = results
+        assert done == done_p == nodes.count * (omega.size - 1)
+        np.testing.assert_array_equal(node, node_p)
+        np.testing.assert_array_equal(seg, seg_p)
+        assert np.all(np.isfinite(node)) and not np.allclose(node[0], node[1], rtol=1e-3)
+
+
+def test_an_unpruned_pass_over_the_largest_tree_fits_in_a_cache():
+    # The prior's largest tree (891 nodes) at the linear model's 64 harmonics and two
+    # stiffnesses: two generations of rows take well under 1 MB (a core's L2 cache here is
+    # 2 MB), where a row per node takes 5.5 MB
+    from model.params import bounds
+    from model.structured_tree import tree_work_size
+
+    b = bounds()
+    nodes = tree_nodes(0.829, b["alpha"][1], b["beta"][1], b["r_min"][0])
+    omega = tree_frequencies(COR, 128)
+    ring = 8 * tree_work_size(nodes, omega, stiffnesses=2)
+    per_node = 8 * tree_work_size(nodes, omega, stiffnesses=2, prune=True)
+    assert nodes.count == 891
+    assert ring < 0.4e6 and per_node > 5e6
 
 
 def test_damping_of_a_segment_grows_with_frequency():
