@@ -356,34 +356,41 @@ def _phi_region(w, method, top):
 @njit(cache=True, error_model="numpy", fastmath=FAST)
 def _phi_run(w, start, stop, method, region, tab_re, tab_im, out_re, out_im):
     """phi(w[j]) for start <= j < stop, all in one region (see _phi_region)."""
+    # The loops run over views from 0: an index that might be negative (start + j, to
+    # numba) takes the wraparound test at every access, and LLVM leaves such loops scalar
+    # (9x slower for the Chebyshev pieces, measured).
+    x_in = w[start:stop]
+    re = out_re[start:stop]
+    im = out_im[start:stop]
+    n_run = x_in.size
     if method == 0:
         # Reference approximations (numerics §4.5): phi_S = sqrt(i w^2/8 + w^4/48) and
         # phi_L = sqrt(1 - (2/(sqrt(i) w)) (1 + 1/(2 w))), blended for 2 < w <= 3.
         h = math.sqrt(0.5)
         if region == 0:
-            for j in range(start, stop):
-                w2 = w[j] * w[j]
-                out_re[j], out_im[j] = _csqrt(w2 * w2 / 48.0, w2 / 8.0)
+            for j in range(n_run):
+                w2 = x_in[j] * x_in[j]
+                re[j], im[j] = _csqrt(w2 * w2 / 48.0, w2 / 8.0)
         elif region == 2:
-            for j in range(start, stop):
-                t = (2.0 / w[j]) * (1.0 + 1.0 / (2.0 * w[j]))
-                out_re[j], out_im[j] = _csqrt(1.0 - t * h, t * h)
+            for j in range(n_run):
+                t = (2.0 / x_in[j]) * (1.0 + 1.0 / (2.0 * x_in[j]))
+                re[j], im[j] = _csqrt(1.0 - t * h, t * h)
         else:
-            for j in range(start, stop):
-                x = w[j]
+            for j in range(n_run):
+                x = x_in[j]
                 w2 = x * x
                 sr, si = _csqrt(w2 * w2 / 48.0, w2 / 8.0)
                 t = (2.0 / x) * (1.0 + 1.0 / (2.0 * x))
                 lr, li = _csqrt(1.0 - t * h, t * h)
-                out_re[j] = (3.0 - x) * sr + (x - 2.0) * lr
-                out_im[j] = (3.0 - x) * si + (x - 2.0) * li
+                re[j] = (3.0 - x) * sr + (x - 2.0) * lr
+                im[j] = (3.0 - x) * si + (x - 2.0) * li
         return
     # Exact factor from the Chebyshev pieces, by Clenshaw's recurrence. The degree is a
     # literal (BESSEL_TABLE_DEGREE) so that LLVM unrolls it and vectorises over j.
     last = region == tab_re.shape[0] - 1
     top = tab_re.shape[0] - 1.0
-    for j in range(start, stop):
-        x = 2.0 * top / w[j] - 1.0 if last else 2.0 * (w[j] - region) - 1.0
+    for j in range(n_run):
+        x = 2.0 * top / x_in[j] - 1.0 if last else 2.0 * (x_in[j] - region) - 1.0
         x2 = 2.0 * x
         b1r = 0.0
         b1i = 0.0
@@ -396,9 +403,9 @@ def _phi_run(w, start, stop, method, region, tab_re, tab_im, out_re, out_im):
             b2i = b1i
             b1r = tr
             b1i = ti
-        scale = 1.0 if last else w[j]
-        out_re[j] = scale * (tab_re[region, 0] + x * b1r - b2r)
-        out_im[j] = scale * (tab_im[region, 0] + x * b1i - b2i)
+        scale = 1.0 if last else x_in[j]
+        re[j] = scale * (tab_re[region, 0] + x * b1r - b2r)
+        im[j] = scale * (tab_im[region, 0] + x * b1i - b2i)
 
 
 @njit(cache=True, error_model="numpy", fastmath=FAST)
@@ -413,6 +420,78 @@ def _phi_block(w, n, method, tab_re, tab_im, out_re, out_im):
             stop += 1
         _phi_run(w, start, stop, method, region, tab_re, tab_im, out_re, out_im)
         start = stop
+
+
+@njit(cache=True, error_model="numpy", fastmath=FAST)
+def _phi_generation(wfac, sq, n, lo, hi, need, method, tab_re, tab_im, bounds, at,
+                    flat_w, flat_re, flat_im, out_re, out_im):
+    """phi(w) at w = wfac[i] sq[j], j < n, of the nodes lo <= i < hi where ``need[i]``,
+    into ``out_*[i - lo, j]``: region by region (see _phi_region) for all these nodes at
+    once, gathered into ``flat_*`` (at least (hi - lo) n), so that each region is one long
+    loop. Node by node, a node's few harmonics in each of its regions left much of the work
+    to the loops' scalar remainders: 11.8 ns per (node, harmonic) instead of 4.6 for the
+    exact factor, 4.9 instead of 2.5 for the approximations, over the prior's largest tree
+    (measured). The same values, bit for bit. ``sq`` ascending; ``bounds``
+    (hi - lo, regions + 3) and ``at`` (2, regions + 1) are integer scratch."""
+    top = tab_re.shape[0] - 1
+    regions = 3 if method == 0 else top + 1
+    # bounds[p, r]: node p's first harmonic in a region >= r (w ascends with j), and its
+    # first and last regions; at[0, r]: where region r starts in flat_*
+    for r in range(regions + 1):
+        at[0, r] = 0
+    for i in range(lo, hi):
+        if not need[i]:
+            continue
+        p = i - lo
+        wf = wfac[i]
+        cur = _phi_region(wf * sq[0], method, top)
+        last = _phi_region(wf * sq[n - 1], method, top)
+        bounds[p, regions + 1] = cur
+        bounds[p, regions + 2] = last
+        for r in range(cur + 1):
+            bounds[p, r] = 0
+        if last > cur:
+            for j in range(1, n):
+                reg = _phi_region(wf * sq[j], method, top)
+                while cur < reg:
+                    cur += 1
+                    bounds[p, cur] = j
+        for r in range(last + 1, regions + 1):
+            bounds[p, r] = n
+        for r in range(bounds[p, regions + 1], last + 1):
+            at[0, r + 1] += bounds[p, r + 1] - bounds[p, r]
+    for r in range(regions):
+        at[0, r + 1] += at[0, r]
+    # gather node by node, a loop per region, and scatter back in the same order; the
+    # copies index with unsigned integers, which numba does not test for wraparound (LLVM
+    # vectorises them then: 5x faster, measured)
+    one = np.uint64(1)
+    for r in range(regions):
+        at[1, r] = at[0, r]
+    for i in range(lo, hi):
+        if need[i]:
+            p = i - lo
+            wf = wfac[i]
+            for r in range(bounds[p, regions + 1], bounds[p, regions + 2] + 1):
+                k = np.uint64(at[1, r])
+                for j in range(np.uint64(bounds[p, r]), np.uint64(bounds[p, r + 1])):
+                    flat_w[k] = wf * sq[j]
+                    k += one
+                at[1, r] = np.int64(k)
+    for r in range(regions):
+        if at[1, r] > at[0, r]:
+            _phi_run(flat_w, at[0, r], at[1, r], method, r, tab_re, tab_im, flat_re, flat_im)
+        at[1, r] = at[0, r]
+    for i in range(lo, hi):
+        if need[i]:
+            p = i - lo
+            for r in range(bounds[p, regions + 1], bounds[p, regions + 2] + 1):
+                k = np.uint64(at[1, r])
+                for j in range(np.uint64(bounds[p, r]), np.uint64(bounds[p, r + 1])):
+                    out_re[p, j] = flat_re[k]
+                    out_im[p, j] = flat_im[k]
+                    k += one
+                at[1, r] = np.int64(k)
 
 
 def _phi_tables(method: str) -> tuple[np.ndarray, np.ndarray]:
@@ -1021,8 +1100,7 @@ def tree_work_size(nodes: TreeNodes, omega: np.ndarray, block: int = TREE_BLOCK,
     n = omega.size - int(omega.size > 0 and omega[0] == 0.0)
     nb = int(_block_length(n, int(block)))
     width, _, rows = _node_rows(nodes.generation_start, nb, bool(prune))
-    kept = 2 * width * nb if stiffnesses > 1 else 0
-    return 6 * int(stiffnesses) * rows * nb + kept + int(_lanes_size(nb))
+    return 6 * int(stiffnesses) * rows * nb + int(_lanes_size(nb, width))
 
 
 @njit(cache=True, error_model="numpy")
@@ -1051,9 +1129,11 @@ LANE_GAP: int = 256
 
 
 @njit(cache=True, error_model="numpy")
-def _lanes_size(nb):
-    """Doubles of the tree kernel's per-harmonic arrays for blocks of ``nb`` harmonics
-    (sq, om, w, phr, phi and the segments' (8, nb)), each after LANE_GAP free ones.
+def _lanes_size(nb, width):
+    """Doubles of the tree kernel's per-harmonic arrays for blocks of ``nb`` harmonics and
+    generations of at most ``width`` nodes (sq, om, the segments' (8, nb), a generation's
+    Womersley factors (2, width, nb) and their gathered arguments and values (3, width
+    nb)), each after LANE_GAP free ones.
 
     LLVM vectorises the loops over harmonics behind a run-time check that the arrays they
     read and write are far enough apart (about 1 kB); where two of them are closer it runs
@@ -1061,7 +1141,7 @@ def _lanes_size(nb):
     allocator puts them, and a thread's fresh arena puts them side by side: the kernel
     took 1.7 ms instead of 1.2 ms for an 891-node tree (measured), in whichever thread had
     such an arena. Carved from the caller's scratch with gaps, they never are."""
-    return 13 * nb + 6 * LANE_GAP
+    return (10 + 5 * width) * nb + 8 * LANE_GAP
 
 
 @njit(cache=True, error_model="numpy", fastmath=FAST, nogil=True)
@@ -1135,11 +1215,9 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, g
         for i in range(gen_start[g], gen_start[g + 1]):
             row[i] = (g % 2) * half + (i - gen_start[g]) if half > 0 else i
     size = ns * rows * nb
-    # and the Womersley factors of a generation, where more stiffnesses share them
-    kept = width * nb if ns > 1 else 0
-    lanes = 6 * size + 2 * kept
-    if work.size < lanes + _lanes_size(nb):
-        work = np.empty(lanes + _lanes_size(nb))
+    lanes = 6 * size
+    if work.size < lanes + _lanes_size(nb, width):
+        work = np.empty(lanes + _lanes_size(nb, width))
     if pruning:
         work[:6 * size] = 0.0
     all11r = work[0:size].reshape((ns, rows, nb))
@@ -1148,17 +1226,27 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, g
     all12i = work[3 * size:4 * size].reshape((ns, rows, nb))
     all22r = work[4 * size:5 * size].reshape((ns, rows, nb))
     all22i = work[5 * size:6 * size].reshape((ns, rows, nb))
-    keep_r = work[6 * size:6 * size + kept].reshape((width if ns > 1 else 0, nb))
-    keep_i = work[6 * size + kept:6 * size + 2 * kept].reshape((width if ns > 1 else 0, nb))
-    # the per-harmonic arrays, apart (see _lanes_size)
-    step = nb + LANE_GAP
+    # the per-harmonic arrays, apart (see _lanes_size); a generation's Womersley factors,
+    # which all stiffnesses share
     at = lanes + LANE_GAP
     sq = work[at:at + nb]
-    om = work[at + step:at + step + nb]
-    w = work[at + 2 * step:at + 2 * step + nb]
-    phr = work[at + 3 * step:at + 3 * step + nb]
-    phi = work[at + 4 * step:at + 4 * step + nb]
-    seg_tmp = work[at + 5 * step:at + 5 * step + 8 * nb].reshape((8, nb))
+    at += nb + LANE_GAP
+    om = work[at:at + nb]
+    at += nb + LANE_GAP
+    seg_tmp = work[at:at + 8 * nb].reshape((8, nb))
+    at += 8 * nb + LANE_GAP
+    gphr = work[at:at + width * nb].reshape((width, nb))
+    at += width * nb + LANE_GAP
+    gphi = work[at:at + width * nb].reshape((width, nb))
+    at += width * nb + LANE_GAP
+    flat_w = work[at:at + width * nb]
+    at += width * nb + LANE_GAP
+    flat_re = work[at:at + width * nb]
+    at += width * nb + LANE_GAP
+    flat_im = work[at:at + width * nb]
+    regions = 3 if method == 0 else tab_re.shape[0]
+    bounds = np.empty((width, regions + 3), dtype=np.int64)
+    starts = np.empty((2, regions + 1), dtype=np.int64)
     evaluated = 0
     for j0 in range(first, nf, nb):
         n = min(nb, nf - j0)
@@ -1170,6 +1258,8 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, g
                          need, depth, own, w1, pr1, pi1)
         for g in range(gen_start.size - 2, -1, -1):  # generations, the last first
             g_first = gen_start[g]
+            _phi_generation(wfac, sq, n, g_first, gen_start[g + 1], need, method, tab_re,
+                            tab_im, bounds, starts, flat_w, flat_re, flat_im, gphr, gphi)
             for s in range(ns):
                 b11r = all11r[s]
                 b11i = all11i[s]
@@ -1183,18 +1273,6 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, g
                     p = i - g_first
                     if s == 0:
                         evaluated += n
-                        wf = wfac[i]
-                        for jj in range(n):
-                            w[jj] = wf * sq[jj]
-                        _phi_block(w, n, method, tab_re, tab_im, phr, phi)
-                        if ns > 1:  # kept for the other stiffnesses
-                            for jj in range(n):
-                                keep_r[p, jj] = phr[jj]
-                                keep_i[p, jj] = phi[jj]
-                    else:
-                        for jj in range(n):
-                            phr[jj] = keep_r[p, jj]
-                            phi[jj] = keep_i[p, jj]
                     g0i = g0[s, i]
                     fai = fa[s, i]
                     fvi = fv[s, i]
@@ -1202,8 +1280,8 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, g
                     ca = row[child_a[i]] if child_a[i] >= 0 else -1
                     cb = row[child_b[i]] if child_b[i] >= 0 else -1
                     for jj in range(n):
-                        pr = phr[jj]
-                        pim = phi[jj]
+                        pr = gphr[p, jj]
+                        pim = gphi[p, jj]
                         ir, ii = _recip(pr, pim)
                         gr = g0i * pr  # g = g0 phi, the same for both segments (Q20)
                         gi = g0i * pim
@@ -1284,18 +1362,19 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, g
                             out_node[s, k, j0 + jj, 1] = complex(b12r[ri, jj], b12i[ri, jj])
                             out_node[s, k, j0 + jj, 2] = complex(b22r[ri, jj], b22i[ri, jj])
                         if s < nseg:
-                            _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg[s], k,
-                                           j0, seg_tmp)
+                            _segments_into(om, n, gphr, gphi, p, g0i, fai, fvi, out_seg[s],
+                                           k, j0, seg_tmp)
     return evaluated
 
 
 @njit(cache=True, error_model="numpy", fastmath=FAST)
-def _segments_into(om, n, phr, phi, g0i, fai, fvi, out_seg, i, j0, tmp):
+def _segments_into(om, n, phr, phi, p, g0i, fai, fvi, out_seg, i, j0, tmp):
     # Recompute the node's segment admittances for the distal march (into slot i): in
-    # real arithmetic into ``tmp`` (8, >= n), a loop LLVM vectorises, then into out_seg.
+    # real arithmetic into ``tmp`` (8, >= n), a loop LLVM vectorises, then into out_seg;
+    # the Womersley factors are row p of phr and phi.
     for jj in range(n):
-        pr = phr[jj]
-        pim = phi[jj]
+        pr = phr[p, jj]
+        pim = phi[p, jj]
         ir, ii = _recip(pr, pim)
         gr = g0i * pr
         gi = g0i * pim

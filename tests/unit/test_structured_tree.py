@@ -576,6 +576,42 @@ def _kernel_pass(settings, nodes, p, omega, prune, work):
     return out_node, out_seg, evaluated
 
 
+@pytest.mark.parametrize("method", ["approx", "bessel"])
+def test_a_generations_womersley_factors_region_by_region_are_each_nodes_own(method):
+    # The kernel evaluates a generation's factors region by region (gathered from all its
+    # nodes, so each region is one long loop): node by node, each is the factor of its w,
+    # bit for bit, nodes not needed (pruned) are left as they were, and the scratch's
+    # earlier contents reach nothing. w spans every region here (0.01 to 150).
+    import model.structured_tree as st
+
+    rng = np.random.default_rng(7)
+    n, nodes = 64, 60
+    sq = np.sqrt(2 * np.pi * np.arange(1, n + 1) / 0.85)
+    wfac = rng.permutation(np.geomspace(0.004, 3.2, nodes))
+    need = rng.random(nodes) < 0.8
+    tab_re, tab_im = st._phi_tables(method)
+    regions = 3 if method == "approx" else tab_re.shape[0]
+    lo, hi = 3, nodes  # a generation that starts past node 0
+    width = hi - lo
+    bounds = np.full((width, regions + 3), -7, dtype=np.int64)
+    starts = np.full((2, regions + 1), -7, dtype=np.int64)
+    flat = [np.full(width * n, np.nan) for _ in range(3)]
+    out_re, out_im = np.full((width, n), -1.0), np.full((width, n), -2.0)
+    st._phi_generation(wfac, sq, n, lo, hi, need, st._method_code(method), tab_re, tab_im,
+                       bounds, starts, *flat, out_re, out_im)
+    seen = set()
+    for i in range(lo, hi):
+        got = out_re[i - lo] + 1j * out_im[i - lo]
+        if need[i]:
+            w = wfac[i] * sq
+            np.testing.assert_array_equal(got, womersley_factor(w, method))
+            seen.update(int(st._phi_region(x, st._method_code(method), regions - 1))
+                        for x in w)
+        else:
+            assert np.all(got == -1.0 - 2.0j)
+    assert seen == set(range(regions))
+
+
 @pytest.mark.parametrize("settings", [REF, COR], ids=["reference", "corrected"])
 def test_two_generations_of_rows_give_the_results_of_a_row_per_node(settings):
     # Unpruned, the kernel keeps two generations' node buffers and reuses them in turn; a
