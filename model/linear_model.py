@@ -48,9 +48,14 @@ TREE_CACHE = 8
 
 #: Threads that evaluate a point together (the compiled kernels release the GIL): the
 #: calling thread and a helper take the point's trees from one queue, longest first; the
-#: distal march is split in two groups of about equal pathway nodes, and the helper runs
-#: the caller's ``alongside`` work while the calling thread solves the network.
+#: distal march is split in two groups of about equal work, and the helper runs the
+#: caller's ``alongside`` work while the calling thread solves the network.
 TREE_THREADS = 2
+
+#: The proximal fields' cost in pathway nodes marched (0.45 ms against 3.3 us a node at
+#: the prior's corner, measured): the calling thread, which forms them after its share of
+#: the march, takes that many nodes less.
+PROXIMAL_NODES = 130
 
 #: Smallest factor sqrt(A / A0) = 1 + P / fr the linear model's areas take (the linear
 #: pressure can fall below -fr in extreme corners of the prior, where A would vanish).
@@ -614,10 +619,11 @@ class LinearModel:
     def _distal_and_proximal(self, inp, harmonics: _Harmonics, p_distal: np.ndarray,
                              pathways: Mapping[int, object]) -> dict[str, np.ndarray]:
         """The record's proximal fields and the distal profiles of the trees
-        ``pathways``: with a helper thread, the trees are marched in two groups of about
-        equal pathway nodes, one of them in the helper while this thread marches the other
-        and forms the proximal fields (each tree's profiles are its own: the same, bit for
-        bit, in any grouping)."""
+        ``pathways``: with a helper thread, the trees are marched in two groups, one of
+        them in the helper while this thread marches the other and forms the proximal
+        fields, of about equal work (pathway nodes, the proximal fields counted as
+        :data:`PROXIMAL_NODES`); each tree's profiles are its own: the same, bit for bit, in
+        any grouping."""
         from .records import pathway_profiles
 
         def profiles(group):
@@ -633,20 +639,23 @@ class LinearModel:
             return rec
         size = {t: pathways[t].stored.size for t in chosen}
         groups: list[list[int]] = [[], []]
-        load = [0, 0]
+        load = [PROXIMAL_NODES, 0]  # this thread's group first
         for t in sorted(chosen, key=lambda t: -size[t]):
             g = int(load[1] < load[0])
             groups[g].append(t)
             load[g] += size[t]
-        other = self._helper().submit(profiles, groups[1])
+        other = self._helper().submit(profiles, groups[1])  # never empty: it has the first
         try:
-            prof = profiles(groups[0])
+            prof = profiles(groups[0]) if groups[0] else None
             rec = self._proximal(inp, harmonics)
         finally:
             wait([other])
         rest = other.result()
-        for name, values in prof.items():
-            values[groups[1]] = rest[name][groups[1]]
+        if prof is None:
+            prof = rest
+        else:
+            for name, values in prof.items():
+                values[groups[1]] = rest[name][groups[1]]
         rec.update(prof)
         return rec
 

@@ -1356,11 +1356,12 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, g
                         b22r[ri, jj] = s22r
                         b22i[ri, jj] = s22i
                     k = slot[s, i]
-                    if k >= 0:
-                        for jj in range(n):
-                            out_node[s, k, j0 + jj, 0] = complex(b11r[ri, jj], b11i[ri, jj])
-                            out_node[s, k, j0 + jj, 1] = complex(b12r[ri, jj], b12i[ri, jj])
-                            out_node[s, k, j0 + jj, 2] = complex(b22r[ri, jj], b22i[ri, jj])
+                    if k >= 0:  # unsigned harmonics: no wraparound tests (see _phi_run)
+                        for jj in range(np.uint64(n)):
+                            jo = np.uint64(j0) + jj
+                            out_node[s, k, jo, 0] = complex(b11r[ri, jj], b11i[ri, jj])
+                            out_node[s, k, jo, 1] = complex(b12r[ri, jj], b12i[ri, jj])
+                            out_node[s, k, jo, 2] = complex(b22r[ri, jj], b22i[ri, jj])
                         if s < nseg:
                             _segments_into(om, n, gphr, gphi, p, g0i, fai, fvi, out_seg[s],
                                            k, j0, seg_tmp)
@@ -1390,9 +1391,10 @@ def _segments_into(om, n, phr, phi, p, g0i, fai, fvi, out_seg, i, j0, tmp):
         tmp[5, jj] = gr * ui + gi * ur
         tmp[6, jj] = gr * vr - gi * vi
         tmp[7, jj] = gr * vi + gi * vr
-    for jj in range(n):
+    for jj in range(np.uint64(n)):  # unsigned: no wraparound tests (see _phi_run)
+        jo = np.uint64(j0) + jj
         for q in range(4):
-            out_seg[i, j0 + jj, q] = complex(tmp[2 * q, jj], tmp[2 * q + 1, jj])
+            out_seg[i, jo, q] = complex(tmp[2 * q, jj], tmp[2 * q + 1, jj])
 
 
 # --------------------------------------------------------------------------------------

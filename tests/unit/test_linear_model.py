@@ -188,13 +188,19 @@ def test_the_banded_elimination_on_random_graphs_in_any_order():
 @pytest.mark.parametrize("preset", ["corrected", "reference"])
 def test_trees_in_two_threads_give_the_same_record(preset):
     # the trees of a point are split between the calling thread and a helper: the same
-    # evaluations, so the same record bit for bit (distal profiles of some trees or all),
-    # and the trees kept for the next point are the same too
-    from model.linear_model import LinearModel
+    # evaluations, so the same record bit for bit (distal profiles of some trees or all:
+    # two small ones are both marched by the helper, the calling thread forming the
+    # proximal fields), and the trees kept for the next point are the same too
+    from model.linear_model import PROXIMAL_NODES, LinearModel
+    from model.structured_tree import tree_nodes
 
     point = {"alpha": 0.88, "beta": 0.62, "r_min": 0.004, "lrr_A": 35.0, "K_A": 8.0e5}
     one, two = LinearModel(preset, threads=1), LinearModel(preset, threads=2)
-    for trees in (None, (2,), ()):
+    roots = one.network.radius[one.network.terminal_arteries]
+    paths = [tree_nodes(float(roots[t]), 0.88, 0.62, 0.004) for t in (2, 3)]
+    assert sum(t.pathway("alpha").size + t.pathway("beta").size - 1 for t in paths) < (
+        PROXIMAL_NODES)
+    for trees in (None, (2,), (), (2, 3)):
         a = one.record(point, trees=trees)
         b = two.record(point, trees=trees)
         assert a.keys() == b.keys()
