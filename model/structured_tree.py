@@ -24,11 +24,13 @@ impulse_response    the four nondimensional impulse responses the 1D solver conv
 
 Notes
 -----
-Numerics and speed. A tree of ~200 nodes is evaluated at 4097 harmonics in ~30 ms. The
-kernel runs over blocks of 64 harmonics and, inside a block, node by node (children first)
-with the harmonics innermost, so that LLVM vectorises the loops: the hot code is
-branch-free, calls no library function but sqrt (sin/cos and exp are short polynomials
-after range reduction, accurate to ~1 ulp) and uses no complex division. The segment
+Numerics and speed. A tree of ~200 nodes is evaluated at 4097 harmonics in ~10 ms. The
+kernel runs over blocks of 64 harmonics and, inside a block, generation by generation
+(children first: unpruned, two generations' node buffers serve in turn), the Womersley
+factors of a generation region by region, then node by node with the harmonics innermost,
+so that LLVM vectorises the loops: the hot code is branch-free, calls no library function
+but sqrt (sin/cos and exp are short polynomials after range reduction, accurate to ~1 ulp),
+uses no complex division and indexes its loops so that numba adds no wraparound tests. The segment
 admittance is formed from ``E = exp(2 i kappa)`` on the half plane where ``|E| <= 1``,
 which cannot overflow for large ``|Im kappa|`` and does not cancel for small ``kappa``;
 ``det Y_seg = g^2`` exactly. Nodes whose reflections reach the root damped by more than
@@ -428,10 +430,10 @@ def _phi_generation(wfac, sq, n, lo, hi, need, method, tab_re, tab_im, bounds, a
     """phi(w) at w = wfac[i] sq[j], j < n, of the nodes lo <= i < hi where ``need[i]``,
     into ``out_*[i - lo, j]``: region by region (see _phi_region) for all these nodes at
     once, gathered into ``flat_*`` (at least (hi - lo) n), so that each region is one long
-    loop. Node by node, a node's few harmonics in each of its regions left much of the work
-    to the loops' scalar remainders: 11.8 ns per (node, harmonic) instead of 4.6 for the
-    exact factor, 4.9 instead of 2.5 for the approximations, over the prior's largest tree
-    (measured). The same values, bit for bit. ``sq`` ascending; ``bounds``
+    loop. Node by node, a node's few harmonics in each of its regions leave much of the
+    work to the loops' scalar remainders: 8.6 ns per (node, harmonic) instead of 4.9 for
+    the exact factor, 3.3 instead of 1.8 for the approximations, over the prior's largest
+    tree (measured). The same values, bit for bit. ``sq`` ascending; ``bounds``
     (hi - lo, regions + 3) and ``at`` (2, regions + 1) are integer scratch."""
     top = tab_re.shape[0] - 1
     regions = 3 if method == 0 else top + 1
@@ -984,8 +986,8 @@ def tree_nodes(root_radius: float, alpha: float, beta: float, r_min: float) -> T
 # --------------------------------------------------------------------------------------
 
 #: Harmonics per block of the tree kernel, about (the blocks of one call are made equal in
-#: size; node buffers of 6 x nodes x block doubles, which stay in the L2 cache for trees of
-#: a few hundred nodes).
+#: size; node buffers of 6 x rows x block doubles, two generations' rows unpruned, which
+#: stay in the L2 cache, and a row per node pruned: see _node_rows).
 TREE_BLOCK: int = 64
 
 #: Attenuation exponent beyond which a node's reflections no longer reach the root's
