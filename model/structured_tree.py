@@ -29,9 +29,9 @@ kernel runs over blocks of 64 harmonics and, inside a block, generation by gener
 (children first: unpruned, two generations' node buffers serve in turn), the Womersley
 factors of a generation region by region, then node by node with the harmonics innermost,
 so that LLVM vectorises the loops: the hot code is branch-free, calls no library function
-but sqrt (sin/cos and exp are short polynomials after range reduction, accurate to ~1 ulp),
-uses no complex division and indexes its loops so that numba adds no wraparound tests. The segment
-admittance is formed from ``E = exp(2 i kappa)`` on the half plane where ``|E| <= 1``,
+but sqrt (sin/cos and exp are short polynomials after range reduction, accurate to ~1
+ulp), uses no complex division, and indexes so that numba adds no wraparound tests. The
+segment admittance is formed from ``E = exp(2 i kappa)`` on the half plane where ``|E| <= 1``,
 which cannot overflow for large ``|Im kappa|`` and does not cancel for small ``kappa``;
 ``det Y_seg = g^2`` exactly. Nodes whose reflections reach the root damped by more than
 ``exp(-TREE_PRUNE_EXPONENT)`` are skipped for the root's admittance (numerics §4.6: a
@@ -1207,10 +1207,10 @@ def _tree_kernel(omega, radius, len_a, len_v, mu, stiffness, child_a, child_b, g
     pi1 = np.empty(1)
     nb = _block_length(nf - first, block)
     # Node buffers (real/imaginary parts of Y11, Y12, Y22) for one block of harmonics, in
-    # the caller's scratch, a row per node (see _node_rows): without pruning, where every
-    # node is evaluated in every block before its parent reads it, the rows of two
-    # generations, in turn; with pruning a row per node, zeros first: a skipped node's
-    # parent reads a closed end until its first evaluation.
+    # the caller's scratch (see _node_rows): without pruning, where every node is
+    # evaluated in every block before its parent reads it, two generations' rows in turn;
+    # with pruning a row per node, zeros first: a skipped node's parent reads a closed end
+    # until its first evaluation.
     width, half, rows = _node_rows(gen_start, nb, pruning)
     row = np.empty(nn, dtype=np.int64)
     for g in range(gen_start.size - 1):
