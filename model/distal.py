@@ -575,34 +575,41 @@ def march_profiles(p_distal_mmhg: np.ndarray, pairs: list[tuple[int, int, float]
     sizes = [pth.size for _, paths in marched for pth in paths]
     offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
     work = Workspace() if workspace is None else workspace
-    spectra = work.array("march_spectra", (4, int(offsets[-1]), nf), complex)
     radius = np.empty(int(offsets[-1]))
     for t, (tree, paths) in enumerate(marched):
         for w, pth in enumerate(paths):
             first = int(offsets[2 * t + w])
-            h = tree.omega.size  # nf, or nf - 1: the Nyquist harmonic left out, as zeros
+            radius[first:first + pth.size] = tree.nodes.radius[pth]
+    mu = settings_viscosity(radius, settings, blood)
+    stats = np.empty((2, 4, radius.size))
+    # tree by tree, in scratch for one tree's pathways, which stays in the cache from the
+    # march to the statistics (all trees at once, megabytes, went out to memory and back)
+    width = max(sizes[2 * t] + sizes[2 * t + 1] for t in range(len(marched)))
+    spectra_all = work.array("march_spectra", (4 * width * nf,), complex)
+    series_all = work.array("march_series", (2 * width * n,))
+    for t, (tree, paths) in enumerate(marched):
+        a, b = int(offsets[2 * t]), int(offsets[2 * t + 2])
+        spectra = spectra_all[:4 * (b - a) * nf].reshape(4, b - a, nf)
+        h = tree.omega.size  # nf, or nf - 1: the Nyquist harmonic left out, as zeros
+        for w, pth in enumerate(paths):
+            first = int(offsets[2 * t + w]) - a
             _march_kernel(tree.packed_node, tree.packed_segments, tree.position(pth),
                           hat[2 * t, :h], hat[2 * t + 1, :h], spectra, first)
-            spectra[:, first:first + pth.size, h:] = 0.0
-            radius[first:first + pth.size] = tree.nodes.radius[pth]
-    # the pressures' time series (the cyclic stretch needs their extremes); the flows enter
-    # through their spectra
-    series = np.fft.irfft(spectra[:2], n=n, axis=-1,
-                          out=work.array("march_series", (2, int(offsets[-1]), n)))
-    series *= n
-    if not (np.isfinite(series.sum()) and np.isfinite(spectra.sum())):
-        for t, (_, _, root) in enumerate(pairs):  # name the first tree that failed
-            nodes = slice(offsets[2 * t], offsets[2 * t + 2])
-            if not (np.all(np.isfinite(series[:, nodes]))
-                    and np.all(np.isfinite(spectra[:, nodes]))):
-                raise ParameterError(
-                    f"non-finite pathway pressures or flows for root radius {root:g} cm and "
-                    f"parameters {params.as_dict()}")
-    stats = np.empty((2, 4, radius.size))
-    if not _stats_kernel(series, spectra[2:], radius,
-                         settings_viscosity(radius, settings, blood), 4.0 / 3.0 * k,
-                         law == "legacy", stats):
-        raise ValueError("pressure reaches (4/3) K: the legacy area law is singular")
+        spectra[:, :, h:] = 0.0
+        # the pressures' time series (the cyclic stretch needs their extremes); the flows
+        # enter through their spectra
+        series = np.fft.irfft(spectra[:2], n=n, axis=-1,
+                              out=series_all[:2 * (b - a) * n].reshape(2, b - a, n))
+        series *= n
+        if not (np.isfinite(series.sum()) and np.isfinite(spectra.sum())):
+            raise ParameterError(
+                f"non-finite pathway pressures or flows for root radius {pairs[t][2]:g} cm "
+                f"and parameters {params.as_dict()}")
+        one = np.empty((2, 4, b - a))
+        if not _stats_kernel(series, spectra[2:], radius[a:b], mu[a:b], 4.0 / 3.0 * k,
+                             law == "legacy", one):
+            raise ValueError("pressure reaches (4/3) K: the legacy area law is singular")
+        stats[:, :, a:b] = one
     # (cs, wss, mean p [dyn/cm^2], mean q) -> PROFILE_QUANTITIES, pressure in mmHg
     values = np.ascontiguousarray(np.stack(
         [stats[:, 2] / DYN_PER_MMHG, stats[:, 3], stats[:, 1], stats[:, 0]], axis=1))

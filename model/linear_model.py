@@ -332,7 +332,8 @@ class LinearModel:
         """The scratch the prior's largest trees need here (its largest alpha and beta,
         its smallest r_min): the tree kernel's for the largest tree, at the model's
         harmonics and stiffnesses (two where the march takes K_V, Q19), and the march's
-        spectra and pressure series for all the trees' pathways at once."""
+        spectra and pressure series for the pathways of one tree (it marches them tree by
+        tree)."""
         from .params import bounds
         from .structured_tree import tree_frequencies, tree_nodes, tree_work_size
 
@@ -344,7 +345,7 @@ class LinearModel:
         # the marched trees unpruned, the others pruned (a row per node)
         tree = max(max(tree_work_size(t, omega, stiffnesses=stiffnesses),
                        tree_work_size(t, omega, prune=True)) for t in trees)
-        nodes = sum(t.pathway("alpha").size + t.pathway("beta").size for t in trees)
+        nodes = max(t.pathway("alpha").size + t.pathway("beta").size for t in trees)
         n_d = 2 * (self.K + 1)
         return {"tree": (tree, np.float64),
                 "march_spectra": (4 * nodes * (n_d // 2 + 1), np.complex128),

@@ -297,7 +297,7 @@ def test_the_scratch_is_made_once_for_the_largest_trees_of_the_prior(preset):
     # the marched trees unpruned (two generations' rows), the others pruned (all rows)
     tree = max(max(tree_work_size(t, omega, stiffnesses=cases),
                    tree_work_size(t, omega, prune=True)) for t in trees)
-    paths = sum(t.pathway("alpha").size + t.pathway("beta").size for t in trees)
+    paths = max(t.pathway("alpha").size + t.pathway("beta").size for t in trees)
     n_d = 2 * (lm.K + 1)
     assert held == 8 * tree + 16 * 4 * paths * (n_d // 2 + 1) + 8 * 2 * paths * n_d
 
