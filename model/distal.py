@@ -584,7 +584,7 @@ def march_profiles(p_distal_mmhg: np.ndarray, pairs: list[tuple[int, int, float]
     stats = np.empty((2, 4, radius.size))
     # tree by tree, in scratch for one tree's pathways, which stays in the cache from the
     # march to the statistics (all trees at once, megabytes, went out to memory and back)
-    width = max(sizes[2 * t] + sizes[2 * t + 1] for t in range(len(marched)))
+    width = max((sizes[2 * t] + sizes[2 * t + 1] for t in range(len(marched))), default=0)
     spectra_all = work.array("march_spectra", (4 * width * nf,), complex)
     series_all = work.array("march_series", (2 * width * n,))
     for t, (tree, paths) in enumerate(marched):

@@ -169,9 +169,11 @@ def test_bad_input():
 
 @pytest.mark.parametrize("settings", [REF, COR], ids=["reference", "corrected"])
 def test_march_profiles_are_the_pathway_profiles_bit_for_bit(settings):
-    # Several trees marched at once (one transform per direction for all of them, one
-    # pass for the statistics and the profiles) give each tree's Pathway.profile exactly.
+    # Several trees marched together (tree by tree through one scratch, reused whatever
+    # an earlier call left in it, and a pass for all their profiles) give each tree's
+    # Pathway.profile exactly; no trees, no profiles.
     from model.structured_tree import node_admittances
+    from model.workspace import Workspace
 
     rng = np.random.default_rng(4)
     n = 130
@@ -183,8 +185,13 @@ def test_march_profiles_are_the_pathway_profiles_bit_for_bit(settings):
     k = micro_stiffness(PARAMS, settings)
     given = node_admittances(0.29, PARAMS, settings, stiffness=k, n_samples=n,
                              store="pathways")
-    got = march_profiles(p, pairs, PARAMS, settings, trees=[None, given, None])
+    work = Workspace()
+    work.array("march_spectra", (10 ** 5,), complex).fill(np.nan)
+    work.array("march_series", (10 ** 5,)).fill(np.nan)
+    got = march_profiles(p, pairs, PARAMS, settings, trees=[None, given, None],
+                         workspace=work)
     assert got.shape == (3, 2, 2, 4, PROFILE_POINTS)
+    assert march_profiles(p, [], PARAMS, settings).shape == (0, 2, 2, 4, PROFILE_POINTS)
     for i, (a, v, root) in enumerate(pairs):
         res = march_pathways(p[:, a], p[:, v], root, PARAMS, settings)
         for w, name in enumerate(("alpha", "beta")):
