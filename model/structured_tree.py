@@ -1099,9 +1099,14 @@ def tree_work_size(nodes: TreeNodes, omega: np.ndarray, block: int = TREE_BLOCK,
     """Doubles of scratch the tree kernel needs for the tree ``nodes`` at the angular
     frequencies ``omega`` (ascending) and ``stiffnesses`` wall stiffnesses, with pruning
     or without."""
+    return _work_size(nodes.generation_start, omega, block, stiffnesses, prune)
+
+
+def _work_size(gen_start, omega, block, stiffnesses, prune) -> int:
+    # tree_work_size from the tree's generations (TreeNodes.generation_start)
     n = omega.size - int(omega.size > 0 and omega[0] == 0.0)
     nb = int(_block_length(n, int(block)))
-    width, _, rows = _node_rows(nodes.generation_start, nb, bool(prune))
+    width, _, rows = _node_rows(gen_start, nb, bool(prune))
     return 6 * int(stiffnesses) * rows * nb + int(_lanes_size(nb, width))
 
 
@@ -1504,12 +1509,13 @@ def _evaluate_at(root_radius, params, settings, omega, nodes, mu, cases, blood, 
     # Pruning keeps the root's admittance only: stored inner nodes need their whole subtree.
     exponent = (TREE_PRUNE_EXPONENT if prune and all(store == "root" for _, store in cases)
                 else np.inf)
-    size = tree_work_size(nodes, omega, stiffnesses=ns, prune=exponent < np.inf)
+    gen_start = nodes.generation_start
+    size = _work_size(gen_start, omega, TREE_BLOCK, ns, exponent < np.inf)
     work = np.empty(size) if workspace is None else workspace.array("tree", (size,))
     stiffness = np.array([cases[c][0] for c in order], dtype=np.float64)
     evaluated = _tree_kernel(
         omega, nodes.radius, params.lrr_A * nodes.radius, params.lrr_V * nodes.radius, mu,
-        stiffness, nodes.child_alpha, nodes.child_beta, nodes.generation_start, blood.rho,
+        stiffness, nodes.child_alpha, nodes.child_beta, gen_start, blood.rho,
         _method_code(settings.womersley), tab_re, tab_im, TREE_BLOCK, exponent, slot,
         out_node, out_seg, work)
     results = [None] * ns

@@ -41,7 +41,7 @@ import datetime as _dt
 import functools
 import json
 import math
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -1177,12 +1177,15 @@ class MultiFidelitySurrogate:
             self._model = _linear_model(self.low_fidelity)
         return self._model
 
-    def low_fidelity_record(self, x: Iterable[float], trees: Sequence[int] | None = None
+    def low_fidelity_record(self, x: Iterable[float], trees: Sequence[int] | None = None,
+                            alongside: Callable[[], object] | None = None
                             ) -> dict[str, np.ndarray]:
         """The linear model's record at one point (in the order ``names``); ``trees``: only
-        these trees' distal profiles (the others NaN)."""
+        these trees' distal profiles (the others NaN); ``alongside``: work run in the linear
+        model's helper thread while it solves (:meth:`model.linear_model.LinearModel.record`)."""
         point = dict(zip(self.names, (float(v) for v in x), strict=True))
-        return self.model.record(point, trees=trees, allow_outside_prior=True)
+        return self.model.record(point, trees=trees, alongside=alongside,
+                                 allow_outside_prior=True)
 
     def predict(self, params: Any, *, check: bool = True,
                 groups: Sequence[str] | None = None, error: bool = False,
@@ -1205,8 +1208,7 @@ class MultiFidelitySurrogate:
                   for k in box["pred"]}
         else:
             if len(x) == 1:  # the delta's PCE in the linear model's helper, while it solves
-                point = dict(zip(self.names, (float(v) for v in x[0]), strict=True))
-                recs = [self.model.record(point, alongside=delta, allow_outside_prior=True)]
+                recs = [self.low_fidelity_record(x[0], alongside=delta)]
             else:
                 delta()
                 recs = [self.low_fidelity_record(row) for row in x]
@@ -1238,10 +1240,8 @@ class MultiFidelitySurrogate:
                 per_tree = int(np.prod(shape[1:]))
                 for a, b in ranges:
                     trees.update(range(a // per_tree, (b - 1) // per_tree + 1))
-        point = dict(zip(self.names, (float(v) for v in np.asarray(x, np.float64).ravel()),
-                         strict=True))
-        lf = self.model.record(point, trees=sorted(trees), alongside=delta,
-                               allow_outside_prior=True)
+        lf = self.low_fidelity_record(np.asarray(x, dtype=np.float64).ravel(),
+                                      trees=sorted(trees), alongside=delta)
         values, errors = box["delta"]
         for name, ranges in columns.items():
             flat = lf[name].reshape(-1).astype(np.float64)
